@@ -16,9 +16,16 @@
 //! - [`error`]: the one error enum of the crate.
 
 pub mod angles;
+pub mod control;
 pub mod error;
+pub mod fnn;
+pub mod lq;
+pub mod mission;
+pub mod rls;
+pub mod runtime;
 pub mod state;
 pub mod task;
+pub mod trajectory;
 pub mod units;
 
 pub use error::{AmtcError, Result};

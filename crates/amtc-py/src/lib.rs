@@ -1,3 +1,306 @@
+//! PyO3 bindings: `amtc._core`. Converts types and delegates to amtc-core; no algorithms
+//! live here. Errors of the core become the Python exceptions of `amtc.errors`.
+
+use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyArrayMethods};
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use amtc_core::control::LocalController;
+use amtc_core::plant::{Diagnostics, Helicopter as CoreHelicopter};
+use amtc_core::sim::{self, SimConfig};
+use amtc_core::state::{Input, MatK, State, Vec3, INPUT_NAMES as CORE_INPUT_NAMES, NU, NX, STATE_NAMES as CORE_STATE_NAMES};
+use amtc_core::vehicle::VehicleParams;
+use amtc_core::wind::WindModel;
+use amtc_core::AmtcError;
+
+pyo3::import_exception!(amtc.errors, ConfigError);
+pyo3::import_exception!(amtc.errors, InfeasibleError);
+pyo3::import_exception!(amtc.errors, SolverError);
+
+fn to_py_err(e: AmtcError) -> PyErr {
+    match &e {
+        AmtcError::Config { .. } => ConfigError::new_err(e.to_string()),
+        AmtcError::Infeasible(_) => InfeasibleError::new_err(e.to_string()),
+        AmtcError::Solver(_) => SolverError::new_err(e.to_string()),
+    }
+}
+
+fn vec_n<const N: usize>(a: &PyReadonlyArray1<'_, f64>, what: &str) -> PyResult<nalgebra::SVector<f64, N>> {
+    let s = a.as_slice().map_err(|_| PyValueError::new_err(format!("{what}: array must be contiguous")))?;
+    if s.len() != N {
+        return Err(ConfigError::new_err(format!("{what}: expected {N} elements, got {}", s.len())));
+    }
+    Ok(nalgebra::SVector::<f64, N>::from_column_slice(s))
+}
+
+fn to_np<'py, const N: usize>(py: Python<'py>, v: &nalgebra::SVector<f64, N>) -> Bound<'py, PyArray1<f64>> {
+    PyArray1::from_slice(py, v.as_slice())
+}
+
+/// The nonlinear helicopter (SPEC §3): derivatives, diagnostics, actuator limits.
+#[pyclass(module = "amtc._core", frozen)]
+#[derive(Clone)]
+struct Helicopter {
+    inner: CoreHelicopter,
+    source: String,
+}
+
+#[pymethods]
+impl Helicopter {
+    /// A built-in vehicle by name (`"rmax"`).
+    #[staticmethod]
+    fn builtin(name: &str) -> PyResult<Self> {
+        let p = VehicleParams::builtin(name).map_err(to_py_err)?;
+        Ok(Helicopter { inner: CoreHelicopter::new(p), source: name.to_string() })
+    }
+
+    /// A vehicle from TOML text; `source_name` names the file in errors.
+    #[staticmethod]
+    fn from_toml(text: &str, source_name: &str) -> PyResult<Self> {
+        let p = VehicleParams::from_toml_str(text, source_name).map_err(to_py_err)?;
+        Ok(Helicopter { inner: CoreHelicopter::new(p), source: source_name.to_string() })
+    }
+
+    /// The same vehicle at another gross weight, lb.
+    fn with_weight_lb(&self, weight_lb: f64) -> PyResult<Self> {
+        let p = self.inner.params().with_weight_lb(weight_lb).map_err(to_py_err)?;
+        Ok(Helicopter { inner: CoreHelicopter::new(p), source: self.source.clone() })
+    }
+
+    /// The vehicle's parameters as TOML text.
+    fn to_toml(&self) -> PyResult<String> {
+        self.inner.params().to_toml_string().map_err(to_py_err)
+    }
+
+    /// Where the vehicle came from (built-in name or file).
+    #[getter]
+    fn source(&self) -> String {
+        self.source.clone()
+    }
+
+    /// Nominal rotor speed, rpm.
+    #[getter]
+    fn nominal_rpm(&self) -> f64 {
+        self.inner.nominal_rpm()
+    }
+
+    /// Gross weight, lb.
+    #[getter]
+    fn weight_lb(&self) -> f64 {
+        self.inner.params().weight_lb()
+    }
+
+    /// Top level-flight speed the vehicle is trimmed up to, ft/s.
+    #[getter]
+    fn top_speed_ft_s(&self) -> f64 {
+        self.inner.params().performance.top_speed_ft_s
+    }
+
+    /// `ẋ = f(x, u, wind)`: the 13 state derivatives.
+    #[pyo3(signature = (x, u, wind_ned_ft_s=None))]
+    fn derivatives<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray1<'py, f64>,
+        u: PyReadonlyArray1<'py, f64>,
+        wind_ned_ft_s: Option<PyReadonlyArray1<'py, f64>>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let x = vec_n::<NX>(&x, "x")?;
+        let u = vec_n::<NU>(&u, "u")?;
+        let w = match wind_ned_ft_s {
+            Some(w) => vec_n::<3>(&w, "wind_ned_ft_s")?,
+            None => Vec3::zeros(),
+        };
+        Ok(to_np(py, &self.inner.derivatives(&x, &u, &w)))
+    }
+
+    /// Forces, moments, powers and rotor quantities at `(x, u)` as a dict.
+    #[pyo3(signature = (x, u, wind_ned_ft_s=None))]
+    fn diagnostics<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray1<'py, f64>,
+        u: PyReadonlyArray1<'py, f64>,
+        wind_ned_ft_s: Option<PyReadonlyArray1<'py, f64>>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let x = vec_n::<NX>(&x, "x")?;
+        let u = vec_n::<NU>(&u, "u")?;
+        let w = match wind_ned_ft_s {
+            Some(w) => vec_n::<3>(&w, "wind_ned_ft_s")?,
+            None => Vec3::zeros(),
+        };
+        let mut d = Diagnostics::default();
+        self.inner.evaluate(&x, &u, &w, &mut d);
+        let out = PyDict::new(py);
+        out.set_item("main_thrust_lbf", d.main_thrust_lbf)?;
+        out.set_item("main_inflow_ft_s", d.main_inflow_ft_s)?;
+        out.set_item("main_torque_ft_lbf", d.main_torque_ft_lbf)?;
+        out.set_item("main_power_hp", d.main_power_hp)?;
+        out.set_item("main_induced_power_hp", d.main_induced_power_hp)?;
+        out.set_item("main_profile_power_hp", d.main_profile_power_hp)?;
+        out.set_item("tail_thrust_lbf", d.tail_thrust_lbf)?;
+        out.set_item("tail_power_hp", d.tail_power_hp)?;
+        out.set_item("shaft_power_hp", d.shaft_power_hp)?;
+        out.set_item("engine_power_hp", d.engine_power_hp)?;
+        out.set_item("advance_ratio", d.advance_ratio)?;
+        out.set_item("force_body_lbf", d.force_body_lbf.as_slice().to_vec())?;
+        out.set_item("moment_body_ft_lbf", d.moment_body_ft_lbf.as_slice().to_vec())?;
+        Ok(out)
+    }
+
+    /// Actuator limits: dict with `min`, `max`, `rate_per_s` (5 each).
+    fn limits<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let l = self.inner.limits();
+        let out = PyDict::new(py);
+        out.set_item("min", to_np(py, &l.min))?;
+        out.set_item("max", to_np(py, &l.max))?;
+        out.set_item("rate_per_s", to_np(py, &l.rate_per_s))?;
+        Ok(out)
+    }
+}
+
+/// Names of the built-in vehicles.
+#[pyfunction]
+fn builtin_vehicles() -> Vec<&'static str> {
+    VehicleParams::BUILTINS.to_vec()
+}
+
+/// Wrap an angle to (−π, π].
+#[pyfunction]
+fn wrap_pi(a: f64) -> f64 {
+    amtc_core::angles::wrap_pi(a)
+}
+
+fn mat_k(k: &PyReadonlyArray2<'_, f64>) -> PyResult<MatK> {
+    let a = k.as_array();
+    if a.shape() != [NU, NX] {
+        return Err(ConfigError::new_err(format!("K: expected shape (5, 13), got {:?}", a.shape())));
+    }
+    Ok(MatK::from_fn(|r, c| a[[r, c]]))
+}
+
+/// Fly a hold under one local controller (`amtc hold`): returns dict of arrays
+/// `t_s` (n), `x` (n×13), `x_d` (n×13), `u` (n×5), `saturated` (n).
+#[pyfunction]
+#[pyo3(signature = (heli, k, x_trim, u_trim, x0, x_ref, seconds, dt_s))]
+#[allow(clippy::too_many_arguments)]
+fn fly_hold<'py>(
+    py: Python<'py>,
+    heli: &Helicopter,
+    k: PyReadonlyArray2<'py, f64>,
+    x_trim: PyReadonlyArray1<'py, f64>,
+    u_trim: PyReadonlyArray1<'py, f64>,
+    x0: PyReadonlyArray1<'py, f64>,
+    x_ref: PyReadonlyArray1<'py, f64>,
+    seconds: f64,
+    dt_s: f64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let ctrl = LocalController::new("hold", mat_k(&k)?, vec_n::<NX>(&x_trim, "x_trim")?, vec_n::<NU>(&u_trim, "u_trim")?)
+        .map_err(to_py_err)?;
+    let x0 = vec_n::<NX>(&x0, "x0")?;
+    let x_ref = vec_n::<NX>(&x_ref, "x_ref")?;
+    let u0: Input = ctrl.u_trim;
+    let heli = heli.inner.clone();
+    let run = py
+        .detach(|| sim::fly_hold(heli, &ctrl, &x0, &u0, &x_ref, seconds, dt_s, WindModel::calm()))
+        .map_err(to_py_err)?;
+    let n = run.t_s.len();
+    let rows = |v: &Vec<State>| -> Vec<Vec<f64>> { v.iter().map(|s| s.as_slice().to_vec()).collect() };
+    let out = PyDict::new(py);
+    out.set_item("t_s", PyArray1::from_slice(py, &run.t_s))?;
+    out.set_item("x", PyArray2::from_vec2(py, &rows(&run.x))?)?;
+    out.set_item("x_d", PyArray2::from_vec2(py, &rows(&run.x_d))?)?;
+    let us: Vec<Vec<f64>> = run.u.iter().map(|s| s.as_slice().to_vec()).collect();
+    out.set_item("u", PyArray2::from_vec2(py, &us)?)?;
+    out.set_item("saturated", run.saturated.clone())?;
+    let _ = n;
+    Ok(out)
+}
+
+/// A software-in-the-loop flight (SPEC §8) built from a JSON configuration (see
+/// `amtc.fly`). Step it with `advance_to`, then read `log()` and `events()`.
+#[pyclass(module = "amtc._core", unsendable)]
+struct Simulation {
+    inner: sim::Simulation,
+}
+
+#[pymethods]
+impl Simulation {
+    #[new]
+    fn new(config_json: &str) -> PyResult<Self> {
+        let cfg: SimConfig = serde_json::from_str(config_json)
+            .map_err(|e| ConfigError::new_err(format!("simulation config: {e}")))?;
+        Ok(Simulation { inner: sim::Simulation::new(&cfg).map_err(to_py_err)? })
+    }
+
+    /// Run to simulated time `t_s` or the end of the flight; True when the flight ended.
+    fn advance_to(&mut self, py: Python<'_>, t_s: f64) -> bool {
+        let inner = &mut self.inner;
+        py.detach(|| inner.advance_to(t_s))
+    }
+
+    /// Simulated time, s.
+    #[getter]
+    fn time_s(&self) -> f64 {
+        self.inner.time_s()
+    }
+
+    /// The log as an (n, LOG_WIDTH) array.
+    fn log<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let flat = self.inner.log();
+        let n = flat.len() / sim::LOG_WIDTH;
+        let a = PyArray1::from_slice(py, flat);
+        Ok(a.reshape([n, sim::LOG_WIDTH])?)
+    }
+
+    /// Events as a list of `(t_s, component, kind, message)`.
+    fn events(&self) -> Vec<(f64, String, String, String)> {
+        self.inner.events().to_vec()
+    }
+
+    /// Labels of the mode codes in the log.
+    fn mode_labels(&self) -> Vec<String> {
+        self.inner.mode_labels().to_vec()
+    }
+
+    /// Task counts: dict total, succeeded, failed, preempted.
+    fn counts<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let c = self.inner.counts();
+        let d = PyDict::new(py);
+        d.set_item("total", c.total)?;
+        d.set_item("succeeded", c.succeeded)?;
+        d.set_item("failed", c.failed)?;
+        d.set_item("preempted", c.preempted)?;
+        Ok(d)
+    }
+
+    /// The mission ran out of tasks.
+    fn mission_done(&self) -> bool {
+        self.inner.mission_done()
+    }
+
+    /// The vehicle left the geofence.
+    fn geofence_violated(&self) -> bool {
+        self.inner.geofence_violated()
+    }
+
+    /// The fault that ended the flight, if any.
+    fn fault(&self) -> Option<String> {
+        self.inner.fault().map(str::to_string)
+    }
+}
+
 #[pymodule]
-fn _core(_m: &Bound<'_, PyModule>) -> PyResult<()> { Ok(()) }
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Helicopter>()?;
+    m.add_class::<Simulation>()?;
+    m.add_function(wrap_pyfunction!(builtin_vehicles, m)?)?;
+    m.add_function(wrap_pyfunction!(wrap_pi, m)?)?;
+    m.add_function(wrap_pyfunction!(fly_hold, m)?)?;
+    m.add("STATE_NAMES", CORE_STATE_NAMES.to_vec())?;
+    m.add("INPUT_NAMES", CORE_INPUT_NAMES.to_vec())?;
+    m.add("LOG_WIDTH", sim::LOG_WIDTH)?;
+    m.add("CONTROLLERS", sim::CONTROLLERS.to_vec())?;
+    Ok(())
+}

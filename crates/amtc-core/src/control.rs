@@ -1,0 +1,685 @@
+//! Low-level mode transition control, SPEC §6: the heading transform `T(x, ψ_x)`, the
+//! tracking error `e(k) = T(x_d) − T(x)`, local LQR controllers `u = K_i e + u_trim,i`,
+//! Gaussian mode memberships `μ_i(x) = exp(−(x − m_i)ᵀ Σ_iᵀ Σ_i (x − m_i))`, the check that
+//! the regions `μ_i ≥ 0.5` are disjoint, the mode transition manager that picks the active
+//! mode or transition, and the two baselines (switched LQR, single hover LQR).
+//!
+//! The membership vector: a mode membership sees the vehicle state in its own heading
+//! frame, `z = T(x, x[ψ])` (see [`membership_vector`]): position rotated by the vehicle's
+//! heading, ψ row identically 0, velocity as (forward, right, down) in the heading frame,
+//! the rest (altitude, attitude, rates, rpm) as is. A mode centre `m_i` is therefore a trim
+//! state trimmed at ψ = 0 (its NED velocity is then the heading-frame velocity). Because the
+//! x, y and ψ rows of `z` carry no information about the flight condition, their Σ entries
+//! must be zero (checked by [`ModeMembership::validate`]); with that, the membership space
+//! is plain Euclidean (no wrapped coordinate) and the disjointness check is exact.
+
+use crate::angles::wrap_pi;
+use crate::error::{AmtcError, Result};
+use crate::state::{all_finite, ix, Input, MatK, State, NX};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// `μ ≥ 0.5` ⇔ exponent `≤ ln 2`.
+const LN_2: f64 = std::f64::consts::LN_2;
+
+/// Heading transform `T(x, ψ_x)` of SPEC §6: rotate (x, y) and (ẋ, ẏ) by
+/// `A(ψ_x) = [[cos ψ_x, sin ψ_x], [−sin ψ_x, cos ψ_x]]` (NED → heading frame), replace ψ by
+/// `wrap(ψ − ψ_x)`, leave the other elements unchanged.
+#[inline]
+pub fn heading_transform(x: &State, psi_x: f64) -> State {
+    let (s, c) = psi_x.sin_cos();
+    let mut t = *x;
+    t[ix::X] = c * x[ix::X] + s * x[ix::Y];
+    t[ix::Y] = -s * x[ix::X] + c * x[ix::Y];
+    t[ix::VX] = c * x[ix::VX] + s * x[ix::VY];
+    t[ix::VY] = -s * x[ix::VX] + c * x[ix::VY];
+    t[ix::PSI] = wrap_pi(x[ix::PSI] - psi_x);
+    t
+}
+
+/// Tracking error `e = T(x_d, ψ) − T(x, ψ)` with the ACTUAL heading `ψ = x[ψ]` (SPEC §6).
+///
+/// Position and velocity errors come out in the vehicle's heading frame (forward, right,
+/// down); the ψ component is `wrap(ψ_d − ψ)`, so a heading near ±180° never flips.
+#[inline]
+pub fn tracking_error(x: &State, x_d: &State) -> State {
+    let psi_x = x[ix::PSI];
+    let mut e = heading_transform(x_d, psi_x) - heading_transform(x, psi_x);
+    e[ix::PSI] = wrap_pi(e[ix::PSI]);
+    e
+}
+
+/// The vector a [`ModeMembership`] sees: `T(x, x[ψ])`, the state in its own heading frame
+/// (ψ row 0, velocity forward/right/down).
+#[inline]
+pub fn membership_vector(x: &State) -> State {
+    heading_transform(x, x[ix::PSI])
+}
+
+/// Outcome of one controller evaluation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[must_use]
+pub enum ControlStatus {
+    /// `u` holds the control law's output.
+    Ok,
+    /// The state, the set point or the result was not finite; `u` holds `u_trim` instead.
+    NonFinite,
+}
+
+/// Local controller of one mode (SPEC §6): `u = K e + u_trim`, `e` from [`tracking_error`].
+///
+/// The gain is the discrete LQR gain designed for the state deviation `δx = x − x_trim`
+/// with the law `u = u_trim − K_lqr δx`. With `e = x_d − x` (transformed) and `x_d` the trim
+/// set point, `−δx = e`, so `K = K_lqr` (no sign change). `x_trim` is kept for the record
+/// (and for the membership centre); the law itself only needs `K` and `u_trim`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LocalController {
+    /// Mode name (e.g. `hover`, `fwd20`).
+    pub name: String,
+    /// Gain `K` (5×13), `u = K e + u_trim`.
+    pub k: MatK,
+    /// Trim state of the mode (heading frame, ψ = 0).
+    pub x_trim: State,
+    /// Trim actuator vector of the mode.
+    pub u_trim: Input,
+}
+
+impl LocalController {
+    /// A local controller.
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] (field `k`, `x_trim` or `u_trim`) when an element is not finite.
+    pub fn new(name: impl Into<String>, k: MatK, x_trim: State, u_trim: Input) -> Result<Self> {
+        let c = LocalController {
+            name: name.into(),
+            k,
+            x_trim,
+            u_trim,
+        };
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// Check that every element is finite (use after deserializing).
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] naming the controller and the non-finite field.
+    pub fn validate(&self) -> Result<()> {
+        let src = format!("controller {}", self.name);
+        if !self.k.iter().all(|v| v.is_finite()) {
+            return Err(AmtcError::config(
+                src,
+                "k",
+                "non-finite",
+                "gain must be finite",
+            ));
+        }
+        if !all_finite(&self.x_trim) {
+            return Err(AmtcError::config(
+                src,
+                "x_trim",
+                "non-finite",
+                "trim state must be finite",
+            ));
+        }
+        if !all_finite(&self.u_trim) {
+            return Err(AmtcError::config(
+                src,
+                "u_trim",
+                "non-finite",
+                "trim input must be finite",
+            ));
+        }
+        Ok(())
+    }
+
+    /// `u = K e + u_trim` with `e = tracking_error(x, x_d)`.
+    #[inline]
+    pub fn compute(&self, x: &State, x_d: &State, u: &mut Input) -> ControlStatus {
+        self.compute_from_error(&tracking_error(x, x_d), u)
+    }
+
+    /// `u = K e + u_trim` from a precomputed tracking error (the ACM evaluates two local
+    /// controllers on the same `e`). A non-finite result is replaced by `u_trim`.
+    #[inline]
+    pub fn compute_from_error(&self, e: &State, u: &mut Input) -> ControlStatus {
+        let v = self.k * e + self.u_trim;
+        if all_finite(&v) {
+            *u = v;
+            ControlStatus::Ok
+        } else {
+            *u = self.u_trim;
+            ControlStatus::NonFinite
+        }
+    }
+}
+
+/// Gaussian mode membership of SPEC §6, evaluated on the [`membership_vector`]
+/// `z = T(x, x[ψ])`: `μ(z) = exp(−Σ_r (σ_r (z_r − m_r))²)`.
+///
+/// `sigma` holds the diagonal of Σ (inverse deviations, ≥ 0); a zero entry means the
+/// component does not define the mode. The x, y and ψ entries must be zero (those rows of
+/// `z` are the heading-rotated position and a constant 0).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModeMembership {
+    /// Centre: the mode's trim state in the heading frame (trimmed at ψ = 0).
+    pub m: State,
+    /// Diagonal of Σ, ≥ 0.
+    pub sigma: State,
+}
+
+impl ModeMembership {
+    /// A membership function.
+    ///
+    /// # Errors
+    /// As [`ModeMembership::validate`].
+    pub fn new(m: State, sigma: State) -> Result<Self> {
+        let mm = ModeMembership { m, sigma };
+        mm.validate("mode")?;
+        Ok(mm)
+    }
+
+    /// Check the centre is finite, Σ is finite and ≥ 0, and Σ is zero on x, y, ψ.
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] with source `name`, field `m[r]` or `sigma[r]`.
+    pub fn validate(&self, name: &str) -> Result<()> {
+        for r in 0..NX {
+            if !self.m[r].is_finite() {
+                return Err(AmtcError::config(
+                    name,
+                    format!("m[{r}]"),
+                    self.m[r],
+                    "must be finite",
+                ));
+            }
+            let s = self.sigma[r];
+            if !in_range_nonneg(s) {
+                return Err(AmtcError::config(
+                    name,
+                    format!("sigma[{r}]"),
+                    s,
+                    "must be finite and >= 0",
+                ));
+            }
+            if (r == ix::X || r == ix::Y || r == ix::PSI) && s != 0.0 {
+                return Err(AmtcError::config(
+                    name,
+                    format!("sigma[{r}]"),
+                    s,
+                    "must be 0: x, y and psi of the heading-frame state do not define a mode",
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Exponent `Σ_r (σ_r (z_r − m_r))²` on a membership vector `z` (μ = exp(−exponent)).
+    /// Ranking modes by the exponent instead of μ keeps the order when μ underflows.
+    #[inline]
+    pub fn exponent_of_vector(&self, z: &State) -> f64 {
+        let mut s = 0.0;
+        for r in 0..NX {
+            let d = self.sigma[r] * (z[r] - self.m[r]);
+            if self.sigma[r] != 0.0 {
+                s += d * d;
+            }
+        }
+        s
+    }
+
+    /// μ on a membership vector `z` (already in the heading frame).
+    #[inline]
+    pub fn mu_of_vector(&self, z: &State) -> f64 {
+        (-self.exponent_of_vector(z)).exp()
+    }
+
+    /// μ of a vehicle state `x` (NED): `mu_of_vector(membership_vector(x))`.
+    #[inline]
+    pub fn mu(&self, x: &State) -> f64 {
+        self.mu_of_vector(&membership_vector(x))
+    }
+}
+
+#[inline]
+fn in_range_nonneg(v: f64) -> bool {
+    v >= 0.0 && v.is_finite()
+}
+
+/// Number of points on each centre-to-centre segment in [`check_modes_disjoint`].
+const SEGMENT_POINTS: usize = 2001;
+/// Seeded random samples per pair in [`check_modes_disjoint`].
+const RANDOM_SAMPLES: usize = 4000;
+
+/// Check that the regions `μ_i ≥ 0.5` of a mode set do not overlap (SPEC §6).
+///
+/// For every pair (i, j) three tests run, any of which rejects the set:
+/// 1. the straight segment between the centres, at 2001 points;
+/// 2. the exact test: the minimum over z of `max(f_i(z), f_j(z))` (f the exponents) lies on
+///    the curve of minimizers of `(1−s) f_i + s f_j`, s ∈ [0, 1], where `f_i − f_j` changes
+///    sign; it is found by bisection and compared with ln 2 (the regions are axis-aligned
+///    ellipsoidal cylinders, so this is exact);
+/// 3. 4000 seeded random points (fixed seed: deterministic) spread around the segment on
+///    the scale of the two regions.
+///
+/// # Errors
+/// [`AmtcError::Config`] with source `modes`, field `modes`, value `"<a> & <b>"` naming the
+/// two overlapping modes; or the error of [`ModeMembership::validate`] for a bad mode.
+pub fn check_modes_disjoint<S: AsRef<str>>(modes: &[(S, ModeMembership)]) -> Result<()> {
+    for (name, m) in modes {
+        m.validate(name.as_ref())?;
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(0x616d_7463);
+    for a in 0..modes.len() {
+        for b in (a + 1)..modes.len() {
+            let (na, ma) = (&modes[a].0, &modes[a].1);
+            let (nb, mb) = (&modes[b].0, &modes[b].1);
+            let overlap =
+                |z: &State| ma.exponent_of_vector(z) <= LN_2 && mb.exponent_of_vector(z) <= LN_2;
+            let fail = |how: &str, z: &State| {
+                Err(AmtcError::config(
+                    "modes",
+                    "modes",
+                    format!("{} & {}", na.as_ref(), nb.as_ref()),
+                    format!(
+                        "regions mu >= 0.5 overlap ({how}: mu = {:.4} and {:.4})",
+                        ma.mu_of_vector(z),
+                        mb.mu_of_vector(z)
+                    ),
+                ))
+            };
+            // 1. segment between centres
+            for p in 0..SEGMENT_POINTS {
+                let t = p as f64 / (SEGMENT_POINTS - 1) as f64;
+                let z = ma.m + (mb.m - ma.m) * t;
+                if overlap(&z) {
+                    return fail("on the segment between centres", &z);
+                }
+            }
+            // 2. exact minimax along the Pareto curve
+            let z = minimax_point(ma, mb);
+            if overlap(&z) {
+                return fail("closest point of the two regions", &z);
+            }
+            // 3. seeded random samples around the segment
+            let mut z = State::zeros();
+            for _ in 0..RANDOM_SAMPLES {
+                let t: f64 = rng.random();
+                for r in 0..NX {
+                    let scale = region_scale(ma.sigma[r]).max(region_scale(mb.sigma[r]));
+                    let u: f64 = rng.random::<f64>() * 2.0 - 1.0;
+                    z[r] = ma.m[r] + (mb.m[r] - ma.m[r]) * t + u * scale;
+                }
+                if overlap(&z) {
+                    return fail("at a random sample", &z);
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Half-width of a region `μ ≥ 0.5` along one axis (0 where the axis is unconstrained).
+fn region_scale(sigma: f64) -> f64 {
+    if sigma > 0.0 {
+        LN_2.sqrt() / sigma
+    } else {
+        0.0
+    }
+}
+
+/// Point on the curve of minimizers of `(1−s) f_a + s f_b` where `f_a = f_b` (or an end):
+/// the minimizer of `max(f_a, f_b)`.
+fn minimax_point(a: &ModeMembership, b: &ModeMembership) -> State {
+    let point = |s: f64| {
+        let mut z = State::zeros();
+        for r in 0..NX {
+            let (wa, wb) = (a.sigma[r] * a.sigma[r], b.sigma[r] * b.sigma[r]);
+            z[r] = if wa == 0.0 {
+                b.m[r]
+            } else if wb == 0.0 {
+                a.m[r]
+            } else {
+                ((1.0 - s) * wa * a.m[r] + s * wb * b.m[r]) / ((1.0 - s) * wa + s * wb)
+            };
+        }
+        z
+    };
+    // h(s) = f_a − f_b rises from ≤ 0 at s = 0 to ≥ 0 at s = 1.
+    let h = |s: f64| {
+        let z = point(s);
+        a.exponent_of_vector(&z) - b.exponent_of_vector(&z)
+    };
+    if h(0.0) >= 0.0 {
+        return point(0.0);
+    }
+    if h(1.0) <= 0.0 {
+        return point(1.0);
+    }
+    let (mut lo, mut hi) = (0.0, 1.0);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if h(mid) < 0.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    point(0.5 * (lo + hi))
+}
+
+/// Which controller the mode transition manager selects.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Active {
+    /// Local mode `l` (`μ_l ≥ 0.5`): use its local controller.
+    Mode(usize),
+    /// Transition between the two modes of highest μ, ordered `i < j` by mode index (the
+    /// order of the mode list; the ACM's `α = g₂` weighs mode `j`). `configured` says whether
+    /// an ACM exists for the pair; if not, the fallback is the local controller `dominant`
+    /// (the one of the two with the higher μ; ties go to `i`).
+    Transition {
+        i: usize,
+        j: usize,
+        configured: bool,
+        dominant: usize,
+    },
+}
+
+impl Active {
+    /// The local controller to use when no ACM runs: the mode itself, or `dominant`.
+    #[inline]
+    pub fn fallback_mode(&self) -> usize {
+        match *self {
+            Active::Mode(l) => l,
+            Active::Transition { dominant, .. } => dominant,
+        }
+    }
+}
+
+/// Mode transition manager of SPEC §6.
+///
+/// Each update computes every mode's exponent on [`membership_vector`]`(x)`. If the best
+/// mode has `μ ≥ 0.5` it is active; otherwise the transition between the two best modes is.
+/// Modes are ranked by exponent (smallest first; ties to the lower index), which is the μ
+/// order without underflow ties far from every mode. A non-finite state keeps the previous
+/// selection (initially `Mode(0)`) and is counted in [`ModeTransitionManager::rejected_samples`].
+/// Entering a transition pair that has no ACM is counted (once per entry) in
+/// [`ModeTransitionManager::unconfigured_events`] for the caller to log.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModeTransitionManager {
+    names: Vec<String>,
+    modes: Vec<ModeMembership>,
+    /// n×n, symmetric: an ACM exists for (i, j).
+    configured: Vec<bool>,
+    mu: Vec<f64>,
+    exponent: Vec<f64>,
+    active: Active,
+    changed: bool,
+    rejected_samples: u64,
+    unconfigured_events: u64,
+}
+
+impl ModeTransitionManager {
+    /// Build from named modes and the pairs that have an ACM (by mode name, either order).
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`]: fewer than one mode, duplicate names, a transition naming an
+    /// unknown mode or a mode with itself, or overlapping modes ([`check_modes_disjoint`]).
+    pub fn new<S: AsRef<str>, T: AsRef<str>>(
+        modes: &[(S, ModeMembership)],
+        transitions: &[(T, T)],
+    ) -> Result<Self> {
+        if modes.is_empty() {
+            return Err(AmtcError::config(
+                "modes",
+                "modes",
+                "[]",
+                "at least one mode is required",
+            ));
+        }
+        let names: Vec<String> = modes.iter().map(|(n, _)| n.as_ref().to_string()).collect();
+        for (a, n) in names.iter().enumerate() {
+            if names[..a].contains(n) {
+                return Err(AmtcError::config(
+                    "modes",
+                    "modes",
+                    n,
+                    "duplicate mode name",
+                ));
+            }
+        }
+        check_modes_disjoint(modes)?;
+        let n = names.len();
+        let mut configured = vec![false; n * n];
+        for (t, (a, b)) in transitions.iter().enumerate() {
+            let find = |s: &str| names.iter().position(|m| m == s);
+            let field = format!("transitions[{t}]");
+            let (ia, ib) = match (find(a.as_ref()), find(b.as_ref())) {
+                (Some(ia), Some(ib)) => (ia, ib),
+                _ => {
+                    return Err(AmtcError::config(
+                        "modes",
+                        field,
+                        format!("{} -> {}", a.as_ref(), b.as_ref()),
+                        "unknown mode name",
+                    ))
+                }
+            };
+            if ia == ib {
+                return Err(AmtcError::config(
+                    "modes",
+                    field,
+                    a.as_ref(),
+                    "a transition needs two different modes",
+                ));
+            }
+            configured[ia * n + ib] = true;
+            configured[ib * n + ia] = true;
+        }
+        Ok(ModeTransitionManager {
+            names,
+            modes: modes.iter().map(|(_, m)| m.clone()).collect(),
+            configured,
+            mu: vec![0.0; n],
+            exponent: vec![f64::INFINITY; n],
+            active: Active::Mode(0),
+            changed: false,
+            rejected_samples: 0,
+            unconfigured_events: 0,
+        })
+    }
+
+    /// Select the active mode or transition for state `x` (NED). Allocation-free.
+    pub fn update(&mut self, x: &State) -> Active {
+        if !all_finite(x) {
+            self.rejected_samples += 1;
+            self.changed = false;
+            return self.active;
+        }
+        let z = membership_vector(x);
+        let (mut best, mut second) = (usize::MAX, usize::MAX);
+        for (l, m) in self.modes.iter().enumerate() {
+            let s = m.exponent_of_vector(&z);
+            self.exponent[l] = s;
+            self.mu[l] = (-s).exp();
+            if best == usize::MAX || s < self.exponent[best] {
+                second = best;
+                best = l;
+            } else if second == usize::MAX || s < self.exponent[second] {
+                second = l;
+            }
+        }
+        let new = if self.exponent[best] <= LN_2 || second == usize::MAX {
+            Active::Mode(best)
+        } else {
+            let (i, j) = if best < second {
+                (best, second)
+            } else {
+                (second, best)
+            };
+            let n = self.modes.len();
+            Active::Transition {
+                i,
+                j,
+                configured: self.configured[i * n + j],
+                dominant: best,
+            }
+        };
+        self.changed = new != self.active;
+        if let Active::Transition {
+            i,
+            j,
+            configured: false,
+            ..
+        } = new
+        {
+            let same_pair = matches!(self.active, Active::Transition { i: pi, j: pj, .. } if (pi, pj) == (i, j));
+            if !same_pair {
+                self.unconfigured_events += 1;
+            }
+        }
+        self.active = new;
+        new
+    }
+
+    /// The last selection.
+    pub fn active(&self) -> Active {
+        self.active
+    }
+    /// Whether the last update changed the selection (including the fallback `dominant`).
+    pub fn changed(&self) -> bool {
+        self.changed
+    }
+    /// μ of every mode at the last valid update.
+    pub fn mu(&self) -> &[f64] {
+        &self.mu
+    }
+    /// Mode names, in index order.
+    pub fn names(&self) -> &[String] {
+        &self.names
+    }
+    /// The memberships, in index order.
+    pub fn modes(&self) -> &[ModeMembership] {
+        &self.modes
+    }
+    /// Whether an ACM is configured for (i, j) (either order; false out of range).
+    pub fn is_configured(&self, i: usize, j: usize) -> bool {
+        let n = self.modes.len();
+        i < n && j < n && self.configured[i * n + j]
+    }
+    /// Non-finite states seen (each kept the previous selection).
+    pub fn rejected_samples(&self) -> u64 {
+        self.rejected_samples
+    }
+    /// Times an unconfigured transition was entered (the fallback controller ran).
+    pub fn unconfigured_events(&self) -> u64 {
+        self.unconfigured_events
+    }
+}
+
+/// Index of the mode with the smallest exponent (highest μ) on `z`; `None` if none is
+/// finite. Ties go to the lower index.
+#[inline]
+fn best_mode(modes: &[ModeMembership], z: &State) -> Option<usize> {
+    let mut best: Option<(usize, f64)> = None;
+    for (l, m) in modes.iter().enumerate() {
+        let s = m.exponent_of_vector(z);
+        if s.is_nan() {
+            continue;
+        }
+        match best {
+            Some((_, sb)) if s >= sb => {}
+            _ => best = Some((l, s)),
+        }
+    }
+    best.map(|(l, _)| l)
+}
+
+/// Switched (gain-scheduled by selection) baseline: the local controller of the mode with
+/// the highest μ runs alone, with no blending. Allocation-free.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SwitchedController {
+    controllers: Vec<LocalController>,
+    memberships: Vec<ModeMembership>,
+    last_mode: usize,
+}
+
+impl SwitchedController {
+    /// Build from (controller, membership) pairs, one per mode.
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`]: no modes, a bad controller or membership, or overlapping modes.
+    pub fn new(modes: Vec<(LocalController, ModeMembership)>) -> Result<Self> {
+        if modes.is_empty() {
+            return Err(AmtcError::config(
+                "modes",
+                "modes",
+                "[]",
+                "at least one mode is required",
+            ));
+        }
+        for (c, _) in &modes {
+            c.validate()?;
+        }
+        let named: Vec<(&str, ModeMembership)> = modes
+            .iter()
+            .map(|(c, m)| (c.name.as_str(), m.clone()))
+            .collect();
+        check_modes_disjoint(&named)?;
+        let (controllers, memberships) = modes.into_iter().unzip();
+        Ok(SwitchedController {
+            controllers,
+            memberships,
+            last_mode: 0,
+        })
+    }
+
+    /// Compute `u` with the highest-μ mode's controller; returns that mode's index and the
+    /// status. A non-finite state keeps the last mode and returns its `u_trim`.
+    pub fn compute(&mut self, x: &State, x_d: &State, u: &mut Input) -> (usize, ControlStatus) {
+        if all_finite(x) {
+            if let Some(l) = best_mode(&self.memberships, &membership_vector(x)) {
+                self.last_mode = l;
+            }
+        }
+        let l = self.last_mode;
+        match self.controllers.get(l) {
+            Some(c) => (l, c.compute(x, x_d, u)),
+            None => (l, ControlStatus::NonFinite),
+        }
+    }
+
+    /// The local controllers, in mode order.
+    pub fn controllers(&self) -> &[LocalController] {
+        &self.controllers
+    }
+}
+
+/// Single hover LQR baseline: one [`LocalController`] everywhere.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HoverLqr {
+    /// The hover controller.
+    pub controller: LocalController,
+}
+
+impl HoverLqr {
+    /// Wrap a (validated) controller.
+    ///
+    /// # Errors
+    /// As [`LocalController::validate`].
+    pub fn new(controller: LocalController) -> Result<Self> {
+        controller.validate()?;
+        Ok(HoverLqr { controller })
+    }
+
+    /// `u = K e + u_trim` of the hover controller.
+    #[inline]
+    pub fn compute(&self, x: &State, x_d: &State, u: &mut Input) -> ControlStatus {
+        self.controller.compute(x, x_d, u)
+    }
+}
+
+#[cfg(test)]
+#[path = "control_tests.rs"]
+mod tests;

@@ -1,0 +1,244 @@
+//! Tests of lq.rs: the sweep against a direct KKT solution of the same problem (states and
+//! inputs as unknowns), the paper's misprinted affine term against the same, and the
+//! long-horizon gain against an independently iterated infinite-horizon DARE.
+
+use super::*;
+use nalgebra::{DMatrix, DVector};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+const X: usize = 13;
+const U: usize = 5;
+type Mx = SMatrix<f64, X, X>;
+type Mb = SMatrix<f64, X, U>;
+type Mr = SMatrix<f64, U, U>;
+type Vx = SVector<f64, X>;
+type Vu = SVector<f64, U>;
+
+struct Problem {
+    phi: Mx,
+    gamma: Mb,
+    df: Vx,
+    q: Mx,
+    r: Mr,
+    dx_d: Vec<Vx>,
+}
+
+fn uni(r: &mut ChaCha8Rng) -> f64 {
+    r.random::<f64>() * 2.0 - 1.0
+}
+
+fn problem(seed: u64, n: usize, with_df: bool) -> Problem {
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    let phi = Mx::identity() * 0.9 + Mx::from_fn(|_, _| 0.3 * uni(&mut r));
+    let gamma = Mb::from_fn(|_, _| uni(&mut r));
+    let aq = Mx::from_fn(|_, _| uni(&mut r));
+    let ar = Mr::from_fn(|_, _| uni(&mut r));
+    let q = aq.transpose() * aq + Mx::identity() * 0.1;
+    let r_ = ar.transpose() * ar + Mr::identity() * 0.1;
+    let df = if with_df {
+        Vx::from_fn(|_, _| uni(&mut r))
+    } else {
+        Vx::zeros()
+    };
+    let dx_d = (0..=n).map(|_| Vx::from_fn(|_, _| uni(&mut r))).collect();
+    Problem {
+        phi,
+        gamma,
+        df,
+        q,
+        r: r_,
+        dx_d,
+    }
+}
+
+/// Direct solution: unknowns z = [Δx(1..=N), Δu(0..N)], KKT system with the dynamics as
+/// equality constraints, solved by LU.
+fn batch(p: &Problem, n: usize) -> Vec<Vu> {
+    let nx_all = n * X;
+    let nz = nx_all + n * U;
+    let nc = n * X;
+    let dim = nz + nc;
+    let mut kkt = DMatrix::<f64>::zeros(dim, dim);
+    let mut rhs = DVector::<f64>::zeros(dim);
+    let xi = |i: usize| (i - 1) * X; // Δx(i), i ≥ 1
+    let ui = |i: usize| nx_all + i * U; // Δu(i)
+                                        // cost ½ Σ_{i<N} (Δx(i) − Δx_d(i))ᵀ Q (…) + Δu(i)ᵀ R Δu(i); Δx(0) = 0 is fixed, Δx(N) free
+    for i in 1..n {
+        kkt.view_mut((xi(i), xi(i)), (X, X)).copy_from(&p.q);
+        rhs.rows_mut(xi(i), X).copy_from(&(p.q * p.dx_d[i]));
+    }
+    for i in 0..n {
+        kkt.view_mut((ui(i), ui(i)), (U, U)).copy_from(&p.r);
+    }
+    // constraints Δx(i+1) − Φ Δx(i) − Γ Δu(i) = Δf*
+    for i in 0..n {
+        let c = nz + i * X;
+        let mut put = |row: usize, col: usize, blk: &DMatrix<f64>| {
+            kkt.view_mut((row, col), blk.shape()).copy_from(blk);
+            kkt.view_mut((col, row), (blk.ncols(), blk.nrows()))
+                .copy_from(&blk.transpose());
+        };
+        put(c, xi(i + 1), &DMatrix::identity(X, X));
+        if i >= 1 {
+            put(
+                c,
+                xi(i),
+                &DMatrix::from_iterator(X, X, (-p.phi).iter().copied()),
+            );
+        }
+        put(
+            c,
+            ui(i),
+            &DMatrix::from_iterator(X, U, (-p.gamma).iter().copied()),
+        );
+        rhs.rows_mut(c, X).copy_from(&p.df);
+    }
+    let z = kkt.lu().solve(&rhs).expect("KKT system singular");
+    (0..n)
+        .map(|i| Vu::from_iterator(z.rows(ui(i), U).iter().copied()))
+        .collect()
+}
+
+fn sweep_sequence(p: &Problem, n: usize) -> Vec<Vu> {
+    let mut lq = LqSweep::<X, U>::new(64);
+    let uf0 = lq
+        .solve(&p.phi, &p.gamma, &p.df, &p.q, &p.r, &p.dx_d, n)
+        .unwrap();
+    let mut du = vec![Vu::zeros(); n];
+    assert_eq!(lq.rollout(&mut du, None), n);
+    assert_eq!(du[0], uf0); // Δx(k) = 0 ⇒ Δu(k) = u_f(k)
+    du
+}
+
+/// The sweep with the paper's printed affine term `g(i+1) + Δf*` (wrong).
+fn misprinted_sweep_first(p: &Problem, n: usize) -> Vu {
+    let mut s = Mx::zeros();
+    let mut g = Vx::zeros();
+    let mut uf = Vu::zeros();
+    for i in (0..n).rev() {
+        let m = p.r + p.gamma.transpose() * s * p.gamma;
+        let minv = m.try_inverse().unwrap();
+        let k = minv * p.gamma.transpose() * s * p.phi;
+        let l = p.phi - p.gamma * k;
+        let h = g + p.df; // paper eq. 14/15 as printed
+        uf = -minv * p.gamma.transpose() * h;
+        let s_new = p.q + p.phi.transpose() * s * l;
+        g = l.transpose() * h - p.q * p.dx_d[i];
+        s = s_new;
+    }
+    uf
+}
+
+fn rel(a: &[Vu], b: &[Vu]) -> f64 {
+    let num: f64 = a
+        .iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).norm_squared())
+        .sum::<f64>()
+        .sqrt();
+    let den: f64 = b.iter().map(|y| y.norm_squared()).sum::<f64>().sqrt();
+    num / den.max(1e-300)
+}
+
+#[test]
+fn sweep_equals_batch_kkt_solution() {
+    for n in [1usize, 2, 5, 20, 50] {
+        for seed in 0..3u64 {
+            let p = problem(100 * n as u64 + seed, n, true);
+            let sw = sweep_sequence(&p, n);
+            let bt = batch(&p, n);
+            if n == 1 {
+                // Δx(k+1) carries no cost: the optimum is Δu(k) = 0
+                assert!(sw[0].norm() == 0.0 && bt[0].norm() < 1e-12);
+                continue;
+            }
+            let e = rel(&sw, &bt);
+            eprintln!("N = {n}, seed {seed}: sweep vs KKT rel {e:e}");
+            assert!(e < 1e-9, "N = {n}, seed {seed}: rel {e:e}");
+        }
+    }
+}
+
+#[test]
+fn misprinted_affine_term_disagrees_with_batch() {
+    for n in [5usize, 20] {
+        for seed in 0..3u64 {
+            let p = problem(7000 + 10 * n as u64 + seed, n, true);
+            let bt = batch(&p, n);
+            let wrong = misprinted_sweep_first(&p, n);
+            let right = sweep_sequence(&p, n)[0];
+            let e_wrong = (wrong - bt[0]).norm() / bt[0].norm();
+            let e_right = (right - bt[0]).norm() / bt[0].norm();
+            assert!(e_right < 1e-9, "{e_right:e}");
+            eprintln!("N = {n}, seed {seed}: right {e_right:e}, paper's form {e_wrong:e}");
+            assert!(e_wrong > 1e-2, "paper's form should disagree: {e_wrong:e}");
+        }
+    }
+}
+
+#[test]
+fn long_horizon_gain_converges_to_dare_gain() {
+    for seed in 0..3u64 {
+        let p = problem(500 + seed, 1, false);
+        // Independent: Riccati difference equation in its textbook form, explicit inverse,
+        // iterated to a fixed point; the fixed point is checked against the DARE.
+        let (a, b, q, r) = (p.phi, p.gamma, p.q, p.r);
+        let mut pm = q;
+        for _ in 0..20000 {
+            let w = (r + b.transpose() * pm * b).try_inverse().unwrap();
+            let next =
+                q + a.transpose() * pm * a - a.transpose() * pm * b * w * b.transpose() * pm * a;
+            let d = (next - pm).norm();
+            pm = next;
+            if d < 1e-14 * pm.norm() {
+                break;
+            }
+        }
+        let w = (r + b.transpose() * pm * b).try_inverse().unwrap();
+        let resid =
+            q + a.transpose() * pm * a - a.transpose() * pm * b * w * b.transpose() * pm * a - pm;
+        assert!(resid.norm() < 1e-10 * pm.norm());
+        let k_inf = w * b.transpose() * pm * a;
+        let mut lq = LqSweep::<X, U>::new(400);
+        let zeros = vec![Vx::zeros(); 400];
+        let uf = lq.solve(&a, &b, &Vx::zeros(), &q, &r, &zeros, 400).unwrap();
+        assert_eq!(uf, Vu::zeros());
+        let k0 = lq.gain(0).unwrap();
+        let e = (k0 - k_inf).norm() / k_inf.norm();
+        eprintln!("seed {seed}: K(k) vs DARE gain rel {e:e}");
+        assert!(e < 1e-9, "seed {seed}: {e:e}");
+        // a short horizon is far from it (the test can fail)
+        let _ = lq.solve(&a, &b, &Vx::zeros(), &q, &r, &zeros, 2).unwrap();
+        assert!((lq.gain(0).unwrap() - k_inf).norm() / k_inf.norm() > 1e-3);
+    }
+}
+
+#[test]
+fn bad_inputs_are_reported() {
+    let p = problem(1, 10, true);
+    let mut lq = LqSweep::<X, U>::new(8);
+    let solve = |lq: &mut LqSweep<X, U>, phi: &Mx, r: &Mr, n: usize| {
+        lq.solve(phi, &p.gamma, &p.df, &p.q, r, &p.dx_d, n)
+    };
+    assert_eq!(
+        solve(&mut lq, &p.phi, &p.r, 9),
+        Err(LqStatus::HorizonOutOfRange)
+    );
+    assert_eq!(
+        solve(&mut lq, &p.phi, &p.r, 0),
+        Err(LqStatus::HorizonOutOfRange)
+    );
+    let mut bad = p.phi;
+    bad[(3, 4)] = f64::NAN;
+    assert_eq!(solve(&mut lq, &bad, &p.r, 5), Err(LqStatus::NonFiniteInput));
+    assert_eq!(lq.horizon(), 0);
+    assert!(lq.gain(0).is_none());
+    let neg = -Mr::identity();
+    assert!(matches!(
+        solve(&mut lq, &p.phi, &neg, 5),
+        Err(LqStatus::NotPositiveDefinite(_))
+    ));
+    assert!(solve(&mut lq, &p.phi, &p.r, 8).is_ok());
+    assert_eq!(lq.horizon(), 8);
+}

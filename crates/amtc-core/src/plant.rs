@@ -1,0 +1,639 @@
+//! The nonlinear helicopter plant (SPEC §3), in the family of Heffley & Mnich's
+//! minimum-complexity helicopter model (NASA CR-177476, 1988).
+//!
+//! [`Helicopter::derivatives`] is the complete model on the 13-element state of SPEC §2:
+//! flapping is quasi-steady and the inflow of both rotors is solved algebraically, so no
+//! hidden continuous state exists and a linearization with respect to `x` is the whole
+//! story. Smoothness matters to the trim solver and the finite-difference linearization:
+//! the inflow is solved by a FIXED number of Newton steps from a deterministic start (no
+//! tolerance test), absolute values are smoothed (`sqrt(v² + ε²)`), and the only branches
+//! act far from any trim (rotor speed below 10% of nominal, negative discriminants).
+//!
+//! Conventions (SPEC §2): body x forward, y right, z down; the main rotor turns
+//! counter-clockwise seen from above (advancing blade on the right, torque reaction yaws
+//! the nose right), so the tail rotor pushes toward +y. Actuator signs:
+//! - `δc` main-rotor collective blade pitch, positive = more thrust;
+//! - `δmp` longitudinal cyclic, positive tilts the tip-path plane FORWARD (nose-down, accelerate);
+//! - `δmr` lateral cyclic, positive tilts the tip-path plane to the RIGHT (roll right);
+//! - `δp` tail-rotor collective, positive = thrust toward +y = nose-LEFT yaw moment;
+//! - `δt` throttle 0..1, engine torque `δt·P_max/Ω_nom` (power proportional to rpm).
+//!
+//! [`SimulatedVehicle`] integrates the model with fixed RK4 substeps, applies actuator
+//! rate then position limits, samples the wind model and adds optional sensor noise.
+
+use nalgebra::{Matrix3, Rotation3};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+
+use crate::angles::wrap_pi;
+use crate::state::{all_finite, ix, iu, Input, State, Vec3, NU, NX};
+use crate::units::{FT_LBF_S_PER_HP, G_FT_S2, RAD_S_PER_RPM, RPM_PER_RAD_S};
+use crate::vehicle::{ActuatorLimits, VehicleParams};
+use crate::wind::WindModel;
+
+/// Outer (flapping ↔ inflow) fixed-point passes.
+const N_OUTER: usize = 5;
+/// Newton steps on the induced velocity per outer pass.
+const N_INNER: usize = 6;
+/// Smoothing of |v| and of the momentum-theory speed, ft/s.
+const EPS_SPEED_FT_S: f64 = 0.5;
+/// Below this fraction of nominal rotor speed the aerodynamics use the floor value.
+const OMEGA_FLOOR_FRAC: f64 = 0.1;
+
+#[inline]
+fn sabs(v: f64) -> f64 {
+    (v * v + EPS_SPEED_FT_S * EPS_SPEED_FT_S).sqrt()
+}
+
+/// Intermediate quantities of one model evaluation (for logs, tests and power figures).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Diagnostics {
+    pub main_thrust_lbf: f64,
+    pub main_inflow_ft_s: f64,
+    pub main_torque_ft_lbf: f64,
+    pub main_power_hp: f64,
+    /// Part of main-rotor power that is induced (κ·T·v_i), hp.
+    pub main_induced_power_hp: f64,
+    pub main_profile_power_hp: f64,
+    pub tail_thrust_lbf: f64,
+    pub tail_inflow_ft_s: f64,
+    pub tail_torque_ft_lbf: f64,
+    pub tail_power_hp: f64,
+    /// Main + tail rotor shaft power, hp.
+    pub shaft_power_hp: f64,
+    /// Engine output power `δt·P_max·Ω/Ω_nom`, hp.
+    pub engine_power_hp: f64,
+    /// Tip-path-plane tilt relative to the shaft: aft (a1) and to the right (b1).
+    pub a1_rad: f64,
+    pub b1_rad: f64,
+    pub coning_rad: f64,
+    /// Advance ratio of the main rotor (in-plane speed / tip speed).
+    pub advance_ratio: f64,
+    pub rotor_speed_rad_s: f64,
+    /// Total aerodynamic force and moment about the CG, body axes.
+    pub force_body_lbf: Vec3,
+    pub moment_body_ft_lbf: Vec3,
+    /// Air-relative velocity of the CG, body axes.
+    pub air_velocity_body_ft_s: Vec3,
+}
+
+/// Constants of one rotor derived from its parameters.
+#[derive(Debug, Clone, Copy)]
+struct RotorConsts {
+    radius_ft: f64,
+    twist_rad: f64,
+    /// ρ·a·B·c·R/4: thrust = this × ΩR × (w_b − v_i).
+    kt_per_tip_speed: f64,
+    /// ρ·A·R³·σ·cd0/8: profile power = this × Ω³ × (1 + 4.6 μ²).
+    profile_coeff: f64,
+    induced_power_factor: f64,
+    two_rho_area: f64,
+}
+
+impl RotorConsts {
+    fn new(rho: f64, radius: f64, chord: f64, blades: u32, a: f64, twist: f64, cd0: f64, kappa: f64) -> Self {
+        let area = std::f64::consts::PI * radius * radius;
+        let solidity = blades as f64 * chord / (std::f64::consts::PI * radius);
+        RotorConsts {
+            radius_ft: radius,
+            twist_rad: twist,
+            kt_per_tip_speed: rho * a * blades as f64 * chord * radius / 4.0,
+            profile_coeff: rho * area * radius.powi(3) * solidity * cd0 / 8.0,
+            induced_power_factor: kappa,
+            two_rho_area: 2.0 * rho * area,
+        }
+    }
+}
+
+/// Result of the blade-element/momentum solution of one rotor.
+#[derive(Debug, Clone, Copy)]
+struct RotorSolution {
+    thrust_lbf: f64,
+    inflow_ft_s: f64,
+    power_ft_lbf_s: f64,
+    induced_power_ft_lbf_s: f64,
+    profile_power_ft_lbf_s: f64,
+}
+
+/// Blade element + momentum with uniform inflow (Heffley & Mnich):
+/// `T = ρ a B c R ΩR/4 · (w_b − v_i)`, `w_b = w_r + ΩR[⅔θ0(1 + 3/2 μ²) + ½θtw(1 + μ²)]`,
+/// momentum `T = 2ρA v_i sqrt(V_t² + (v_i − w_r)²)`.
+/// `w_r` is the velocity of the hub opposite to the thrust (air flowing up through the disc),
+/// `vt2` the squared in-plane speed. Newton from `v0` for a fixed number of steps.
+fn solve_rotor(rc: &RotorConsts, omega: f64, theta0: f64, w_r: f64, vt2: f64, v0: f64, steps: usize) -> RotorSolution {
+    let tip = omega * rc.radius_ft;
+    let mu2 = vt2.max(0.0) / (tip * tip);
+    let c_theta = theta0 * (2.0 / 3.0) * (1.0 + 1.5 * mu2) + 0.5 * rc.twist_rad * (1.0 + mu2);
+    let w_b = w_r + tip * c_theta;
+    let kt = rc.kt_per_tip_speed * tip;
+    let eps2 = EPS_SPEED_FT_S * EPS_SPEED_FT_S;
+    let mut v = v0;
+    for _ in 0..steps {
+        let d = v - w_r;
+        let s = (vt2 + d * d + eps2).sqrt();
+        let g = rc.two_rho_area * v * s - kt * (w_b - v);
+        let dg = rc.two_rho_area * (s + v * d / s) + kt;
+        v -= g / dg;
+    }
+    let thrust = kt * (w_b - v);
+    let induced = thrust * rc.induced_power_factor * v;
+    let profile = rc.profile_coeff * omega * omega * omega * (1.0 + 4.6 * mu2);
+    RotorSolution {
+        thrust_lbf: thrust,
+        inflow_ft_s: v,
+        power_ft_lbf_s: induced - thrust * w_r + profile,
+        induced_power_ft_lbf_s: induced,
+        profile_power_ft_lbf_s: profile,
+    }
+}
+
+/// Start of the Newton iteration: the axial-flow solution `2ρA v² = K_T (w_b − v)`.
+fn axial_start(rc: &RotorConsts, omega: f64, theta0: f64, w_r: f64) -> f64 {
+    let tip = omega * rc.radius_ft;
+    let kt = rc.kt_per_tip_speed * tip;
+    let w_b = w_r + tip * (theta0 * 2.0 / 3.0 + 0.5 * rc.twist_rad);
+    let disc = kt * kt + 4.0 * rc.two_rho_area * kt * w_b;
+    (-kt + disc.max(0.0).sqrt()) / (2.0 * rc.two_rho_area)
+}
+
+/// Force of a lifting surface normal to its plane, with a smooth stall limit:
+/// `½ρ S V² C_Lmax tanh(a·u_s·w_n / (C_Lmax V²))` ≈ `½ρ S a u w_n` at small angles.
+#[inline]
+fn surface_force(rho: f64, area: f64, a: f64, cl_max: f64, u_along: f64, w_normal: f64, v2: f64) -> f64 {
+    if area <= 0.0 {
+        return 0.0;
+    }
+    let q2 = v2 + EPS_SPEED_FT_S * EPS_SPEED_FT_S;
+    -0.5 * rho * area * cl_max * q2 * (a * sabs(u_along) * w_normal / (cl_max * q2)).tanh()
+}
+
+/// Body rates from Euler-angle rates (3-2-1): `ω = W(φ, θ) η̇`.
+#[inline]
+pub fn body_rates(phi: f64, theta: f64, eta_dot: &Vec3) -> Vec3 {
+    let (sphi, cphi) = phi.sin_cos();
+    let (sth, cth) = theta.sin_cos();
+    let (phid, thetad, psid) = (eta_dot.x, eta_dot.y, eta_dot.z);
+    Vec3::new(phid - psid * sth, thetad * cphi + psid * sphi * cth, -thetad * sphi + psid * cphi * cth)
+}
+
+/// Euler-angle accelerations from the body angular acceleration:
+/// `η̈ = W⁻¹(ω̇ − Ẇ η̇)`, with `Ẇ η̇` from differentiating `ω = W(φ, θ) η̇`.
+/// Singular at θ = ±90° (as every 3-2-1 parameterization).
+#[inline]
+pub fn euler_accel(phi: f64, theta: f64, eta_dot: &Vec3, omega_dot: &Vec3) -> Vec3 {
+    let (sphi, cphi) = phi.sin_cos();
+    let (sth, cth) = theta.sin_cos();
+    let (phid, thetad, psid) = (eta_dot.x, eta_dot.y, eta_dot.z);
+    let wdot_eta = Vec3::new(
+        -psid * thetad * cth,
+        -thetad * phid * sphi + psid * (phid * cphi * cth - thetad * sphi * sth),
+        -thetad * phid * cphi - psid * (phid * sphi * cth + thetad * cphi * sth),
+    );
+    let a = omega_dot - wdot_eta;
+    let s_qr = a.y * sphi + a.z * cphi;
+    Vec3::new(a.x + s_qr * sth / cth, a.y * cphi - a.z * sphi, s_qr / cth)
+}
+
+/// The helicopter: validated parameters plus derived constants.
+#[derive(Debug, Clone)]
+pub struct Helicopter {
+    params: VehicleParams,
+    limits: ActuatorLimits,
+    mass_slug: f64,
+    inertia: Matrix3<f64>,
+    inertia_inv: Matrix3<f64>,
+    rho: f64,
+    main: RotorConsts,
+    tail: RotorConsts,
+    lock_number: f64,
+    omega_nom: f64,
+    r_hub: Vec3,
+    r_tail: Vec3,
+    r_hs: Vec3,
+    r_vf: Vec3,
+    engine_torque_max_ft_lbf: f64,
+}
+
+impl Helicopter {
+    /// Build the plant. `params` should have passed [`VehicleParams::validate`] (all
+    /// constructors of `VehicleParams` in this crate do).
+    pub fn new(params: VehicleParams) -> Helicopter {
+        let m = &params.mass;
+        let inertia = Matrix3::new(
+            m.ixx_slug_ft2, 0.0, -m.ixz_slug_ft2,
+            0.0, m.iyy_slug_ft2, 0.0,
+            -m.ixz_slug_ft2, 0.0, m.izz_slug_ft2,
+        );
+        let inertia_inv = inertia.try_inverse().unwrap_or_else(Matrix3::identity);
+        let rho = params.atmosphere.density_slug_ft3;
+        let mr = &params.main_rotor;
+        let tr = &params.tail_rotor;
+        let main = RotorConsts::new(rho, mr.radius_ft, mr.chord_ft, mr.blades, mr.lift_slope_per_rad, mr.twist_rad, mr.profile_drag_coeff, mr.induced_power_factor);
+        let tail = RotorConsts::new(rho, tr.radius_ft, tr.chord_ft, tr.blades, tr.lift_slope_per_rad, tr.twist_rad, tr.profile_drag_coeff, tr.induced_power_factor);
+        let lock_number = rho * mr.lift_slope_per_rad * mr.chord_ft * mr.radius_ft.powi(4) / mr.blade_flap_inertia_slug_ft2;
+        let omega_nom = params.nominal_omega_rad_s();
+        let hs = &params.horizontal_stabilizer;
+        let vf = &params.vertical_fin;
+        Helicopter {
+            limits: params.actuator_limits(),
+            mass_slug: params.mass_slug(),
+            inertia,
+            inertia_inv,
+            rho,
+            main,
+            tail,
+            lock_number,
+            omega_nom,
+            r_hub: Vec3::new(mr.hub_forward_ft, 0.0, -mr.hub_height_ft),
+            r_tail: Vec3::new(-tr.arm_ft, 0.0, -tr.height_ft),
+            r_hs: Vec3::new(-hs.arm_ft, 0.0, -hs.height_ft),
+            r_vf: Vec3::new(-vf.arm_ft, 0.0, -vf.height_ft),
+            engine_torque_max_ft_lbf: params.max_power_ft_lbf_s() / omega_nom,
+            params,
+        }
+    }
+
+    /// The parameters the plant was built from.
+    pub fn params(&self) -> &VehicleParams {
+        &self.params
+    }
+
+    /// Actuator position and rate limits.
+    pub fn limits(&self) -> &ActuatorLimits {
+        &self.limits
+    }
+
+    /// Lock number of the main-rotor blades (sets the flapping time constant 16/(γΩ)).
+    pub fn lock_number(&self) -> f64 {
+        self.lock_number
+    }
+
+    /// Nominal main-rotor speed, rpm.
+    pub fn nominal_rpm(&self) -> f64 {
+        self.params.main_rotor.nominal_rpm
+    }
+
+    /// `ẋ = f(x, u, wind)`: the 13-element state derivative (SPEC §2 order).
+    /// Allocation-free; a non-finite input gives a non-finite output (no panic).
+    pub fn derivatives(&self, x: &State, u: &Input, wind_ned_ft_s: &Vec3) -> State {
+        let mut d = Diagnostics::default();
+        self.evaluate(x, u, wind_ned_ft_s, &mut d)
+    }
+
+    /// Same as [`Helicopter::derivatives`], filling `diag` with intermediate quantities.
+    pub fn evaluate(&self, x: &State, u: &Input, wind_ned_ft_s: &Vec3, diag: &mut Diagnostics) -> State {
+        self.evaluate_passes(x, u, wind_ned_ft_s, diag, N_OUTER, N_INNER)
+    }
+
+    /// The model with a chosen number of flapping↔inflow passes and Newton steps (tests
+    /// compare the fixed counts against a fully converged solution).
+    fn evaluate_passes(&self, x: &State, u: &Input, wind_ned_ft_s: &Vec3, diag: &mut Diagnostics, n_outer: usize, n_inner: usize) -> State {
+        let (phi, theta, psi) = (x[ix::PHI], x[ix::THETA], x[ix::PSI]);
+        let (phid, thetad, psid) = (x[ix::PHI_DOT], x[ix::THETA_DOT], x[ix::PSI_DOT]);
+
+        let omega_b = body_rates(phi, theta, &Vec3::new(phid, thetad, psid));
+        let (p, q) = (omega_b.x, omega_b.y);
+
+        let r_nb = Rotation3::from_euler_angles(phi, theta, psi); // body → NED (3-2-1)
+        let v_ned = Vec3::new(x[ix::VX], x[ix::VY], x[ix::VZ]);
+        let v_air_b = r_nb.inverse_transform_vector(&(v_ned - wind_ned_ft_s));
+
+        let omega_rad_s = x[ix::RPM] * RAD_S_PER_RPM;
+        let om = omega_rad_s.max(OMEGA_FLOOR_FRAC * self.omega_nom);
+        let tip = om * self.main.radius_ft;
+
+        // ---- Main rotor: quasi-steady flapping ↔ uniform inflow, fixed passes.
+        let v_hub = v_air_b + omega_b.cross(&self.r_hub);
+        let mu_x = v_hub.x / tip;
+        let mu_y = v_hub.y / tip;
+        let mu2_shaft = mu_x * mu_x + mu_y * mu_y;
+        let theta0 = u[iu::COLLECTIVE];
+        let twist = self.main.twist_rad;
+        let gamma = self.lock_number;
+        let (p_bar, q_bar) = (p / om, q / om);
+        let mut vi = axial_start(&self.main, om, theta0, v_hub.z);
+        let mut a1 = 0.0;
+        let mut b1 = 0.0;
+        let mut beta0 = 0.0;
+        let mut t_hat = Vec3::new(0.0, 0.0, -1.0);
+        let mut sol = RotorSolution { thrust_lbf: 0.0, inflow_ft_s: vi, power_ft_lbf_s: 0.0, induced_power_ft_lbf_s: 0.0, profile_power_ft_lbf_s: 0.0 };
+        let v_hub2 = v_hub.norm_squared();
+        for pass in 0..n_outer {
+            // Inflow ratio through the disc (positive down) from the current pass.
+            let w_r_now = -v_hub.dot(&t_hat);
+            let lambda = (vi - w_r_now) / tip;
+            beta0 = gamma / 8.0 * (theta0 * (1.0 + mu2_shaft) + 0.8 * twist * (1.0 + 5.0 / 6.0 * mu2_shaft) - 4.0 / 3.0 * lambda);
+            // Blowback (per unit μ, along the wind) and coning-induced tilt toward the
+            // advancing side, rotated from wind axes into shaft axes (linear in μx, μy,
+            // so smooth through hover). Rate terms from the hinged-blade flap equation:
+            // the disc lags the shaft (−16/γ·q̄) and precesses (±p̄, q̄) for a CCW rotor.
+            let f_long = (8.0 / 3.0 * theta0 + 2.0 * twist - 2.0 * lambda) / (1.0 - 0.5 * mu2_shaft);
+            let g_lat = (4.0 / 3.0 * beta0) / (1.0 + 0.5 * mu2_shaft);
+            a1 = f_long * mu_x + g_lat * mu_y - u[iu::LON_CYCLIC] + p_bar - 16.0 / gamma * q_bar;
+            b1 = g_lat * mu_x - f_long * mu_y + u[iu::LAT_CYCLIC] - q_bar - 16.0 / gamma * p_bar;
+            let (sa, ca) = a1.sin_cos();
+            let (sb, cb) = b1.sin_cos();
+            t_hat = Vec3::new(-sa * cb, sb, -ca * cb);
+            let w_r = -v_hub.dot(&t_hat);
+            let vt2 = v_hub2 - w_r * w_r;
+            let steps = if pass == 0 { n_inner + 2 } else { n_inner };
+            sol = solve_rotor(&self.main, om, theta0, w_r, vt2, vi, steps);
+            vi = sol.inflow_ft_s;
+        }
+        let main_force = t_hat * sol.thrust_lbf;
+        let main_torque = sol.power_ft_lbf_s / om;
+        let k_beta = self.params.main_rotor.hub_stiffness_ft_lbf_per_rad;
+        let mut moment = self.r_hub.cross(&main_force)
+            + Vec3::new(k_beta * b1, k_beta * a1, main_torque);
+        let mut force = main_force;
+
+        // ---- Tail rotor: thrust along +y, geared to the main rotor.
+        let gear = self.params.tail_rotor.gear_ratio;
+        let om_t = om * gear;
+        let v_tr = v_air_b + omega_b.cross(&self.r_tail);
+        let w_r_t = -v_tr.y;
+        let vt2_t = v_tr.x * v_tr.x + v_tr.z * v_tr.z;
+        let v0_t = axial_start(&self.tail, om_t, u[iu::PEDAL], w_r_t);
+        let tail = solve_rotor(&self.tail, om_t, u[iu::PEDAL], w_r_t, vt2_t, v0_t, n_inner + 4);
+        let tail_force = Vec3::new(0.0, tail.thrust_lbf, 0.0);
+        let tail_torque = tail.power_ft_lbf_s / om_t;
+        force += tail_force;
+        moment += self.r_tail.cross(&tail_force);
+
+        // ---- Fuselage: flat-plate drag per axis, vertical axis in the rotor downwash.
+        let fus = &self.params.fuselage;
+        let half_rho = 0.5 * self.rho;
+        let w_fus = v_air_b.z - fus.downwash_factor * vi;
+        force += Vec3::new(
+            -half_rho * fus.drag_area_x_ft2 * v_air_b.x * sabs(v_air_b.x),
+            -half_rho * fus.drag_area_y_ft2 * v_air_b.y * sabs(v_air_b.y),
+            -half_rho * fus.drag_area_z_ft2 * w_fus * sabs(w_fus),
+        );
+
+        // ---- Horizontal stabilizer (lift along z) and vertical fin (lift along y).
+        let hs = &self.params.horizontal_stabilizer;
+        let v_hs = v_air_b + omega_b.cross(&self.r_hs);
+        let w_hs = v_hs.z - hs.downwash_factor * vi;
+        let f_hs = Vec3::new(0.0, 0.0, surface_force(self.rho, hs.area_ft2, hs.lift_slope_per_rad, hs.max_lift_coeff, v_hs.x, w_hs, v_hs.x * v_hs.x + w_hs * w_hs));
+        let vf = &self.params.vertical_fin;
+        let v_vf = v_air_b + omega_b.cross(&self.r_vf);
+        let v_vfy = v_vf.y - vf.downwash_factor * vi;
+        let f_vf = Vec3::new(0.0, surface_force(self.rho, vf.area_ft2, vf.lift_slope_per_rad, vf.max_lift_coeff, v_vf.x, v_vfy, v_vf.x * v_vf.x + v_vfy * v_vfy), 0.0);
+        force += f_hs + f_vf;
+        moment += self.r_hs.cross(&f_hs) + self.r_vf.cross(&f_vf);
+
+        // ---- Rigid body: translational (NED) and rotational (Euler's equations).
+        let acc_ned = r_nb * (force / self.mass_slug) + Vec3::new(0.0, 0.0, G_FT_S2);
+        let omega_dot = self.inertia_inv * (moment - omega_b.cross(&(self.inertia * omega_b)));
+        let eta_dd = euler_accel(phi, theta, &Vec3::new(phid, thetad, psid), &omega_dot);
+        let (phidd, thetadd, psidd) = (eta_dd.x, eta_dd.y, eta_dd.z);
+
+        // ---- Rotor speed: I·dΩ/dt = η·Q_engine − Q_main − n·Q_tail.
+        let throttle = u[iu::THROTTLE];
+        let eta = self.params.engine.transmission_efficiency;
+        let q_engine = throttle * self.engine_torque_max_ft_lbf;
+        let omega_dot_rotor = (eta * q_engine - main_torque - gear * tail_torque)
+            / self.params.main_rotor.drive_polar_inertia_slug_ft2;
+
+        let mut xd = State::zeros();
+        xd[ix::X] = v_ned.x;
+        xd[ix::Y] = v_ned.y;
+        xd[ix::Z] = v_ned.z;
+        xd[ix::PHI] = phid;
+        xd[ix::THETA] = thetad;
+        xd[ix::PSI] = psid;
+        xd[ix::VX] = acc_ned.x;
+        xd[ix::VY] = acc_ned.y;
+        xd[ix::VZ] = acc_ned.z;
+        xd[ix::PHI_DOT] = phidd;
+        xd[ix::THETA_DOT] = thetadd;
+        xd[ix::PSI_DOT] = psidd;
+        xd[ix::RPM] = omega_dot_rotor * RPM_PER_RAD_S;
+
+        let hp = 1.0 / FT_LBF_S_PER_HP;
+        *diag = Diagnostics {
+            main_thrust_lbf: sol.thrust_lbf,
+            main_inflow_ft_s: vi,
+            main_torque_ft_lbf: main_torque,
+            main_power_hp: sol.power_ft_lbf_s * hp,
+            main_induced_power_hp: sol.induced_power_ft_lbf_s * hp,
+            main_profile_power_hp: sol.profile_power_ft_lbf_s * hp,
+            tail_thrust_lbf: tail.thrust_lbf,
+            tail_inflow_ft_s: tail.inflow_ft_s,
+            tail_torque_ft_lbf: tail_torque,
+            tail_power_hp: tail.power_ft_lbf_s * hp,
+            shaft_power_hp: (sol.power_ft_lbf_s + tail.power_ft_lbf_s) * hp,
+            engine_power_hp: q_engine * omega_rad_s * hp,
+            a1_rad: a1,
+            b1_rad: b1,
+            coning_rad: beta0,
+            advance_ratio: mu2_shaft.sqrt(),
+            rotor_speed_rad_s: omega_rad_s,
+            force_body_lbf: force,
+            moment_body_ft_lbf: moment,
+            air_velocity_body_ft_s: v_air_b,
+        };
+        xd
+    }
+}
+
+/// Additive measurement noise and bias on the measured state.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SensorNoise {
+    /// Standard deviation per state element (SPEC §2 units).
+    pub std: State,
+    /// Constant bias per state element.
+    pub bias: State,
+    pub seed: u64,
+}
+
+/// Integration and measurement settings of a [`SimulatedVehicle`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlantConfig {
+    /// Fixed RK4 substep, s (default 0.002 s).
+    pub substep_s: f64,
+    pub sensor_noise: Option<SensorNoise>,
+}
+
+impl Default for PlantConfig {
+    fn default() -> Self {
+        PlantConfig { substep_s: 0.002, sensor_noise: None }
+    }
+}
+
+/// What happened during one [`SimulatedVehicle::step`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct PlantStatus {
+    /// The command was outside `[min, max]` for this actuator at some substep.
+    pub position_limited: [bool; NU],
+    /// The applied value could not reach the command within the rate limit.
+    pub rate_limited: [bool; NU],
+    /// The command, the step length or the integrated state was not finite: the last
+    /// applied input was held, or the state was left at its last finite value.
+    pub non_finite: bool,
+}
+
+/// One RK4 step of length `h` with `u` and `wind` held.
+fn rk4(heli: &Helicopter, x: &State, u: &Input, wind: &Vec3, h: f64) -> State {
+    let k1 = heli.derivatives(x, u, wind);
+    let k2 = heli.derivatives(&(x + k1 * (0.5 * h)), u, wind);
+    let k3 = heli.derivatives(&(x + k2 * (0.5 * h)), u, wind);
+    let k4 = heli.derivatives(&(x + k3 * h), u, wind);
+    x + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0)
+}
+
+/// The plant in the loop: state, applied actuators, wind, time and sensor noise.
+/// `Clone` is a full snapshot (random generators included).
+#[derive(Debug, Clone)]
+pub struct SimulatedVehicle {
+    heli: Helicopter,
+    x: State,
+    u_applied: Input,
+    wind: WindModel,
+    wind_now_ned_ft_s: Vec3,
+    config: PlantConfig,
+    time_s: f64,
+    noise_rng: ChaCha8Rng,
+}
+
+/// Largest number of substeps one `step` call performs.
+const MAX_SUBSTEPS: usize = 1_000_000;
+
+impl SimulatedVehicle {
+    /// A vehicle at `x0` with `u0` applied (clamped into the position limits).
+    pub fn new(heli: Helicopter, x0: State, u0: Input, wind: WindModel, config: PlantConfig) -> Self {
+        let seed = config.sensor_noise.as_ref().map(|n| n.seed).unwrap_or(0);
+        let u_applied = heli.limits().clamp(&u0);
+        let wind_now = wind.steady_ned_ft_s;
+        SimulatedVehicle {
+            heli,
+            x: x0,
+            u_applied,
+            wind,
+            wind_now_ned_ft_s: wind_now,
+            config,
+            time_s: 0.0,
+            noise_rng: ChaCha8Rng::seed_from_u64(seed),
+        }
+    }
+
+    /// Integrate `dt_s` toward the command `u_cmd`, with fixed RK4 substeps of at most
+    /// `substep_s`. Each substep first moves the applied input toward the command within
+    /// the rate limits, then clamps it into the position limits, samples the wind once,
+    /// and takes one RK4 step. Allocation-free; never panics.
+    pub fn step(&mut self, u_cmd: &Input, dt_s: f64) -> PlantStatus {
+        let mut status = PlantStatus::default();
+        if !(dt_s > 0.0 && dt_s.is_finite()) {
+            status.non_finite = true;
+            return status;
+        }
+        let target = if all_finite(u_cmd) {
+            *u_cmd
+        } else {
+            status.non_finite = true;
+            self.u_applied
+        };
+        let sub = if self.config.substep_s > 0.0 && self.config.substep_s.is_finite() {
+            self.config.substep_s
+        } else {
+            0.002
+        };
+        let n = ((dt_s / sub).ceil() as usize).clamp(1, MAX_SUBSTEPS);
+        let h = dt_s / n as f64;
+        let lim = *self.heli.limits();
+        for _ in 0..n {
+            for i in 0..NU {
+                // Rate limit toward the command, then the position limit. The rate limit
+                // is reported only when it binds short of the reachable (clamped) command.
+                let max_du = lim.rate_per_s[i] * h;
+                let outside = !(target[i] >= lim.min[i] && target[i] <= lim.max[i]);
+                status.position_limited[i] |= outside;
+                let reachable = target[i].clamp(lim.min[i], lim.max[i]);
+                let du = reachable - self.u_applied[i];
+                let next = if du > max_du {
+                    status.rate_limited[i] = true;
+                    self.u_applied[i] + max_du
+                } else if du < -max_du {
+                    status.rate_limited[i] = true;
+                    self.u_applied[i] - max_du
+                } else {
+                    reachable
+                };
+                self.u_applied[i] = next.clamp(lim.min[i], lim.max[i]);
+            }
+            let airspeed = {
+                let v = Vec3::new(self.x[ix::VX], self.x[ix::VY], self.x[ix::VZ]);
+                (v - self.wind_now_ned_ft_s).norm()
+            };
+            let altitude_ft = -self.x[ix::Z];
+            self.wind_now_ned_ft_s = self.wind.sample(h, airspeed, altitude_ft, self.x[ix::PSI]);
+            let next = rk4(&self.heli, &self.x, &self.u_applied, &self.wind_now_ned_ft_s, h);
+            if !all_finite(&next) {
+                status.non_finite = true;
+                break;
+            }
+            self.x = next;
+            self.time_s += h;
+        }
+        self.x[ix::PSI] = wrap_pi(self.x[ix::PSI]);
+        status
+    }
+
+    /// True state.
+    pub fn state(&self) -> &State {
+        &self.x
+    }
+
+    /// Measured state: true state + bias + white noise (if configured), ψ wrapped.
+    pub fn measured_state(&mut self) -> State {
+        let mut m = self.x;
+        if let Some(noise) = &self.config.sensor_noise {
+            for i in 0..NX {
+                let n: f64 = StandardNormal.sample(&mut self.noise_rng);
+                m[i] += noise.bias[i] + noise.std[i] * n;
+            }
+            m[ix::PSI] = wrap_pi(m[ix::PSI]);
+        }
+        m
+    }
+
+    /// Input currently applied (after rate and position limits).
+    pub fn applied_input(&self) -> &Input {
+        &self.u_applied
+    }
+
+    /// Wind at the vehicle at the last substep, NED ft/s.
+    pub fn wind_ned_ft_s(&self) -> &Vec3 {
+        &self.wind_now_ned_ft_s
+    }
+
+    /// Simulated time, s.
+    pub fn time_s(&self) -> f64 {
+        self.time_s
+    }
+
+    /// The helicopter model.
+    pub fn helicopter(&self) -> &Helicopter {
+        &self.heli
+    }
+
+    /// Replace the helicopter (e.g. a payload change at run time); state, input and wind kept.
+    pub fn set_helicopter(&mut self, heli: Helicopter) {
+        self.heli = heli;
+    }
+
+    /// Overwrite the state (reset).
+    pub fn set_state(&mut self, x: State) {
+        self.x = x;
+    }
+
+    /// Replace the wind model.
+    pub fn set_wind(&mut self, wind: WindModel) {
+        self.wind = wind;
+    }
+}
+
+#[cfg(test)]
+#[path = "plant_tests.rs"]
+mod tests;

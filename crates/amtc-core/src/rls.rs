@@ -1,0 +1,483 @@
+//! Recursive least squares with a forgetting factor, SPEC §7: trains the consequent
+//! parameters of the FNNs (APM and ACM) on line.
+//!
+//! Model `y = θᵀ φ` with one regressor φ (n) shared by m outputs, θ (n×m), covariance P
+//! (n×n). Update with forgetting λ ∈ (0, 1]:
+//! `k = P φ / (λ + φᵀ P φ)`, `θ ← θ + k (y − θᵀ φ)ᵀ`, `P ← (P − k φᵀ P) / λ`, then P is
+//! symmetrized. Guards: a sample with a non-finite φ or y is refused and counted (θ and P
+//! stay bit-identical); so is an update whose result would be non-finite. Covariance
+//! wind-up (λ < 1 with poor excitation makes P grow as λ⁻ᵏ) is bounded by a variable
+//! forgetting factor: when the update with λ would take trace(P) over `max_trace`, the step
+//! uses instead the λ_eff ∈ (λ, 1] that lands trace(P) exactly on `max_trace` (closed form,
+//! a quadratic). Unlike a uniform rescale of P, this never shrinks the well-excited
+//! directions below what λ = 1 would give. If P loses positive diagonal (rounding) it is
+//! reset to `p0·I`.
+//!
+//! Sizes are fixed at construction; `update` allocates nothing (work vectors are held).
+
+use crate::error::{AmtcError, Result};
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+
+/// What one [`Rls::update`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[must_use]
+pub enum RlsStatus {
+    /// θ and P updated.
+    Updated,
+    /// Updated with a forgetting factor raised toward 1 to keep trace(P) ≤ `max_trace`.
+    UpdatedTraceBounded,
+    /// Updated, and P lost positive diagonal so it was reset to `p0·I`.
+    UpdatedCovarianceReset,
+    /// φ or y had a non-finite element (or the update would have been non-finite): refused.
+    RejectedNonFinite,
+    /// φ or y had the wrong length: refused.
+    RejectedDimension,
+}
+
+impl RlsStatus {
+    /// True when θ changed.
+    pub fn applied(self) -> bool {
+        matches!(
+            self,
+            RlsStatus::Updated | RlsStatus::UpdatedTraceBounded | RlsStatus::UpdatedCovarianceReset
+        )
+    }
+}
+
+/// Multi-output recursive least squares (see the module docs).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Rls {
+    theta: DMatrix<f64>,
+    p: DMatrix<f64>,
+    lambda: f64,
+    p0: f64,
+    max_trace: f64,
+    updates: u64,
+    rejected: u64,
+    trace_bounded: u64,
+    resets: u64,
+    // work, preallocated
+    p_phi: DVector<f64>,
+    err: DVector<f64>,
+    theta_new: DMatrix<f64>,
+    p_new: DMatrix<f64>,
+}
+
+impl Rls {
+    /// `n` regressors, `m` outputs, forgetting `lambda` ∈ (0, 1], initial covariance `p0·I`
+    /// (p0 > 0), trace bound `max_trace ≥ n·p0`; θ starts at zero.
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] (source `rls`) naming the bad parameter.
+    pub fn new(n: usize, m: usize, lambda: f64, p0: f64, max_trace: f64) -> Result<Self> {
+        if n == 0 || m == 0 {
+            return Err(AmtcError::config(
+                "rls",
+                "n, m",
+                format!("{n}, {m}"),
+                "sizes must be >= 1",
+            ));
+        }
+        if !(lambda > 0.0 && lambda <= 1.0) {
+            return Err(AmtcError::config(
+                "rls",
+                "lambda",
+                lambda,
+                "forgetting factor must be in (0, 1]",
+            ));
+        }
+        if !(p0 > 0.0 && p0.is_finite()) {
+            return Err(AmtcError::config("rls", "p0", p0, "must be finite and > 0"));
+        }
+        if !(max_trace >= n as f64 * p0 && max_trace.is_finite()) {
+            return Err(AmtcError::config(
+                "rls",
+                "max_trace",
+                max_trace,
+                "must be finite and >= n * p0",
+            ));
+        }
+        Ok(Rls {
+            theta: DMatrix::zeros(n, m),
+            p: DMatrix::identity(n, n) * p0,
+            lambda,
+            p0,
+            max_trace,
+            updates: 0,
+            rejected: 0,
+            trace_bounded: 0,
+            resets: 0,
+            p_phi: DVector::zeros(n),
+            err: DVector::zeros(m),
+            theta_new: DMatrix::zeros(n, m),
+            p_new: DMatrix::zeros(n, n),
+        })
+    }
+
+    /// Number of regressors n.
+    pub fn n_regressors(&self) -> usize {
+        self.theta.nrows()
+    }
+    /// Number of outputs m.
+    pub fn n_outputs(&self) -> usize {
+        self.theta.ncols()
+    }
+    /// Parameters θ (n×m), `y = θᵀ φ`.
+    pub fn theta(&self) -> &DMatrix<f64> {
+        &self.theta
+    }
+    /// Covariance P (n×n).
+    pub fn covariance(&self) -> &DMatrix<f64> {
+        &self.p
+    }
+    /// Forgetting factor λ.
+    pub fn lambda(&self) -> f64 {
+        self.lambda
+    }
+    /// Set θ (e.g. from an offline batch fit).
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] on a wrong shape or a non-finite element.
+    pub fn set_theta(&mut self, theta: &DMatrix<f64>) -> Result<()> {
+        if theta.shape() != self.theta.shape() {
+            return Err(AmtcError::config(
+                "rls",
+                "theta",
+                format!("{:?}", theta.shape()),
+                format!("shape must be {:?}", self.theta.shape()),
+            ));
+        }
+        if !theta.iter().all(|v| v.is_finite()) {
+            return Err(AmtcError::config(
+                "rls",
+                "theta",
+                "non-finite",
+                "must be finite",
+            ));
+        }
+        self.theta.copy_from(theta);
+        Ok(())
+    }
+    /// Set the forgetting factor.
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] unless λ ∈ (0, 1].
+    pub fn set_lambda(&mut self, lambda: f64) -> Result<()> {
+        if !(lambda > 0.0 && lambda <= 1.0) {
+            return Err(AmtcError::config(
+                "rls",
+                "lambda",
+                lambda,
+                "forgetting factor must be in (0, 1]",
+            ));
+        }
+        self.lambda = lambda;
+        Ok(())
+    }
+    /// Reset P to `p0·I` (θ kept).
+    pub fn reset_covariance(&mut self) {
+        self.p.fill_with_identity();
+        self.p *= self.p0;
+    }
+    /// Applied updates.
+    pub fn updates(&self) -> u64 {
+        self.updates
+    }
+    /// Refused samples (non-finite or wrong size).
+    pub fn rejected(&self) -> u64 {
+        self.rejected
+    }
+    /// Updates whose forgetting was reduced by the trace bound.
+    pub fn trace_bounded(&self) -> u64 {
+        self.trace_bounded
+    }
+    /// Updates after which P was reset to `p0·I`.
+    pub fn resets(&self) -> u64 {
+        self.resets
+    }
+
+    /// Prediction `y = θᵀ φ` into `y`; false (and `y` untouched) on a size mismatch.
+    pub fn predict(&self, phi: &[f64], y: &mut [f64]) -> bool {
+        let (n, m) = self.theta.shape();
+        if phi.len() != n || y.len() != m {
+            return false;
+        }
+        for (k, yk) in y.iter_mut().enumerate() {
+            *yk = self
+                .theta
+                .column(k)
+                .iter()
+                .zip(phi)
+                .map(|(a, b)| a * b)
+                .sum();
+        }
+        true
+    }
+
+    /// One RLS step toward the sample `(φ, y)`. Allocation-free; never panics.
+    pub fn update(&mut self, phi: &[f64], y: &[f64]) -> RlsStatus {
+        let (n, m) = self.theta.shape();
+        if phi.len() != n || y.len() != m {
+            self.rejected += 1;
+            return RlsStatus::RejectedDimension;
+        }
+        if !phi.iter().chain(y).all(|v| v.is_finite()) {
+            self.rejected += 1;
+            return RlsStatus::RejectedNonFinite;
+        }
+        // P φ, s = φᵀ P φ, q = ‖P φ‖², trace(P)
+        let mut s_phi = 0.0;
+        let mut q = 0.0;
+        let mut trace = 0.0;
+        for i in 0..n {
+            let v: f64 = (0..n).map(|j| self.p[(i, j)] * phi[j]).sum();
+            self.p_phi[i] = v;
+            s_phi += phi[i] * v;
+            q += v * v;
+            trace += self.p[(i, i)];
+        }
+        if !(s_phi >= 0.0 && s_phi.is_finite() && q.is_finite()) {
+            self.rejected += 1;
+            return RlsStatus::RejectedNonFinite;
+        }
+        for (k, yk) in y.iter().enumerate() {
+            let yhat: f64 = self
+                .theta
+                .column(k)
+                .iter()
+                .zip(phi)
+                .map(|(a, b)| a * b)
+                .sum();
+            self.err[k] = yk - yhat;
+        }
+        // Forgetting actually applied: λ, unless that would take trace(P) over the bound; then
+        // the λ_eff ∈ (λ, 1] that puts trace(P_new) exactly on the bound. trace(P_new) =
+        // (tr P − q/(λe + s))/λe = B  ⇔  B λe² + (B s − tr P) λe + (q − s tr P) = 0, whose larger
+        // root lies in (λ, 1] when tr P ≤ B.
+        let b_max = self.max_trace;
+        let mut lam = self.lambda;
+        let mut bounded = false;
+        if (trace - q / (lam + s_phi)) / lam > b_max {
+            let bq = b_max * s_phi - trace;
+            let cq = q - s_phi * trace;
+            let disc = (bq * bq - 4.0 * b_max * cq).max(0.0);
+            let root = (-bq + disc.sqrt()) / (2.0 * b_max);
+            lam = if root >= self.lambda && root <= 1.0 {
+                root
+            } else {
+                1.0
+            };
+            bounded = true;
+        }
+        let denom = lam + s_phi;
+        // θ_new = θ + (Pφ/denom) eᵀ ; P_new = (P − Pφ (Pφ)ᵀ/denom)/λ_eff, symmetric by
+        // construction (P symmetric ⇒ k φᵀ P = Pφ (Pφ)ᵀ / denom), symmetrized against rounding.
+        let inv_denom = 1.0 / denom;
+        let inv_lambda = 1.0 / lam;
+        let mut finite = inv_denom.is_finite();
+        for k in 0..m {
+            for i in 0..n {
+                let v = self.theta[(i, k)] + self.p_phi[i] * inv_denom * self.err[k];
+                finite &= v.is_finite();
+                self.theta_new[(i, k)] = v;
+            }
+        }
+        let mut trace_new = 0.0;
+        let mut pos_diag = true;
+        for j in 0..n {
+            for i in j..n {
+                let a = 0.5 * (self.p[(i, j)] + self.p[(j, i)]);
+                let v = (a - self.p_phi[i] * self.p_phi[j] * inv_denom) * inv_lambda;
+                finite &= v.is_finite();
+                self.p_new[(i, j)] = v;
+                self.p_new[(j, i)] = v;
+            }
+            let d = self.p_new[(j, j)];
+            pos_diag &= d > 0.0;
+            trace_new += d;
+        }
+        if !finite {
+            self.rejected += 1;
+            return RlsStatus::RejectedNonFinite;
+        }
+        std::mem::swap(&mut self.theta, &mut self.theta_new);
+        std::mem::swap(&mut self.p, &mut self.p_new);
+        self.updates += 1;
+        if !pos_diag {
+            self.reset_covariance();
+            self.resets += 1;
+            return RlsStatus::UpdatedCovarianceReset;
+        }
+        if trace_new > b_max {
+            // only by rounding of the root; pull back onto the bound
+            self.p *= b_max / trace_new;
+            bounded = true;
+        }
+        if bounded {
+            self.trace_bounded += 1;
+            return RlsStatus::UpdatedTraceBounded;
+        }
+        RlsStatus::Updated
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn data(
+        seed: u64,
+        n_samples: usize,
+        n: usize,
+        m: usize,
+    ) -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) {
+        let mut r = ChaCha8Rng::seed_from_u64(seed);
+        let phi = DMatrix::from_fn(n_samples, n, |_, _| r.random::<f64>() * 2.0 - 1.0);
+        let theta = DMatrix::from_fn(n, m, |_, _| r.random::<f64>() * 4.0 - 2.0);
+        let noise = DMatrix::from_fn(n_samples, m, |_, _| 0.1 * (r.random::<f64>() - 0.5));
+        let y = &phi * &theta + noise;
+        (phi, y, theta)
+    }
+
+    fn row(mat: &DMatrix<f64>, i: usize) -> Vec<f64> {
+        mat.row(i).iter().copied().collect()
+    }
+
+    #[test]
+    fn equals_batch_least_squares_with_lambda_one() {
+        for (seed, n, m) in [(1, 3, 1), (2, 12, 4), (3, 40, 13)] {
+            let ns = 6 * n;
+            let (phi, y, _) = data(seed, ns, n, m);
+            // Exact identity: RLS from θ0 = 0, P0 = p0 I minimizes Σ‖y − θᵀφ‖² + ‖θ‖²/p0.
+            for p0 in [1e2, 1e9] {
+                let mut rls = Rls::new(n, m, 1.0, p0, 1e300).unwrap();
+                for i in 0..ns {
+                    assert!(rls.update(&row(&phi, i), &row(&y, i)).applied());
+                }
+                let a = phi.transpose() * &phi + DMatrix::identity(n, n) / p0;
+                let reg = a.qr().solve(&(phi.transpose() * &y)).unwrap();
+                let rel = (rls.theta() - &reg).norm() / reg.norm();
+                assert!(rel < 1e-8, "seed {seed} p0 {p0}: regularized rel {rel}");
+                if p0 >= 1e9 {
+                    let ls = phi.clone().svd(true, true).solve(&y, 1e-14).unwrap();
+                    let rel = (rls.theta() - &ls).norm() / ls.norm();
+                    assert!(rel < 1e-8, "seed {seed}: batch LS rel {rel}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn forgetting_tracks_a_parameter_jump() {
+        let (n, m) = (4, 2);
+        let mut r = ChaCha8Rng::seed_from_u64(7);
+        let th1 = DMatrix::from_fn(n, m, |_, _| r.random::<f64>() * 2.0 - 1.0);
+        let th2 = &th1 + DMatrix::from_element(n, m, 1.5);
+        let mut fast = Rls::new(n, m, 0.95, 1e3, 1e6).unwrap();
+        let mut slow = Rls::new(n, m, 1.0, 1e3, 1e6).unwrap();
+        for k in 0..600 {
+            let phi: Vec<f64> = (0..n).map(|_| r.random::<f64>() * 2.0 - 1.0).collect();
+            let th = if k < 300 { &th1 } else { &th2 };
+            let y: Vec<f64> = (0..m)
+                .map(|j| th.column(j).iter().zip(&phi).map(|(a, b)| a * b).sum())
+                .collect();
+            let _ = fast.update(&phi, &y);
+            let _ = slow.update(&phi, &y);
+            if k == 299 {
+                assert!((fast.theta() - &th1).norm() < 1e-6);
+            }
+        }
+        // 300 samples after the jump: λ = 0.95 has converged, λ = 1 is still near the mean.
+        let e_fast = (fast.theta() - &th2).norm() / th2.norm();
+        let e_slow = (slow.theta() - &th2).norm() / th2.norm();
+        assert!(e_fast < 1e-6, "{e_fast}");
+        assert!(e_slow > 0.1, "{e_slow}");
+    }
+
+    #[test]
+    fn non_finite_samples_never_reach_theta() {
+        let (phi, y, _) = data(9, 50, 5, 3);
+        let mut rls = Rls::new(5, 3, 0.99, 10.0, 1e4).unwrap();
+        for i in 0..20 {
+            let _ = rls.update(&row(&phi, i), &row(&y, i));
+        }
+        let before = rls.clone();
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            let mut p = row(&phi, 30);
+            p[2] = bad;
+            assert_eq!(rls.update(&p, &row(&y, 30)), RlsStatus::RejectedNonFinite);
+            let mut yy = row(&y, 30);
+            yy[1] = bad;
+            assert_eq!(
+                rls.update(&row(&phi, 30), &yy),
+                RlsStatus::RejectedNonFinite
+            );
+        }
+        // overflowing (finite) sample: the update would be non-finite
+        let huge = vec![1e300; 5];
+        assert_eq!(
+            rls.update(&huge, &[1e300, 1e300, 1e300]),
+            RlsStatus::RejectedNonFinite
+        );
+        assert_eq!(
+            rls.update(&[1.0; 4], &row(&y, 30)),
+            RlsStatus::RejectedDimension
+        );
+        assert_eq!(rls.rejected(), 8);
+        assert!(rls
+            .theta()
+            .iter()
+            .zip(before.theta().iter())
+            .all(|(a, b)| a.to_bits() == b.to_bits()));
+        assert!(rls
+            .covariance()
+            .iter()
+            .zip(before.covariance().iter())
+            .all(|(a, b)| a.to_bits() == b.to_bits()));
+        assert_eq!(rls.updates(), before.updates());
+    }
+
+    #[test]
+    fn trace_bound_holds_without_excitation() {
+        // λ < 1 and φ always along e0: P grows as λ^-k in the other directions.
+        let (n, max_trace) = (6, 600.0);
+        let mut rls = Rls::new(n, 1, 0.9, 1.0, max_trace).unwrap();
+        let mut phi = vec![0.0; n];
+        phi[0] = 1.0;
+        let mut plain = Rls::new(n, 1, 1.0, 1.0, max_trace).unwrap();
+        let mut bounded = 0;
+        for k in 0..500 {
+            let target = if k < 200 { 2.0 } else { 3.0 };
+            let _ = plain.update(&phi, &[target]);
+            if rls.update(&phi, &[target]) == RlsStatus::UpdatedTraceBounded {
+                bounded += 1;
+            }
+            let tr: f64 = rls.covariance().diagonal().sum();
+            assert!(tr <= max_trace * (1.0 + 1e-12), "{tr}");
+            let p = rls.covariance();
+            assert!((p - p.transpose()).norm() == 0.0);
+            assert!(p.clone().cholesky().is_some());
+        }
+        assert!(bounded > 400, "{bounded}");
+        // the excited direction still learns with the bound active (a jump 2 → 3 at k = 200),
+        // at least as fast as with no forgetting at all
+        let (e, e_plain) = (
+            (rls.theta()[(0, 0)] - 3.0).abs(),
+            (plain.theta()[(0, 0)] - 3.0).abs(),
+        );
+        assert!(e < e_plain && e < 0.5, "{e} vs {e_plain}");
+    }
+
+    #[test]
+    fn bad_parameters_are_rejected() {
+        assert!(Rls::new(3, 1, 0.0, 1.0, 10.0).is_err());
+        assert!(Rls::new(3, 1, f64::NAN, 1.0, 10.0).is_err());
+        assert!(Rls::new(3, 1, 1.1, 1.0, 10.0).is_err());
+        assert!(Rls::new(3, 1, 1.0, -1.0, 10.0).is_err());
+        assert!(Rls::new(3, 1, 1.0, 10.0, 10.0).is_err());
+        assert!(Rls::new(0, 1, 1.0, 1.0, 10.0).is_err());
+    }
+}

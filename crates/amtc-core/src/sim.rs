@@ -1,0 +1,1087 @@
+//! Software-in-the-loop flight: the boxes of SPEC §1 as runtime components, the graph
+//! that connects them, and the simulation that flies a scenario and records its log.
+//!
+//! Components (SPEC §1, §8), in firing order within a base-clock tick:
+//! `high_level` (mission planner, [`HighLevel`]) → `mid_level` (trajectory generator,
+//! [`MidLevel`]) → `controller` ([`ControllerBox`]) → `vehicle` ([`VehicleLink`], the
+//! simulated plant). Edges toward a later component carry this tick's value; the others
+//! (state → everything, task status → planner) are feedback edges and carry the value of
+//! the previous tick, so at a control tick `t` the controller sees `x(t)` and the plant
+//! then integrates `[t, t + h]` with `u(t)`.
+//!
+//! The planner ↔ mid-level protocol of SPEC §4 crosses ports as fixed-size messages
+//! ([`TaskMsg`], [`StatusMsg`]) carrying a sequence number, so the same components run
+//! unchanged when a middleware carries the ports.
+
+use std::any::Any;
+
+use nalgebra::SMatrix;
+use serde::Deserialize;
+
+use crate::control::{HoverLqr, LocalController, ModeMembership, SwitchedController};
+use crate::error::{AmtcError, Result};
+use crate::mission::{FailurePolicy, Geofence, Mission, MissionPlanner, PlannerEvent, ReplanHow, Section};
+use crate::plant::{Helicopter, PlantConfig, SimulatedVehicle};
+use crate::runtime::{
+    restore_clone, snapshot_clone, Component, ComponentStatus, Connection, EventKind, Graph, GraphBuilder,
+    GraphConfig, GraphSnapshot, InitContext, Inputs, OutputId, Outputs, PortSpec, StepContext,
+};
+use crate::state::{all_finite, ix, Input, State, Vec3, NU, NX};
+use crate::task::{FailureReason, HeadingMode, Task, TaskKind, TaskStatus};
+use crate::trajectory::{TrajectoryConfig, TrajectoryGenerator, TrimSchedule};
+use crate::vehicle::VehicleParams;
+use crate::wind::{Dryden, WindModel};
+
+// ---------------------------------------------------------------------------------------
+// Messages between the planner and the trajectory generator
+// ---------------------------------------------------------------------------------------
+
+/// A task on the `task` port: `[seq, id, command_index, kind, duration_s, target_pos(3),
+/// target_dir(3), has_heading, heading_rad, heading_mode, target_speed, cruise_speed,
+/// max_speed, max_accel, has_climb, max_climb, abort]`. `seq` 0 means "no task yet";
+/// `abort` 1 tells the mid level to drop the running task (a "replace now").
+pub struct TaskMsg;
+
+impl TaskMsg {
+    /// Size of the message, f64 elements.
+    pub const SIZE: usize = 21;
+
+    /// Encode `task` with sequence number `seq`.
+    pub fn encode(task: &Task, seq: u64, abort: bool, out: &mut [f64]) {
+        if out.len() < Self::SIZE {
+            return;
+        }
+        out[0] = seq as f64;
+        out[1] = task.id as f64;
+        out[2] = task.command_index as f64;
+        out[3] = match task.kind {
+            TaskKind::Goto => 0.0,
+            TaskKind::Hover => 1.0,
+            TaskKind::Hold => 2.0,
+        };
+        out[4] = task.duration_s;
+        out[5..8].copy_from_slice(task.target_pos_ned_ft.as_slice());
+        out[8..11].copy_from_slice(task.target_dir_ned.as_slice());
+        out[11] = if task.target_heading_rad.is_some() { 1.0 } else { 0.0 };
+        out[12] = task.target_heading_rad.unwrap_or(0.0);
+        out[13] = match task.heading_mode {
+            HeadingMode::Absolute => 0.0,
+            HeadingMode::Coordinated => 1.0,
+        };
+        out[14] = task.target_speed_ft_s;
+        out[15] = task.cruise_speed_ft_s;
+        out[16] = task.max_speed_ft_s;
+        out[17] = task.max_accel_ft_s2;
+        out[18] = if task.max_climb_ft_s.is_some() { 1.0 } else { 0.0 };
+        out[19] = task.max_climb_ft_s.unwrap_or(0.0);
+        out[20] = if abort { 1.0 } else { 0.0 };
+    }
+
+    /// Decode a message; `None` for a malformed one. Returns `(seq, task, abort)`.
+    pub fn decode(m: &[f64]) -> Option<(u64, Task, bool)> {
+        if m.len() < Self::SIZE || !m.iter().all(|v| v.is_finite()) || m[0] < 1.0 {
+            return None;
+        }
+        let kind = match m[3] as i64 {
+            0 => TaskKind::Goto,
+            1 => TaskKind::Hover,
+            2 => TaskKind::Hold,
+            _ => return None,
+        };
+        let task = Task {
+            id: m[1] as u32,
+            command_index: m[2] as u32,
+            kind,
+            duration_s: m[4],
+            target_pos_ned_ft: Vec3::new(m[5], m[6], m[7]),
+            target_dir_ned: Vec3::new(m[8], m[9], m[10]),
+            target_heading_rad: if m[11] > 0.5 { Some(m[12]) } else { None },
+            heading_mode: if m[13] > 0.5 { HeadingMode::Coordinated } else { HeadingMode::Absolute },
+            target_speed_ft_s: m[14],
+            cruise_speed_ft_s: m[15],
+            max_speed_ft_s: m[16],
+            max_accel_ft_s2: m[17],
+            max_climb_ft_s: if m[18] > 0.5 { Some(m[19]) } else { None },
+        };
+        Some((m[0] as u64, task, m[20] > 0.5))
+    }
+}
+
+/// A task status on the `task_status` port: `[seq, task_id, code, reason]`, code 1 success,
+/// 2 failure; reason the index of [`FailureReason`] (0 when none).
+pub struct StatusMsg;
+
+impl StatusMsg {
+    /// Size of the message, f64 elements.
+    pub const SIZE: usize = 4;
+
+    fn reason_code(r: FailureReason) -> f64 {
+        match r {
+            FailureReason::PositionTolerance => 1.0,
+            FailureReason::SpeedTolerance => 2.0,
+            FailureReason::HeadingTolerance => 3.0,
+            FailureReason::Infeasible => 4.0,
+            FailureReason::Preempted => 5.0,
+        }
+    }
+
+    /// Encode `status` with sequence number `seq`.
+    pub fn encode(status: &TaskStatus, seq: u64, out: &mut [f64]) {
+        if out.len() < Self::SIZE {
+            return;
+        }
+        out[0] = seq as f64;
+        out[1] = status.task_id() as f64;
+        match *status {
+            TaskStatus::Success { .. } => {
+                out[2] = 1.0;
+                out[3] = 0.0;
+            }
+            TaskStatus::Failure { reason, .. } => {
+                out[2] = 2.0;
+                out[3] = Self::reason_code(reason);
+            }
+        }
+    }
+
+    /// Decode a message; `None` for "no status yet" or a malformed one.
+    pub fn decode(m: &[f64]) -> Option<(u64, TaskStatus)> {
+        if m.len() < Self::SIZE || !m.iter().all(|v| v.is_finite()) || m[0] < 1.0 {
+            return None;
+        }
+        let task_id = m[1] as u32;
+        let status = match m[2] as i64 {
+            1 => TaskStatus::Success { task_id },
+            2 => {
+                let reason = match m[3] as i64 {
+                    1 => FailureReason::PositionTolerance,
+                    2 => FailureReason::SpeedTolerance,
+                    3 => FailureReason::HeadingTolerance,
+                    4 => FailureReason::Infeasible,
+                    5 => FailureReason::Preempted,
+                    _ => return None,
+                };
+                TaskStatus::Failure { task_id, reason }
+            }
+            _ => return None,
+        };
+        Some((m[0] as u64, status))
+    }
+}
+
+/// Size of the controller's `mode` port: `[code, alpha]`, code as in [`ModeLabels`].
+pub const MODE_MSG_SIZE: usize = 2;
+/// Size of the vehicle's `status` port: 5 position-limited flags, 5 rate-limited flags,
+/// a non-finite flag (1.0 = set).
+pub const PLANT_STATUS_SIZE: usize = 2 * NU + 1;
+
+// ---------------------------------------------------------------------------------------
+// HighLevel: the mission planner as a component
+// ---------------------------------------------------------------------------------------
+
+/// A re-plan scheduled at a time (a scenario event) or injected by a command.
+#[derive(Debug, Clone)]
+pub struct ScheduledReplan {
+    /// Simulated time at which it applies, s.
+    pub at_s: f64,
+    /// How it changes the queue.
+    pub how: ReplanHow,
+    /// The new sections (empty for `clear`).
+    pub sections: Vec<Section>,
+}
+
+/// The mission planner box (SPEC §4). Inputs: `state` (13), `task_status` (4). Output:
+/// `task` ([`TaskMsg`]).
+#[derive(Clone)]
+pub struct HighLevel {
+    planner: MissionPlanner,
+    replans: Vec<ScheduledReplan>,
+    next_replan: usize,
+    period_ticks: u32,
+    task_seq: u64,
+    last_status_seq: u64,
+    abort_pending: bool,
+}
+
+static HL_IN: [PortSpec; 2] = [PortSpec::new("state", NX), PortSpec::new("task_status", StatusMsg::SIZE)];
+static HL_OUT: [PortSpec; 1] = [PortSpec::new("task", TaskMsg::SIZE)];
+
+impl HighLevel {
+    /// A planner box firing every `period_ticks`, with re-plans sorted by time.
+    pub fn new(planner: MissionPlanner, mut replans: Vec<ScheduledReplan>, period_ticks: u32) -> Self {
+        replans.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
+        HighLevel { planner, replans, next_replan: 0, period_ticks, task_seq: 0, last_status_seq: 0, abort_pending: false }
+    }
+
+    /// The planner inside.
+    pub fn planner(&self) -> &MissionPlanner {
+        &self.planner
+    }
+
+    fn forward_events(&mut self, ctx: &mut StepContext<'_>) {
+        for ev in self.planner.drain_events() {
+            ctx.emit(EventKind::Task, planner_event_text(&ev));
+        }
+    }
+}
+
+/// One line for a planner event: `kind task=<id> <detail>`.
+fn planner_event_text(ev: &PlannerEvent) -> String {
+    let id = ev.task_id.map(|i| i.to_string()).unwrap_or_else(|| "-".into());
+    format!("{:?} task={} {}", ev.kind, id, ev.detail)
+}
+
+impl Component for HighLevel {
+    fn kind(&self) -> &'static str {
+        "HighLevel"
+    }
+    fn inputs(&self) -> &[PortSpec] {
+        &HL_IN
+    }
+    fn outputs(&self) -> &[PortSpec] {
+        &HL_OUT
+    }
+    fn period_ticks(&self) -> u32 {
+        self.period_ticks
+    }
+
+    fn step(&mut self, ctx: &mut StepContext<'_>, inputs: &Inputs<'_>, outputs: &mut Outputs<'_>) -> ComponentStatus {
+        let Some(x) = inputs.vector::<NX>(0) else { return ComponentStatus::Fault(1) };
+        let t = ctx.time_s;
+        // Scheduled re-plans whose time has come (SPEC §4 run-time changes).
+        while self.next_replan < self.replans.len() && self.replans[self.next_replan].at_s <= t + 1e-9 {
+            let r = &self.replans[self.next_replan];
+            match self.planner.replan(r.how, &r.sections, &x, t) {
+                Ok(effect) => {
+                    if effect.abort_current {
+                        self.abort_pending = true;
+                    }
+                }
+                Err(e) => ctx.emit(EventKind::Warning, format!("replan rejected, queue unchanged: {e}")),
+            }
+            self.next_replan += 1;
+        }
+        if let Some((seq, status)) = StatusMsg::decode(inputs.get(1)) {
+            if seq != self.last_status_seq {
+                self.last_status_seq = seq;
+                self.planner.on_status(status, &x, t);
+            }
+        }
+        if let Some(task) = self.planner.next_task(t) {
+            self.task_seq += 1;
+            TaskMsg::encode(&task, self.task_seq, self.abort_pending, outputs.get_mut(0));
+            self.abort_pending = false;
+        } else if self.abort_pending {
+            // "replace now" with nothing to fly: tell the mid level to drop the task.
+            let out = outputs.get_mut(0);
+            self.task_seq += 1;
+            out[0] = self.task_seq as f64;
+            out[3] = 3.0;
+            out[20] = 1.0;
+            self.abort_pending = false;
+        }
+        self.forward_events(ctx);
+        ComponentStatus::Ok
+    }
+
+    fn snapshot(&self) -> Box<dyn Any + Send> {
+        snapshot_clone(self)
+    }
+    fn restore(&mut self, s: &dyn Any) -> Result<()> {
+        restore_clone(self, s)
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// MidLevel: the trajectory generator as a component
+// ---------------------------------------------------------------------------------------
+
+/// The trajectory generator box (SPEC §5). Inputs: `state` (13), `task` ([`TaskMsg`]).
+/// Outputs: `setpoint` (13), `task_status` ([`StatusMsg`]), `task_id` (1, −1 when idle).
+#[derive(Clone)]
+pub struct MidLevel {
+    generator: TrajectoryGenerator,
+    x0: State,
+    period_ticks: u32,
+    last_task_seq: u64,
+    status_seq: u64,
+}
+
+static ML_IN: [PortSpec; 2] = [PortSpec::new("state", NX), PortSpec::new("task", TaskMsg::SIZE)];
+static ML_OUT: [PortSpec; 3] =
+    [PortSpec::new("setpoint", NX), PortSpec::new("task_status", StatusMsg::SIZE), PortSpec::new("task_id", 1)];
+
+impl MidLevel {
+    /// A trajectory generator box hovering at `x0` until its first task.
+    pub fn new(generator: TrajectoryGenerator, x0: State, period_ticks: u32) -> Self {
+        MidLevel { generator, x0, period_ticks, last_task_seq: 0, status_seq: 0 }
+    }
+
+    /// The generator inside.
+    pub fn generator(&self) -> &TrajectoryGenerator {
+        &self.generator
+    }
+}
+
+impl Component for MidLevel {
+    fn kind(&self) -> &'static str {
+        "MidLevel"
+    }
+    fn inputs(&self) -> &[PortSpec] {
+        &ML_IN
+    }
+    fn outputs(&self) -> &[PortSpec] {
+        &ML_OUT
+    }
+    fn period_ticks(&self) -> u32 {
+        self.period_ticks
+    }
+
+    fn init(&mut self, _ctx: &InitContext<'_>, outputs: &mut Outputs<'_>) -> Result<()> {
+        self.generator.reset(&self.x0, 0.0)?;
+        let mut xd = State::zeros();
+        self.generator.step(0.0, &self.x0, &mut xd);
+        let _ = outputs.set_vector(0, &xd);
+        let _ = outputs.set_scalar(2, -1.0);
+        Ok(())
+    }
+
+    fn step(&mut self, ctx: &mut StepContext<'_>, inputs: &Inputs<'_>, outputs: &mut Outputs<'_>) -> ComponentStatus {
+        let Some(x) = inputs.vector::<NX>(0) else { return ComponentStatus::Fault(1) };
+        let t = ctx.time_s;
+        let msg = inputs.get(1);
+        if msg.len() >= TaskMsg::SIZE && msg[0] >= 1.0 && msg[0].is_finite() && msg[0] as u64 != self.last_task_seq {
+            self.last_task_seq = msg[0] as u64;
+            if msg[3] == 3.0 {
+                // "Replace now" with nothing to fly: drop the task, hover where the vehicle is.
+                let _ = self.generator.reset(&x, t);
+            } else {
+                match TaskMsg::decode(msg) {
+                    Some((_, task, _abort)) => {
+                        if let Err(e) = self.generator.start_task(&task, &x, t) {
+                            ctx.emit(EventKind::Warning, format!("task {} cannot be flown: {e}", task.id));
+                        }
+                    }
+                    None => ctx.emit(EventKind::Warning, "malformed task message dropped"),
+                }
+            }
+        }
+        let mut xd = State::zeros();
+        if let Some(status) = self.generator.step(t, &x, &mut xd) {
+            self.status_seq += 1;
+            StatusMsg::encode(&status, self.status_seq, outputs.get_mut(1));
+        }
+        let _ = outputs.set_vector(0, &xd);
+        let id = self.generator.current_task_id().map(|i| i as f64).unwrap_or(-1.0);
+        let _ = outputs.set_scalar(2, id);
+        if all_finite(&xd) {
+            ComponentStatus::Ok
+        } else {
+            ComponentStatus::Fault(2)
+        }
+    }
+
+    fn snapshot(&self) -> Box<dyn Any + Send> {
+        snapshot_clone(self)
+    }
+    fn restore(&mut self, s: &dyn Any) -> Result<()> {
+        restore_clone(self, s)
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// The controller box
+// ---------------------------------------------------------------------------------------
+
+/// Which implementation fills the controller box (plug-and-play, chosen by name).
+#[derive(Clone)]
+pub enum ControllerImpl {
+    /// One LQR designed at hover (`hover-lqr`).
+    HoverLqr(HoverLqr),
+    /// The local LQR of the highest-membership mode, switched hard (`switched`).
+    Switched(SwitchedController),
+}
+
+/// The controller box (SPEC §6). Inputs: `state` (13), `setpoint` (13). Outputs: `u` (5),
+/// `mode` (`[code, alpha]`).
+#[derive(Clone)]
+pub struct ControllerBox {
+    imp: ControllerImpl,
+    u0: Input,
+    period_ticks: u32,
+    last_code: f64,
+}
+
+static CT_IN: [PortSpec; 2] = [PortSpec::new("state", NX), PortSpec::new("setpoint", NX)];
+static CT_OUT: [PortSpec; 2] = [PortSpec::new("u", NU), PortSpec::new("mode", MODE_MSG_SIZE)];
+
+impl ControllerBox {
+    /// A controller box; `u0` is the output before the first firing.
+    pub fn new(imp: ControllerImpl, u0: Input, period_ticks: u32) -> Self {
+        ControllerBox { imp, u0, period_ticks, last_code: -1.0 }
+    }
+}
+
+impl Component for ControllerBox {
+    fn kind(&self) -> &'static str {
+        match self.imp {
+            ControllerImpl::HoverLqr(_) => "HoverLqr",
+            ControllerImpl::Switched(_) => "SwitchedController",
+        }
+    }
+    fn inputs(&self) -> &[PortSpec] {
+        &CT_IN
+    }
+    fn outputs(&self) -> &[PortSpec] {
+        &CT_OUT
+    }
+    fn period_ticks(&self) -> u32 {
+        self.period_ticks
+    }
+
+    fn init(&mut self, _ctx: &InitContext<'_>, outputs: &mut Outputs<'_>) -> Result<()> {
+        let _ = outputs.set_vector(0, &self.u0);
+        let _ = outputs.set(1, &[0.0, f64::NAN]);
+        Ok(())
+    }
+
+    fn step(&mut self, ctx: &mut StepContext<'_>, inputs: &Inputs<'_>, outputs: &mut Outputs<'_>) -> ComponentStatus {
+        let (Some(x), Some(xd)) = (inputs.vector::<NX>(0), inputs.vector::<NX>(1)) else {
+            return ComponentStatus::Fault(1);
+        };
+        let mut u = Input::zeros();
+        let (code, status) = match &mut self.imp {
+            ControllerImpl::HoverLqr(c) => (0usize, c.compute(&x, &xd, &mut u)),
+            ControllerImpl::Switched(c) => c.compute(&x, &xd, &mut u),
+        };
+        let _ = outputs.set_vector(0, &u);
+        let _ = outputs.set(1, &[code as f64, f64::NAN]);
+        if code as f64 != self.last_code {
+            self.last_code = code as f64;
+            ctx.emit(EventKind::Mode, format!("mode {code}"));
+        }
+        match status {
+            crate::control::ControlStatus::Ok => ComponentStatus::Ok,
+            crate::control::ControlStatus::NonFinite => ComponentStatus::Warning(1),
+        }
+    }
+
+    fn snapshot(&self) -> Box<dyn Any + Send> {
+        snapshot_clone(self)
+    }
+    fn restore(&mut self, s: &dyn Any) -> Result<()> {
+        restore_clone(self, s)
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// VehicleLink: the simulated plant as a component
+// ---------------------------------------------------------------------------------------
+
+/// The vehicle box (SPEC §1), here the simulated plant. Input: `u` (5). Outputs: `state`
+/// (measured, 13), `true_state` (13), `applied_u` (5), `status` ([`PLANT_STATUS_SIZE`]).
+#[derive(Clone)]
+pub struct VehicleLink {
+    vehicle: SimulatedVehicle,
+}
+
+static VL_IN: [PortSpec; 1] = [PortSpec::new("u", NU)];
+static VL_OUT: [PortSpec; 4] = [
+    PortSpec::new("state", NX),
+    PortSpec::new("true_state", NX),
+    PortSpec::new("applied_u", NU),
+    PortSpec::new("status", PLANT_STATUS_SIZE),
+];
+
+impl VehicleLink {
+    /// Wrap a simulated vehicle (it fires every base tick).
+    pub fn new(vehicle: SimulatedVehicle) -> Self {
+        VehicleLink { vehicle }
+    }
+
+    /// The simulated vehicle inside.
+    pub fn vehicle(&self) -> &SimulatedVehicle {
+        &self.vehicle
+    }
+
+    fn publish(&mut self, outputs: &mut Outputs<'_>) {
+        let xm = self.vehicle.measured_state();
+        let _ = outputs.set_vector(0, &xm);
+        let _ = outputs.set_vector(1, self.vehicle.state());
+        let _ = outputs.set_vector(2, self.vehicle.applied_input());
+    }
+}
+
+impl Component for VehicleLink {
+    fn kind(&self) -> &'static str {
+        "VehicleLink"
+    }
+    fn inputs(&self) -> &[PortSpec] {
+        &VL_IN
+    }
+    fn outputs(&self) -> &[PortSpec] {
+        &VL_OUT
+    }
+    fn period_ticks(&self) -> u32 {
+        1
+    }
+
+    fn init(&mut self, _ctx: &InitContext<'_>, outputs: &mut Outputs<'_>) -> Result<()> {
+        self.publish(outputs);
+        Ok(())
+    }
+
+    fn step(&mut self, ctx: &mut StepContext<'_>, inputs: &Inputs<'_>, outputs: &mut Outputs<'_>) -> ComponentStatus {
+        let u = inputs.vector::<NU>(0).unwrap_or_else(|| *self.vehicle.applied_input());
+        let st = self.vehicle.step(&u, ctx.period_s);
+        self.publish(outputs);
+        let out = outputs.get_mut(3);
+        if out.len() == PLANT_STATUS_SIZE {
+            for i in 0..NU {
+                out[i] = if st.position_limited[i] { 1.0 } else { 0.0 };
+                out[NU + i] = if st.rate_limited[i] { 1.0 } else { 0.0 };
+            }
+            out[2 * NU] = if st.non_finite { 1.0 } else { 0.0 };
+        }
+        if st.non_finite {
+            ComponentStatus::Fault(1)
+        } else {
+            ComponentStatus::Ok
+        }
+    }
+
+    fn snapshot(&self) -> Box<dyn Any + Send> {
+        snapshot_clone(self)
+    }
+    fn restore(&mut self, s: &dyn Any) -> Result<()> {
+        restore_clone(self, s)
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Configuration of a flight
+// ---------------------------------------------------------------------------------------
+
+/// One mode's design, from the Python design step (SPEC §6).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModeDesign {
+    /// Mode name.
+    pub name: String,
+    /// Trim speed, ft/s.
+    pub speed_ft_s: f64,
+    /// LQR gain K (5 rows of 13).
+    pub k: Vec<Vec<f64>>,
+    /// Trim state (heading 0).
+    pub x_trim: [f64; NX],
+    /// Trim actuators.
+    pub u_trim: [f64; NU],
+    /// Membership Σ diagonal (13).
+    pub sigma: [f64; NX],
+}
+
+/// Wind of a flight.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WindConfig {
+    /// Steady wind, NED ft/s.
+    pub steady_ned_ft_s: [f64; 3],
+    /// Dryden turbulence intensity, ft/s (0: none).
+    pub turbulence_intensity_ft_s: f64,
+    /// Turbulence seed.
+    pub turbulence_seed: u64,
+}
+
+/// A scheduled re-plan, as the Python scenario gives it.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReplanConfig {
+    /// Time, s.
+    pub at_s: f64,
+    /// How.
+    pub how: ReplanHow,
+    /// `{"geofence": …, "sections": […]}` JSON (geofence ignored).
+    pub mission_json: String,
+}
+
+/// Everything a flight needs (built by the Python side from a scenario and a design).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimConfig {
+    /// Scenario name.
+    pub name: String,
+    /// Control period, s.
+    pub dt_s: f64,
+    /// Plant integration substep = base clock, s.
+    pub substep_s: f64,
+    /// Vehicle file text and its source name.
+    pub vehicle_toml: String,
+    /// Where the vehicle file came from (for errors).
+    pub vehicle_source: String,
+    /// Start state.
+    pub start_state: [f64; NX],
+    /// Actuators at the start.
+    pub start_input: [f64; NU],
+    /// Wind.
+    pub wind: WindConfig,
+    /// The mission (`Mission` JSON).
+    pub mission_json: String,
+    /// Failure policy.
+    pub failure_policy: FailurePolicy,
+    /// Trim schedule: speeds (ft/s), roll and pitch (rad), rotor rpm.
+    pub trim_schedule: TrimScheduleConfig,
+    /// Trajectory-generator settings.
+    #[serde(default)]
+    pub trajectory: TrajectoryConfig,
+    /// Controller name: `hover-lqr` or `switched`.
+    pub controller: String,
+    /// Mode designs (the first is hover for `hover-lqr`).
+    pub modes: Vec<ModeDesign>,
+    /// Scheduled re-plans.
+    #[serde(default)]
+    pub replans: Vec<ReplanConfig>,
+    /// Longest simulated time, s.
+    pub duration_limit_s: f64,
+    /// Planner period, s (default: the control period).
+    #[serde(default)]
+    pub planner_period_s: Option<f64>,
+}
+
+/// Trim schedule table.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrimScheduleConfig {
+    /// Speeds, ft/s, ascending.
+    pub speeds_ft_s: Vec<f64>,
+    /// Roll, rad.
+    pub roll_rad: Vec<f64>,
+    /// Pitch, rad.
+    pub pitch_rad: Vec<f64>,
+    /// Rotor speed, rpm.
+    pub rpm: Vec<f64>,
+}
+
+/// Names of the controller implementations this build offers.
+pub const CONTROLLERS: [&str; 2] = ["hover-lqr", "switched"];
+
+/// Labels of the `mode` codes: modes `0..n`, then the transitions `a~b`.
+#[derive(Debug, Clone)]
+pub struct ModeLabels {
+    /// One label per code.
+    pub labels: Vec<String>,
+}
+
+fn local_controller(m: &ModeDesign) -> Result<LocalController> {
+    if m.k.len() != NU || m.k.iter().any(|r| r.len() != NX) {
+        return Err(AmtcError::config("design", format!("modes.{}.k", m.name), "shape", "K must be 5×13"));
+    }
+    let k = SMatrix::<f64, NU, NX>::from_fn(|r, c| m.k[r][c]);
+    LocalController::new(m.name.clone(), k, State::from_column_slice(&m.x_trim), Input::from_column_slice(&m.u_trim))
+}
+
+fn membership(m: &ModeDesign) -> Result<ModeMembership> {
+    ModeMembership::new(State::from_column_slice(&m.x_trim), State::from_column_slice(&m.sigma))
+}
+
+/// Build the controller box named `name` from the mode designs.
+///
+/// # Errors
+/// [`AmtcError::Config`] for an unknown name, a bad gain or an overlapping mode set.
+pub fn build_controller(name: &str, modes: &[ModeDesign]) -> Result<ControllerImpl> {
+    if modes.is_empty() {
+        return Err(AmtcError::config("design", "modes", "[]", "at least one mode is needed"));
+    }
+    match name {
+        "hover-lqr" => Ok(ControllerImpl::HoverLqr(HoverLqr::new(local_controller(&modes[0])?)?)),
+        "switched" => {
+            let mut set = Vec::with_capacity(modes.len());
+            for m in modes {
+                set.push((local_controller(m)?, membership(m)?));
+            }
+            Ok(ControllerImpl::Switched(SwitchedController::new(set)?))
+        }
+        other => Err(AmtcError::config(
+            "scenario",
+            "controller",
+            other,
+            format!("unknown controller; one of {}", CONTROLLERS.join(", ")),
+        )),
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// The simulation
+// ---------------------------------------------------------------------------------------
+
+/// Columns of one log row: `t_s`, `x` (13), `x_d` (13), `u` (5, applied), `mode` code,
+/// `alpha`, `task_id`, saturation flags (5).
+pub const LOG_WIDTH: usize = 1 + NX + NX + NU + 3 + NU;
+
+/// Task counts at the end of a flight.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct FlightCounts {
+    /// Tasks sent or still queued.
+    pub total: u32,
+    /// Succeeded.
+    pub succeeded: u32,
+    /// Failed.
+    pub failed: u32,
+    /// Preempted by a re-plan.
+    pub preempted: u32,
+}
+
+/// A flight in software-in-the-loop: the graph plus its log.
+pub struct Simulation {
+    graph: Graph,
+    control_ticks: u64,
+    max_ticks: u64,
+    log: Vec<f64>,
+    events: Vec<(f64, String, String, String)>,
+    id_true_state: OutputId,
+    id_setpoint: OutputId,
+    id_u: OutputId,
+    id_mode: OutputId,
+    id_task: OutputId,
+    id_status: OutputId,
+    sat_accum: [bool; NU],
+    geofence: Geofence,
+    fence_center: Vec3,
+    geofence_violated: bool,
+    fault: Option<String>,
+    labels: ModeLabels,
+    finished: bool,
+}
+
+/// Default connections of the flight graph.
+pub fn default_connections() -> Vec<Connection> {
+    [
+        ("vehicle.state", "high_level.state"),
+        ("mid_level.task_status", "high_level.task_status"),
+        ("vehicle.state", "mid_level.state"),
+        ("high_level.task", "mid_level.task"),
+        ("vehicle.state", "controller.state"),
+        ("mid_level.setpoint", "controller.setpoint"),
+        ("controller.u", "vehicle.u"),
+    ]
+    .into_iter()
+    .map(|(a, b)| Connection::new(a, b))
+    .collect()
+}
+
+impl Simulation {
+    /// Build a flight from its configuration.
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] for any invalid part (vehicle file, mission, design, rates).
+    pub fn new(cfg: &SimConfig) -> Result<Simulation> {
+        let base = cfg.substep_s;
+        let ratio = cfg.dt_s / base;
+        if !(base > 0.0 && cfg.dt_s > 0.0 && (ratio - ratio.round()).abs() < 1e-9 && ratio.round() >= 1.0) {
+            return Err(AmtcError::config(
+                "scenario",
+                "dt_s",
+                cfg.dt_s,
+                format!("must be a positive whole multiple of the plant step {base} s"),
+            ));
+        }
+        if !(cfg.duration_limit_s > 0.0 && cfg.duration_limit_s <= 1e6) {
+            return Err(AmtcError::config("scenario", "duration_limit_s", cfg.duration_limit_s, "must be in (0, 1e6]"));
+        }
+        let control_ticks = ratio.round() as u32;
+        let planner_ticks = match cfg.planner_period_s {
+            None => control_ticks,
+            Some(p) => crate::runtime::period_ticks_from_s(p, base)?,
+        };
+        let params = VehicleParams::from_toml_str(&cfg.vehicle_toml, &cfg.vehicle_source)?;
+        let heli = Helicopter::new(params);
+        let x0 = State::from_column_slice(&cfg.start_state);
+        let u0 = Input::from_column_slice(&cfg.start_input);
+        if !all_finite(&x0) || !all_finite(&u0) {
+            return Err(AmtcError::config("scenario", "start", "NaN", "start state must be finite"));
+        }
+        let turbulence = if cfg.wind.turbulence_intensity_ft_s > 0.0 {
+            Some(Dryden::new(cfg.wind.turbulence_intensity_ft_s, cfg.wind.turbulence_seed)?)
+        } else if cfg.wind.turbulence_intensity_ft_s == 0.0 {
+            None
+        } else {
+            return Err(AmtcError::config(
+                "scenario",
+                "wind.turbulence.intensity_ft_s",
+                cfg.wind.turbulence_intensity_ft_s,
+                "must be ≥ 0",
+            ));
+        };
+        let w = cfg.wind.steady_ned_ft_s;
+        let wind = WindModel { steady_ned_ft_s: Vec3::new(w[0], w[1], w[2]), turbulence };
+        let vehicle = SimulatedVehicle::new(heli, x0, u0, wind, PlantConfig { substep_s: base, sensor_noise: None });
+
+        let mission = Mission::from_json(&cfg.mission_json, "mission")?;
+        let start_pos = Vec3::new(x0[ix::X], x0[ix::Y], x0[ix::Z]);
+        let mut planner = MissionPlanner::new(mission.geofence, start_pos, x0[ix::PSI], cfg.failure_policy);
+        planner.load(&mission)?;
+        let mut replans = Vec::with_capacity(cfg.replans.len());
+        for (i, r) in cfg.replans.iter().enumerate() {
+            let m = Mission::from_json(&r.mission_json, &format!("events[{i}].replan"))?;
+            replans.push(ScheduledReplan { at_s: r.at_s, how: r.how, sections: m.sections });
+        }
+        let ts = &cfg.trim_schedule;
+        let schedule = TrimSchedule::new(ts.speeds_ft_s.clone(), ts.roll_rad.clone(), ts.pitch_rad.clone(), ts.rpm.clone())?;
+        let generator = TrajectoryGenerator::new(cfg.trajectory.clone(), schedule)?;
+        let controller = build_controller(&cfg.controller, &cfg.modes)?;
+
+        let mut labels: Vec<String> = cfg.modes.iter().map(|m| m.name.clone()).collect();
+        for i in 0..cfg.modes.len() {
+            for j in (i + 1)..cfg.modes.len() {
+                labels.push(format!("{}~{}", cfg.modes[i].name, cfg.modes[j].name));
+            }
+        }
+
+        let mut b = GraphBuilder::new();
+        b.source_name(cfg.name.clone());
+        b.add("high_level", HighLevel::new(planner, replans, planner_ticks));
+        b.add("mid_level", MidLevel::new(generator, x0, control_ticks));
+        b.add("controller", ControllerBox::new(controller, u0, control_ticks));
+        b.add("vehicle", VehicleLink::new(vehicle));
+        let graph = b.build(&GraphConfig::new(base, default_connections()))?;
+
+        let max_ticks = (cfg.duration_limit_s / base).ceil() as u64;
+        let rows = (max_ticks / control_ticks as u64 + 2) as usize;
+        let id = |g: &Graph, p: &str| g.output_id(p);
+        Ok(Simulation {
+            id_true_state: id(&graph, "vehicle.true_state")?,
+            id_setpoint: id(&graph, "mid_level.setpoint")?,
+            id_u: id(&graph, "vehicle.applied_u")?,
+            id_mode: id(&graph, "controller.mode")?,
+            id_task: id(&graph, "mid_level.task_id")?,
+            id_status: id(&graph, "vehicle.status")?,
+            graph,
+            control_ticks: control_ticks as u64,
+            max_ticks,
+            log: Vec::with_capacity(rows * LOG_WIDTH),
+            events: Vec::new(),
+            sat_accum: [false; NU],
+            geofence: mission.geofence,
+            fence_center: start_pos,
+            geofence_violated: false,
+            fault: None,
+            labels: ModeLabels { labels },
+            finished: false,
+        })
+    }
+
+    /// Run until `t_s` (simulated) or the end of the flight. Returns true when the flight
+    /// has ended (mission done, duration limit, or a fault).
+    pub fn advance_to(&mut self, t_s: f64) -> bool {
+        let base = self.graph.base_dt_s();
+        while !self.finished && (self.graph.tick() as f64) * base < t_s - 1e-12 {
+            self.tick_once();
+        }
+        self.finished
+    }
+
+    /// Run to the end of the flight.
+    pub fn run(&mut self) {
+        while !self.finished {
+            self.tick_once();
+        }
+    }
+
+    fn tick_once(&mut self) {
+        let tick = self.graph.tick();
+        let control = tick % self.control_ticks == 0;
+        let mut x_now = State::zeros();
+        if control {
+            x_now.copy_from_slice(self.graph.output_by_id(self.id_true_state));
+        }
+        let report = self.graph.step_tick();
+        let st = self.graph.output_by_id(self.id_status);
+        for i in 0..NU {
+            self.sat_accum[i] |= st[i] > 0.5;
+        }
+        if control {
+            let t = tick as f64 * self.graph.base_dt_s();
+            self.log.push(t);
+            self.log.extend_from_slice(x_now.as_slice());
+            self.log.extend_from_slice(self.graph.output_by_id(self.id_setpoint));
+            self.log.extend_from_slice(self.graph.output_by_id(self.id_u));
+            let mode = self.graph.output_by_id(self.id_mode);
+            self.log.push(mode[0]);
+            self.log.push(mode[1]);
+            self.log.push(self.graph.output_by_id(self.id_task)[0]);
+            for i in 0..NU {
+                self.log.push(if self.sat_accum[i] { 1.0 } else { 0.0 });
+            }
+            self.sat_accum = [false; NU];
+            let p = Vec3::new(x_now[ix::X], x_now[ix::Y], x_now[ix::Z]);
+            if !self.geofence_violated {
+                if let Some(why) = self.geofence.violation(&self.fence_center, &p) {
+                    self.geofence_violated = true;
+                    self.graph.push_event("simulation", EventKind::Fault, format!("geofence: {why}"));
+                }
+            }
+        }
+        self.collect_events();
+        if report.status.is_fault() {
+            let who = report.component.and_then(|c| self.graph.component_name(c)).unwrap_or("?").to_string();
+            self.fault = Some(format!("{who} faulted ({:?}) at t = {:.3} s", report.status, self.graph.time_s()));
+            self.finished = true;
+        }
+        let done = self
+            .graph
+            .component::<HighLevel>("high_level")
+            .map(|h| h.planner().is_done())
+            .unwrap_or(true);
+        if done || self.graph.tick() >= self.max_ticks {
+            self.finished = true;
+        }
+    }
+
+    fn collect_events(&mut self) {
+        for ev in self.graph.drain_events() {
+            self.events.push((ev.time_s, ev.component.to_string(), format!("{:?}", ev.kind), ev.message.to_string()));
+        }
+    }
+
+    /// The log, [`LOG_WIDTH`] columns per row, row-major.
+    pub fn log(&self) -> &[f64] {
+        &self.log
+    }
+
+    /// Events: `(t_s, component, kind, message)`.
+    pub fn events(&self) -> &[(f64, String, String, String)] {
+        &self.events
+    }
+
+    /// Labels of the mode codes in the log.
+    pub fn mode_labels(&self) -> &[String] {
+        &self.labels.labels
+    }
+
+    /// Task counts so far.
+    pub fn counts(&self) -> FlightCounts {
+        match self.graph.component::<HighLevel>("high_level") {
+            Some(h) => {
+                let c = h.planner().counts();
+                let queued = h.planner().queue_len() as u32;
+                FlightCounts {
+                    total: c.started + queued,
+                    succeeded: c.succeeded,
+                    failed: c.failed,
+                    preempted: c.preempted,
+                }
+            }
+            None => FlightCounts::default(),
+        }
+    }
+
+    /// Whether the mission ran out of tasks (as opposed to hitting the time limit or a fault).
+    pub fn mission_done(&self) -> bool {
+        self.graph.component::<HighLevel>("high_level").map(|h| h.planner().is_done()).unwrap_or(false)
+    }
+
+    /// The vehicle left the geofence at some point.
+    pub fn geofence_violated(&self) -> bool {
+        self.geofence_violated
+    }
+
+    /// A component fault that ended the flight, if any.
+    pub fn fault(&self) -> Option<&str> {
+        self.fault.as_deref()
+    }
+
+    /// Simulated time, s.
+    pub fn time_s(&self) -> f64 {
+        self.graph.time_s()
+    }
+
+    /// Snapshot of the whole flight state (graph and log length).
+    pub fn snapshot(&self) -> (GraphSnapshot, usize, usize) {
+        (self.graph.snapshot(), self.log.len(), self.events.len())
+    }
+
+    /// Go back to a snapshot taken by [`Simulation::snapshot`].
+    ///
+    /// # Errors
+    /// As [`Graph::restore`].
+    pub fn restore(&mut self, snap: &(GraphSnapshot, usize, usize)) -> Result<()> {
+        self.graph.restore(&snap.0)?;
+        self.log.truncate(snap.1);
+        self.events.truncate(snap.2);
+        self.finished = false;
+        self.fault = None;
+        self.sat_accum = [false; NU];
+        Ok(())
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// A hold under one local controller (for `amtc hold`)
+// ---------------------------------------------------------------------------------------
+
+/// Result of [`fly_hold`]: per control step time, state, applied input and saturation.
+pub struct HoldRun {
+    /// Times, s.
+    pub t_s: Vec<f64>,
+    /// States.
+    pub x: Vec<State>,
+    /// Set points.
+    pub x_d: Vec<State>,
+    /// Applied inputs.
+    pub u: Vec<Input>,
+    /// Any actuator at its position limit during the step.
+    pub saturated: Vec<bool>,
+}
+
+/// Fly the nonlinear plant under one local controller holding the trim `x_ref` (its
+/// position moving with its velocity), from `x0`, for `seconds`.
+///
+/// # Errors
+/// [`AmtcError::Config`] for a bad time step or duration.
+pub fn fly_hold(
+    heli: Helicopter,
+    ctrl: &LocalController,
+    x0: &State,
+    u0: &Input,
+    x_ref: &State,
+    seconds: f64,
+    dt_s: f64,
+    wind: WindModel,
+) -> Result<HoldRun> {
+    if !(dt_s > 0.0 && seconds > 0.0 && seconds <= 1e5) {
+        return Err(AmtcError::config("hold", "seconds", seconds, "must be in (0, 1e5] with dt_s > 0"));
+    }
+    let n = (seconds / dt_s).round() as usize;
+    let mut v = SimulatedVehicle::new(heli, *x0, *u0, wind, PlantConfig::default());
+    let mut run = HoldRun {
+        t_s: Vec::with_capacity(n + 1),
+        x: Vec::with_capacity(n + 1),
+        x_d: Vec::with_capacity(n + 1),
+        u: Vec::with_capacity(n + 1),
+        saturated: Vec::with_capacity(n + 1),
+    };
+    let mut u = *u0;
+    for k in 0..=n {
+        let t = k as f64 * dt_s;
+        let mut xd = *x_ref;
+        xd[ix::X] += x_ref[ix::VX] * t;
+        xd[ix::Y] += x_ref[ix::VY] * t;
+        xd[ix::Z] += x_ref[ix::VZ] * t;
+        let x = *v.state();
+        let _ = ctrl.compute(&x, &xd, &mut u);
+        run.t_s.push(t);
+        run.x.push(x);
+        run.x_d.push(xd);
+        if k == n {
+            run.u.push(*v.applied_input());
+            run.saturated.push(false);
+            break;
+        }
+        let st = v.step(&u, dt_s);
+        run.u.push(*v.applied_input());
+        run.saturated.push(st.position_limited.iter().any(|&b| b));
+        if st.non_finite {
+            break;
+        }
+    }
+    Ok(run)
+}

@@ -1,0 +1,488 @@
+"""Flight logs and the metrics of a run (SPEC §8 outputs, §10 metrics).
+
+A :class:`FlightLog` holds every signal at control rate: state ``x``, set point ``x_d``,
+actuators ``u``, the active mode label, task id, blending gain α and the plant's
+saturation flags. :func:`summarize` reduces it to the ``summary.json`` figures;
+:func:`write_log_csv` / :func:`read_log_csv` store it losslessly (floats as ``repr``, the
+shortest text that reads back to the same double, so two identical runs give
+byte-identical files).
+
+Metric definitions (all over the whole log, errors are ``x_d − x``):
+
+- position error: the 3-D norm of the NED position error, ft;
+- speed error: ``| ‖v_d‖ − ‖v‖ |``, the error in speed (3-D velocity magnitude), ft/s —
+  the quantity the trajectory generator's speed profile commands; a velocity direction
+  error shows up in the position error;
+- heading error: ``ψ_d − ψ`` wrapped to (−180°, 180°], magnitude, deg;
+- time in a mode: the sample durations of the steps with that label (local modes like
+  ``hover`` and transitions ``hover~fwd20``); a sample lasts until the next one, the last
+  one the median step; so the times add up to ``flight_time_s``;
+- control smoothness per actuator: ``max_k |u(k) − u(k−1)|`` and ``Σ_k |u(k) − u(k−1)|``;
+  ``max_step_change_normalized`` is the largest per-actuator maximum divided by that
+  actuator's range ``u_max − u_min``;
+- ``saturated_fraction``: fraction of steps in which the plant reported any actuator
+  clipped at a position limit.
+
+Non-finite figures (e.g. an empty log) are written as JSON ``null``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from amtc.errors import ConfigError
+
+__all__ = [
+    "ACTUATOR_NAMES",
+    "EVENT_COLUMNS",
+    "LOG_COLUMNS",
+    "STATE_NAMES",
+    "FlightLog",
+    "read_events_csv",
+    "read_log_csv",
+    "summarize",
+    "write_events_csv",
+    "write_log_csv",
+    "write_summary_json",
+]
+
+#: The 13 state components (SPEC §2), with units.
+STATE_NAMES: tuple[str, ...] = (
+    "x_ft",
+    "y_ft",
+    "z_ft",
+    "phi_rad",
+    "theta_rad",
+    "psi_rad",
+    "vx_ft_s",
+    "vy_ft_s",
+    "vz_ft_s",
+    "phi_dot_rad_s",
+    "theta_dot_rad_s",
+    "psi_dot_rad_s",
+    "rotor_rpm",
+)
+
+#: The 5 actuators (SPEC §2), with units.
+ACTUATOR_NAMES: tuple[str, ...] = (
+    "throttle",
+    "collective_rad",
+    "lon_cyclic_rad",
+    "lat_cyclic_rad",
+    "pedal_rad",
+)
+
+#: Columns of the flight log CSV, in order.
+LOG_COLUMNS: tuple[str, ...] = (
+    ("t_s",)
+    + STATE_NAMES
+    + tuple(f"xd_{n}" for n in STATE_NAMES)
+    + tuple(f"u_{n}" for n in ACTUATOR_NAMES)
+    + ("mode", "alpha", "task_id")
+    + tuple(f"sat_{i}" for i in range(5))
+)
+
+#: Columns of the events CSV, in order.
+EVENT_COLUMNS: tuple[str, ...] = ("t_s", "source", "kind", "task_id", "detail")
+
+_PSI = 5
+_NO_MODE = "none"
+
+
+@dataclass(frozen=True, eq=False)
+class FlightLog:
+    """Every signal of a run at control rate.
+
+    Parameters
+    ----------
+    t_s : ndarray, shape (n,)
+        Sample times, s, increasing.
+    x : ndarray, shape (n, 13)
+        Measured state (SPEC §2 order).
+    x_d : ndarray, shape (n, 13)
+        Set point from the trajectory generator.
+    u : ndarray, shape (n, 5)
+        Actuator commands applied.
+    mode : ndarray of str, shape (n,)
+        Active mode label: a local mode (``"hover"``) or a transition (``"hover~fwd20"``);
+        empty for none.
+    task_id : ndarray of int, shape (n,)
+        Running task, −1 for none.
+    alpha : ndarray, shape (n,)
+        Blending gain α of the active transition, NaN in a local mode.
+    saturated : ndarray of bool, shape (n, 5)
+        The plant clipped that actuator at a position limit in that step.
+    u_min, u_max : ndarray, shape (5,), optional
+        Actuator position limits (not stored in the CSV).
+    """
+
+    t_s: NDArray[np.float64]
+    x: NDArray[np.float64]
+    x_d: NDArray[np.float64]
+    u: NDArray[np.float64]
+    mode: NDArray[np.str_]
+    task_id: NDArray[np.int64]
+    alpha: NDArray[np.float64]
+    saturated: NDArray[np.bool_]
+    u_min: NDArray[np.float64] | None = None
+    u_max: NDArray[np.float64] | None = None
+
+    def __post_init__(self) -> None:
+        conv = {
+            "t_s": np.asarray(self.t_s, dtype=np.float64),
+            "x": np.asarray(self.x, dtype=np.float64),
+            "x_d": np.asarray(self.x_d, dtype=np.float64),
+            "u": np.asarray(self.u, dtype=np.float64),
+            "mode": np.asarray(self.mode, dtype=np.str_),
+            "task_id": np.asarray(self.task_id, dtype=np.int64),
+            "alpha": np.asarray(self.alpha, dtype=np.float64),
+            "saturated": np.asarray(self.saturated, dtype=np.bool_),
+        }
+        n = conv["t_s"].shape[0] if conv["t_s"].ndim == 1 else -1
+        shapes = {"t_s": (n,), "x": (n, 13), "x_d": (n, 13), "u": (n, 5), "mode": (n,),
+                  "task_id": (n,), "alpha": (n,), "saturated": (n, 5)}
+        for name, value in conv.items():
+            if value.shape != shapes[name]:
+                raise ConfigError(f"FlightLog: {name} has shape {value.shape}, expected {shapes[name]}")
+            object.__setattr__(self, name, value)
+        if n > 1 and not bool(np.all(np.diff(conv["t_s"]) > 0.0)):
+            raise ConfigError("FlightLog: t_s is not strictly increasing")
+        for name in ("u_min", "u_max"):
+            value = getattr(self, name)
+            if value is not None:
+                arr = np.asarray(value, dtype=np.float64)
+                if arr.shape != (5,):
+                    raise ConfigError(f"FlightLog: {name} has shape {arr.shape}, expected (5,)")
+                object.__setattr__(self, name, arr)
+
+    def __len__(self) -> int:
+        return int(self.t_s.shape[0])
+
+    def sample_durations_s(self) -> NDArray[np.float64]:
+        """How long each sample holds: to the next sample; the last, the median step.
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            Durations, s (zeros if fewer than two samples).
+        """
+        n = len(self)
+        if n < 2:
+            return np.zeros(n)
+        steps = np.diff(self.t_s)
+        return np.append(steps, np.median(steps))
+
+    def heading_error_rad(self) -> NDArray[np.float64]:
+        """``ψ_d − ψ`` wrapped to (−π, π] (SPEC §2)."""
+        return wrap_pi(self.x_d[:, _PSI] - self.x[:, _PSI])
+
+    def speed_ft_s(self) -> NDArray[np.float64]:
+        """Actual speed ‖v‖ (3-D), ft/s."""
+        return np.linalg.norm(self.x[:, 6:9], axis=1)
+
+    def speed_d_ft_s(self) -> NDArray[np.float64]:
+        """Commanded speed ‖v_d‖ (3-D), ft/s."""
+        return np.linalg.norm(self.x_d[:, 6:9], axis=1)
+
+
+def wrap_pi(angle_rad: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Wrap angles to (−π, π].
+
+    Parameters
+    ----------
+    angle_rad : ndarray
+        Angles, rad.
+
+    Returns
+    -------
+    ndarray
+        The same angles in (−π, π] (π maps to π, −π to π).
+    """
+    wrapped = np.remainder(np.asarray(angle_rad, dtype=np.float64) + np.pi, 2.0 * np.pi) - np.pi
+    return np.where(wrapped <= -np.pi, wrapped + 2.0 * np.pi, wrapped)
+
+
+def _finite_or_none(v: float) -> float | None:
+    return float(v) if math.isfinite(v) else None
+
+
+def _rms_max(e: NDArray[np.float64]) -> dict[str, float | None]:
+    if e.size == 0:
+        return {"rms": None, "max": None}
+    return {"rms": _finite_or_none(float(np.sqrt(np.mean(e * e)))), "max": _finite_or_none(float(np.max(np.abs(e))))}
+
+
+def summarize(
+    log: FlightLog,
+    *,
+    scenario: str,
+    controller: str,
+    tasks: Mapping[str, int],
+    completed: bool,
+    wall_time_s: float,
+    mode_names: Sequence[str] = (),
+) -> dict[str, Any]:
+    """The metrics of a run (the content of ``summary.json``, SPEC §10).
+
+    Parameters
+    ----------
+    log : FlightLog
+        The run's log.
+    scenario, controller : str
+        Names written into the summary.
+    tasks : Mapping[str, int]
+        Task counts with keys ``total``, ``succeeded``, ``failed``.
+    completed : bool
+        Whether the mission ran to its end (queue empty) within the duration limit.
+    wall_time_s : float
+        Wall-clock duration of the run, s.
+    mode_names : Sequence[str]
+        Local modes always listed in ``time_in_s`` (with 0 if never active), first and in
+        this order; other labels follow in order of first appearance.
+
+    Returns
+    -------
+    dict
+        Keys in a fixed order: ``scenario, controller, completed, tasks, flight_time_s,
+        position_error_ft, speed_error_ft_s, heading_error_deg, time_in_s, control,
+        wall_time_s, real_time_factor``; non-finite values are ``None``.
+
+    Raises
+    ------
+    ConfigError
+        If ``tasks`` lacks a count.
+    """
+    try:
+        task_counts = {k: int(tasks[k]) for k in ("total", "succeeded", "failed")}
+    except KeyError as exc:
+        raise ConfigError(f"summarize: tasks = {dict(tasks)}: missing count {exc}") from None
+
+    durations = log.sample_durations_s()
+    flight_time_s = float(np.sum(durations))
+
+    pos_err = np.linalg.norm(log.x_d[:, 0:3] - log.x[:, 0:3], axis=1)
+    speed_err = log.speed_d_ft_s() - log.speed_ft_s()
+    heading_err_deg = np.degrees(log.heading_error_rad())
+
+    time_in: dict[str, float] = {name: 0.0 for name in mode_names}
+    for label, dt in zip(log.mode.tolist(), durations.tolist()):
+        key = label or _NO_MODE
+        time_in[key] = time_in.get(key, 0.0) + dt
+
+    n_act = log.u.shape[1]
+    if len(log) >= 2:
+        du = np.abs(np.diff(log.u, axis=0))
+        max_step = du.max(axis=0)
+        total_var = du.sum(axis=0)
+    else:
+        max_step = np.zeros(n_act)
+        total_var = np.zeros(n_act)
+    if log.u_min is not None and log.u_max is not None:
+        normalized = float(np.max(max_step / (log.u_max - log.u_min)))
+    else:
+        normalized = math.nan
+    sat_fraction = float(np.mean(np.any(log.saturated, axis=1))) if len(log) else math.nan
+
+    rtf = flight_time_s / wall_time_s if wall_time_s > 0.0 else math.nan
+    return {
+        "scenario": scenario,
+        "controller": controller,
+        "completed": bool(completed),
+        "tasks": task_counts,
+        "flight_time_s": flight_time_s,
+        "position_error_ft": _rms_max(pos_err),
+        "speed_error_ft_s": _rms_max(speed_err),
+        "heading_error_deg": _rms_max(heading_err_deg),
+        "time_in_s": time_in,
+        "control": {
+            "max_step_change": [_finite_or_none(v) for v in max_step.tolist()],
+            "total_variation": [_finite_or_none(v) for v in total_var.tolist()],
+            "saturated_fraction": _finite_or_none(sat_fraction),
+            "max_step_change_normalized": _finite_or_none(normalized),
+        },
+        "wall_time_s": float(wall_time_s),
+        "real_time_factor": _finite_or_none(rtf),
+    }
+
+
+def write_summary_json(summary: Mapping[str, Any], path: str | Path) -> None:
+    """Write a summary as indented JSON (strict: no NaN tokens).
+
+    Parameters
+    ----------
+    summary : Mapping
+        From :func:`summarize`.
+    path : str or Path
+        Output file.
+    """
+    Path(path).write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+
+
+# ---------------------------------------------------------------- CSV
+
+
+def _f(v: float) -> str:
+    # repr of a Python float is the shortest text that parses back to the same double.
+    return repr(float(v))
+
+
+def write_log_csv(log: FlightLog, path: str | Path) -> None:
+    """Write a flight log as CSV with the columns :data:`LOG_COLUMNS`.
+
+    Floats are written as ``repr`` (round-trip exact, ``nan`` for NaN), saturation flags
+    as 0/1, lines end in ``\\n``; the output depends only on the log's values.
+
+    Parameters
+    ----------
+    log : FlightLog
+        The log.
+    path : str or Path
+        Output file.
+    """
+    with open(path, "w", encoding="utf-8", newline="") as fh:
+        writer = csv.writer(fh, lineterminator="\n")
+        writer.writerow(LOG_COLUMNS)
+        t = log.t_s.tolist()
+        x = log.x.tolist()
+        xd = log.x_d.tolist()
+        u = log.u.tolist()
+        mode = log.mode.tolist()
+        alpha = log.alpha.tolist()
+        task = log.task_id.tolist()
+        sat = log.saturated.astype(np.int8).tolist()
+        for k in range(len(log)):
+            writer.writerow(
+                [_f(t[k])]
+                + [_f(v) for v in x[k]]
+                + [_f(v) for v in xd[k]]
+                + [_f(v) for v in u[k]]
+                + [mode[k], _f(alpha[k]), str(task[k])]
+                + [str(s) for s in sat[k]]
+            )
+
+
+def read_log_csv(
+    path: str | Path,
+    *,
+    u_min: Sequence[float] | None = None,
+    u_max: Sequence[float] | None = None,
+) -> FlightLog:
+    """Read a flight log written by :func:`write_log_csv`.
+
+    Parameters
+    ----------
+    path : str or Path
+        The CSV file.
+    u_min, u_max : sequence of 5 floats, optional
+        Actuator limits to attach (the CSV does not hold them).
+
+    Returns
+    -------
+    FlightLog
+
+    Raises
+    ------
+    ConfigError
+        If the header differs from :data:`LOG_COLUMNS` or a value does not parse.
+    """
+    with open(path, encoding="utf-8", newline="") as fh:
+        rows = list(csv.reader(fh))
+    if not rows or tuple(rows[0]) != LOG_COLUMNS:
+        got = rows[0] if rows else []
+        raise ConfigError(f"{path}: header = {','.join(got)[:80]}: not the amtc flight-log columns")
+    body = rows[1:]
+    n = len(body)
+    idx = {name: i for i, name in enumerate(LOG_COLUMNS)}
+    try:
+        num = np.array(
+            [[float(r[i]) for i in range(len(LOG_COLUMNS)) if LOG_COLUMNS[i] != "mode"] for r in body],
+            dtype=np.float64,
+        ).reshape(n, len(LOG_COLUMNS) - 1)
+    except (ValueError, IndexError) as exc:
+        raise ConfigError(f"{path}: a row does not parse: {exc}") from None
+    # Column positions in the numeric array (mode removed).
+    def col(name: str) -> int:
+        i = idx[name]
+        return i if i < idx["mode"] else i - 1
+
+    xs = [col(nm) for nm in STATE_NAMES]
+    xds = [col(f"xd_{nm}") for nm in STATE_NAMES]
+    us = [col(f"u_{nm}") for nm in ACTUATOR_NAMES]
+    sats = [col(f"sat_{i}") for i in range(5)]
+    return FlightLog(
+        t_s=num[:, col("t_s")],
+        x=num[:, xs],
+        x_d=num[:, xds],
+        u=num[:, us],
+        mode=np.array([r[idx["mode"]] for r in body], dtype=np.str_),
+        task_id=num[:, col("task_id")].astype(np.int64),
+        alpha=num[:, col("alpha")],
+        saturated=num[:, sats] != 0.0,
+        u_min=None if u_min is None else np.asarray(u_min, dtype=np.float64),
+        u_max=None if u_max is None else np.asarray(u_max, dtype=np.float64),
+    )
+
+
+def _event_cell(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return _f(value)
+    if isinstance(value, (dict, list)):
+        return json.dumps(value, sort_keys=True, separators=(",", ":"))
+    return str(value)
+
+
+def write_events_csv(events: Sequence[Mapping[str, Any]], path: str | Path) -> None:
+    """Write events (dicts with ``t_s, source, kind, task_id, detail``) as CSV.
+
+    ``task_id`` None is written empty; a dict/list ``detail`` as compact sorted JSON.
+
+    Parameters
+    ----------
+    events : sequence of mappings
+        The run's events, in time order.
+    path : str or Path
+        Output file.
+    """
+    with open(path, "w", encoding="utf-8", newline="") as fh:
+        writer = csv.writer(fh, lineterminator="\n")
+        writer.writerow(EVENT_COLUMNS)
+        for ev in events:
+            writer.writerow([_event_cell(ev.get(c)) for c in EVENT_COLUMNS])
+
+
+def read_events_csv(path: str | Path) -> list[dict[str, Any]]:
+    """Read an events CSV written by :func:`write_events_csv`.
+
+    Parameters
+    ----------
+    path : str or Path
+        The CSV file.
+
+    Returns
+    -------
+    list of dict
+        ``t_s`` as float, ``task_id`` as int or None, ``source``/``kind``/``detail`` as str.
+    """
+    with open(path, encoding="utf-8", newline="") as fh:
+        reader = csv.DictReader(fh)
+        out = []
+        for row in reader:
+            out.append({
+                "t_s": float(row["t_s"]),
+                "source": row["source"],
+                "kind": row["kind"],
+                "task_id": int(row["task_id"]) if row["task_id"] else None,
+                "detail": row["detail"],
+            })
+    return out

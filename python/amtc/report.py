@@ -1,0 +1,348 @@
+"""The flight report: the plots a person looks at after a run (SPEC §8), and one HTML page.
+
+:func:`write_report` draws, with matplotlib's Agg backend (no display needed):
+``path3d.png`` (flown path vs set-point path), ``position_error.png``, ``speed.png``,
+``heading.png``, ``modes.png`` (mode/transition timeline, blending gain α, task
+boundaries), ``actuators.png`` and ``rotor_rpm.png``; then ``report.html``, a single
+self-contained file (the PNGs embedded as base64 data URIs, no external references) with
+the run's header, the summary figures, the plots and the events table.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")  # before pyplot: never needs a display
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.artist import Artist  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.patches import Patch  # noqa: E402
+from numpy.typing import ArrayLike  # noqa: E402
+
+from amtc.metrics import ACTUATOR_NAMES, FlightLog, wrap_pi  # noqa: E402
+
+__all__ = ["PLOTS", "write_report"]
+
+#: The report's plots, in page order: file name and caption.
+PLOTS: tuple[tuple[str, str], ...] = (
+    ("path3d.png", "Flown path and set-point path"),
+    ("position_error.png", "Position error (set point − actual)"),
+    ("speed.png", "Speed: actual and commanded"),
+    ("heading.png", "Heading: actual and commanded"),
+    ("modes.png", "Active mode / transition, blending gain α, task boundaries"),
+    ("actuators.png", "Actuators and their limits"),
+    ("rotor_rpm.png", "Rotor speed"),
+)
+
+_ACTUATOR_LABELS = ("throttle [-]", "collective [rad]", "lon. cyclic [rad]", "lat. cyclic [rad]", "pedal [rad]")
+_DPI = 100
+
+
+def _save(fig: Figure, path: Path) -> None:
+    fig.savefig(path, dpi=_DPI, metadata={"Software": None})
+    plt.close(fig)
+
+
+def _plot_path3d(log: FlightLog, plan_ned_ft: np.ndarray | None, path: Path) -> None:
+    fig = plt.figure(figsize=(8, 6.5))
+    ax = fig.add_subplot(projection="3d")
+    # North, east, altitude (−z): the picture a pilot expects, not z-down.
+    n, e, h = log.x[:, 0], log.x[:, 1], -log.x[:, 2]
+    nd, ed, hd = log.x_d[:, 0], log.x_d[:, 1], -log.x_d[:, 2]
+    ax.plot(n, e, h, "-", color="tab:blue", lw=1.5, label="flown")
+    ax.plot(nd, ed, hd, "--", color="tab:orange", lw=1.2, label="set point")
+    if plan_ned_ft is not None and len(plan_ned_ft):
+        ax.plot(plan_ned_ft[:, 0], plan_ned_ft[:, 1], -plan_ned_ft[:, 2], ":", marker="D", ms=5,
+                color="tab:gray", lw=0.8, label="plan")
+    if len(log):
+        ax.scatter([n[0]], [e[0]], [h[0]], color="tab:green", s=50, marker="o", label="start", depthshade=False)
+        ax.scatter([n[-1]], [e[-1]], [h[-1]], color="tab:red", s=60, marker="X", label="end", depthshade=False)
+        pts = np.concatenate([np.column_stack([n, e, h]), np.column_stack([nd, ed, hd])])
+        pts = pts[np.all(np.isfinite(pts), axis=1)]
+        if len(pts):
+            lo, hi = pts.min(axis=0), pts.max(axis=0)
+            span = np.maximum(hi - lo, 1.0)
+            # Equal scale horizontally; altitude exaggerated up to 4× so a 10 ft climb
+            # over a mile is still visible.
+            horiz = max(span[0], span[1])
+            mid = 0.5 * (lo + hi)
+            ax.set_xlim(mid[0] - horiz / 2, mid[0] + horiz / 2)
+            ax.set_ylim(mid[1] - horiz / 2, mid[1] + horiz / 2)
+            vert = max(span[2], horiz / 4.0 / 4.0)
+            ax.set_zlim(mid[2] - vert / 2 - 1, mid[2] + vert / 2 + 1)
+            ax.set_box_aspect((1, 1, 0.25 + 0.75 * min(1.0, 4 * vert / horiz)))
+    ax.set_xlabel("north [ft]")
+    ax.set_ylabel("east [ft]")
+    ax.set_zlabel("altitude [ft]")
+    ax.legend(loc="upper left")
+    _save(fig, path)
+
+
+def _plot_position_error(log: FlightLog, path: Path) -> None:
+    err = log.x_d[:, 0:3] - log.x[:, 0:3]
+    fig, (ax0, ax1) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    ax0.plot(log.t_s, np.linalg.norm(err, axis=1), color="k", lw=1.2)
+    ax0.set_ylabel("‖e‖ 3-D [ft]")
+    ax0.grid(True, alpha=0.3)
+    for i, label in enumerate(("north", "east", "down")):
+        ax1.plot(log.t_s, err[:, i], lw=1.0, label=label)
+    ax1.set_ylabel("error per axis [ft]")
+    ax1.set_xlabel("time [s]")
+    ax1.legend(loc="upper right", ncol=3)
+    ax1.grid(True, alpha=0.3)
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def _plot_speed(log: FlightLog, path: Path) -> None:
+    fig, ax = plt.subplots(figsize=(9, 4))
+    ax.plot(log.t_s, log.speed_ft_s(), color="tab:blue", label="actual ‖v‖")
+    ax.plot(log.t_s, log.speed_d_ft_s(), "--", color="tab:orange", label="commanded ‖v_d‖")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("speed [ft/s]")
+    ax.legend(loc="upper right")
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def _plot_heading(log: FlightLog, path: Path) -> None:
+    # Unwrap the command, then draw the actual heading as command − wrapped error, so the
+    # two curves stay together across ±180° instead of jumping by 360°.
+    psi_d = np.unwrap(log.x_d[:, 5]) if len(log) else log.x_d[:, 5]
+    psi = psi_d - wrap_pi(log.x_d[:, 5] - log.x[:, 5])
+    fig, ax = plt.subplots(figsize=(9, 4))
+    ax.plot(log.t_s, np.degrees(psi), color="tab:blue", label="actual ψ")
+    ax.plot(log.t_s, np.degrees(psi_d), "--", color="tab:orange", label="commanded ψ_d")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("heading [deg] (unwrapped)")
+    ax.legend(loc="upper right")
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def _runs(labels: Sequence[str]) -> list[tuple[int, int, str]]:
+    """Maximal runs of equal labels: (first index, last index + 1, label)."""
+    out: list[tuple[int, int, str]] = []
+    start = 0
+    for k in range(1, len(labels) + 1):
+        if k == len(labels) or labels[k] != labels[start]:
+            out.append((start, k, labels[start]))
+            start = k
+    return out
+
+
+def _plot_modes(log: FlightLog, events: Sequence[Mapping[str, Any]], path: Path) -> None:
+    labels = [lab or "none" for lab in log.mode.tolist()]
+    # Local modes first, then transitions, each in order of first appearance: stable colours.
+    order = list(dict.fromkeys(lab for lab in labels if "~" not in lab))
+    order += list(dict.fromkeys(lab for lab in labels if "~" in lab))
+    cmap = plt.get_cmap("tab20")
+    colours = {lab: cmap(i % 20) for i, lab in enumerate(order)}
+    fig, ax = plt.subplots(figsize=(10, 4.5))
+    t = log.t_s
+    dur = log.sample_durations_s()
+    for a, b, lab in _runs(labels):
+        ax.axvspan(t[a], t[b - 1] + dur[b - 1], color=colours[lab], alpha=0.35, lw=0)
+    ax.plot(t, log.alpha, color="k", lw=1.3, label="α (blending gain)")
+    # Task boundaries: where the running task changes in the log.
+    if len(log) > 1:
+        for k in np.flatnonzero(np.diff(log.task_id) != 0) + 1:
+            ax.axvline(t[k], color="tab:gray", lw=0.8, ls="--")
+    for ev in events:
+        kind = str(ev.get("kind", ""))
+        if "fail" in kind or "preempt" in kind:
+            ax.axvline(float(ev.get("t_s", math.nan)), color="tab:red", lw=1.2)
+    ax.set_ylim(-0.05, 1.05)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("α [-]")
+    handles: list[Artist] = [Patch(color=colours[lab], alpha=0.35, label=lab) for lab in order]
+    handles.append(Line2D([], [], color="k", label="α"))
+    handles.append(Line2D([], [], color="tab:gray", ls="--", label="task boundary"))
+    handles.append(Line2D([], [], color="tab:red", label="task failure"))
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def _plot_actuators(log: FlightLog, path: Path) -> None:
+    fig, axes = plt.subplots(5, 1, figsize=(9, 10), sharex=True)
+    for j, ax in enumerate(axes):
+        ax.plot(log.t_s, log.u[:, j], color="tab:blue", lw=1.0)
+        sat = log.saturated[:, j]
+        if np.any(sat):
+            ax.plot(log.t_s[sat], log.u[sat, j], ".", color="tab:red", ms=3, label="saturated")
+            ax.legend(loc="upper right", fontsize="small")
+        if log.u_min is not None and log.u_max is not None:
+            ax.axhline(log.u_min[j], color="tab:red", ls="--", lw=0.8)
+            ax.axhline(log.u_max[j], color="tab:red", ls="--", lw=0.8)
+        ax.set_ylabel(_ACTUATOR_LABELS[j], fontsize="small")
+        ax.grid(True, alpha=0.3)
+    axes[0].set_title("dashed: position limits")
+    axes[-1].set_xlabel("time [s]")
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def _plot_rotor(log: FlightLog, path: Path) -> None:
+    fig, ax = plt.subplots(figsize=(9, 4))
+    ax.plot(log.t_s, log.x[:, 12], color="tab:blue", label="actual Ω")
+    ax.plot(log.t_s, log.x_d[:, 12], "--", color="tab:orange", label="set point Ω_d")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("rotor speed [rpm]")
+    ax.legend(loc="upper right")
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def _flatten(prefix: str, value: Any, out: list[tuple[str, str]]) -> None:
+    if isinstance(value, Mapping):
+        for k, v in value.items():
+            _flatten(f"{prefix}.{k}" if prefix else str(k), v, out)
+    elif isinstance(value, (list, tuple)):
+        if prefix.startswith("control.") and len(value) == len(ACTUATOR_NAMES):
+            for name, v in zip(ACTUATOR_NAMES, value):
+                _flatten(f"{prefix}.{name}", v, out)
+        else:
+            out.append((prefix, ", ".join(_num(v) for v in value)))
+    else:
+        out.append((prefix, _num(value)))
+
+
+def _num(v: Any) -> str:
+    if v is None:
+        return "—"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return str(v)
+
+
+def _html(summary: Mapping[str, Any], events: Sequence[Mapping[str, Any]], images: list[tuple[str, str, bytes]]) -> str:
+    esc = html.escape
+    rows: list[tuple[str, str]] = []
+    _flatten("", summary, rows)
+    head = (
+        f"<h1>amtc flight report: {esc(str(summary.get('scenario', '?')))}</h1>\n"
+        f"<p>controller <b>{esc(str(summary.get('controller', '?')))}</b> · completed "
+        f"<b>{esc(_num(summary.get('completed')))}</b> · flight time {esc(_num(summary.get('flight_time_s')))} s</p>\n"
+    )
+    table = "<table>\n<tr><th>metric</th><th>value</th></tr>\n" + "".join(
+        f"<tr><td>{esc(k)}</td><td>{esc(v)}</td></tr>\n" for k, v in rows
+    ) + "</table>\n"
+    figs = "".join(
+        f'<figure><img alt="{esc(name)}" src="data:image/png;base64,{base64.b64encode(data).decode("ascii")}">'
+        f"<figcaption>{esc(caption)}</figcaption></figure>\n"
+        for name, caption, data in images
+    )
+    ev_rows = "".join(
+        "<tr>"
+        + "".join(
+            f"<td>{esc(_event_text(ev.get(c)))}</td>" for c in ("t_s", "source", "kind", "task_id", "detail")
+        )
+        + "</tr>\n"
+        for ev in events
+    )
+    ev_table = (
+        "<table>\n<tr><th>t [s]</th><th>source</th><th>kind</th><th>task</th><th>detail</th></tr>\n"
+        + ev_rows
+        + "</table>\n"
+    )
+    style = (
+        "body{font-family:sans-serif;max-width:1100px;margin:1em auto;padding:0 1em}"
+        "table{border-collapse:collapse;margin:0.5em 0}td,th{border:1px solid #ccc;padding:2px 8px;"
+        "text-align:left;font-size:0.9em}figure{margin:1em 0}img{max-width:100%}"
+    )
+    return (
+        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
+        f"<title>amtc report: {esc(str(summary.get('scenario', '?')))}</title>\n"
+        f"<style>{style}</style>\n</head>\n<body>\n"
+        + head
+        + "<h2>Summary</h2>\n"
+        + table
+        + "<h2>Plots</h2>\n"
+        + figs
+        + f"<h2>Events ({len(events)})</h2>\n"
+        + ev_table
+        + "</body>\n</html>\n"
+    )
+
+
+def _event_text(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return f"{v:.3f}"
+    if isinstance(v, (dict, list)):
+        return json.dumps(v, sort_keys=True)
+    return str(v)
+
+
+def write_report(
+    out_dir: str | Path,
+    log: FlightLog,
+    summary: Mapping[str, Any],
+    events: Sequence[Mapping[str, Any]],
+    plan_path: ArrayLike | None = None,
+) -> Path:
+    """Write the plots and ``report.html`` of a run into ``out_dir``.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        Output directory (created if missing).
+    log : FlightLog
+        The run's log.
+    summary : Mapping
+        From :func:`amtc.metrics.summarize`.
+    events : sequence of mappings
+        The run's events (``t_s, source, kind, task_id, detail``).
+    plan_path : array_like, shape (m, 3), optional
+        Planned waypoints, NED ft (e.g. the start and the mission's waypoints), drawn as
+        markers in ``path3d.png``; the set-point path itself comes from ``log.x_d``.
+
+    Returns
+    -------
+    Path
+        The ``report.html`` written.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    plan = None if plan_path is None else np.asarray(plan_path, dtype=np.float64).reshape(-1, 3)
+    drawers = {
+        "path3d.png": lambda p: _plot_path3d(log, plan, p),
+        "position_error.png": lambda p: _plot_position_error(log, p),
+        "speed.png": lambda p: _plot_speed(log, p),
+        "heading.png": lambda p: _plot_heading(log, p),
+        "modes.png": lambda p: _plot_modes(log, events, p),
+        "actuators.png": lambda p: _plot_actuators(log, p),
+        "rotor_rpm.png": lambda p: _plot_rotor(log, p),
+    }
+    images: list[tuple[str, str, bytes]] = []
+    for name, caption in PLOTS:
+        before = set(plt.get_fignums())
+        try:
+            drawers[name](out / name)
+        finally:
+            # A drawer that raised leaves its figure open; close only ours.
+            for num in set(plt.get_fignums()) - before:
+                plt.close(num)
+        images.append((name, caption, (out / name).read_bytes()))
+    html_path = out / "report.html"
+    html_path.write_text(_html(summary, events, images), encoding="utf-8")
+    return html_path
+

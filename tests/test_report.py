@@ -1,0 +1,88 @@
+"""The flight report: every plot written, non-trivial, embedded in a self-contained page."""
+
+from __future__ import annotations
+
+import base64
+import re
+from pathlib import Path
+
+import matplotlib.image as mpimg
+import matplotlib.pyplot as plt
+import numpy as np
+from amtc.metrics import FlightLog, summarize
+from amtc.report import PLOTS, write_report
+
+U_MIN = np.array([0.0, -0.1, -0.2, -0.2, -0.3])
+U_MAX = np.array([1.0, 0.3, 0.2, 0.2, 0.3])
+
+
+def synthetic_flight(n: int = 3000, dt_s: float = 0.02) -> FlightLog:
+    """Hover, accelerate along north while turning past ±180°, with a transition label."""
+    t = np.arange(n) * dt_s
+    rng = np.random.default_rng(5)
+    speed = np.clip((t - 10.0) * 2.0, 0.0, 30.0)
+    psi_d = np.radians(170.0 + 0.5 * t)  # crosses 180° → wraps to −180°
+    psi_d = (psi_d + np.pi) % (2 * np.pi) - np.pi
+    x_d = np.zeros((n, 13))
+    x_d[:, 0] = np.cumsum(speed) * dt_s
+    x_d[:, 1] = 20.0 * np.sin(t / 10.0)
+    x_d[:, 2] = -50.0 - 0.1 * t
+    x_d[:, 5] = psi_d
+    x_d[:, 6] = speed
+    x_d[:, 12] = 850.0
+    x = x_d + rng.normal(scale=[1, 1, 0.5, 0.01, 0.01, 0.02, 0.3, 0.3, 0.1, 0.01, 0.01, 0.01, 3], size=(n, 13))
+    u = np.clip(0.5 * (U_MIN + U_MAX) + rng.normal(scale=0.05, size=(n, 5)), U_MIN, U_MAX)
+    sat = (u <= U_MIN) | (u >= U_MAX)
+    mode = np.where(t < 10, "hover", np.where(t < 25, "hover~fwd20", "fwd20"))
+    alpha = np.where((t >= 10) & (t < 25), (t - 10) / 15, np.nan)
+    task = np.where(t < 10, 0, np.where(t < 40, 1, 2))
+    return FlightLog(t_s=t, x=x, x_d=x_d, u=u, mode=mode, task_id=task, alpha=alpha, saturated=sat,
+                     u_min=U_MIN, u_max=U_MAX)
+
+
+EVENTS = [
+    {"t_s": 0.0, "source": "planner", "kind": "task_start", "task_id": 0, "detail": "hover <5 s>"},
+    {"t_s": 10.0, "source": "traj", "kind": "task_success", "task_id": 0, "detail": ""},
+    {"t_s": 40.0, "source": "traj", "kind": "task_failure", "task_id": 1, "detail": "position_tolerance"},
+]
+
+
+def test_report_written_self_contained(tmp_path: Path) -> None:
+    log = synthetic_flight()
+    summary = summarize(log, scenario="synthetic", controller="switched",
+                        tasks={"total": 3, "succeeded": 1, "failed": 1}, completed=False, wall_time_s=1.5,
+                        mode_names=("hover", "fwd20", "fwd50"))
+    open_before = set(plt.get_fignums())
+    html_path = write_report(tmp_path / "out", log, summary, EVENTS, plan_path=[[0, 0, -50], [1000, 0, -55]])
+    assert set(plt.get_fignums()) == open_before  # every figure closed
+    assert html_path == tmp_path / "out" / "report.html"
+    page = html_path.read_text(encoding="utf-8")
+
+    images = re.findall(r'<img [^>]*src="data:image/png;base64,([A-Za-z0-9+/=]+)"', page)
+    assert len(images) == 7 == len(PLOTS)
+    # No external references: the only src/href values are data URIs.
+    assert not re.search(r'(src|href)="(?!data:)', page)
+    assert "http://" not in page and "https://" not in page and "<script" not in page and "<link" not in page
+    # Header, summary table, events (HTML-escaped).
+    assert "synthetic" in page and "switched" in page and "completed <b>no</b>" in page
+    assert "position_error_ft.rms" in page and "control.max_step_change.throttle" in page
+    assert "hover &lt;5 s&gt;" in page and "position_tolerance" in page
+
+    for (name, _), b64 in zip(PLOTS, images):
+        png = tmp_path / "out" / name
+        assert png.is_file() and png.stat().st_size > 5000, name
+        assert base64.b64decode(b64) == png.read_bytes(), name
+        pixels = mpimg.imread(png)
+        assert pixels.ndim == 3 and pixels.shape[0] > 200 and pixels.shape[1] > 300, name
+        assert float(np.var(pixels[..., :3])) > 1e-3, name  # not a blank canvas
+
+
+def test_report_handles_a_log_without_limits_or_events(tmp_path: Path) -> None:
+    full = synthetic_flight(n=50)
+    log = FlightLog(t_s=full.t_s, x=full.x, x_d=full.x_d, u=full.u, mode=np.array([""] * 50),
+                    task_id=np.full(50, -1), alpha=np.full(50, np.nan), saturated=full.saturated)
+    summary = summarize(log, scenario="bare", controller="hover-lqr",
+                        tasks={"total": 0, "succeeded": 0, "failed": 0}, completed=True, wall_time_s=0.0)
+    page = write_report(tmp_path, log, summary, []).read_text(encoding="utf-8")
+    assert page.count("data:image/png;base64,") == 7
+    assert "Events (0)" in page

@@ -104,6 +104,139 @@ def linearize(
         typer.echo(f"  {re:+.4f} {im:+.4f}j")
 
 
+@app.command()
+def hold(
+    speed: float = typer.Option(..., "--speed", help="Trim speed to hold, ft/s."),
+    seconds: float = typer.Option(20.0, "--seconds", help="Flight time, s."),
+    heading: float = typer.Option(0.0, "--heading", help="Heading to hold, deg."),
+    offset_ft: float = typer.Option(5.0, "--offset-ft", help="Start position error, ft (split equally on the three axes)."),
+    heading_error_deg: float = typer.Option(5.0, "--heading-error-deg", help="Start heading error, deg (start heading = heading − E)."),
+    speed_error_ft_s: float = typer.Option(2.0, "--speed-error-ft-s", help="Start speed error along the heading, ft/s."),
+    dt: float = typer.Option(0.02, "--dt", help="Control period, s."),
+    vehicle: str = typer.Option("rmax", "--vehicle", help="Built-in vehicle name or vehicle TOML file."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Fly the nonlinear plant under one speed's local LQR from a perturbed start."""
+    from amtc import hold as hold_mod
+
+    try:
+        res = hold_mod.fly_hold(
+            speed,
+            seconds=seconds,
+            heading_deg=heading,
+            offset_ft=offset_ft,
+            heading_error_deg=heading_error_deg,
+            speed_error_ft_s=speed_error_ft_s,
+            dt=dt,
+            vehicle=vehicle,
+        )
+    except InfeasibleError as exc:
+        _fail(exc, 1)
+    except AmtcError as exc:
+        _fail(exc, 2)
+    if as_json:
+        _print_json(res.to_dict())
+        return
+    typer.echo(json.dumps(res.to_dict(), indent=2))
+
+
+@app.command()
+def scenarios() -> None:
+    """List the built-in scenarios."""
+    from amtc.scenario import builtin_scenarios, load_scenario
+
+    for name in builtin_scenarios():
+        sc = load_scenario(name)
+        typer.echo(f"{name:14s} {sc.description or ''}")
+
+
+def _fly_with_progress(scenario: str, *, out: Path, controller: Optional[str], seed: Optional[int], quiet: bool):
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from amtc.flight import fly as fly_fn
+    from amtc.scenario import load_scenario
+
+    sc = load_scenario(scenario)
+    if quiet:
+        return fly_fn(sc, controller=controller, seed=seed, out_dir=out)
+    with Progress(
+        TextColumn("[bold]flying[/] {task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed:.0f}/{task.total:.0f} s simulated"),
+        TimeElapsedColumn(),
+        transient=True,
+    ) as bar:
+        task = bar.add_task(sc.name, total=float(sc.duration_limit_s))
+
+        def cb(t: float, total: float) -> None:
+            bar.update(task, completed=t)
+
+        res = fly_fn(sc, controller=controller, seed=seed, out_dir=out, progress=cb)
+        bar.update(task, completed=float(sc.duration_limit_s))
+    return res
+
+
+def _summary_line(s: dict) -> str:
+    pe = s["position_error_ft"]
+    return (
+        f"{s['scenario']} with {s['controller']}: {'completed' if s['completed'] else 'NOT completed'}; "
+        f"tasks {s['tasks']['succeeded']}/{s['tasks']['total']} succeeded; "
+        f"position error rms {pe['rms']:.2f} ft, max {pe['max']:.2f} ft; "
+        f"flight {s['flight_time_s']:.1f} s in {s['wall_time_s']:.1f} s wall"
+    )
+
+
+@app.command()
+def fly(
+    scenario: str = typer.Argument(..., help="Built-in scenario name (see `amtc scenarios`) or a scenario YAML file."),
+    out: Path = typer.Option(Path("out"), "--out", help="Output directory."),
+    controller: Optional[str] = typer.Option(None, "--controller", help="Controller implementation (overrides the scenario)."),
+    seed: Optional[int] = typer.Option(None, "--seed", help="Turbulence seed (overrides the scenario)."),
+    quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
+) -> None:
+    """Fly a scenario in simulation; write log.csv, events.csv, summary.json and report.html.
+
+    Exit status 0 when the flight completed, 1 when it failed (outputs still written),
+    2 for a bad scenario or option.
+    """
+    try:
+        res = _fly_with_progress(scenario, out=out, controller=controller, seed=seed, quiet=quiet)
+    except AmtcError as exc:
+        _fail(exc, 2)
+    typer.echo(_summary_line(res.summary))
+    typer.echo(f"report: {out / 'report.html'}")
+    if not res.completed:
+        raise typer.Exit(1)
+
+
+@app.command()
+def demo(out: Path = typer.Option(Path("out"), "--out", help="Output directory.")) -> None:
+    """Hold each mode of the RMax under its local LQR, then fly the paper mission."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from amtc import hold as hold_mod
+
+    console = Console()
+    t = Table(title="Local LQR holds on the nonlinear plant (start 5 ft, 5°, 2 ft/s off; 20 s)")
+    for col in ("mode", "final pos (ft)", "final speed (ft/s)", "final heading (°)", "max pos (ft)", "saturated"):
+        t.add_column(col, justify="right")
+    for name, v in (("hover", 0.0), ("fwd20", 20.0), ("fwd50", 50.0)):
+        r = hold_mod.fly_hold(v).to_dict()
+        f, m = r["final"], r["max"]
+        t.add_row(name, f"{f['position_ft']:.3f}", f"{f['speed_ft_s']:.3f}", f"{f['heading_deg']:.3f}",
+                  f"{m['position_ft']:.2f}", f"{r['saturated_fraction']:.3f}")
+    console.print(t)
+    try:
+        res = _fly_with_progress("paper", out=out, controller=None, seed=None, quiet=False)
+    except AmtcError as exc:
+        _fail(exc, 2)
+    console.print(_summary_line(res.summary))
+    console.print(f"report: {(out / 'report.html').resolve()}")
+    if not res.completed:
+        raise typer.Exit(1)
+
+
 def main() -> None:  # pragma: no cover - console entry point
     app()
 

@@ -21,11 +21,15 @@ pub mod error;
 pub mod fnn;
 pub mod lq;
 pub mod mission;
+pub mod plant;
 pub mod rls;
 pub mod runtime;
+pub mod sim;
 pub mod state;
 pub mod task;
 pub mod trajectory;
 pub mod units;
+pub mod vehicle;
+pub mod wind;
 
 pub use error::{AmtcError, Result};

@@ -27,15 +27,14 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 use crate::angles::wrap_pi;
-use crate::state::{all_finite, ix, iu, Input, State, Vec3, NU, NX};
+use crate::state::{all_finite, iu, ix, Input, State, Vec3, NU, NX};
 use crate::units::{FT_LBF_S_PER_HP, G_FT_S2, RAD_S_PER_RPM, RPM_PER_RAD_S};
 use crate::vehicle::{ActuatorLimits, VehicleParams};
 use crate::wind::WindModel;
 
-/// Outer (flapping ↔ inflow) fixed-point passes.
-const N_OUTER: usize = 5;
-/// Newton steps on the induced velocity per outer pass.
-const N_INNER: usize = 6;
+/// Newton steps on the induced velocity (quadratic convergence from the axial start;
+/// a test checks these reach the fully converged solution).
+const N_NEWTON: usize = 8;
 /// Smoothing of |v| and of the momentum-theory speed, ft/s.
 const EPS_SPEED_FT_S: f64 = 0.5;
 /// Below this fraction of nominal rotor speed the aerodynamics use the floor value.
@@ -92,7 +91,17 @@ struct RotorConsts {
 }
 
 impl RotorConsts {
-    fn new(rho: f64, radius: f64, chord: f64, blades: u32, a: f64, twist: f64, cd0: f64, kappa: f64) -> Self {
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        rho: f64,
+        radius: f64,
+        chord: f64,
+        blades: u32,
+        a: f64,
+        twist: f64,
+        cd0: f64,
+        kappa: f64,
+    ) -> Self {
         let area = std::f64::consts::PI * radius * radius;
         let solidity = blades as f64 * chord / (std::f64::consts::PI * radius);
         RotorConsts {
@@ -111,6 +120,8 @@ impl RotorConsts {
 struct RotorSolution {
     thrust_lbf: f64,
     inflow_ft_s: f64,
+    /// Velocity of the hub opposite to the thrust, normal to the tip-path plane.
+    w_r_ft_s: f64,
     power_ft_lbf_s: f64,
     induced_power_ft_lbf_s: f64,
     profile_power_ft_lbf_s: f64,
@@ -118,41 +129,52 @@ struct RotorSolution {
 
 /// Blade element + momentum with uniform inflow (Heffley & Mnich):
 /// `T = ρ a B c R ΩR/4 · (w_b − v_i)`, `w_b = w_r + ΩR[⅔θ0(1 + 3/2 μ²) + ½θtw(1 + μ²)]`,
-/// momentum `T = 2ρA v_i sqrt(V_t² + (v_i − w_r)²)`.
-/// `w_r` is the velocity of the hub opposite to the thrust (air flowing up through the disc),
-/// `vt2` the squared in-plane speed. Newton from `v0` for a fixed number of steps.
-fn solve_rotor(rc: &RotorConsts, omega: f64, theta0: f64, w_r: f64, vt2: f64, v0: f64, steps: usize) -> RotorSolution {
+/// momentum `T = 2ρA v_i sqrt(V_t² + (v_i − w_r)²)`, `V_t² = u² + v²` in shaft axes.
+/// `w_r` (velocity of the hub opposite to the thrust: air flowing up through the disc) is
+/// affine in `v_i`, `w_r = c0 + c1·v_i`, because the tip-path-plane tilt that enters it
+/// (Heffley's `w_r = w + a1·u − b1·v`) is itself affine in the inflow ratio; eliminating
+/// it leaves one scalar equation in `v_i`, solved by a fixed number of Newton steps.
+fn solve_rotor(
+    rc: &RotorConsts,
+    omega: f64,
+    theta0: f64,
+    c0: f64,
+    c1: f64,
+    vt2: f64,
+    steps: usize,
+) -> RotorSolution {
     let tip = omega * rc.radius_ft;
-    let mu2 = vt2.max(0.0) / (tip * tip);
+    let mu2 = vt2 / (tip * tip);
     let c_theta = theta0 * (2.0 / 3.0) * (1.0 + 1.5 * mu2) + 0.5 * rc.twist_rad * (1.0 + mu2);
-    let w_b = w_r + tip * c_theta;
     let kt = rc.kt_per_tip_speed * tip;
     let eps2 = EPS_SPEED_FT_S * EPS_SPEED_FT_S;
-    let mut v = v0;
+    let mut v = axial_start(rc, tip, kt, c_theta, c0);
     for _ in 0..steps {
+        let w_r = c0 + c1 * v;
         let d = v - w_r;
         let s = (vt2 + d * d + eps2).sqrt();
-        let g = rc.two_rho_area * v * s - kt * (w_b - v);
-        let dg = rc.two_rho_area * (s + v * d / s) + kt;
+        let g = rc.two_rho_area * v * s - kt * (w_r + tip * c_theta - v);
+        let dg = rc.two_rho_area * (s + v * d * (1.0 - c1) / s) + kt * (1.0 - c1);
         v -= g / dg;
     }
-    let thrust = kt * (w_b - v);
+    let w_r = c0 + c1 * v;
+    let thrust = kt * (w_r + tip * c_theta - v);
     let induced = thrust * rc.induced_power_factor * v;
     let profile = rc.profile_coeff * omega * omega * omega * (1.0 + 4.6 * mu2);
     RotorSolution {
         thrust_lbf: thrust,
         inflow_ft_s: v,
+        w_r_ft_s: w_r,
         power_ft_lbf_s: induced - thrust * w_r + profile,
         induced_power_ft_lbf_s: induced,
         profile_power_ft_lbf_s: profile,
     }
 }
 
-/// Start of the Newton iteration: the axial-flow solution `2ρA v² = K_T (w_b − v)`.
-fn axial_start(rc: &RotorConsts, omega: f64, theta0: f64, w_r: f64) -> f64 {
-    let tip = omega * rc.radius_ft;
-    let kt = rc.kt_per_tip_speed * tip;
-    let w_b = w_r + tip * (theta0 * 2.0 / 3.0 + 0.5 * rc.twist_rad);
+/// Start of the Newton iteration: the axial-flow solution `2ρA v² = K_T (w_b − v)`
+/// (the discriminant guard acts only in strong climb at low collective, far from trim).
+fn axial_start(rc: &RotorConsts, tip: f64, kt: f64, c_theta: f64, w_r: f64) -> f64 {
+    let w_b = w_r + tip * c_theta;
     let disc = kt * kt + 4.0 * rc.two_rho_area * kt * w_b;
     (-kt + disc.max(0.0).sqrt()) / (2.0 * rc.two_rho_area)
 }
@@ -160,7 +182,15 @@ fn axial_start(rc: &RotorConsts, omega: f64, theta0: f64, w_r: f64) -> f64 {
 /// Force of a lifting surface normal to its plane, with a smooth stall limit:
 /// `½ρ S V² C_Lmax tanh(a·u_s·w_n / (C_Lmax V²))` ≈ `½ρ S a u w_n` at small angles.
 #[inline]
-fn surface_force(rho: f64, area: f64, a: f64, cl_max: f64, u_along: f64, w_normal: f64, v2: f64) -> f64 {
+fn surface_force(
+    rho: f64,
+    area: f64,
+    a: f64,
+    cl_max: f64,
+    u_along: f64,
+    w_normal: f64,
+    v2: f64,
+) -> f64 {
     if area <= 0.0 {
         return 0.0;
     }
@@ -174,7 +204,11 @@ pub fn body_rates(phi: f64, theta: f64, eta_dot: &Vec3) -> Vec3 {
     let (sphi, cphi) = phi.sin_cos();
     let (sth, cth) = theta.sin_cos();
     let (phid, thetad, psid) = (eta_dot.x, eta_dot.y, eta_dot.z);
-    Vec3::new(phid - psid * sth, thetad * cphi + psid * sphi * cth, -thetad * sphi + psid * cphi * cth)
+    Vec3::new(
+        phid - psid * sth,
+        thetad * cphi + psid * sphi * cth,
+        -thetad * sphi + psid * cphi * cth,
+    )
 }
 
 /// Euler-angle accelerations from the body angular acceleration:
@@ -221,17 +255,42 @@ impl Helicopter {
     pub fn new(params: VehicleParams) -> Helicopter {
         let m = &params.mass;
         let inertia = Matrix3::new(
-            m.ixx_slug_ft2, 0.0, -m.ixz_slug_ft2,
-            0.0, m.iyy_slug_ft2, 0.0,
-            -m.ixz_slug_ft2, 0.0, m.izz_slug_ft2,
+            m.ixx_slug_ft2,
+            0.0,
+            -m.ixz_slug_ft2,
+            0.0,
+            m.iyy_slug_ft2,
+            0.0,
+            -m.ixz_slug_ft2,
+            0.0,
+            m.izz_slug_ft2,
         );
         let inertia_inv = inertia.try_inverse().unwrap_or_else(Matrix3::identity);
         let rho = params.atmosphere.density_slug_ft3;
         let mr = &params.main_rotor;
         let tr = &params.tail_rotor;
-        let main = RotorConsts::new(rho, mr.radius_ft, mr.chord_ft, mr.blades, mr.lift_slope_per_rad, mr.twist_rad, mr.profile_drag_coeff, mr.induced_power_factor);
-        let tail = RotorConsts::new(rho, tr.radius_ft, tr.chord_ft, tr.blades, tr.lift_slope_per_rad, tr.twist_rad, tr.profile_drag_coeff, tr.induced_power_factor);
-        let lock_number = rho * mr.lift_slope_per_rad * mr.chord_ft * mr.radius_ft.powi(4) / mr.blade_flap_inertia_slug_ft2;
+        let main = RotorConsts::new(
+            rho,
+            mr.radius_ft,
+            mr.chord_ft,
+            mr.blades,
+            mr.lift_slope_per_rad,
+            mr.twist_rad,
+            mr.profile_drag_coeff,
+            mr.induced_power_factor,
+        );
+        let tail = RotorConsts::new(
+            rho,
+            tr.radius_ft,
+            tr.chord_ft,
+            tr.blades,
+            tr.lift_slope_per_rad,
+            tr.twist_rad,
+            tr.profile_drag_coeff,
+            tr.induced_power_factor,
+        );
+        let lock_number = rho * mr.lift_slope_per_rad * mr.chord_ft * mr.radius_ft.powi(4)
+            / mr.blade_flap_inertia_slug_ft2;
         let omega_nom = params.nominal_omega_rad_s();
         let hs = &params.horizontal_stabilizer;
         let vf = &params.vertical_fin;
@@ -252,6 +311,15 @@ impl Helicopter {
             engine_torque_max_ft_lbf: params.max_power_ft_lbf_s() / omega_nom,
             params,
         }
+    }
+
+    /// Validate `params` (see [`VehicleParams::validate`]) and build the plant.
+    ///
+    /// # Errors
+    /// [`crate::error::AmtcError::Config`] naming the offending key.
+    pub fn try_new(params: VehicleParams, source_name: &str) -> crate::error::Result<Helicopter> {
+        params.validate(source_name)?;
+        Ok(Helicopter::new(params))
     }
 
     /// The parameters the plant was built from.
@@ -282,13 +350,26 @@ impl Helicopter {
     }
 
     /// Same as [`Helicopter::derivatives`], filling `diag` with intermediate quantities.
-    pub fn evaluate(&self, x: &State, u: &Input, wind_ned_ft_s: &Vec3, diag: &mut Diagnostics) -> State {
-        self.evaluate_passes(x, u, wind_ned_ft_s, diag, N_OUTER, N_INNER)
+    pub fn evaluate(
+        &self,
+        x: &State,
+        u: &Input,
+        wind_ned_ft_s: &Vec3,
+        diag: &mut Diagnostics,
+    ) -> State {
+        self.evaluate_steps(x, u, wind_ned_ft_s, diag, N_NEWTON)
     }
 
-    /// The model with a chosen number of flapping↔inflow passes and Newton steps (tests
-    /// compare the fixed counts against a fully converged solution).
-    fn evaluate_passes(&self, x: &State, u: &Input, wind_ned_ft_s: &Vec3, diag: &mut Diagnostics, n_outer: usize, n_inner: usize) -> State {
+    /// The model with a chosen number of inflow Newton steps (a test compares the fixed
+    /// count against a fully converged solution).
+    fn evaluate_steps(
+        &self,
+        x: &State,
+        u: &Input,
+        wind_ned_ft_s: &Vec3,
+        diag: &mut Diagnostics,
+        n_newton: usize,
+    ) -> State {
         let (phi, theta, psi) = (x[ix::PHI], x[ix::THETA], x[ix::PSI]);
         let (phid, thetad, psid) = (x[ix::PHI_DOT], x[ix::THETA_DOT], x[ix::PSI_DOT]);
 
@@ -303,49 +384,54 @@ impl Helicopter {
         let om = omega_rad_s.max(OMEGA_FLOOR_FRAC * self.omega_nom);
         let tip = om * self.main.radius_ft;
 
-        // ---- Main rotor: quasi-steady flapping ↔ uniform inflow, fixed passes.
+        // ---- Main rotor: quasi-steady flapping and uniform inflow.
+        // Flapping (tip-path-plane tilt relative to the shaft, aft a1 and right b1) from the
+        // hinged-blade flap equation, quasi-steady: blowback along the wind (per unit μ,
+        // `f_long`) and coning-induced tilt toward the advancing side (`g_lat`), rotated
+        // from wind into shaft axes, which keeps them linear in (μx, μy) and smooth through
+        // hover; the disc lags the shaft (−16/γ·q̄, −16/γ·p̄) and precesses (+p̄ in a1, −q̄
+        // in b1) for a CCW rotor; cyclic tilts the disc directly. Both a1 and b1 are affine
+        // in the inflow ratio λ: `a1 = A0 + A1 λ`, `b1 = B0 + B1 λ`.
         let v_hub = v_air_b + omega_b.cross(&self.r_hub);
         let mu_x = v_hub.x / tip;
         let mu_y = v_hub.y / tip;
-        let mu2_shaft = mu_x * mu_x + mu_y * mu_y;
+        let mu2 = mu_x * mu_x + mu_y * mu_y;
         let theta0 = u[iu::COLLECTIVE];
         let twist = self.main.twist_rad;
         let gamma = self.lock_number;
         let (p_bar, q_bar) = (p / om, q / om);
-        let mut vi = axial_start(&self.main, om, theta0, v_hub.z);
-        let mut a1 = 0.0;
-        let mut b1 = 0.0;
-        let mut beta0 = 0.0;
-        let mut t_hat = Vec3::new(0.0, 0.0, -1.0);
-        let mut sol = RotorSolution { thrust_lbf: 0.0, inflow_ft_s: vi, power_ft_lbf_s: 0.0, induced_power_ft_lbf_s: 0.0, profile_power_ft_lbf_s: 0.0 };
-        let v_hub2 = v_hub.norm_squared();
-        for pass in 0..n_outer {
-            // Inflow ratio through the disc (positive down) from the current pass.
-            let w_r_now = -v_hub.dot(&t_hat);
-            let lambda = (vi - w_r_now) / tip;
-            beta0 = gamma / 8.0 * (theta0 * (1.0 + mu2_shaft) + 0.8 * twist * (1.0 + 5.0 / 6.0 * mu2_shaft) - 4.0 / 3.0 * lambda);
-            // Blowback (per unit μ, along the wind) and coning-induced tilt toward the
-            // advancing side, rotated from wind axes into shaft axes (linear in μx, μy,
-            // so smooth through hover). Rate terms from the hinged-blade flap equation:
-            // the disc lags the shaft (−16/γ·q̄) and precesses (±p̄, q̄) for a CCW rotor.
-            let f_long = (8.0 / 3.0 * theta0 + 2.0 * twist - 2.0 * lambda) / (1.0 - 0.5 * mu2_shaft);
-            let g_lat = (4.0 / 3.0 * beta0) / (1.0 + 0.5 * mu2_shaft);
-            a1 = f_long * mu_x + g_lat * mu_y - u[iu::LON_CYCLIC] + p_bar - 16.0 / gamma * q_bar;
-            b1 = g_lat * mu_x - f_long * mu_y + u[iu::LAT_CYCLIC] - q_bar - 16.0 / gamma * p_bar;
-            let (sa, ca) = a1.sin_cos();
-            let (sb, cb) = b1.sin_cos();
-            t_hat = Vec3::new(-sa * cb, sb, -ca * cb);
-            let w_r = -v_hub.dot(&t_hat);
-            let vt2 = v_hub2 - w_r * w_r;
-            let steps = if pass == 0 { n_inner + 2 } else { n_inner };
-            sol = solve_rotor(&self.main, om, theta0, w_r, vt2, vi, steps);
-            vi = sol.inflow_ft_s;
-        }
+        let long_den = 1.0 - 0.5 * mu2;
+        let lat_den = 1.0 + 0.5 * mu2;
+        let beta0_0 = gamma / 8.0 * (theta0 * (1.0 + mu2) + 0.8 * twist * (1.0 + 5.0 / 6.0 * mu2));
+        let beta0_1 = -gamma / 6.0;
+        let f0 = (8.0 / 3.0 * theta0 + 2.0 * twist) / long_den;
+        let f1 = -2.0 / long_den;
+        let g0 = 4.0 / 3.0 * beta0_0 / lat_den;
+        let g1 = 4.0 / 3.0 * beta0_1 / lat_den;
+        let a1_0 = f0 * mu_x + g0 * mu_y - u[iu::LON_CYCLIC] + p_bar - 16.0 / gamma * q_bar;
+        let a1_1 = f1 * mu_x + g1 * mu_y;
+        let b1_0 = g0 * mu_x - f0 * mu_y + u[iu::LAT_CYCLIC] - q_bar - 16.0 / gamma * p_bar;
+        let b1_1 = g1 * mu_x - f1 * mu_y;
+        // Heffley's w_r = w + a1·u − b1·v with λ = (v_i − w_r)/ΩR gives w_r = c0 + c1·v_i.
+        let w0 = v_hub.z + v_hub.x * a1_0 - v_hub.y * b1_0;
+        let w1 = (v_hub.x * a1_1 - v_hub.y * b1_1) / tip;
+        let c0 = w0 / (1.0 + w1);
+        let c1 = w1 / (1.0 + w1);
+        let vt2 = v_hub.x * v_hub.x + v_hub.y * v_hub.y;
+        let sol = solve_rotor(&self.main, om, theta0, c0, c1, vt2, n_newton);
+        let vi = sol.inflow_ft_s;
+        let lambda = (vi - sol.w_r_ft_s) / tip;
+        let a1 = a1_0 + a1_1 * lambda;
+        let b1 = b1_0 + b1_1 * lambda;
+        let beta0 = beta0_0 + beta0_1 * lambda;
+        let (sa, ca) = a1.sin_cos();
+        let (sb, cb) = b1.sin_cos();
+        let t_hat = Vec3::new(-sa * cb, sb, -ca * cb);
         let main_force = t_hat * sol.thrust_lbf;
         let main_torque = sol.power_ft_lbf_s / om;
         let k_beta = self.params.main_rotor.hub_stiffness_ft_lbf_per_rad;
-        let mut moment = self.r_hub.cross(&main_force)
-            + Vec3::new(k_beta * b1, k_beta * a1, main_torque);
+        let mut moment =
+            self.r_hub.cross(&main_force) + Vec3::new(k_beta * b1, k_beta * a1, main_torque);
         let mut force = main_force;
 
         // ---- Tail rotor: thrust along +y, geared to the main rotor.
@@ -354,8 +440,15 @@ impl Helicopter {
         let v_tr = v_air_b + omega_b.cross(&self.r_tail);
         let w_r_t = -v_tr.y;
         let vt2_t = v_tr.x * v_tr.x + v_tr.z * v_tr.z;
-        let v0_t = axial_start(&self.tail, om_t, u[iu::PEDAL], w_r_t);
-        let tail = solve_rotor(&self.tail, om_t, u[iu::PEDAL], w_r_t, vt2_t, v0_t, n_inner + 4);
+        let tail = solve_rotor(
+            &self.tail,
+            om_t,
+            u[iu::PEDAL],
+            w_r_t,
+            0.0,
+            vt2_t,
+            n_newton + 2,
+        );
         let tail_force = Vec3::new(0.0, tail.thrust_lbf, 0.0);
         let tail_torque = tail.power_ft_lbf_s / om_t;
         force += tail_force;
@@ -375,11 +468,35 @@ impl Helicopter {
         let hs = &self.params.horizontal_stabilizer;
         let v_hs = v_air_b + omega_b.cross(&self.r_hs);
         let w_hs = v_hs.z - hs.downwash_factor * vi;
-        let f_hs = Vec3::new(0.0, 0.0, surface_force(self.rho, hs.area_ft2, hs.lift_slope_per_rad, hs.max_lift_coeff, v_hs.x, w_hs, v_hs.x * v_hs.x + w_hs * w_hs));
+        let f_hs = Vec3::new(
+            0.0,
+            0.0,
+            surface_force(
+                self.rho,
+                hs.area_ft2,
+                hs.lift_slope_per_rad,
+                hs.max_lift_coeff,
+                v_hs.x,
+                w_hs,
+                v_hs.x * v_hs.x + w_hs * w_hs,
+            ),
+        );
         let vf = &self.params.vertical_fin;
         let v_vf = v_air_b + omega_b.cross(&self.r_vf);
         let v_vfy = v_vf.y - vf.downwash_factor * vi;
-        let f_vf = Vec3::new(0.0, surface_force(self.rho, vf.area_ft2, vf.lift_slope_per_rad, vf.max_lift_coeff, v_vf.x, v_vfy, v_vf.x * v_vf.x + v_vfy * v_vfy), 0.0);
+        let f_vf = Vec3::new(
+            0.0,
+            surface_force(
+                self.rho,
+                vf.area_ft2,
+                vf.lift_slope_per_rad,
+                vf.max_lift_coeff,
+                v_vf.x,
+                v_vfy,
+                v_vf.x * v_vf.x + v_vfy * v_vfy,
+            ),
+            0.0,
+        );
         force += f_hs + f_vf;
         moment += self.r_hs.cross(&f_hs) + self.r_vf.cross(&f_vf);
 
@@ -428,7 +545,7 @@ impl Helicopter {
             a1_rad: a1,
             b1_rad: b1,
             coning_rad: beta0,
-            advance_ratio: mu2_shaft.sqrt(),
+            advance_ratio: mu2.sqrt(),
             rotor_speed_rad_s: omega_rad_s,
             force_body_lbf: force,
             moment_body_ft_lbf: moment,
@@ -458,7 +575,10 @@ pub struct PlantConfig {
 
 impl Default for PlantConfig {
     fn default() -> Self {
-        PlantConfig { substep_s: 0.002, sensor_noise: None }
+        PlantConfig {
+            substep_s: 0.002,
+            sensor_noise: None,
+        }
     }
 }
 
@@ -497,12 +617,30 @@ pub struct SimulatedVehicle {
     noise_rng: ChaCha8Rng,
 }
 
+/// `v` limited to `[lo, hi]` without `f64::clamp`'s panic on unordered bounds.
+#[inline]
+fn clamp_no_panic(v: f64, lo: f64, hi: f64) -> f64 {
+    if v > hi {
+        hi
+    } else if v < lo {
+        lo
+    } else {
+        v
+    }
+}
+
 /// Largest number of substeps one `step` call performs.
 const MAX_SUBSTEPS: usize = 1_000_000;
 
 impl SimulatedVehicle {
     /// A vehicle at `x0` with `u0` applied (clamped into the position limits).
-    pub fn new(heli: Helicopter, x0: State, u0: Input, wind: WindModel, config: PlantConfig) -> Self {
+    pub fn new(
+        heli: Helicopter,
+        x0: State,
+        u0: Input,
+        wind: WindModel,
+        config: PlantConfig,
+    ) -> Self {
         let seed = config.sensor_noise.as_ref().map(|n| n.seed).unwrap_or(0);
         let u_applied = heli.limits().clamp(&u0);
         let wind_now = wind.steady_ned_ft_s;
@@ -549,7 +687,7 @@ impl SimulatedVehicle {
                 let max_du = lim.rate_per_s[i] * h;
                 let outside = !(target[i] >= lim.min[i] && target[i] <= lim.max[i]);
                 status.position_limited[i] |= outside;
-                let reachable = target[i].clamp(lim.min[i], lim.max[i]);
+                let reachable = clamp_no_panic(target[i], lim.min[i], lim.max[i]);
                 let du = reachable - self.u_applied[i];
                 let next = if du > max_du {
                     status.rate_limited[i] = true;
@@ -560,7 +698,7 @@ impl SimulatedVehicle {
                 } else {
                     reachable
                 };
-                self.u_applied[i] = next.clamp(lim.min[i], lim.max[i]);
+                self.u_applied[i] = clamp_no_panic(next, lim.min[i], lim.max[i]);
             }
             let airspeed = {
                 let v = Vec3::new(self.x[ix::VX], self.x[ix::VY], self.x[ix::VZ]);
@@ -568,7 +706,13 @@ impl SimulatedVehicle {
             };
             let altitude_ft = -self.x[ix::Z];
             self.wind_now_ned_ft_s = self.wind.sample(h, airspeed, altitude_ft, self.x[ix::PSI]);
-            let next = rk4(&self.heli, &self.x, &self.u_applied, &self.wind_now_ned_ft_s, h);
+            let next = rk4(
+                &self.heli,
+                &self.x,
+                &self.u_applied,
+                &self.wind_now_ned_ft_s,
+                h,
+            );
             if !all_finite(&next) {
                 status.non_finite = true;
                 break;

@@ -3,6 +3,8 @@
 
 use nalgebra::{SMatrix, SVector, UnitQuaternion};
 
+use crate::state::MatA;
+
 use super::*;
 use crate::vehicle::VehicleParams;
 
@@ -28,7 +30,15 @@ fn trim_state(heli: &Helicopter, z: &V7, speed: f64, psi: f64) -> (State, Input)
 fn trim_residual(heli: &Helicopter, z: &V7, speed: f64, psi: f64) -> V7 {
     let (x, u) = trim_state(heli, z, speed, psi);
     let d = heli.derivatives(&x, &u, &Vec3::zeros());
-    V7::from_column_slice(&[d[ix::VX], d[ix::VY], d[ix::VZ], d[ix::PHI_DOT], d[ix::THETA_DOT], d[ix::PSI_DOT], d[ix::RPM] / 100.0])
+    V7::from_column_slice(&[
+        d[ix::VX],
+        d[ix::VY],
+        d[ix::VZ],
+        d[ix::PHI_DOT],
+        d[ix::THETA_DOT],
+        d[ix::PSI_DOT],
+        d[ix::RPM] / 100.0,
+    ])
 }
 
 /// Level flight at `speed` ft/s along heading `psi`: solve for (φ, θ, δt, δc, δmp, δmr, δp).
@@ -46,14 +56,18 @@ fn trim(heli: &Helicopter, speed: f64, psi: f64) -> (State, Input) {
             zp[k] += h;
             let mut zm = z;
             zm[k] -= h;
-            let col = (trim_residual(heli, &zp, speed, psi) - trim_residual(heli, &zm, speed, psi)) / (2.0 * h);
+            let col = (trim_residual(heli, &zp, speed, psi) - trim_residual(heli, &zm, speed, psi))
+                / (2.0 * h);
             j.set_column(k, &col);
         }
         let dz = j.lu().solve(&(-r)).expect("trim Jacobian singular");
         z += dz;
     }
     let r = trim_residual(heli, &z, speed, psi);
-    assert!(r.norm() < 1e-9, "trim at {speed} ft/s did not converge: residual {r:?}");
+    assert!(
+        r.norm() < 1e-9,
+        "trim at {speed} ft/s did not converge: residual {r:?}"
+    );
     trim_state(heli, &z, speed, psi)
 }
 
@@ -62,7 +76,6 @@ fn diag_at(heli: &Helicopter, x: &State, u: &Input) -> Diagnostics {
     heli.evaluate(x, u, &Vec3::zeros(), &mut d);
     d
 }
-
 
 const SPEEDS: [f64; 8] = [0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0];
 
@@ -81,7 +94,10 @@ fn trims_print_table() {
         );
         let lim = heli.limits();
         for i in 0..NU {
-            assert!(u[i] > lim.min[i] && u[i] < lim.max[i], "trim at {v} ft/s outside limits: {u:?}");
+            assert!(
+                u[i] > lim.min[i] && u[i] < lim.max[i],
+                "trim at {v} ft/s outside limits: {u:?}"
+            );
         }
     }
 }
@@ -96,8 +112,16 @@ fn hover_power_is_rmax_like() {
     let area = std::f64::consts::PI * p.main_rotor.radius_ft.powi(2);
     // Ideal induced power T^1.5 / sqrt(2ρA) at the weight (rmax.md: about 8.7 hp).
     let ideal_hp = |t: f64| t.powf(1.5) / (2.0 * rho * area).sqrt() / 550.0;
-    assert!((ideal_hp(207.0) - 8.7).abs() < 0.1, "ideal {}", ideal_hp(207.0));
-    assert!(d.shaft_power_hp > 12.0 && d.shaft_power_hp < 19.0, "hover shaft power {}", d.shaft_power_hp);
+    assert!(
+        (ideal_hp(207.0) - 8.7).abs() < 0.1,
+        "ideal {}",
+        ideal_hp(207.0)
+    );
+    assert!(
+        d.shaft_power_hp > 12.0 && d.shaft_power_hp < 19.0,
+        "hover shaft power {}",
+        d.shaft_power_hp
+    );
     assert!(u[iu::THROTTLE] < 1.0 && u[iu::THROTTLE] > 0.3);
     // Figure of merit of the main rotor at its actual thrust.
     let fm = ideal_hp(d.main_thrust_lbf) / d.main_power_hp;
@@ -122,17 +146,37 @@ fn power_bucket_and_nose_down_trend() {
         power.push(diag_at(&heli, &x, &u).shaft_power_hp);
         pitch.push(x[ix::THETA]);
     }
-    let (imin, pmin) = power.iter().enumerate().fold((0, f64::INFINITY), |acc, (i, &p)| if p < acc.1 { (i, p) } else { acc });
-    assert!(SPEEDS[imin] >= 30.0 && SPEEDS[imin] < 70.0, "bucket minimum at {} ft/s: {power:?}", SPEEDS[imin]);
-    assert!(power[power.len() - 1] > pmin && power[0] > pmin * 1.3, "{power:?}");
+    let (imin, pmin) =
+        power.iter().enumerate().fold(
+            (0, f64::INFINITY),
+            |acc, (i, &p)| if p < acc.1 { (i, p) } else { acc },
+        );
+    assert!(
+        SPEEDS[imin] >= 30.0 && SPEEDS[imin] < 70.0,
+        "bucket minimum at {} ft/s: {power:?}",
+        SPEEDS[imin]
+    );
+    assert!(
+        power[power.len() - 1] > pmin && power[0] > pmin * 1.3,
+        "{power:?}"
+    );
     for i in 0..imin {
-        assert!(power[i + 1] < power[i], "power must fall toward the bucket: {power:?}");
+        assert!(
+            power[i + 1] < power[i],
+            "power must fall toward the bucket: {power:?}"
+        );
     }
     for i in imin..power.len() - 1 {
-        assert!(power[i + 1] > power[i], "power must rise after the bucket: {power:?}");
+        assert!(
+            power[i + 1] > power[i],
+            "power must rise after the bucket: {power:?}"
+        );
     }
     for i in 0..pitch.len() - 1 {
-        assert!(pitch[i + 1] < pitch[i], "pitch must go nose-down with speed: {pitch:?}");
+        assert!(
+            pitch[i + 1] < pitch[i],
+            "pitch must go nose-down with speed: {pitch:?}"
+        );
     }
     assert!(pitch[pitch.len() - 1] < -0.03);
 }
@@ -156,7 +200,8 @@ fn hover_roll_and_lateral_cyclic_balance_tail_rotor() {
     // force T·sin(b1) plus the weight component W·sin φ·cos θ cancels the tail thrust
     // (fuselage side force is zero in still air).
     let w = heli.params().weight_lb();
-    let side = d.main_thrust_lbf * d.b1_rad.sin() + d.tail_thrust_lbf + w * phi.sin() * x[ix::THETA].cos();
+    let side =
+        d.main_thrust_lbf * d.b1_rad.sin() + d.tail_thrust_lbf + w * phi.sin() * x[ix::THETA].cos();
     assert!(side.abs() < 0.05, "side-force balance {side}");
     // Yaw: the tail-rotor moment arm balances the main-rotor torque.
     let arm = heli.params().tail_rotor.arm_ft;
@@ -195,13 +240,13 @@ fn linearize(heli: &Helicopter, x: &State, u: &Input, h: f64) -> MatA {
         xp[k] += hk;
         let mut xm = *x;
         xm[k] -= hk;
-        let col = (heli.derivatives(&xp, u, &Vec3::zeros()) - heli.derivatives(&xm, u, &Vec3::zeros())) / (2.0 * hk);
+        let col = (heli.derivatives(&xp, u, &Vec3::zeros())
+            - heli.derivatives(&xm, u, &Vec3::zeros()))
+            / (2.0 * hk);
         a.set_column(k, &col);
     }
     a
 }
-
-use crate::state::MatA;
 
 #[test]
 fn hover_linearization_has_rmax_like_modes() {
@@ -214,7 +259,12 @@ fn hover_linearization_has_rmax_like_modes() {
     for i in 0..NX {
         for j in 0..NX {
             let scale = a[(i, j)].abs().max(1e-3);
-            assert!((a[(i, j)] - a2[(i, j)]).abs() < 1e-5 * scale, "A[{i},{j}] {} vs {}", a[(i, j)], a2[(i, j)]);
+            assert!(
+                (a[(i, j)] - a2[(i, j)]).abs() < 1e-5 * scale,
+                "A[{i},{j}] {} vs {}",
+                a[(i, j)],
+                a2[(i, j)]
+            );
         }
     }
     let z_w = a[(ix::VZ, ix::VZ)];
@@ -242,15 +292,19 @@ fn hover_linearization_has_rmax_like_modes() {
             }
         }
     }
-    assert!(found, "no low-frequency unstable/lightly damped oscillatory pair: {eig:?}");
+    assert!(
+        found,
+        "no low-frequency unstable/lightly damped oscillatory pair: {eig:?}"
+    );
 }
 
-/// The fixed counts of flapping↔inflow passes and Newton steps reproduce the converged
+/// The fixed count of inflow Newton steps reproduces the converged
 /// solution (so the cheap evaluation is the model, not an approximation of it).
 #[test]
 fn fixed_iterations_are_converged() {
     let heli = rmax();
     let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let mut worst: f64 = 0.0;
     for &v in &SPEEDS {
         let (x, u) = trim(&heli, v, 0.0);
         for trial in 0..20 {
@@ -275,11 +329,13 @@ fn fixed_iterations_are_converged() {
             }
             let mut d = Diagnostics::default();
             let fast = heli.evaluate(&xp, &up, &Vec3::zeros(), &mut d);
-            let slow = heli.evaluate_passes(&xp, &up, &Vec3::zeros(), &mut d, 40, 40);
+            let slow = heli.evaluate_steps(&xp, &up, &Vec3::zeros(), &mut d, 60);
             let err = (fast - slow).norm() / slow.norm().max(1.0);
-            assert!(err < 1e-12, "V {v} trial {trial}: rel err {err:e}");
+            worst = worst.max(err);
+            assert!(err < 1e-13, "V {v} trial {trial}: rel err {err:e}");
         }
     }
+    eprintln!("worst relative error of the fixed iteration counts: {worst:e}");
 }
 
 #[test]
@@ -289,7 +345,11 @@ fn heave_response_to_collective_is_physical() {
     let mut up = u;
     up[iu::COLLECTIVE] += 0.01;
     let d = heli.derivatives(&x, &up, &Vec3::zeros());
-    assert!(d[ix::VZ] < -0.5, "more collective must climb: {}", d[ix::VZ]);
+    assert!(
+        d[ix::VZ] < -0.5,
+        "more collective must climb: {}",
+        d[ix::VZ]
+    );
     assert!(d[ix::RPM] < 0.0, "more collective must load the rotor");
     let mut up = u;
     up[iu::THROTTLE] += 0.05;
@@ -297,27 +357,52 @@ fn heave_response_to_collective_is_physical() {
     let mut up = u;
     up[iu::LON_CYCLIC] += 0.01;
     let d = heli.derivatives(&x, &up, &Vec3::zeros());
-    assert!(d[ix::THETA_DOT] < 0.0 && d[ix::VX] > 0.0, "forward cyclic: nose down, accelerate");
+    assert!(
+        d[ix::THETA_DOT] < 0.0 && d[ix::VX] > 0.0,
+        "forward cyclic: nose down, accelerate"
+    );
     let mut up = u;
     up[iu::LAT_CYCLIC] += 0.01;
     let d = heli.derivatives(&x, &up, &Vec3::zeros());
-    assert!(d[ix::PHI_DOT] > 0.0 && d[ix::VY] > 0.0, "right cyclic: roll right, move right");
+    assert!(
+        d[ix::PHI_DOT] > 0.0 && d[ix::VY] > 0.0,
+        "right cyclic: roll right, move right"
+    );
     let mut up = u;
     up[iu::PEDAL] += 0.01;
-    assert!(heli.derivatives(&x, &up, &Vec3::zeros())[ix::PSI_DOT] < 0.0, "more tail thrust: nose left");
+    assert!(
+        heli.derivatives(&x, &up, &Vec3::zeros())[ix::PSI_DOT] < 0.0,
+        "more tail thrust: nose left"
+    );
 }
 
 /// Euler-angle kinematics of the model against an independent quaternion integration
 /// of the same body-rate history.
 #[test]
 fn euler_kinematics_match_quaternion_integration() {
-    let omega = |t: f64| Vec3::new(0.8 * (1.3 * t).sin(), 0.5 * (0.7 * t).cos() - 0.2, 0.6 * (0.9 * t + 0.4).sin());
-    let omega_dot = |t: f64| Vec3::new(0.8 * 1.3 * (1.3 * t).cos(), -0.5 * 0.7 * (0.7 * t).sin(), 0.6 * 0.9 * (0.9 * t + 0.4).cos());
+    let omega = |t: f64| {
+        Vec3::new(
+            0.8 * (1.3 * t).sin(),
+            0.5 * (0.7 * t).cos() - 0.2,
+            0.6 * (0.9 * t + 0.4).sin(),
+        )
+    };
+    let omega_dot = |t: f64| {
+        Vec3::new(
+            0.8 * 1.3 * (1.3 * t).cos(),
+            -0.5 * 0.7 * (0.7 * t).sin(),
+            0.6 * 0.9 * (0.9 * t + 0.4).cos(),
+        )
+    };
     let (phi0, th0, psi0) = (0.2, -0.3, 2.5);
     let w_inv = |phi: f64, th: f64, w: &Vec3| {
         // η̇ = W⁻¹ ω (standard 3-2-1 form, written out here independently).
         let (s, c) = phi.sin_cos();
-        Vec3::new(w.x + (w.y * s + w.z * c) * th.tan(), w.y * c - w.z * s, (w.y * s + w.z * c) / th.cos())
+        Vec3::new(
+            w.x + (w.y * s + w.z * c) * th.tan(),
+            w.y * c - w.z * s,
+            (w.y * s + w.z * c) / th.cos(),
+        )
     };
     // Model side: state (η, η̇) with η̈ = euler_accel(η, η̇, ω̇(t)).
     let f = |t: f64, y: &SVector<f64, 6>| {
@@ -354,17 +439,29 @@ fn euler_kinematics_match_quaternion_integration() {
         t += h;
         // The model's body rates from (η, η̇) reproduce the prescribed history.
         let w_model = body_rates(y[0], y[1], &Vec3::new(y[3], y[4], y[5]));
-        assert!((w_model - omega(t)).norm() < 1e-8, "t {t}: {w_model:?} vs {:?}", omega(t));
+        assert!(
+            (w_model - omega(t)).norm() < 1e-8,
+            "t {t}: {w_model:?} vs {:?}",
+            omega(t)
+        );
     }
     let r_quat = UnitQuaternion::from_quaternion(q).to_rotation_matrix();
     let r_euler = Rotation3::from_euler_angles(y[0], y[1], y[2]);
     let r_elem = quat(y[0], y[1], y[2]).to_rotation_matrix();
-    assert!((r_euler.matrix() - r_elem.matrix()).norm() < 1e-12, "nalgebra 3-2-1 order");
-    assert!((r_quat.matrix() - r_euler.matrix()).norm() < 1e-9, "attitude mismatch {:?} vs {:?}", r_quat, r_euler);
+    assert!(
+        (r_euler.matrix() - r_elem.matrix()).norm() < 1e-12,
+        "nalgebra 3-2-1 order"
+    );
+    assert!(
+        (r_quat.matrix() - r_euler.matrix()).norm() < 1e-9,
+        "attitude mismatch {:?} vs {:?}",
+        r_quat,
+        r_euler
+    );
 }
 
-/// Translational dynamics: with the rotor stopped... not usable; instead check the NED
-/// acceleration equals the body force rotated plus gravity, from the diagnostics.
+/// Translational dynamics against an independent rotation matrix: NED acceleration =
+/// R(φ,θ,ψ)·F_body/m + g, and the air-relative body velocity = Rᵀ(v − wind).
 #[test]
 fn translational_acceleration_is_force_over_mass_plus_gravity() {
     let heli = rmax();
@@ -385,9 +482,15 @@ fn translational_acceleration_is_force_over_mass_plus_gravity() {
     let (st, ct) = x[ix::THETA].sin_cos();
     let (sp, cp) = x[ix::PSI].sin_cos();
     let r = nalgebra::Matrix3::new(
-        ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp,
-        ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp,
-        -st, sf * ct, cf * ct,
+        ct * cp,
+        sf * st * cp - cf * sp,
+        cf * st * cp + sf * sp,
+        ct * sp,
+        sf * st * sp + cf * cp,
+        cf * st * sp - sf * cp,
+        -st,
+        sf * ct,
+        cf * ct,
     );
     let m = heli.params().mass_slug();
     let acc = r * d.force_body_lbf / m + Vec3::new(0.0, 0.0, crate::units::G_FT_S2);
@@ -408,7 +511,10 @@ fn perturbed_start() -> (Helicopter, State, Input) {
 }
 
 fn fly(heli: &Helicopter, x: &State, u: &Input, substep: f64, t: f64) -> State {
-    let cfg = PlantConfig { substep_s: substep, sensor_noise: None };
+    let cfg = PlantConfig {
+        substep_s: substep,
+        sensor_noise: None,
+    };
     let mut sim = SimulatedVehicle::new(heli.clone(), *x, *u, WindModel::calm(), cfg);
     let st = sim.step(u, t);
     assert!(!st.non_finite && st.rate_limited.iter().all(|r| !r));
@@ -440,9 +546,16 @@ fn actuator_rate_and_position_limits_are_enforced_and_reported() {
     cmd[iu::COLLECTIVE] += 0.1;
     let st = sim.step(&cmd, 0.02);
     assert!(st.rate_limited[iu::COLLECTIVE] && !st.position_limited[iu::COLLECTIVE]);
-    assert!(st.rate_limited.iter().enumerate().all(|(i, &r)| r == (i == iu::COLLECTIVE)));
+    assert!(st
+        .rate_limited
+        .iter()
+        .enumerate()
+        .all(|(i, &r)| r == (i == iu::COLLECTIVE)));
     let moved = sim.applied_input()[iu::COLLECTIVE] - u[iu::COLLECTIVE];
-    assert!((moved - lim.rate_per_s[iu::COLLECTIVE] * 0.02).abs() < 1e-12, "moved {moved}");
+    assert!(
+        (moved - lim.rate_per_s[iu::COLLECTIVE] * 0.02).abs() < 1e-12,
+        "moved {moved}"
+    );
     // Command beyond the limit: the applied value stops at the limit and it is reported.
     let mut cmd = *sim.applied_input();
     cmd[iu::LAT_CYCLIC] = 5.0;
@@ -452,7 +565,10 @@ fn actuator_rate_and_position_limits_are_enforced_and_reported() {
         assert!(last.position_limited[iu::LAT_CYCLIC]);
     }
     assert_eq!(sim.applied_input()[iu::LAT_CYCLIC], lim.max[iu::LAT_CYCLIC]);
-    assert!(!last.rate_limited[iu::LAT_CYCLIC], "at rest on the limit: not rate-limited");
+    assert!(
+        !last.rate_limited[iu::LAT_CYCLIC],
+        "at rest on the limit: not rate-limited"
+    );
     // Non-finite command: the last applied input is held, the state stays finite.
     let held = *sim.applied_input();
     let mut bad = cmd;
@@ -468,9 +584,27 @@ fn actuator_rate_and_position_limits_are_enforced_and_reported() {
 #[test]
 fn simulation_is_deterministic_and_seeded() {
     let (heli, x, u) = perturbed_start();
-    let noise = |seed| SensorNoise { std: State::from_element(0.01), bias: State::zeros(), seed };
-    let wind = |seed| WindModel { steady_ned_ft_s: Vec3::new(5.0, 0.0, 0.0), turbulence: Some(crate::wind::Dryden::new(2.0, seed).unwrap()) };
-    let make = |seed| SimulatedVehicle::new(heli.clone(), x, u, wind(seed), PlantConfig { substep_s: 0.002, sensor_noise: Some(noise(seed)) });
+    let noise = |seed| SensorNoise {
+        std: State::from_element(0.01),
+        bias: State::zeros(),
+        seed,
+    };
+    let wind = |seed| WindModel {
+        steady_ned_ft_s: Vec3::new(5.0, 0.0, 0.0),
+        turbulence: Some(crate::wind::Dryden::new(2.0, seed).unwrap()),
+    };
+    let make = |seed| {
+        SimulatedVehicle::new(
+            heli.clone(),
+            x,
+            u,
+            wind(seed),
+            PlantConfig {
+                substep_s: 0.002,
+                sensor_noise: Some(noise(seed)),
+            },
+        )
+    };
     let mut a = make(1);
     let mut b = make(1);
     let mut c = make(2);
@@ -500,10 +634,22 @@ fn simulation_is_deterministic_and_seeded() {
 fn payload_change_at_run_time() {
     let heli = rmax();
     let (x, u) = trim(&heli, 0.0, 0.0);
-    let mut sim = SimulatedVehicle::new(heli.clone(), x, u, WindModel::calm(), PlantConfig::default());
-    sim.set_helicopter(Helicopter::new(heli.params().with_weight_lb(240.0).unwrap()));
+    let mut sim = SimulatedVehicle::new(
+        heli.clone(),
+        x,
+        u,
+        WindModel::calm(),
+        PlantConfig::default(),
+    );
+    sim.set_helicopter(Helicopter::new(
+        heli.params().with_weight_lb(240.0).unwrap(),
+    ));
     sim.step(&u, 0.5);
-    assert!(sim.state()[ix::VZ] > 1.0, "heavier vehicle must sink: {}", sim.state()[ix::VZ]);
+    assert!(
+        sim.state()[ix::VZ] > 1.0,
+        "heavier vehicle must sink: {}",
+        sim.state()[ix::VZ]
+    );
     // The lighter trim itself is a true equilibrium of the plant (stays put over 0.5 s).
     let mut sim0 = SimulatedVehicle::new(heli, x, u, WindModel::calm(), PlantConfig::default());
     sim0.step(&u, 0.5);

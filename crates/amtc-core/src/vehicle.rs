@@ -103,6 +103,14 @@ pub struct EngineParams {
 }
 
 /// Air.
+/// Performance figures used at design time (trim range, trim schedule).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PerformanceParams {
+    /// Top level-flight speed, ft/s: trims are sought from 0 up to this.
+    pub top_speed_ft_s: f64,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AtmosphereParams {
@@ -169,9 +177,10 @@ pub struct VehicleParams {
     pub engine: EngineParams,
     pub atmosphere: AtmosphereParams,
     pub actuators: ActuatorParams,
+    pub performance: PerformanceParams,
 }
 
-const SECTIONS: [&str; 9] = [
+const SECTIONS: [&str; 10] = [
     "mass",
     "main_rotor",
     "tail_rotor",
@@ -181,6 +190,7 @@ const SECTIONS: [&str; 9] = [
     "engine",
     "atmosphere",
     "actuators",
+    "performance",
 ];
 
 /// First `` `name` `` in a serde message (the key serde complains about).
@@ -196,9 +206,9 @@ fn section<T: for<'de> Deserialize<'de>>(
     name: &str,
     source_name: &str,
 ) -> Result<T> {
-    let value = table.get(name).ok_or_else(|| {
-        AmtcError::config(source_name, name, "<missing>", "missing table")
-    })?;
+    let value = table
+        .get(name)
+        .ok_or_else(|| AmtcError::config(source_name, name, "<missing>", "missing table"))?;
     T::deserialize(value.clone()).map_err(|e| {
         let msg = e.to_string();
         let key = backticked(&msg).unwrap_or("?");
@@ -206,11 +216,19 @@ fn section<T: for<'de> Deserialize<'de>>(
             .get(key)
             .map(|v| v.to_string())
             .unwrap_or_else(|| "<missing>".to_string());
-        AmtcError::config(source_name, format!("{name}.{key}"), value, msg.trim().to_string())
+        AmtcError::config(
+            source_name,
+            format!("{name}.{key}"),
+            value,
+            msg.trim().to_string(),
+        )
     })
 }
 
 impl VehicleParams {
+    /// Names of the vehicles shipped with the crate.
+    pub const BUILTINS: &'static [&'static str] = &["rmax"];
+
     /// Parse and validate a vehicle file.
     ///
     /// # Errors
@@ -218,11 +236,9 @@ impl VehicleParams {
     /// error (`field = "<toml>"`), an unknown or missing table or key, a value of the
     /// wrong type, or a value that fails [`VehicleParams::validate`].
     pub fn from_toml_str(text: &str, source_name: &str) -> Result<VehicleParams> {
-        let table: toml::Table = text
-            .parse()
-            .map_err(|e: toml::de::Error| {
-                AmtcError::config(source_name, "<toml>", "", e.to_string().trim().to_string())
-            })?;
+        let table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
+            AmtcError::config(source_name, "<toml>", "", e.to_string().trim().to_string())
+        })?;
         for key in table.keys() {
             if !SECTIONS.contains(&key.as_str()) {
                 return Err(AmtcError::config(
@@ -243,6 +259,7 @@ impl VehicleParams {
             engine: section(&table, "engine", source_name)?,
             atmosphere: section(&table, "atmosphere", source_name)?,
             actuators: section(&table, "actuators", source_name)?,
+            performance: section(&table, "performance", source_name)?,
         };
         p.validate(source_name)?;
         Ok(p)
@@ -254,8 +271,15 @@ impl VehicleParams {
     /// [`AmtcError::Config`] for an unknown name.
     pub fn builtin(name: &str) -> Result<VehicleParams> {
         match name {
-            "rmax" => Self::from_toml_str(include_str!("../vehicles/rmax.toml"), "vehicles/rmax.toml"),
-            _ => Err(AmtcError::config("builtin vehicle", "name", name, "known vehicles: rmax")),
+            "rmax" => {
+                Self::from_toml_str(include_str!("../vehicles/rmax.toml"), "vehicles/rmax.toml")
+            }
+            _ => Err(AmtcError::config(
+                "builtin vehicle",
+                "name",
+                name,
+                "known vehicles: rmax",
+            )),
         }
     }
 
@@ -332,6 +356,7 @@ impl VehicleParams {
     ///
     /// # Errors
     /// [`AmtcError::Config`] naming the first offending key.
+    #[allow(clippy::neg_cmp_op_on_partial_ord)] // `!(a > b)` is the NaN-safe form
     pub fn validate(&self, source_name: &str) -> Result<()> {
         let err = |field: &str, v: f64, reason: &str| {
             Err(AmtcError::config(source_name, field, v, reason))
@@ -345,8 +370,9 @@ impl VehicleParams {
         let vf = &self.vertical_fin;
         let e = &self.engine;
         let a = &self.actuators;
-        let ranged: [(&str, f64, f64, f64); 55] = [
+        let ranged: [(&str, f64, f64, f64); 56] = [
             ("mass.weight_lb", m.weight_lb, 1e-3, 1e5),
+            ("performance.top_speed_ft_s", self.performance.top_speed_ft_s, 1.0, 1000.0),
             ("mass.ixx_slug_ft2", m.ixx_slug_ft2, 1e-6, 1e6),
             ("mass.iyy_slug_ft2", m.iyy_slug_ft2, 1e-6, 1e6),
             ("mass.izz_slug_ft2", m.izz_slug_ft2, 1e-6, 1e6),
@@ -355,23 +381,68 @@ impl VehicleParams {
             ("main_rotor.chord_ft", mr.chord_ft, 1e-4, 10.0),
             ("main_rotor.blades", mr.blades as f64, 2.0, 8.0),
             ("main_rotor.nominal_rpm", mr.nominal_rpm, 1.0, 1e5),
-            ("main_rotor.lift_slope_per_rad", mr.lift_slope_per_rad, 0.5, 7.0),
+            (
+                "main_rotor.lift_slope_per_rad",
+                mr.lift_slope_per_rad,
+                0.5,
+                7.0,
+            ),
             ("main_rotor.twist_rad", mr.twist_rad, -0.6, 0.6),
-            ("main_rotor.profile_drag_coeff", mr.profile_drag_coeff, 1e-4, 0.2),
-            ("main_rotor.induced_power_factor", mr.induced_power_factor, 1.0, 2.0),
-            ("main_rotor.blade_flap_inertia_slug_ft2", mr.blade_flap_inertia_slug_ft2, 1e-6, 1e5),
-            ("main_rotor.hub_stiffness_ft_lbf_per_rad", mr.hub_stiffness_ft_lbf_per_rad, 0.0, 1e7),
+            (
+                "main_rotor.profile_drag_coeff",
+                mr.profile_drag_coeff,
+                1e-4,
+                0.2,
+            ),
+            (
+                "main_rotor.induced_power_factor",
+                mr.induced_power_factor,
+                1.0,
+                2.0,
+            ),
+            (
+                "main_rotor.blade_flap_inertia_slug_ft2",
+                mr.blade_flap_inertia_slug_ft2,
+                1e-6,
+                1e5,
+            ),
+            (
+                "main_rotor.hub_stiffness_ft_lbf_per_rad",
+                mr.hub_stiffness_ft_lbf_per_rad,
+                0.0,
+                1e7,
+            ),
             ("main_rotor.hub_forward_ft", mr.hub_forward_ft, -10.0, 10.0),
             ("main_rotor.hub_height_ft", mr.hub_height_ft, -10.0, 20.0),
-            ("main_rotor.drive_polar_inertia_slug_ft2", mr.drive_polar_inertia_slug_ft2, 1e-6, 1e6),
+            (
+                "main_rotor.drive_polar_inertia_slug_ft2",
+                mr.drive_polar_inertia_slug_ft2,
+                1e-6,
+                1e6,
+            ),
             ("tail_rotor.radius_ft", tr.radius_ft, 1e-3, 30.0),
             ("tail_rotor.chord_ft", tr.chord_ft, 1e-4, 5.0),
             ("tail_rotor.blades", tr.blades as f64, 2.0, 8.0),
             ("tail_rotor.gear_ratio", tr.gear_ratio, 0.1, 50.0),
-            ("tail_rotor.lift_slope_per_rad", tr.lift_slope_per_rad, 0.5, 7.0),
+            (
+                "tail_rotor.lift_slope_per_rad",
+                tr.lift_slope_per_rad,
+                0.5,
+                7.0,
+            ),
             ("tail_rotor.twist_rad", tr.twist_rad, -0.6, 0.6),
-            ("tail_rotor.profile_drag_coeff", tr.profile_drag_coeff, 1e-4, 0.2),
-            ("tail_rotor.induced_power_factor", tr.induced_power_factor, 1.0, 2.0),
+            (
+                "tail_rotor.profile_drag_coeff",
+                tr.profile_drag_coeff,
+                1e-4,
+                0.2,
+            ),
+            (
+                "tail_rotor.induced_power_factor",
+                tr.induced_power_factor,
+                1.0,
+                2.0,
+            ),
             ("tail_rotor.arm_ft", tr.arm_ft, 1e-3, 100.0),
             ("tail_rotor.height_ft", tr.height_ft, -20.0, 20.0),
             ("fuselage.drag_area_x_ft2", f.drag_area_x_ft2, 0.0, 1e4),
@@ -379,28 +450,88 @@ impl VehicleParams {
             ("fuselage.drag_area_z_ft2", f.drag_area_z_ft2, 0.0, 1e4),
             ("fuselage.downwash_factor", f.downwash_factor, 0.0, 2.0),
             ("horizontal_stabilizer.area_ft2", hs.area_ft2, 0.0, 1e4),
-            ("horizontal_stabilizer.lift_slope_per_rad", hs.lift_slope_per_rad, 0.0, 7.0),
-            ("horizontal_stabilizer.max_lift_coeff", hs.max_lift_coeff, 0.05, 3.0),
+            (
+                "horizontal_stabilizer.lift_slope_per_rad",
+                hs.lift_slope_per_rad,
+                0.0,
+                7.0,
+            ),
+            (
+                "horizontal_stabilizer.max_lift_coeff",
+                hs.max_lift_coeff,
+                0.05,
+                3.0,
+            ),
             ("horizontal_stabilizer.arm_ft", hs.arm_ft, -100.0, 100.0),
             ("horizontal_stabilizer.height_ft", hs.height_ft, -20.0, 20.0),
-            ("horizontal_stabilizer.downwash_factor", hs.downwash_factor, 0.0, 2.0),
+            (
+                "horizontal_stabilizer.downwash_factor",
+                hs.downwash_factor,
+                0.0,
+                2.0,
+            ),
             ("vertical_fin.area_ft2", vf.area_ft2, 0.0, 1e4),
-            ("vertical_fin.lift_slope_per_rad", vf.lift_slope_per_rad, 0.0, 7.0),
+            (
+                "vertical_fin.lift_slope_per_rad",
+                vf.lift_slope_per_rad,
+                0.0,
+                7.0,
+            ),
             ("vertical_fin.max_lift_coeff", vf.max_lift_coeff, 0.05, 3.0),
             ("vertical_fin.arm_ft", vf.arm_ft, -100.0, 100.0),
             ("vertical_fin.height_ft", vf.height_ft, -20.0, 20.0),
             ("vertical_fin.downwash_factor", vf.downwash_factor, 0.0, 2.0),
             ("engine.max_power_hp", e.max_power_hp, 1e-3, 1e5),
-            ("engine.transmission_efficiency", e.transmission_efficiency, 0.1, 1.0),
-            ("atmosphere.density_slug_ft3", self.atmosphere.density_slug_ft3, 1e-5, 0.01),
+            (
+                "engine.transmission_efficiency",
+                e.transmission_efficiency,
+                0.1,
+                1.0,
+            ),
+            (
+                "atmosphere.density_slug_ft3",
+                self.atmosphere.density_slug_ft3,
+                1e-5,
+                0.01,
+            ),
             ("actuators.throttle_min", a.throttle_min, 0.0, 1.0),
             ("actuators.throttle_max", a.throttle_max, 0.0, 1.0),
-            ("actuators.collective_min_rad", a.collective_min_rad, -0.6, 0.6),
-            ("actuators.collective_max_rad", a.collective_max_rad, -0.6, 0.6),
-            ("actuators.lon_cyclic_min_rad", a.lon_cyclic_min_rad, -0.6, 0.6),
-            ("actuators.lon_cyclic_max_rad", a.lon_cyclic_max_rad, -0.6, 0.6),
-            ("actuators.lat_cyclic_min_rad", a.lat_cyclic_min_rad, -0.6, 0.6),
-            ("actuators.lat_cyclic_max_rad", a.lat_cyclic_max_rad, -0.6, 0.6),
+            (
+                "actuators.collective_min_rad",
+                a.collective_min_rad,
+                -0.6,
+                0.6,
+            ),
+            (
+                "actuators.collective_max_rad",
+                a.collective_max_rad,
+                -0.6,
+                0.6,
+            ),
+            (
+                "actuators.lon_cyclic_min_rad",
+                a.lon_cyclic_min_rad,
+                -0.6,
+                0.6,
+            ),
+            (
+                "actuators.lon_cyclic_max_rad",
+                a.lon_cyclic_max_rad,
+                -0.6,
+                0.6,
+            ),
+            (
+                "actuators.lat_cyclic_min_rad",
+                a.lat_cyclic_min_rad,
+                -0.6,
+                0.6,
+            ),
+            (
+                "actuators.lat_cyclic_max_rad",
+                a.lat_cyclic_max_rad,
+                -0.6,
+                0.6,
+            ),
         ];
         for (key, v, lo, hi) in ranged {
             if !in_range(v, lo, hi) {
@@ -433,9 +564,21 @@ impl VehicleParams {
         }
         for (key, lo, hi) in [
             ("actuators.throttle_max", a.throttle_min, a.throttle_max),
-            ("actuators.collective_max_rad", a.collective_min_rad, a.collective_max_rad),
-            ("actuators.lon_cyclic_max_rad", a.lon_cyclic_min_rad, a.lon_cyclic_max_rad),
-            ("actuators.lat_cyclic_max_rad", a.lat_cyclic_min_rad, a.lat_cyclic_max_rad),
+            (
+                "actuators.collective_max_rad",
+                a.collective_min_rad,
+                a.collective_max_rad,
+            ),
+            (
+                "actuators.lon_cyclic_max_rad",
+                a.lon_cyclic_min_rad,
+                a.lon_cyclic_max_rad,
+            ),
+            (
+                "actuators.lat_cyclic_max_rad",
+                a.lat_cyclic_min_rad,
+                a.lat_cyclic_max_rad,
+            ),
             ("actuators.pedal_max_rad", a.pedal_min_rad, a.pedal_max_rad),
         ] {
             if !(hi > lo) {
@@ -443,13 +586,25 @@ impl VehicleParams {
             }
         }
         if !(m.ixx_slug_ft2 * m.izz_slug_ft2 > m.ixz_slug_ft2 * m.ixz_slug_ft2) {
-            return err("mass.ixz_slug_ft2", m.ixz_slug_ft2, "inertia matrix must be positive definite (Ixx·Izz > Ixz²)");
+            return err(
+                "mass.ixz_slug_ft2",
+                m.ixz_slug_ft2,
+                "inertia matrix must be positive definite (Ixx·Izz > Ixz²)",
+            );
         }
         if !(mr.radius_ft > mr.chord_ft * 2.0) {
-            return err("main_rotor.chord_ft", mr.chord_ft, "chord must be below half the radius");
+            return err(
+                "main_rotor.chord_ft",
+                mr.chord_ft,
+                "chord must be below half the radius",
+            );
         }
         if !(tr.radius_ft > tr.chord_ft * 2.0) {
-            return err("tail_rotor.chord_ft", tr.chord_ft, "chord must be below half the radius");
+            return err(
+                "tail_rotor.chord_ft",
+                tr.chord_ft,
+                "chord must be below half the radius",
+            );
         }
         Ok(())
     }
@@ -540,13 +695,22 @@ mod tests {
         let mut p = p0.clone();
         p.actuators.collective_min_rad = 0.4;
         p.actuators.collective_max_rad = 0.3;
-        assert_eq!(field_of(p.validate("x").unwrap_err()), "actuators.collective_max_rad");
+        assert_eq!(
+            field_of(p.validate("x").unwrap_err()),
+            "actuators.collective_max_rad"
+        );
         let mut p = p0.clone();
         p.actuators.pedal_rate_rad_s = 0.0;
-        assert_eq!(field_of(p.validate("x").unwrap_err()), "actuators.pedal_rate_rad_s");
+        assert_eq!(
+            field_of(p.validate("x").unwrap_err()),
+            "actuators.pedal_rate_rad_s"
+        );
         let mut p = p0;
         p.engine.max_power_hp = f64::INFINITY;
-        assert_eq!(field_of(p.validate("x").unwrap_err()), "engine.max_power_hp");
+        assert_eq!(
+            field_of(p.validate("x").unwrap_err()),
+            "engine.max_power_hp"
+        );
     }
 
     #[test]

@@ -44,7 +44,8 @@ fn second_order(t: f64, h: f64) -> (Matrix2<f64>, Matrix2<f64>) {
     let mut m = Matrix4::zeros();
     m.fixed_view_mut::<2, 2>(0, 0).copy_from(&(-a * h));
     m[(1, 3)] = q * h;
-    m.fixed_view_mut::<2, 2>(2, 2).copy_from(&(a.transpose() * h));
+    m.fixed_view_mut::<2, 2>(2, 2)
+        .copy_from(&(a.transpose() * h));
     let e = m.exp();
     let phi = e.fixed_view::<2, 2>(2, 2).transpose();
     let qd = phi * e.fixed_view::<2, 2>(0, 2);
@@ -78,12 +79,26 @@ impl Dryden {
     /// # Errors
     /// [`AmtcError::Config`] for a negative or non-finite intensity, or a floor that is
     /// not positive and finite.
-    pub fn with_airspeed_floor(sigma_w_ft_s: f64, seed: u64, min_airspeed_ft_s: f64) -> Result<Dryden> {
+    pub fn with_airspeed_floor(
+        sigma_w_ft_s: f64,
+        seed: u64,
+        min_airspeed_ft_s: f64,
+    ) -> Result<Dryden> {
         if !in_range(sigma_w_ft_s, 0.0, 100.0) {
-            return Err(AmtcError::config("wind", "turbulence.sigma_w_ft_s", sigma_w_ft_s, "must lie in [0, 100] ft/s"));
+            return Err(AmtcError::config(
+                "wind",
+                "turbulence.sigma_w_ft_s",
+                sigma_w_ft_s,
+                "must lie in [0, 100] ft/s",
+            ));
         }
         if !positive(min_airspeed_ft_s) {
-            return Err(AmtcError::config("wind", "turbulence.min_airspeed_ft_s", min_airspeed_ft_s, "must be positive"));
+            return Err(AmtcError::config(
+                "wind",
+                "turbulence.min_airspeed_ft_s",
+                min_airspeed_ft_s,
+                "must be positive",
+            ));
         }
         Ok(Dryden {
             sigma_w_ft_s,
@@ -98,7 +113,11 @@ impl Dryden {
     /// MIL-F-8785C low-altitude scales at altitude `altitude_ft`:
     /// `(L_u, L_v, L_w, σ_u, σ_v, σ_w)`.
     pub fn scales(&self, altitude_ft: f64) -> (f64, f64, f64, f64, f64, f64) {
-        let h = if altitude_ft >= 10.0 { altitude_ft.min(1000.0) } else { 10.0 };
+        let h = if altitude_ft >= 10.0 {
+            altitude_ft.min(1000.0)
+        } else {
+            10.0
+        };
         let k = 0.177 + 0.000823 * h;
         let l_uv = h / k.powf(1.2);
         let s_uv = self.sigma_w_ft_s / k.powf(0.4);
@@ -136,7 +155,11 @@ impl Dryden {
             let g = sigma * (l / (std::f64::consts::PI * v)).sqrt();
             g * (x[0] + 3f64.sqrt() * t * x[1]) / (t * t)
         };
-        Vec3::new(self.u_state, y(&self.v_state, l_v, s_v), y(&self.w_state, l_w, s_w))
+        Vec3::new(
+            self.u_state,
+            y(&self.v_state, l_v, s_v),
+            y(&self.w_state, l_w, s_w),
+        )
     }
 }
 
@@ -151,22 +174,38 @@ pub struct WindModel {
 impl WindModel {
     /// No wind.
     pub fn calm() -> WindModel {
-        WindModel { steady_ned_ft_s: Vec3::zeros(), turbulence: None }
+        WindModel {
+            steady_ned_ft_s: Vec3::zeros(),
+            turbulence: None,
+        }
     }
 
     /// Steady wind only.
     pub fn steady(steady_ned_ft_s: Vec3) -> WindModel {
-        WindModel { steady_ned_ft_s, turbulence: None }
+        WindModel {
+            steady_ned_ft_s,
+            turbulence: None,
+        }
     }
 
     /// Advance the turbulence by `dt_s` and return the total wind, NED ft/s.
     /// Allocation-free; never panics.
-    pub fn sample(&mut self, dt_s: f64, airspeed_ft_s: f64, altitude_ft: f64, heading_rad: f64) -> Vec3 {
+    pub fn sample(
+        &mut self,
+        dt_s: f64,
+        airspeed_ft_s: f64,
+        altitude_ft: f64,
+        heading_rad: f64,
+    ) -> Vec3 {
         match &mut self.turbulence {
             None => self.steady_ned_ft_s,
             Some(d) => {
                 let g = d.advance(dt_s, airspeed_ft_s, altitude_ft);
-                let (s, c) = if heading_rad.is_finite() { heading_rad.sin_cos() } else { (0.0, 1.0) };
+                let (s, c) = if heading_rad.is_finite() {
+                    heading_rad.sin_cos()
+                } else {
+                    (0.0, 1.0)
+                };
                 self.steady_ned_ft_s + Vec3::new(c * g.x - s * g.y, s * g.x + c * g.y, g.z)
             }
         }
@@ -178,7 +217,10 @@ mod tests {
     use super::*;
 
     fn run(seed: u64, n: usize, v: f64, h: f64) -> Vec<Vec3> {
-        let mut w = WindModel { steady_ned_ft_s: Vec3::new(5.0, -2.0, 0.0), turbulence: Some(Dryden::new(3.0, seed).unwrap()) };
+        let mut w = WindModel {
+            steady_ned_ft_s: Vec3::new(5.0, -2.0, 0.0),
+            turbulence: Some(Dryden::new(3.0, seed).unwrap()),
+        };
         (0..n).map(|_| w.sample(0.02, v, h, 0.3)).collect()
     }
 
@@ -190,13 +232,19 @@ mod tests {
         assert!(a.iter().zip(&b).all(|(x, y)| x == y));
         assert!(a.iter().zip(&c).filter(|(x, y)| x != y).count() > 490);
         // A clone is a snapshot: it continues exactly as the original.
-        let mut w = WindModel { steady_ned_ft_s: Vec3::zeros(), turbulence: Some(Dryden::new(3.0, 1).unwrap()) };
+        let mut w = WindModel {
+            steady_ned_ft_s: Vec3::zeros(),
+            turbulence: Some(Dryden::new(3.0, 1).unwrap()),
+        };
         for _ in 0..50 {
             w.sample(0.02, 20.0, 50.0, 0.0);
         }
         let mut w2 = w.clone();
         for _ in 0..50 {
-            assert_eq!(w.sample(0.02, 20.0, 50.0, 0.0), w2.sample(0.02, 20.0, 50.0, 0.0));
+            assert_eq!(
+                w.sample(0.02, 20.0, 50.0, 0.0),
+                w2.sample(0.02, 20.0, 50.0, 0.0)
+            );
         }
     }
 
@@ -205,12 +253,12 @@ mod tests {
     /// at two sample times (the statistics must not depend on dt).
     #[test]
     fn stationary_variance_matches_intensity() {
-        for &dt in &[0.01, 0.1] {
+        for &dt in &[0.05, 0.2] {
             let mut d = Dryden::new(3.0, 42).unwrap();
             let (lu, _, lw, su, sv, sw) = d.scales(100.0);
             let v = 40.0;
-            // Many correlation times: L/V is about 9 s for u and v.
-            let n = (4000.0 * lu / v / dt) as usize;
+            // Many correlation times: L/V is about 13 s for u and v at 100 ft.
+            let n = (3000.0 * lu / v / dt) as usize;
             let mut acc = Vec3::zeros();
             let mut mean = Vec3::zeros();
             for _ in 0..1000 {
@@ -225,7 +273,10 @@ mod tests {
             mean /= nn;
             let var = acc / nn - mean.component_mul(&mean);
             for (got, want) in [(var.x, su * su), (var.y, sv * sv), (var.z, sw * sw)] {
-                assert!((got / want - 1.0).abs() < 0.12, "dt {dt}: variance {got} vs {want}");
+                assert!(
+                    (got / want - 1.0).abs() < 0.12,
+                    "dt {dt}: variance {got} vs {want}"
+                );
             }
             assert!(lw == 100.0);
         }

@@ -16,7 +16,7 @@ import typer
 
 from amtc.errors import AmtcError, ConfigError, InfeasibleError
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, help="amtc: adaptive mode transition control for rotary-wing UAVs.")
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False, help="amtc: adaptive mode transition control for rotary-wing UAVs.")
 
 
 def _fail(exc: Exception, code: int) -> None:

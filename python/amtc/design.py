@@ -174,7 +174,7 @@ def trim(
     lim = heli.limits()
     umin, umax = np.asarray(lim["min"]), np.asarray(lim["max"])
 
-    z0 = np.concatenate([[0.0, 0.0], np.asarray(heli.hover_guess_u())])
+    z0 = np.concatenate([[0.0, 0.0], _initial_guess_u(umin, umax)])
     fun = lambda z: _trim_residual(heli, z, speed_ft_s, heading, climb_ft_s, altitude_ft, rpm, wind)  # noqa: E731
     best = None
     # Continuation in speed from hover makes the root find robust at high speed.
@@ -225,6 +225,14 @@ def trim(
         power_hp=float(diag["shaft_power_hp"]),
         throttle=float(u[0]),
     )
+
+
+def _initial_guess_u(umin: np.ndarray, umax: np.ndarray) -> np.ndarray:
+    """A hover-like start for the root find: throttle, collective and pedal at 60 % of
+    their travel (the power and anti-torque of a hover), cyclic centred."""
+    u = umin + 0.6 * (umax - umin)
+    u[2] = u[3] = 0.0
+    return u
 
 
 def _jacobian(fun, z: np.ndarray, scale: np.ndarray, rel_step: float = 1e-5) -> np.ndarray:
@@ -287,11 +295,13 @@ def discretize(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.
 
 
 #: Default LQR weights (Bryson's rule: 1 / acceptable deviation²). Order of SPEC §2.
-#: Position 2 ft horizontally and 1 ft vertically; attitude 0.2 rad roll/pitch (the
-#: attitude set point is only the trim schedule, so it is weighted loosely) and 0.05 rad
-#: heading; velocity 2 ft/s; Euler rates 0.5 rad/s; rotor speed 20 rpm.
+#: Position 1 ft horizontally and 0.5 ft vertically (tighter than this buys little and
+#: costs actuator activity; looser doubles the lag error while the set point accelerates);
+#: attitude 0.2 rad roll/pitch (the attitude set point is only the trim schedule, so it is
+#: weighted loosely) and 0.05 rad heading; velocity 2 ft/s; Euler rates 0.5 rad/s; rotor
+#: speed 20 rpm.
 DEFAULT_STATE_DEVIATION = np.array(
-    [2.0, 2.0, 1.0, 0.2, 0.2, 0.05, 2.0, 2.0, 1.5, 0.5, 0.5, 0.3, 20.0]
+    [1.0, 1.0, 0.5, 0.2, 0.2, 0.05, 2.0, 2.0, 1.5, 0.5, 0.5, 0.3, 20.0]
 )
 #: Acceptable actuator excursions: throttle 0.2, collective and cyclic 0.05 rad, pedal 0.1 rad.
 DEFAULT_INPUT_DEVIATION = np.array([0.2, 0.05, 0.05, 0.05, 0.1])

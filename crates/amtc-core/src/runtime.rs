@@ -33,11 +33,17 @@
 //! - **Snapshots.** [`Graph::snapshot`] captures every component's state, every output
 //!   buffer, the statuses and the tick; [`Graph::restore`] puts them back, so a run restored
 //!   at tick k and re-run is bit-identical to the original (reset, replay, Monte-Carlo).
+//! - **Profiling** (opt-in, off by default). [`Graph::set_profiling`] times every
+//!   component's `step` with [`Instant`] into per-component accumulators allocated when it is
+//!   switched on (a call count, total and extreme times, and a fixed log-linear histogram,
+//!   so the tick still never allocates); [`Graph::profile`] reports calls, mean, p50, p99
+//!   and max per component. Off, it costs one branch per firing.
 
 use std::any::Any;
 use std::borrow::Cow;
 use std::ops::Range;
 use std::sync::Arc;
+use std::time::Instant;
 
 use nalgebra::SVector;
 use serde::ser::SerializeStruct;
@@ -854,6 +860,8 @@ impl GraphBuilder {
             copies,
             edges,
             events: EventLog::new(),
+            profiling: false,
+            profiles: Vec::new(),
         };
 
         for node in graph.nodes.iter_mut() {
@@ -1237,6 +1245,10 @@ pub struct Graph {
     copies: Vec<PortCopy>,
     edges: Vec<EdgeInfo>,
     events: EventLog,
+    /// True while [`Graph::set_profiling`] is on.
+    profiling: bool,
+    /// One accumulator per node (add order); empty until profiling is first switched on.
+    profiles: Vec<StepProfile>,
 }
 
 #[inline]
@@ -1276,6 +1288,11 @@ impl Graph {
             if !fires(tick, node.period, node.offset) {
                 continue;
             }
+            let profile = if self.profiling {
+                self.profiles.get_mut(ni)
+            } else {
+                None
+            };
             let status = fire(
                 node,
                 &self.copies,
@@ -1285,6 +1302,7 @@ impl Graph {
                 tick,
                 time_s,
                 self.base_dt_s,
+                profile,
             );
             if status != node.status {
                 self.events.push(Event {
@@ -1633,6 +1651,7 @@ fn fire(
     tick: u64,
     time_s: f64,
     base_dt_s: f64,
+    profile: Option<&mut StepProfile>,
 ) -> ComponentStatus {
     // Spans were built from the same buffers; a failed lookup would be a runtime bug, and is
     // reported as a fault rather than a panic.
@@ -1670,7 +1689,15 @@ fn fire(
         component: &node.name,
         log,
     };
-    node.component.step(&mut ctx, &ins, &mut outs)
+    match profile {
+        None => node.component.step(&mut ctx, &ins, &mut outs),
+        Some(p) => {
+            let t0 = Instant::now();
+            let status = node.component.step(&mut ctx, &ins, &mut outs);
+            p.record(t0.elapsed());
+            status
+        }
+    }
 }
 
 #[cfg(test)]

@@ -410,15 +410,17 @@ pub struct ControllerBox {
     u0: Input,
     period_ticks: u32,
     last_code: f64,
+    labels: Vec<String>,
 }
 
 static CT_IN: [PortSpec; 2] = [PortSpec::new("state", NX), PortSpec::new("setpoint", NX)];
 static CT_OUT: [PortSpec; 2] = [PortSpec::new("u", NU), PortSpec::new("mode", MODE_MSG_SIZE)];
 
 impl ControllerBox {
-    /// A controller box; `u0` is the output before the first firing.
-    pub fn new(imp: ControllerImpl, u0: Input, period_ticks: u32) -> Self {
-        ControllerBox { imp, u0, period_ticks, last_code: -1.0 }
+    /// A controller box; `u0` is the output before the first firing; `labels` name the
+    /// mode codes (for events).
+    pub fn new(imp: ControllerImpl, u0: Input, period_ticks: u32, labels: Vec<String>) -> Self {
+        ControllerBox { imp, u0, period_ticks, last_code: -1.0, labels }
     }
 }
 
@@ -458,7 +460,8 @@ impl Component for ControllerBox {
         let _ = outputs.set(1, &[code as f64, f64::NAN]);
         if code as f64 != self.last_code {
             self.last_code = code as f64;
-            ctx.emit(EventKind::Mode, format!("mode {code}"));
+            let name = self.labels.get(code).map(String::as_str).unwrap_or("?");
+            ctx.emit(EventKind::Mode, format!("active {name}"));
         }
         match status {
             crate::control::ControlStatus::Ok => ComponentStatus::Ok,
@@ -840,7 +843,7 @@ impl Simulation {
         b.source_name(cfg.name.clone());
         b.add("high_level", HighLevel::new(planner, replans, planner_ticks));
         b.add("mid_level", MidLevel::new(generator, x0, control_ticks));
-        b.add("controller", ControllerBox::new(controller, u0, control_ticks));
+        b.add("controller", ControllerBox::new(controller, u0, control_ticks, labels.clone()));
         b.add("vehicle", VehicleLink::new(vehicle));
         let graph = b.build(&GraphConfig::new(base, default_connections()))?;
 
@@ -992,6 +995,16 @@ impl Simulation {
     /// Simulated time, s.
     pub fn time_s(&self) -> f64 {
         self.graph.time_s()
+    }
+
+    /// The flight graph (for inspection, commands between ticks, profiling).
+    pub fn graph(&self) -> &Graph {
+        &self.graph
+    }
+
+    /// The flight graph, mutable.
+    pub fn graph_mut(&mut self) -> &mut Graph {
+        &mut self.graph
     }
 
     /// Snapshot of the whole flight state (graph and log length).

@@ -285,16 +285,33 @@ impl Simulation {
         self.inner.geofence_violated()
     }
 
+    /// A snapshot of the whole flight (all component states, ports, log length).
+    fn snapshot(&self) -> SimSnapshot {
+        SimSnapshot { inner: self.inner.snapshot() }
+    }
+
+    /// Go back to a snapshot of this flight.
+    fn restore(&mut self, snap: &SimSnapshot) -> PyResult<()> {
+        self.inner.restore(&snap.inner).map_err(to_py_err)
+    }
+
     /// The fault that ended the flight, if any.
     fn fault(&self) -> Option<String> {
         self.inner.fault().map(str::to_string)
     }
 }
 
+/// An opaque snapshot of a [`Simulation`].
+#[pyclass(module = "amtc._core", unsendable)]
+struct SimSnapshot {
+    inner: (amtc_core::runtime::GraphSnapshot, usize, usize),
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Helicopter>()?;
     m.add_class::<Simulation>()?;
+    m.add_class::<SimSnapshot>()?;
     m.add_function(wrap_pyfunction!(builtin_vehicles, m)?)?;
     m.add_function(wrap_pyfunction!(wrap_pi, m)?)?;
     m.add_function(wrap_pyfunction!(fly_hold, m)?)?;

@@ -150,7 +150,9 @@ def scenarios() -> None:
         typer.echo(f"{name:14s} {sc.description or ''}")
 
 
-def _fly_with_progress(scenario: str, *, out: Path, controller: Optional[str], seed: Optional[int], quiet: bool):
+def _fly_with_progress(
+    scenario: str, *, out: Path, controller: Optional[str], seed: Optional[int], quiet: bool, design: Optional[Path] = None
+):
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     from amtc.flight import fly as fly_fn
@@ -158,7 +160,7 @@ def _fly_with_progress(scenario: str, *, out: Path, controller: Optional[str], s
 
     sc = load_scenario(scenario)
     if quiet:
-        return fly_fn(sc, controller=controller, seed=seed, out_dir=out)
+        return fly_fn(sc, controller=controller, seed=seed, out_dir=out, design_path=design)
     with Progress(
         TextColumn("[bold]flying[/] {task.description}"),
         BarColumn(),
@@ -171,7 +173,7 @@ def _fly_with_progress(scenario: str, *, out: Path, controller: Optional[str], s
         def cb(t: float, total: float) -> None:
             bar.update(task, completed=t)
 
-        res = fly_fn(sc, controller=controller, seed=seed, out_dir=out, progress=cb)
+        res = fly_fn(sc, controller=controller, seed=seed, out_dir=out, progress=cb, design_path=design)
         bar.update(task, completed=float(sc.duration_limit_s))
     return res
 
@@ -192,6 +194,7 @@ def fly(
     out: Path = typer.Option(Path("out"), "--out", help="Output directory."),
     controller: Optional[str] = typer.Option(None, "--controller", help="Controller implementation (overrides the scenario)."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Turbulence seed (overrides the scenario)."),
+    design: Optional[Path] = typer.Option(None, "--design", help="Design file from `amtc design` (default: design and cache)."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
 ) -> None:
     """Fly a scenario in simulation; write log.csv, events.csv, summary.json and report.html.
@@ -200,13 +203,34 @@ def fly(
     2 for a bad scenario or option.
     """
     try:
-        res = _fly_with_progress(scenario, out=out, controller=controller, seed=seed, quiet=quiet)
+        res = _fly_with_progress(scenario, out=out, controller=controller, seed=seed, quiet=quiet, design=design)
     except AmtcError as exc:
         _fail(exc, 2)
     typer.echo(_summary_line(res.summary))
     typer.echo(f"report: {out / 'report.html'}")
     if not res.completed:
         raise typer.Exit(1)
+
+
+@app.command(name="design")
+def design_cmd(
+    scenario: str = typer.Argument(..., help="Built-in scenario name or scenario YAML file."),
+    output: Path = typer.Option(..., "-o", "--output", help="Design file to write (JSON)."),
+) -> None:
+    """Design a scenario off line (trims, LQR gains, memberships, ACMs) and write the design file."""
+    from amtc import designfile
+    from amtc.flight import design_for
+    from amtc.scenario import load_scenario
+
+    try:
+        dsg = design_for(load_scenario(scenario))
+        designfile.save(output, dsg.to_dict())
+    except InfeasibleError as exc:
+        _fail(exc, 1)
+    except AmtcError as exc:
+        _fail(exc, 2)
+    names = ", ".join(m["name"] for m in dsg.modes)
+    typer.echo(f"design of {scenario} ({names}; {len(dsg.transitions)} transitions) written to {output}")
 
 
 @app.command()

@@ -37,33 +37,59 @@ SCHEDULE_STEP_FT_S = 10.0
 
 
 @dataclass(frozen=True)
-class ModeDesignResult:
-    """A mode's local controller and membership (SPEC §6)."""
+class Design:
+    """Everything designed off line for a scenario (SPEC §6), in the form the native core
+    and the design file take.
 
-    name: str
-    speed_ft_s: float
-    local: design.LocalDesign
-    sigma: np.ndarray
+    Attributes
+    ----------
+    modes
+        Per mode: ``name``, ``speed_ft_s``, ``k`` (5×13), ``x_trim``, ``u_trim``,
+        ``sigma`` (13), and for the record ``q``, ``r`` (diagonals) and
+        ``closed_loop_eigenvalues`` (``[re, im]`` pairs of dlqr's E).
+    schedule
+        Trim schedule: ``speeds_ft_s``, ``roll_rad``, ``pitch_rad``, ``rpm``.
+    transitions
+        Per transition: ``modes`` (the two names, slower first) and ``acm`` (the trained
+        active control model, as the core serializes it) or None.
+    dt_s
+        Control period the gains were designed for.
+    fingerprint
+        What the design depends on (see :func:`amtc.designfile.fingerprint`).
+    """
 
-    def to_core(self) -> dict[str, Any]:
-        """The JSON the native ``ModeDesign`` reads."""
+    modes: list[dict[str, Any]]
+    schedule: dict[str, list[float]]
+    transitions: list[dict[str, Any]]
+    dt_s: float
+    fingerprint: str
+
+    def to_dict(self) -> dict[str, Any]:
         return {
-            "name": self.name,
-            "speed_ft_s": self.speed_ft_s,
-            "k": self.local.K.tolist(),
-            "x_trim": self.local.trim.x.tolist(),
-            "u_trim": self.local.trim.u.tolist(),
-            "sigma": self.sigma.tolist(),
+            "modes": self.modes,
+            "schedule": self.schedule,
+            "transitions": self.transitions,
+            "dt_s": self.dt_s,
+            "fingerprint": self.fingerprint,
         }
 
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], *, source: str) -> "Design":
+        try:
+            return cls(
+                modes=list(d["modes"]),
+                schedule=dict(d["schedule"]),
+                transitions=list(d["transitions"]),
+                dt_s=float(d["dt_s"]),
+                fingerprint=str(d["fingerprint"]),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ConfigError(f"{source}: design content is incomplete ({exc})") from exc
 
-@dataclass(frozen=True)
-class Design:
-    """Everything designed off line for a scenario: modes and the trim schedule."""
-
-    modes: list[ModeDesignResult]
-    schedule: dict[str, list[float]]
-    dt_s: float
+    def core_modes(self) -> list[dict[str, Any]]:
+        """The modes as the native ``ModeDesign`` reads them."""
+        keys = ("name", "speed_ft_s", "k", "x_trim", "u_trim", "sigma")
+        return [{k: m[k] for k in keys} for m in self.modes]
 
 
 def default_sigma(modes: list[ModeSpec]) -> list[np.ndarray]:
@@ -82,16 +108,43 @@ def default_sigma(modes: list[ModeSpec]) -> list[np.ndarray]:
     return out
 
 
+def transition_pairs(modes: list[ModeSpec]) -> list[list[str]]:
+    """The transitions of a mode set: between modes adjacent in trim speed (SPEC §10:
+    hover~fwd20 and fwd20~fwd50 for the default set)."""
+    ordered = sorted(modes, key=lambda m: m.speed_ft_s)
+    return [[a.name, b.name] for a, b in zip(ordered, ordered[1:])]
+
+
+def _mode_fingerprint_data(modes: list[ModeSpec]) -> list[dict[str, Any]]:
+    return [m.model_dump(mode="json") for m in sorted(modes, key=lambda m: m.speed_ft_s)]
+
+
+def scenario_fingerprint(scenario: Scenario, heli: Any) -> str:
+    """The fingerprint a design for ``scenario`` must carry."""
+    from amtc import designfile
+
+    return designfile.fingerprint(
+        vehicle_toml=heli.to_toml(),
+        dt_s=scenario.dt_s,
+        modes=_mode_fingerprint_data(list(scenario.modes)),
+        transitions=transition_pairs(list(scenario.modes)),
+    )
+
+
 def design_for(scenario: Scenario, *, vehicle: Any = None) -> Design:
-    """Design the scenario's local controllers and trim schedule.
+    """Design the scenario's local controllers, memberships, trim schedule and ACMs.
 
     Raises
     ------
     InfeasibleError
-        A mode has no trim.
+        A mode has no trim (the message names the mode).
     SolverError
         A mode's LQR problem has no stabilizing solution.
+    ConfigError
+        The mode set's μ ≥ 0.5 regions overlap (the message names the two modes).
     """
+    from amtc.errors import InfeasibleError
+
     heli = vehicle if vehicle is not None else vehicle_for(scenario)
     modes = sorted(scenario.modes, key=lambda m: m.speed_ft_s)
     sigmas = default_sigma(modes)
@@ -99,23 +152,107 @@ def design_for(scenario: Scenario, *, vehicle: Any = None) -> Design:
     for m, sigma in zip(modes, sigmas):
         Q = None if m.q is None else np.diag(m.q)
         R = None if m.r is None else np.diag(m.r)
-        local = design.design_local_controller(m.name, m.speed_ft_s, dt=scenario.dt_s, Q=Q, R=R, vehicle=heli)
-        results.append(ModeDesignResult(name=m.name, speed_ft_s=m.speed_ft_s, local=local, sigma=sigma))
+        try:
+            local = design.design_local_controller(m.name, m.speed_ft_s, dt=scenario.dt_s, Q=Q, R=R, vehicle=heli)
+        except InfeasibleError as exc:
+            raise InfeasibleError(f"mode {m.name} ({m.speed_ft_s:g} ft/s) has no trim: {exc}") from exc
+        results.append(
+            {
+                "name": m.name,
+                "speed_ft_s": m.speed_ft_s,
+                "k": local.K.tolist(),
+                "x_trim": local.trim.x.tolist(),
+                "u_trim": local.trim.u.tolist(),
+                "sigma": sigma.tolist(),
+                "q": np.diag(local.Q).tolist(),
+                "r": np.diag(local.R).tolist(),
+                "closed_loop_eigenvalues": [[float(e.real), float(e.imag)] for e in local.E],
+            }
+        )
+    _core.check_modes_disjoint(json.dumps([{k: r[k] for k in ("name", "x_trim", "sigma")} for r in results]))
     top = max(s.limits.max_speed_ft_s for s in scenario.sections) if scenario.sections else modes[-1].speed_ft_s
     top = min(max(top, modes[-1].speed_ft_s), heli.top_speed_ft_s)
     speeds = sorted(set(np.round(np.arange(0.0, top + 1e-9, SCHEDULE_STEP_FT_S), 6)) | {m.speed_ft_s for m in modes})
-    trims = {r.speed_ft_s: r.local.trim for r in results}
+    by_speed = {r["speed_ft_s"]: r for r in results}
     rows = []
     for v in speeds:
-        tr = trims.get(v) or design.trim(v, vehicle=heli)
-        rows.append((v, tr.x[3], tr.x[4], tr.x[12]))
+        if v in by_speed:
+            x = by_speed[v]["x_trim"]
+        else:
+            x = design.trim(v, vehicle=heli).x.tolist()
+        rows.append((float(v), x[3], x[4], x[12]))
     schedule = {
         "speeds_ft_s": [r[0] for r in rows],
         "roll_rad": [r[1] for r in rows],
         "pitch_rad": [r[2] for r in rows],
         "rpm": [r[3] for r in rows],
     }
-    return Design(modes=results, schedule=schedule, dt_s=scenario.dt_s)
+    by_name = {r["name"]: r for r in results}
+    transitions = []
+    for a, b in transition_pairs(modes):
+        transitions.append({"modes": [a, b], "acm": _train_acm(by_name[a], by_name[b])})
+    return Design(
+        modes=results,
+        schedule=schedule,
+        transitions=transitions,
+        dt_s=scenario.dt_s,
+        fingerprint=scenario_fingerprint(scenario, heli),
+    )
+
+
+def _code_fingerprint() -> str:
+    """Hash of the code that computes designs (native core and design modules), so a
+    cached design is never reused by a build that would design differently."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for f in (Path(_core.__file__), Path(design.__file__), Path(__file__)):
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def get_design(scenario: Scenario, *, design_path: str | Path | None = None, use_cache: bool = True) -> Design:
+    """The design to fly ``scenario`` with: read from ``design_path`` (checked to fit the
+    scenario), else from the cache, else designed now (and cached).
+
+    Raises
+    ------
+    ConfigError
+        A design file that is corrupt, of another version, or made for another vehicle,
+        control period or mode set.
+    """
+    from amtc import designfile
+
+    heli = vehicle_for(scenario)
+    fp = scenario_fingerprint(scenario, heli)
+    if design_path is not None:
+        body = designfile.load(design_path)
+        designfile.check_fits(body, expected_fingerprint=fp, source=str(design_path))
+        return Design.from_dict(body, source=str(design_path))
+    cached = designfile.cache_dir() / "designs" / f"{fp[:24]}-{_code_fingerprint()}.json"
+    if use_cache and cached.is_file():
+        try:
+            body = designfile.load(cached)
+            designfile.check_fits(body, expected_fingerprint=fp, source=str(cached))
+            return Design.from_dict(body, source=str(cached))
+        except ConfigError:
+            pass  # a damaged cache entry is simply designed again
+    dsg = design_for(scenario, vehicle=heli)
+    if use_cache:
+        try:
+            designfile.save(cached, dsg.to_dict())
+        except OSError:
+            pass  # a read-only home directory only costs the cache
+    return dsg
+
+
+def _train_acm(mode_i: dict[str, Any], mode_j: dict[str, Any]) -> Any:
+    """Train the active control model of the transition ``mode_i ~ mode_j`` (SPEC §6)."""
+    train = getattr(_core, "train_acm", None)
+    if train is None:
+        return None
+    keys = ("name", "x_trim", "sigma")
+    return json.loads(train(json.dumps({k: mode_i[k] for k in keys}), json.dumps({k: mode_j[k] for k in keys})))
 
 
 def vehicle_for(scenario: Scenario) -> Any:
@@ -163,7 +300,7 @@ def sim_config(scenario: Scenario, dsg: Design, *, controller: str, seed: int | 
         "failure_policy": policy,
         "trim_schedule": dsg.schedule,
         "controller": controller,
-        "modes": [m.to_core() for m in dsg.modes],
+        "modes": dsg.core_modes(),
         "replans": replans,
         "duration_limit_s": float(scenario.duration_limit_s),
     }
@@ -211,6 +348,7 @@ def fly(
     report: bool = True,
     progress: Callable[[float, float], None] | None = None,
     design_result: Design | None = None,
+    design_path: str | Path | None = None,
 ) -> FlightResult:
     """Fly a scenario and (with ``out_dir``) write log, events, summary and report.
 
@@ -228,6 +366,9 @@ def fly(
         Also write ``report.html`` and the PNG plots.
     progress
         Called as ``progress(t_s, total_s)`` while flying.
+    design_result, design_path
+        Fly this design (object, or file written by ``amtc design``) instead of the cached
+        or freshly computed one.
 
     Raises
     ------
@@ -238,7 +379,7 @@ def fly(
     ctrl = controller or sc.controller
     if ctrl not in _core.CONTROLLERS:
         raise ConfigError(f"--controller = {ctrl!r}: unknown controller; one of {', '.join(_core.CONTROLLERS)}")
-    dsg = design_result or design_for(sc)
+    dsg = design_result or get_design(sc, design_path=design_path)
     cfg = sim_config(sc, dsg, controller=ctrl, seed=seed)
     wall0 = time.perf_counter()
     sim = _core.Simulation(json.dumps(cfg, allow_nan=False))
@@ -288,7 +429,7 @@ def fly(
         tasks={"total": counts["total"], "succeeded": counts["succeeded"], "failed": counts["failed"]},
         completed=completed,
         wall_time_s=wall,
-        mode_names=tuple(m.name for m in dsg.modes),
+        mode_names=tuple(m["name"] for m in dsg.modes) + tuple("~".join(t["modes"]) for t in dsg.transitions),
     )
     summary["tasks"]["preempted"] = counts["preempted"]
     summary["seed"] = cfg["wind"]["turbulence_seed"]

@@ -1700,6 +1700,363 @@ fn fire(
     }
 }
 
+// ---------------------------------------------------------------------------------------
+// Profiling
+// ---------------------------------------------------------------------------------------
+
+/// Sub-bins per octave of the step-time histogram is `2^PROFILE_SUB_BITS`: a quantile is
+/// reported to within 1/32 of its value (half a sub-bin).
+const PROFILE_SUB_BITS: u32 = 4;
+const PROFILE_SUB: usize = 1 << PROFILE_SUB_BITS;
+/// Step times of `2^PROFILE_MAX_EXP` ns (≈ 18 min) and above share the last bin.
+const PROFILE_MAX_EXP: u32 = 40;
+/// Bins: exact below `PROFILE_SUB` ns, then `PROFILE_SUB` per octave up to `PROFILE_MAX_EXP`.
+const PROFILE_BINS: usize = PROFILE_SUB * (PROFILE_MAX_EXP - PROFILE_SUB_BITS + 1) as usize;
+
+/// Histogram bin of a step time in ns (log-linear, like HdrHistogram).
+#[inline]
+fn profile_bin(ns: u64) -> usize {
+    if ns < PROFILE_SUB as u64 {
+        return ns as usize;
+    }
+    let e = 63 - ns.leading_zeros(); // ns in [2^e, 2^(e+1)), e >= PROFILE_SUB_BITS
+    if e >= PROFILE_MAX_EXP {
+        return PROFILE_BINS - 1;
+    }
+    let sub = (ns >> (e - PROFILE_SUB_BITS)) as usize - PROFILE_SUB;
+    PROFILE_SUB * (e - PROFILE_SUB_BITS + 1) as usize + sub
+}
+
+/// `(lowest value, width)` in ns of histogram bin `bin`.
+fn profile_bin_range(bin: usize) -> (u64, u64) {
+    if bin < PROFILE_SUB {
+        return (bin as u64, 1);
+    }
+    let shift = (bin / PROFILE_SUB - 1) as u32; // = e - PROFILE_SUB_BITS
+    let sub = (bin % PROFILE_SUB) as u64;
+    ((PROFILE_SUB as u64 + sub) << shift, 1 << shift)
+}
+
+/// Step-time accumulator of one component: allocated when profiling is switched on, so
+/// [`StepProfile::record`] never allocates.
+#[derive(Clone, Debug)]
+struct StepProfile {
+    calls: u64,
+    total_ns: u64,
+    min_ns: u64,
+    max_ns: u64,
+    hist: Box<[u64]>,
+}
+
+impl StepProfile {
+    fn new() -> Self {
+        StepProfile {
+            calls: 0,
+            total_ns: 0,
+            min_ns: u64::MAX,
+            max_ns: 0,
+            hist: vec![0; PROFILE_BINS].into_boxed_slice(),
+        }
+    }
+
+    fn clear(&mut self) {
+        self.calls = 0;
+        self.total_ns = 0;
+        self.min_ns = u64::MAX;
+        self.max_ns = 0;
+        self.hist.fill(0);
+    }
+
+    #[inline]
+    fn record(&mut self, elapsed: std::time::Duration) {
+        let ns = u64::try_from(elapsed.as_nanos()).unwrap_or(u64::MAX);
+        self.calls = self.calls.saturating_add(1);
+        self.total_ns = self.total_ns.saturating_add(ns);
+        self.min_ns = self.min_ns.min(ns);
+        self.max_ns = self.max_ns.max(ns);
+        if let Some(c) = self.hist.get_mut(profile_bin(ns)) {
+            *c += 1;
+        }
+    }
+
+    /// The `q`-quantile (0 < q ≤ 1) in ns: the middle of the bin holding the sample of rank
+    /// `ceil(q · calls)`, kept inside the observed `[min, max]`; 0 with no calls.
+    fn quantile_ns(&self, q: f64) -> f64 {
+        if self.calls == 0 {
+            return 0.0;
+        }
+        let rank = ((q * self.calls as f64).ceil() as u64).clamp(1, self.calls);
+        let mut seen = 0u64;
+        for (bin, &n) in self.hist.iter().enumerate() {
+            seen += n;
+            if seen >= rank {
+                let (lo, width) = profile_bin_range(bin);
+                let mid = lo as f64 + (width - 1) as f64 / 2.0;
+                return mid.clamp(self.min_ns as f64, self.max_ns as f64);
+            }
+        }
+        self.max_ns as f64
+    }
+}
+
+/// Step times of one component while profiling was on (see [`Graph::set_profiling`]).
+/// Times are of [`Component::step`] alone (not the input copies), wall clock, and include
+/// the cost of reading the clock (some tens of ns). Quantiles come from a log-linear
+/// histogram and are within 1/32 of the exact sample quantile.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ComponentProfile {
+    /// Instance name.
+    pub name: String,
+    /// Timed firings.
+    pub calls: u64,
+    /// Sum of the step times, s.
+    pub total_s: f64,
+    /// Mean step time, µs (0 with no calls).
+    pub mean_us: f64,
+    /// Median step time, µs.
+    pub p50_us: f64,
+    /// 99th-percentile step time, µs.
+    pub p99_us: f64,
+    /// Longest step time, µs.
+    pub max_us: f64,
+}
+
+impl Graph {
+    /// Switches step-time profiling on or off (off after build). The first switch-on
+    /// allocates one fixed-size accumulator per component; after that, ticks still never
+    /// allocate. Switching off keeps the figures (read them with [`Graph::profile`]);
+    /// switching on again adds to them; [`Graph::reset_profile`] zeroes them. Profiles are
+    /// measurements, not state: snapshots neither capture nor restore them, and a
+    /// [`Graph::replace_component`] keeps the box's accumulator.
+    pub fn set_profiling(&mut self, on: bool) {
+        if on && self.profiles.len() != self.nodes.len() {
+            self.profiles = self.nodes.iter().map(|_| StepProfile::new()).collect();
+        }
+        self.profiling = on;
+    }
+
+    /// True while profiling is on.
+    pub fn is_profiling(&self) -> bool {
+        self.profiling
+    }
+
+    /// Zeroes every component's profile (no allocation).
+    pub fn reset_profile(&mut self) {
+        for p in &mut self.profiles {
+            p.clear();
+        }
+    }
+
+    /// One entry per component, in firing order: the step times recorded while profiling
+    /// was on (all zero if it never was).
+    pub fn profile(&self) -> Vec<ComponentProfile> {
+        const US: f64 = 1e-3;
+        self.nodes
+            .iter()
+            .enumerate()
+            .map(|(i, node)| {
+                let name = node.name.to_string();
+                match self.profiles.get(i).filter(|p| p.calls > 0) {
+                    Some(p) => ComponentProfile {
+                        name,
+                        calls: p.calls,
+                        total_s: p.total_ns as f64 * 1e-9,
+                        mean_us: p.total_ns as f64 / p.calls as f64 * US,
+                        p50_us: p.quantile_ns(0.5) * US,
+                        p99_us: p.quantile_ns(0.99) * US,
+                        max_us: p.max_ns as f64 * US,
+                    },
+                    None => ComponentProfile {
+                        name,
+                        calls: 0,
+                        total_s: 0.0,
+                        mean_us: 0.0,
+                        p50_us: 0.0,
+                        p99_us: 0.0,
+                        max_us: 0.0,
+                    },
+                }
+            })
+            .collect()
+    }
+}
+
 #[cfg(test)]
 #[path = "runtime_tests.rs"]
 mod tests;
+
+#[cfg(test)]
+mod profile_tests {
+    //! Profiling counts (never wall-clock times) and the histogram's quantile arithmetic.
+
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// Counts its own firings and writes the count.
+    #[derive(Clone)]
+    struct Counter {
+        period: u32,
+        offset: u32,
+        fired: u64,
+    }
+
+    static COUNTER_OUT: [PortSpec; 1] = [PortSpec::new("count", 1)];
+
+    impl Component for Counter {
+        fn inputs(&self) -> &[PortSpec] {
+            &[]
+        }
+        fn outputs(&self) -> &[PortSpec] {
+            &COUNTER_OUT
+        }
+        fn period_ticks(&self) -> u32 {
+            self.period
+        }
+        fn offset_ticks(&self) -> u32 {
+            self.offset
+        }
+        fn step(
+            &mut self,
+            _ctx: &mut StepContext<'_>,
+            _inputs: &Inputs<'_>,
+            outputs: &mut Outputs<'_>,
+        ) -> ComponentStatus {
+            self.fired += 1;
+            let _ = outputs.set_scalar(0, self.fired as f64);
+            ComponentStatus::Ok
+        }
+        fn snapshot(&self) -> Box<dyn Any + Send> {
+            snapshot_clone(self)
+        }
+        fn restore(&mut self, s: &dyn Any) -> Result<()> {
+            restore_clone(self, s)
+        }
+    }
+
+    const SCHEDULES: [(&str, u32, u32); 3] = [("fast", 1, 0), ("slow", 5, 2), ("slower", 7, 3)];
+
+    fn graph() -> Graph {
+        let mut b = GraphBuilder::new();
+        for (name, period, offset) in SCHEDULES {
+            b.add(name, Counter { period, offset, fired: 0 });
+        }
+        b.build(&GraphConfig::new(0.01, Vec::new())).expect("graph builds")
+    }
+
+    /// Firings of a (period, offset) component in ticks `[from, to)`, by enumeration.
+    fn firings(period: u32, offset: u32, from: u64, to: u64) -> u64 {
+        (from..to)
+            .filter(|&t| t >= u64::from(offset) && (t - u64::from(offset)) % u64::from(period) == 0)
+            .count() as u64
+    }
+
+    fn calls(g: &Graph) -> Vec<u64> {
+        g.profile().iter().map(|p| p.calls).collect()
+    }
+
+    fn fired(g: &Graph) -> Vec<u64> {
+        SCHEDULES
+            .iter()
+            .map(|(n, _, _)| g.component::<Counter>(n).map(|c| c.fired).unwrap_or(0))
+            .collect()
+    }
+
+    #[test]
+    fn profiling_counts_exactly_the_firings_while_it_is_on() {
+        let mut g = graph();
+        assert!(!g.is_profiling());
+        let names: Vec<String> = g.profile().into_iter().map(|p| p.name).collect();
+        assert_eq!(names, ["fast", "slow", "slower"]);
+
+        // Off by default: nothing is recorded.
+        g.run_ticks(100);
+        assert_eq!(calls(&g), [0, 0, 0]);
+
+        // On for ticks 100..237: one call per firing, equal to the components' own counts.
+        let before = fired(&g);
+        g.set_profiling(true);
+        g.run_ticks(137);
+        let expected: Vec<u64> = SCHEDULES.iter().map(|&(_, p, o)| firings(p, o, 100, 237)).collect();
+        assert_eq!(expected, [137, 27, 20]);
+        assert_eq!(calls(&g), expected);
+        let delta: Vec<u64> = fired(&g).iter().zip(&before).map(|(a, b)| a - b).collect();
+        assert_eq!(delta, expected);
+        for p in g.profile() {
+            // Orderings only: the values are wall-clock and never compared with a number.
+            assert!(p.p50_us <= p.p99_us && p.p99_us <= p.max_us, "{p:?}");
+            assert!(p.mean_us <= p.max_us && p.mean_us >= 0.0 && p.total_s >= 0.0, "{p:?}");
+        }
+
+        // Off again: the figures stay, and do not grow.
+        g.set_profiling(false);
+        g.run_ticks(50);
+        assert_eq!(calls(&g), expected);
+
+        // On again: they accumulate; a snapshot/restore does not touch them.
+        let snap = g.snapshot();
+        g.set_profiling(true);
+        g.run_ticks(30);
+        let more: Vec<u64> = SCHEDULES
+            .iter()
+            .zip(&expected)
+            .map(|(&(_, p, o), e)| e + firings(p, o, 287, 317))
+            .collect();
+        assert_eq!(calls(&g), more);
+        g.restore(&snap).expect("restores");
+        assert_eq!(calls(&g), more);
+
+        g.reset_profile();
+        assert_eq!(calls(&g), [0, 0, 0]);
+        assert!(g.is_profiling());
+        g.step_tick(); // tick 287 again, after the restore
+        assert_eq!(calls(&g), [1, firings(5, 2, 287, 288), firings(7, 3, 287, 288)]);
+    }
+
+    #[test]
+    fn histogram_bins_tile_the_range_and_contain_their_values() {
+        let mut next = 0u64;
+        for bin in 0..PROFILE_BINS {
+            let (lo, width) = profile_bin_range(bin);
+            assert_eq!(lo, next, "bin {bin} starts where bin {} ends", bin.wrapping_sub(1));
+            assert!(width == 1 || width * PROFILE_SUB as u64 <= lo, "bin {bin}: width {width}, lo {lo}");
+            assert_eq!(profile_bin(lo), bin);
+            assert_eq!(profile_bin(lo + width - 1), bin);
+            next = lo + width;
+        }
+        assert_eq!(next, 1 << PROFILE_MAX_EXP);
+        assert_eq!(profile_bin(u64::MAX), PROFILE_BINS - 1);
+    }
+
+    #[test]
+    fn quantiles_match_the_sorted_samples_to_one_thirty_second() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        for case in 0..50 {
+            let n = rng.random_range(1..5000usize);
+            // Log-uniform between 3 ns and 30 ms, sometimes with a heavy tail.
+            let mut ns: Vec<u64> = (0..n)
+                .map(|_| {
+                    let e: f64 = rng.random_range(0.5..7.5);
+                    let tail = if rng.random_bool(0.02) { 1000.0 } else { 1.0 };
+                    (10f64.powf(e) * tail) as u64
+                })
+                .collect();
+            let mut p = StepProfile::new();
+            for &v in &ns {
+                p.record(std::time::Duration::from_nanos(v));
+            }
+            ns.sort_unstable();
+            assert_eq!(p.calls, n as u64);
+            assert_eq!(p.total_ns, ns.iter().sum::<u64>());
+            for q in [0.01, 0.5, 0.9, 0.99, 1.0] {
+                let rank = ((q * n as f64).ceil() as usize).clamp(1, n);
+                let exact = ns[rank - 1] as f64;
+                let got = p.quantile_ns(q);
+                assert!(
+                    (got - exact).abs() <= exact / 32.0 + 0.5,
+                    "case {case}, n {n}, q {q}: histogram {got} ns, exact {exact} ns"
+                );
+            }
+        }
+    }
+}

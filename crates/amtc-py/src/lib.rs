@@ -160,6 +160,30 @@ impl Helicopter {
     }
 }
 
+/// Check a mode set at load (SPEC §6): the regions μ ≥ 0.5 must not overlap. Takes JSON
+/// `[{"name", "x_trim" (13), "sigma" (13)}, …]`; raises `ConfigError` naming the two modes.
+#[pyfunction]
+fn check_modes_disjoint(modes_json: &str) -> PyResult<()> {
+    #[derive(serde::Deserialize)]
+    struct M {
+        name: String,
+        x_trim: [f64; NX],
+        sigma: [f64; NX],
+    }
+    let modes: Vec<M> =
+        serde_json::from_str(modes_json).map_err(|e| ConfigError::new_err(format!("modes: {e}")))?;
+    let mut set = Vec::with_capacity(modes.len());
+    for m in &modes {
+        let mm = amtc_core::control::ModeMembership::new(
+            State::from_column_slice(&m.x_trim),
+            State::from_column_slice(&m.sigma),
+        )
+        .map_err(to_py_err)?;
+        set.push((m.name.clone(), mm));
+    }
+    amtc_core::control::check_modes_disjoint(&set).map_err(to_py_err)
+}
+
 /// Names of the built-in vehicles.
 #[pyfunction]
 fn builtin_vehicles() -> Vec<&'static str> {
@@ -315,6 +339,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(builtin_vehicles, m)?)?;
     m.add_function(wrap_pyfunction!(wrap_pi, m)?)?;
     m.add_function(wrap_pyfunction!(fly_hold, m)?)?;
+    m.add_function(wrap_pyfunction!(check_modes_disjoint, m)?)?;
     m.add("STATE_NAMES", CORE_STATE_NAMES.to_vec())?;
     m.add("INPUT_NAMES", CORE_INPUT_NAMES.to_vec())?;
     m.add("LOG_WIDTH", sim::LOG_WIDTH)?;

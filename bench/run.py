@@ -54,8 +54,6 @@ def main() -> int:
         path.write_text(json.dumps(cfg, allow_nan=False), encoding="utf-8")
         plant = run_bench("plant")
         fl = run_bench("flight", str(path))
-    fl["scenario"] = SCENARIO
-    fl["controller"] = CONTROLLER
     json.dump({"plant": plant, "flight": fl}, sys.stdout, indent=2)
     sys.stdout.write("\n")
     return 0

@@ -234,6 +234,30 @@ def design_cmd(
 
 
 @app.command()
+def compare(
+    scenario: str = typer.Argument(..., help="Built-in scenario name or scenario YAML file."),
+    controllers: str = typer.Option(",".join(["hover-lqr", "switched"]), "--controllers", help="Comma-separated controller names."),
+    seeds: int = typer.Option(1, "--seeds", min=1, max=100, help="Number of seeds (the scenario's and the ones after it)."),
+    out: Path = typer.Option(Path("out/compare"), "--out", help="Output directory for compare.json and compare.png."),
+    design: Optional[Path] = typer.Option(None, "--design", help="Design file from `amtc design`."),
+) -> None:
+    """Fly a scenario with several controllers, same design and seeds; print and write the figures side by side."""
+    from amtc import _core
+    from amtc.compare import compare as compare_fn, print_table
+
+    names = [c.strip() for c in controllers.split(",") if c.strip()]
+    for c in names:
+        if c not in _core.CONTROLLERS:
+            _fail(ConfigError(f"--controllers: {c!r} is not a controller; one of {', '.join(_core.CONTROLLERS)}"), 2)
+    try:
+        result = compare_fn(scenario, names, seeds=seeds, out_dir=out, design_path=design)
+    except AmtcError as exc:
+        _fail(exc, 2)
+    print_table(result)
+    typer.echo(f"written: {out / 'compare.json'}, {out / 'compare.png'}")
+
+
+@app.command()
 def demo(out: Path = typer.Option(Path("out"), "--out", help="Output directory.")) -> None:
     """Hold each mode of the RMax under its local LQR, then fly the paper mission."""
     from rich.console import Console

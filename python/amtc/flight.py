@@ -431,6 +431,7 @@ def fly(
         wall_time_s=wall,
         mode_names=tuple(m["name"] for m in dsg.modes) + tuple("~".join(t["modes"]) for t in dsg.transitions),
     )
+    summary["switches"] = int(np.count_nonzero(log.mode[1:] != log.mode[:-1])) if len(log) > 1 else 0
     summary["tasks"]["preempted"] = counts["preempted"]
     summary["seed"] = cfg["wind"]["turbulence_seed"]
     summary["geofence_violated"] = bool(sim.geofence_violated())

@@ -24,11 +24,11 @@ use nalgebra::{SMatrix, SVector};
 use serde_json::{json, Value};
 
 /// Repetitions of every measurement.
-const REPS: usize = 15;
+const REPS: usize = 21;
 /// Derivative evaluations per repetition and point.
-const EVALS_PER_REP: usize = 20_000;
-/// RK4 substeps per repetition and point (10 s simulated).
-const SUBSTEPS_PER_REP: usize = 5_000;
+const EVALS_PER_REP: usize = 50_000;
+/// RK4 substeps per repetition and point (20 s simulated).
+const SUBSTEPS_PER_REP: usize = 10_000;
 /// Substeps between resets to the trim state (0.5 s simulated).
 const RESET_EVERY: usize = 250;
 /// Plant substep, s (500 Hz).
@@ -206,8 +206,6 @@ fn main() {
                 "speed_ft_s": p.speed_ft_s,
                 "newton_steps": p.steps,
                 "residual_norm": p.residual,
-                "x": p.x.as_slice(),
-                "u": p.u.as_slice(),
             }),
         );
         let evals_per_s: Vec<f64> = p.eval_s.iter().map(|t| 1.0 / t).collect();

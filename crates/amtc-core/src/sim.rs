@@ -305,6 +305,8 @@ pub struct MidLevel {
     period_ticks: u32,
     last_task_seq: u64,
     status_seq: u64,
+    /// The last task ended in success (so the next one may chain from the set point).
+    last_succeeded: bool,
 }
 
 static ML_IN: [PortSpec; 2] = [PortSpec::new("state", NX), PortSpec::new("task", TaskMsg::SIZE)];
@@ -314,7 +316,37 @@ static ML_OUT: [PortSpec; 3] =
 impl MidLevel {
     /// A trajectory generator box hovering at `x0` until its first task.
     pub fn new(generator: TrajectoryGenerator, x0: State, period_ticks: u32) -> Self {
-        MidLevel { generator, x0, period_ticks, last_task_seq: 0, status_seq: 0 }
+        MidLevel { generator, x0, period_ticks, last_task_seq: 0, status_seq: 0, last_succeeded: true }
+    }
+
+    /// Where a new task's path starts. SPEC §5 builds it from the actual state; after a
+    /// task that succeeded, with the vehicle within the position tolerance of its set
+    /// point, it starts from the set point instead (position, velocity, heading): the
+    /// reference stays continuous across task boundaries, so the controller sees no step
+    /// (bumpless task chaining) and the tracking error left at the boundary is removed by
+    /// feedback, not by a jump. After a failure, a "replace now" or a larger error the
+    /// path starts from the actual state, as SPEC §5 says.
+    fn path_start(&self, x: &State, abort: bool, t_s: f64) -> State {
+        let tol = self.generator.config().pos_tol_ft;
+        // The set point the generator would give now (idle extrapolation since the last
+        // task ended), not the one of the previous step: a stale one would stall the
+        // reference for a step.
+        let mut now = [State::zeros()];
+        self.generator.preview(t_s, 0.0, &mut now);
+        let xd_now = now[0];
+        let dp = ((x[ix::X] - xd_now[ix::X]).powi(2)
+            + (x[ix::Y] - xd_now[ix::Y]).powi(2)
+            + (x[ix::Z] - xd_now[ix::Z]).powi(2))
+        .sqrt();
+        if !abort && self.last_succeeded && dp <= tol && all_finite(&xd_now) {
+            let mut s = *x;
+            for i in [ix::X, ix::Y, ix::Z, ix::PSI, ix::VX, ix::VY, ix::VZ, ix::PSI_DOT] {
+                s[i] = xd_now[i];
+            }
+            s
+        } else {
+            *x
+        }
     }
 
     /// The generator inside.
@@ -357,8 +389,9 @@ impl Component for MidLevel {
                 let _ = self.generator.reset(&x, t);
             } else {
                 match TaskMsg::decode(msg) {
-                    Some((_, task, _abort)) => {
-                        if let Err(e) = self.generator.start_task(&task, &x, t) {
+                    Some((_, task, abort)) => {
+                        let start = self.path_start(&x, abort, t);
+                        if let Err(e) = self.generator.start_task(&task, &start, t) {
                             ctx.emit(EventKind::Warning, format!("task {} cannot be flown: {e}", task.id));
                         }
                     }
@@ -368,6 +401,7 @@ impl Component for MidLevel {
         }
         let mut xd = State::zeros();
         if let Some(status) = self.generator.step(t, &x, &mut xd) {
+            self.last_succeeded = matches!(status, TaskStatus::Success { .. });
             self.status_seq += 1;
             StatusMsg::encode(&status, self.status_seq, outputs.get_mut(1));
         }

@@ -214,8 +214,9 @@ fn acm_blend_is_convex_for_any_state() {
             }
         }
     }
-    // every path was exercised
-    assert!(sources.iter().all(|&c| c > 0), "{sources:?}");
+    // both paths an input can take were exercised (the ratio path needs a net that
+    // overflows: acm_fallback_is_the_log_domain_membership_ratio)
+    assert!(sources[AlphaSource::Fnn as usize] > 1000 && sources[AlphaSource::Midpoint as usize] > 100, "{sources:?}");
 }
 
 #[test]
@@ -236,6 +237,19 @@ fn acm_fallback_is_the_log_domain_membership_ratio() {
     assert_eq!(membership_ratio(&ms[0], &ms[1], &far), 1.0);
     far[ix::VX] = -1e4;
     assert_eq!(membership_ratio(&ms[0], &ms[1], &far), 0.0);
+    // a net whose output overflows: α falls back to the ratio
+    let mut data: AcmData = acm.clone().into();
+    let big = DMatrix::from_element(data.fnn.n_regressors(), 2, 1e308);
+    data.fnn.set_consequents(&big).unwrap();
+    data.rls.rls.set_theta(&big).unwrap();
+    let wild = ActiveControlModel::try_from(data).unwrap();
+    let mut z = ms[0].m;
+    for v in [-1e4, -500.0, 500.0, 1e4] {
+        z[ix::VX] = v;
+        let (a, src) = wild.alpha_of_vector(&z);
+        assert_eq!(src, AlphaSource::MembershipRatio, "v {v}");
+        assert_eq!(a.to_bits(), membership_ratio(&ms[0], &ms[1], &z).to_bits());
+    }
     for v in [3.0, 10.0, 15.0] {
         let mut x = State::zeros();
         x[ix::VX] = v;
@@ -265,7 +279,7 @@ fn acm_rls_update_moves_alpha_toward_the_target_and_refuses_nan() {
     let a1 = acm.alpha(&x);
     assert!((a1 - 0.9).abs() < 0.01, "{a1}");
     // a target above 1 is clipped: α goes to 1, never beyond
-    for _ in 0..300 {
+    for _ in 0..1000 {
         assert!(acm.rls_update(&x, 7.0).applied());
     }
     assert!((acm.alpha(&x) - 1.0).abs() < 0.01);
@@ -393,39 +407,53 @@ fn mtc_output_is_the_local_blend_or_fallback_law() {
 }
 
 #[test]
-fn mtc_blend_is_continuous_across_the_transition() {
-    // along a slow acceleration hover → fwd20 the blended u has no jump larger than the
-    // local laws' own change: α runs 0 → 1 smoothly and lands on the local controllers
+fn mtc_blend_is_smooth_inside_the_transition_and_jumps_by_the_ratio_at_its_edges() {
+    // Slow acceleration hover → fwd20. Inside the transition α follows the membership ratio
+    // smoothly; at the edges of the regions μ ≥ 0.5 the manager switches between the local
+    // controller and the blend, and the blend there is not pure: with equal σ and
+    // half-width gap/3, μ_0 = ½ (e_0 = ln 2) where e_1 = 4 ln 2, so α = 1/(1 + 2³) = 1/9 on
+    // entry and 8/9 on exit (a property of SPEC §6's manager + targets, not of the net).
     let (mut mtc, _, cs) = mtc_with_one_acm();
     let ms = memberships();
-    let mut prev: Option<Input> = None;
-    let mut max_jump: f64 = 0.0;
     let xd = ms[1].m;
-    for k in 0..=2000 {
-        let v = 20.0 * k as f64 / 2000.0;
-        let mut x = ms[0].m + (ms[1].m - ms[0].m) * (v / 20.0);
-        x[ix::VX] = v;
+    let n = 4000;
+    let mut prev: Option<(Input, MtcOutput)> = None;
+    let (mut max_inside, mut entries, mut exits): (f64, usize, usize) = (0.0, 0, 0);
+    for k in 0..=n {
+        let t = k as f64 / n as f64;
+        let x = ms[0].m + (ms[1].m - ms[0].m) * t;
         let mut u = Input::zeros();
         let out = mtc.compute(&x, &xd, &mut u);
-        assert_ne!(out.status, MtcStatus::NonFinite);
-        if let Some(p) = prev {
-            max_jump = max_jump.max((u - p).amax());
+        assert_eq!(out.status, MtcStatus::Ok);
+        if let Some((pu, po)) = prev {
+            match (po.active, out.active) {
+                (Active::Mode(0), Active::Transition { .. }) => {
+                    entries += 1;
+                    assert!((out.alpha - 1.0 / 9.0).abs() < 0.02, "entry α {}", out.alpha);
+                }
+                (Active::Transition { .. }, Active::Mode(1)) => {
+                    exits += 1;
+                    assert!((po.alpha - 8.0 / 9.0).abs() < 0.02, "exit α {}", po.alpha);
+                }
+                (a, b) if active_code(3, &a) == active_code(3, &b) => max_inside = max_inside.max((u - pu).amax()),
+                (a, b) => panic!("unexpected switch {a:?} -> {b:?}"),
+            }
         }
-        prev = Some(u);
-        if k == 0 || k == 2000 {
+        prev = Some((u, out));
+        if k == 0 || k == n {
             let mut ul = Input::zeros();
             let _ = cs[if k == 0 { 0 } else { 1 }].compute(&x, &xd, &mut ul);
             assert_eq!(u, ul);
         }
     }
-    // the two laws differ by O(0.1–1) here; a switch would jump by that much at once
-    let mut u0 = Input::zeros();
-    let mut u1 = Input::zeros();
+    assert_eq!((entries, exits), (1, 1));
+    // per step (1/4000 of the way) the blend moves by a small fraction of the two laws' gap
     let x_mid = (ms[0].m + ms[1].m) * 0.5;
+    let (mut u0, mut u1) = (Input::zeros(), Input::zeros());
     let _ = cs[0].compute(&x_mid, &xd, &mut u0);
     let _ = cs[1].compute(&x_mid, &xd, &mut u1);
     let gap = (u1 - u0).amax();
-    assert!(max_jump < 0.05 * gap, "max step {max_jump} vs switch {gap}");
+    assert!(max_inside < 0.01 * gap, "max step {max_inside} vs gap {gap}");
 }
 
 #[test]

@@ -805,12 +805,37 @@ pub fn default_connections() -> Vec<Connection> {
     .collect()
 }
 
-impl Simulation {
-    /// Build a flight from its configuration.
+/// Names of the flight graph's components, in firing order.
+pub const COMPONENTS: [&str; 4] = ["high_level", "mid_level", "controller", "vehicle"];
+
+/// The validated pieces of a flight, from which each component can be built on its own
+/// (the in-process graph builds all four; a distributed run builds one per process).
+pub struct FlightParts {
+    cfg: SimConfig,
+    /// Base clock (plant step), s.
+    pub base_dt_s: f64,
+    /// Control period in base ticks.
+    pub control_ticks: u32,
+    /// Planner period in base ticks.
+    pub planner_ticks: u32,
+    /// Start state.
+    pub x0: State,
+    /// Start actuators.
+    pub u0: Input,
+    /// Start position (geofence centre).
+    pub start_pos: Vec3,
+    /// The mission.
+    pub mission: Mission,
+    /// Mode-code labels (modes, then `a~b` pairs).
+    pub labels: Vec<String>,
+}
+
+impl FlightParts {
+    /// Validate a flight configuration.
     ///
     /// # Errors
-    /// [`AmtcError::Config`] for any invalid part (vehicle file, mission, design, rates).
-    pub fn new(cfg: &SimConfig) -> Result<Simulation> {
+    /// [`AmtcError::Config`] for any invalid part.
+    pub fn new(cfg: &SimConfig) -> Result<FlightParts> {
         let base = cfg.substep_s;
         let ratio = cfg.dt_s / base;
         if !(base > 0.0 && cfg.dt_s > 0.0 && (ratio - ratio.round()).abs() < 1e-9 && ratio.round() >= 1.0) {
@@ -829,57 +854,119 @@ impl Simulation {
             None => control_ticks,
             Some(p) => crate::runtime::period_ticks_from_s(p, base)?,
         };
-        let params = VehicleParams::from_toml_str(&cfg.vehicle_toml, &cfg.vehicle_source)?;
-        let heli = Helicopter::new(params);
         let x0 = State::from_column_slice(&cfg.start_state);
         let u0 = Input::from_column_slice(&cfg.start_input);
         if !all_finite(&x0) || !all_finite(&u0) {
             return Err(AmtcError::config("scenario", "start", "NaN", "start state must be finite"));
         }
-        let turbulence = if cfg.wind.turbulence_intensity_ft_s > 0.0 {
-            Some(Dryden::new(cfg.wind.turbulence_intensity_ft_s, cfg.wind.turbulence_seed)?)
-        } else if cfg.wind.turbulence_intensity_ft_s == 0.0 {
-            None
-        } else {
-            return Err(AmtcError::config(
-                "scenario",
-                "wind.turbulence.intensity_ft_s",
-                cfg.wind.turbulence_intensity_ft_s,
-                "must be ≥ 0",
-            ));
-        };
-        let w = cfg.wind.steady_ned_ft_s;
-        let wind = WindModel { steady_ned_ft_s: Vec3::new(w[0], w[1], w[2]), turbulence };
-        let vehicle = SimulatedVehicle::new(heli, x0, u0, wind, PlantConfig { substep_s: base, sensor_noise: None });
-
         let mission = Mission::from_json(&cfg.mission_json, "mission")?;
-        let start_pos = Vec3::new(x0[ix::X], x0[ix::Y], x0[ix::Z]);
-        let mut planner = MissionPlanner::new(mission.geofence, start_pos, x0[ix::PSI], cfg.failure_policy);
-        planner.load(&mission)?;
-        let mut replans = Vec::with_capacity(cfg.replans.len());
-        for (i, r) in cfg.replans.iter().enumerate() {
-            let m = Mission::from_json(&r.mission_json, &format!("events[{i}].replan"))?;
-            replans.push(ScheduledReplan { at_s: r.at_s, how: r.how, sections: m.sections });
-        }
-        let ts = &cfg.trim_schedule;
-        let schedule = TrimSchedule::new(ts.speeds_ft_s.clone(), ts.roll_rad.clone(), ts.pitch_rad.clone(), ts.rpm.clone())?;
-        let generator = TrajectoryGenerator::new(cfg.trajectory.clone(), schedule)?;
-        let controller = build_controller(&cfg.controller, &cfg.modes)?;
-
         let mut labels: Vec<String> = cfg.modes.iter().map(|m| m.name.clone()).collect();
         for i in 0..cfg.modes.len() {
             for j in (i + 1)..cfg.modes.len() {
                 labels.push(format!("{}~{}", cfg.modes[i].name, cfg.modes[j].name));
             }
         }
+        let parts = FlightParts {
+            cfg: cfg.clone(),
+            base_dt_s: base,
+            control_ticks,
+            planner_ticks,
+            x0,
+            u0,
+            start_pos: Vec3::new(x0[ix::X], x0[ix::Y], x0[ix::Z]),
+            mission,
+            labels,
+        };
+        // Build every component once so that any configuration error shows here.
+        for name in COMPONENTS {
+            parts.component(name)?;
+        }
+        Ok(parts)
+    }
 
+    /// Build one component of the flight graph by name (see [`COMPONENTS`]).
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] for an unknown name or an invalid part of the configuration.
+    pub fn component(&self, name: &str) -> Result<Box<dyn Component>> {
+        let cfg = &self.cfg;
+        match name {
+            "high_level" => {
+                let mut planner =
+                    MissionPlanner::new(self.mission.geofence.clone(), self.start_pos, self.x0[ix::PSI], cfg.failure_policy);
+                planner.load(&self.mission)?;
+                let mut replans = Vec::with_capacity(cfg.replans.len());
+                for (i, r) in cfg.replans.iter().enumerate() {
+                    let m = Mission::from_json(&r.mission_json, &format!("events[{i}].replan"))?;
+                    replans.push(ScheduledReplan { at_s: r.at_s, how: r.how, sections: m.sections });
+                }
+                Ok(Box::new(HighLevel::new(planner, replans, self.planner_ticks)))
+            }
+            "mid_level" => {
+                let ts = &cfg.trim_schedule;
+                let schedule =
+                    TrimSchedule::new(ts.speeds_ft_s.clone(), ts.roll_rad.clone(), ts.pitch_rad.clone(), ts.rpm.clone())?;
+                let generator = TrajectoryGenerator::new(cfg.trajectory.clone(), schedule)?;
+                Ok(Box::new(MidLevel::new(generator, self.x0, self.control_ticks)))
+            }
+            "controller" => {
+                let controller = build_controller(&cfg.controller, &cfg.modes)?;
+                Ok(Box::new(ControllerBox::new(controller, self.u0, self.control_ticks, self.labels.clone())))
+            }
+            "vehicle" => {
+                let params = VehicleParams::from_toml_str(&cfg.vehicle_toml, &cfg.vehicle_source)?;
+                let heli = Helicopter::new(params);
+                let turbulence = if cfg.wind.turbulence_intensity_ft_s > 0.0 {
+                    Some(Dryden::new(cfg.wind.turbulence_intensity_ft_s, cfg.wind.turbulence_seed)?)
+                } else if cfg.wind.turbulence_intensity_ft_s == 0.0 {
+                    None
+                } else {
+                    return Err(AmtcError::config(
+                        "scenario",
+                        "wind.turbulence.intensity_ft_s",
+                        cfg.wind.turbulence_intensity_ft_s,
+                        "must be ≥ 0",
+                    ));
+                };
+                let w = cfg.wind.steady_ned_ft_s;
+                let wind = WindModel { steady_ned_ft_s: Vec3::new(w[0], w[1], w[2]), turbulence };
+                let vehicle = SimulatedVehicle::new(
+                    heli,
+                    self.x0,
+                    self.u0,
+                    wind,
+                    PlantConfig { substep_s: self.base_dt_s, sensor_noise: None },
+                );
+                Ok(Box::new(VehicleLink::new(vehicle)))
+            }
+            other => Err(AmtcError::config(
+                "flight",
+                "component",
+                other,
+                format!("unknown component; one of {}", COMPONENTS.join(", ")),
+            )),
+        }
+    }
+}
+
+impl Simulation {
+    /// Build a flight from its configuration.
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] for any invalid part (vehicle file, mission, design, rates).
+    pub fn new(cfg: &SimConfig) -> Result<Simulation> {
+        let parts = FlightParts::new(cfg)?;
+        let base = parts.base_dt_s;
+        let control_ticks = parts.control_ticks;
         let mut b = GraphBuilder::new();
         b.source_name(cfg.name.clone());
-        b.add("high_level", HighLevel::new(planner, replans, planner_ticks));
-        b.add("mid_level", MidLevel::new(generator, x0, control_ticks));
-        b.add("controller", ControllerBox::new(controller, u0, control_ticks, labels.clone()));
-        b.add("vehicle", VehicleLink::new(vehicle));
+        for name in COMPONENTS {
+            b.add_boxed(name, parts.component(name)?);
+        }
         let graph = b.build(&GraphConfig::new(base, default_connections()))?;
+        let mission = &parts.mission;
+        let start_pos = parts.start_pos;
+        let labels = parts.labels.clone();
 
         let max_ticks = (cfg.duration_limit_s / base).ceil() as u64;
         let rows = (max_ticks / control_ticks as u64 + 2) as usize;
@@ -897,7 +984,7 @@ impl Simulation {
             log: Vec::with_capacity(rows * LOG_WIDTH),
             events: Vec::new(),
             sat_accum: [false; NU],
-            geofence: mission.geofence,
+            geofence: mission.geofence.clone(),
             fence_center: start_pos,
             geofence_violated: false,
             fault: None,

@@ -419,7 +419,7 @@ def fly(
         and sim.fault() is None
         and not sim.geofence_violated()
         and counts["failed"] == 0
-        and counts["succeeded"] == counts["total"]
+        and counts["succeeded"] + counts["preempted"] == counts["total"]
         and sustained <= SUSTAINED_SATURATION_S
     )
     summary = summarize(

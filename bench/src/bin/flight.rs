@@ -51,18 +51,34 @@ fn fly(cfg: &SimConfig, profiling: bool) -> (Simulation, f64) {
 /// The flight's vehicle alone, from the same config, for `ticks` substeps:
 /// `(wall s, resets to the start state, any substep non-finite)`.
 fn plant_alone(cfg: &SimConfig, ticks: u64) -> (f64, u64, bool) {
-    let params = VehicleParams::from_toml_str(&cfg.vehicle_toml, &cfg.vehicle_source).unwrap_or_else(|e| fail(2, e));
+    let params = VehicleParams::from_toml_str(&cfg.vehicle_toml, &cfg.vehicle_source)
+        .unwrap_or_else(|e| fail(2, e));
     let heli = Helicopter::new(params);
     let x0 = State::from_column_slice(&cfg.start_state);
     let u0 = Input::from_column_slice(&cfg.start_input);
     let w = cfg.wind.steady_ned_ft_s;
     let turbulence = if cfg.wind.turbulence_intensity_ft_s > 0.0 {
-        Some(Dryden::new(cfg.wind.turbulence_intensity_ft_s, cfg.wind.turbulence_seed).unwrap_or_else(|e| fail(2, e)))
+        Some(
+            Dryden::new(cfg.wind.turbulence_intensity_ft_s, cfg.wind.turbulence_seed)
+                .unwrap_or_else(|e| fail(2, e)),
+        )
     } else {
         None
     };
-    let wind = WindModel { steady_ned_ft_s: Vec3::new(w[0], w[1], w[2]), turbulence };
-    let mut veh = SimulatedVehicle::new(heli, x0, u0, wind, PlantConfig { substep_s: cfg.substep_s, sensor_noise: None });
+    let wind = WindModel {
+        steady_ned_ft_s: Vec3::new(w[0], w[1], w[2]),
+        turbulence,
+    };
+    let mut veh = SimulatedVehicle::new(
+        heli,
+        x0,
+        u0,
+        wind,
+        PlantConfig {
+            substep_s: cfg.substep_s,
+            sensor_noise: None,
+        },
+    );
     let reset_every = ((RESET_EVERY_S / cfg.substep_s).round() as u64).max(1);
     let mut resets = 0;
     let mut non_finite = false;
@@ -101,10 +117,14 @@ fn rel_spread(v: &[f64]) -> f64 {
 
 fn main() {
     let Some(path) = std::env::args().nth(1) else {
-        fail(2, "usage: flight SIMCONFIG.json (a native SimConfig, e.g. written by bench/run.py)")
+        fail(
+            2,
+            "usage: flight SIMCONFIG.json (a native SimConfig, e.g. written by bench/run.py)",
+        )
     };
     let text = std::fs::read_to_string(&path).unwrap_or_else(|e| fail(2, format!("{path}: {e}")));
-    let cfg: SimConfig = serde_json::from_str(&text).unwrap_or_else(|e| fail(2, format!("{path}: {e}")));
+    let cfg: SimConfig =
+        serde_json::from_str(&text).unwrap_or_else(|e| fail(2, format!("{path}: {e}")));
 
     // Each repetition flies the profiled graph, then the plant alone over the same simulated
     // time, then the unprofiled graph, so that the ratios compare neighbouring measurements.
@@ -117,8 +137,15 @@ fn main() {
         plant.push(plant_alone(&cfg, ticks));
         let (sim_off, wall_off_s) = fly(&cfg, false);
         // The flight is deterministic: every repetition runs the same ticks.
-        if sim_off.graph().tick() != ticks || profiled.first().is_some_and(|(s, _)| s.graph().tick() != ticks) {
-            fail(1, "the repetitions of the flight ran different numbers of ticks");
+        if sim_off.graph().tick() != ticks
+            || profiled
+                .first()
+                .is_some_and(|(s, _)| s.graph().tick() != ticks)
+        {
+            fail(
+                1,
+                "the repetitions of the flight ran different numbers of ticks",
+            );
         }
         unprofiled_s.push(wall_off_s);
         profiled.push((sim, wall_s));
@@ -128,7 +155,11 @@ fn main() {
     let plant_walls: Vec<f64> = plant.iter().map(|p| p.0).collect();
     // RTF(graph) / RTF(plant) over the same simulated time = wall(plant) / wall(graph).
     let ratio: Vec<f64> = walls.iter().zip(&plant_walls).map(|(g, p)| p / g).collect();
-    let overhead: Vec<f64> = walls.iter().zip(&unprofiled_s).map(|(on, off)| on / off).collect();
+    let overhead: Vec<f64> = walls
+        .iter()
+        .zip(&unprofiled_s)
+        .map(|(on, off)| on / off)
+        .collect();
     let wall_s = median(&walls);
 
     // Step times of the repetition with the median wall time.

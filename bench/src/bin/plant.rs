@@ -70,7 +70,8 @@ fn trim(heli: &Helicopter, speed_ft_s: f64) -> (State, Input, f64, usize) {
             let mut zm = z;
             zp[j] += h;
             zm[j] -= h;
-            let col = (residual(heli, speed_ft_s, &zp) - residual(heli, speed_ft_s, &zm)) / (2.0 * h);
+            let col =
+                (residual(heli, speed_ft_s, &zp) - residual(heli, speed_ft_s, &zm)) / (2.0 * h);
             jac.set_column(j, &col);
         }
         let Some(dz) = jac.lu().solve(&r) else { break };
@@ -160,7 +161,10 @@ fn main() {
                 x,
                 u,
                 WindModel::calm(),
-                PlantConfig { substep_s: SUBSTEP_S, sensor_noise: None },
+                PlantConfig {
+                    substep_s: SUBSTEP_S,
+                    sensor_noise: None,
+                },
             );
             Point {
                 name,
@@ -231,7 +235,10 @@ fn main() {
             }),
         );
         let (r, r_spread) = summary(&p.ratio);
-        ratios.insert(p.name.into(), json!({ "median": r, "rel_spread": r_spread }));
+        ratios.insert(
+            p.name.into(),
+            json!({ "median": r, "rel_spread": r_spread }),
+        );
     }
 
     let out: Value = json!({

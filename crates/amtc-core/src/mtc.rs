@@ -169,10 +169,20 @@ impl AcmTrainConfig {
             ));
         }
         if !(self.extension >= 0.0 && self.extension <= 1.0) {
-            return Err(AmtcError::config(src, "extension", self.extension, "must be in [0, 1]"));
+            return Err(AmtcError::config(
+                src,
+                "extension",
+                self.extension,
+                "must be in [0, 1]",
+            ));
         }
         if !(self.jitter >= 0.0 && self.jitter.is_finite()) {
-            return Err(AmtcError::config(src, "jitter", self.jitter, "must be finite and >= 0"));
+            return Err(AmtcError::config(
+                src,
+                "jitter",
+                self.jitter,
+                "must be finite and >= 0",
+            ));
         }
         if self.rls_passes == 0 {
             return Err(AmtcError::config(src, "rls_passes", 0, "must be >= 1"));
@@ -387,7 +397,11 @@ impl ActiveControlModel {
             return Err(AmtcError::config(
                 "acm",
                 "inputs",
-                format!("{n} inputs, {} offsets, {} scales", self.offset.len(), self.scale.len()),
+                format!(
+                    "{n} inputs, {} offsets, {} scales",
+                    self.offset.len(),
+                    self.scale.len()
+                ),
                 format!("need 1..={NX} inputs and one offset and scale each"),
             ));
         }
@@ -400,10 +414,20 @@ impl ActiveControlModel {
             ));
         }
         if !self.offset.iter().all(|v| v.is_finite()) {
-            return Err(AmtcError::config("acm", "offset", "non-finite", "must be finite"));
+            return Err(AmtcError::config(
+                "acm",
+                "offset",
+                "non-finite",
+                "must be finite",
+            ));
         }
         if !self.scale.iter().all(|v| *v > 0.0 && v.is_finite()) {
-            return Err(AmtcError::config("acm", "scale", "<= 0 or non-finite", "must be finite and > 0"));
+            return Err(AmtcError::config(
+                "acm",
+                "scale",
+                "<= 0 or non-finite",
+                "must be finite and > 0",
+            ));
         }
         if self.fnn.n_in() != n || self.fnn.n_out() != 2 {
             return Err(AmtcError::config(
@@ -419,7 +443,10 @@ impl ActiveControlModel {
                 "acm",
                 "rls",
                 format!("{} x {}", r.n_regressors(), r.n_outputs()),
-                format!("need {} x 2 (the net's consequents)", self.fnn.n_regressors()),
+                format!(
+                    "need {} x 2 (the net's consequents)",
+                    self.fnn.n_regressors()
+                ),
             ));
         }
         if r.theta() != self.fnn.consequents() {
@@ -621,7 +648,10 @@ impl ModeTransitionController {
             .iter()
             .map(|(c, m)| (c.name.as_str(), m.clone()))
             .collect();
-        let pairs: Vec<(&str, &str)> = acms.iter().map(|(a, b, _)| (a.as_str(), b.as_str())).collect();
+        let pairs: Vec<(&str, &str)> = acms
+            .iter()
+            .map(|(a, b, _)| (a.as_str(), b.as_str()))
+            .collect();
         let manager = ModeTransitionManager::new(&named, &pairs)?;
         let n = modes.len();
         let mut slots: Vec<Option<ActiveControlModel>> = vec![None; n_pairs(n)];
@@ -630,7 +660,14 @@ impl ModeTransitionController {
             let find = |s: &str| manager.names().iter().position(|m| m == s);
             let (i, j) = match (find(&a), find(&b)) {
                 (Some(i), Some(j)) => (i, j),
-                _ => return Err(AmtcError::config("modes", field, format!("{a}~{b}"), "unknown mode name")),
+                _ => {
+                    return Err(AmtcError::config(
+                        "modes",
+                        field,
+                        format!("{a}~{b}"),
+                        "unknown mode name",
+                    ))
+                }
             };
             let Some(p) = pair_index(n, i, j) else {
                 return Err(AmtcError::config(
@@ -650,7 +687,12 @@ impl ModeTransitionController {
                 ));
             }
             if slots[p].is_some() {
-                return Err(AmtcError::config("modes", field, format!("{a}~{b}"), "duplicate transition"));
+                return Err(AmtcError::config(
+                    "modes",
+                    field,
+                    format!("{a}~{b}"),
+                    "duplicate transition",
+                ));
             }
             slots[p] = Some(acm);
         }
@@ -714,13 +756,18 @@ impl ModeTransitionController {
                 let Some(c) = self.controllers.get(l) else {
                     return self.non_finite(u);
                 };
-                (f64::NAN, map_status(c.compute_from_error(&e, u), MtcStatus::Ok), l)
+                (
+                    f64::NAN,
+                    map_status(c.compute_from_error(&e, u), MtcStatus::Ok),
+                    l,
+                )
             }
             Active::Transition { i, j, dominant, .. } => {
                 let acm = pair_index(n, i, j)
                     .and_then(|p| self.acms.get(p))
                     .and_then(|a| a.as_ref());
-                let (Some(ci), Some(cj)) = (self.controllers.get(i), self.controllers.get(j)) else {
+                let (Some(ci), Some(cj)) = (self.controllers.get(i), self.controllers.get(j))
+                else {
                     return self.non_finite(u);
                 };
                 match acm {
@@ -737,7 +784,10 @@ impl ModeTransitionController {
                         let si = ci.compute_from_error(&e, &mut ui);
                         let sj = cj.compute_from_error(&e, &mut uj);
                         *u = ui * (1.0 - alpha) + uj * alpha;
-                        let st = if si == ControlStatus::Ok && sj == ControlStatus::Ok && all_finite(u) {
+                        let st = if si == ControlStatus::Ok
+                            && sj == ControlStatus::Ok
+                            && all_finite(u)
+                        {
                             ok
                         } else {
                             MtcStatus::NonFinite
@@ -748,7 +798,11 @@ impl ModeTransitionController {
                         self.counters.unconfigured_steps += 1;
                         let c = if dominant == j { cj } else { ci };
                         let alpha = if dominant == j { 1.0 } else { 0.0 };
-                        (alpha, map_status(c.compute_from_error(&e, u), MtcStatus::Unconfigured), dominant)
+                        (
+                            alpha,
+                            map_status(c.compute_from_error(&e, u), MtcStatus::Unconfigured),
+                            dominant,
+                        )
                     }
                 }
             }
@@ -758,7 +812,12 @@ impl ModeTransitionController {
         if status == MtcStatus::NonFinite {
             return self.non_finite(u);
         }
-        MtcOutput { active, code, alpha, status }
+        MtcOutput {
+            active,
+            code,
+            alpha,
+            status,
+        }
     }
 
     fn non_finite(&mut self, u: &mut Input) -> MtcOutput {
@@ -861,7 +920,12 @@ impl GainScheduledController {
     /// designs with the same trim speed.
     pub fn new(designs: Vec<LocalController>) -> Result<Self> {
         if designs.is_empty() {
-            return Err(AmtcError::config("gain schedule", "modes", "[]", "at least one design is required"));
+            return Err(AmtcError::config(
+                "gain schedule",
+                "modes",
+                "[]",
+                "at least one design is required",
+            ));
         }
         for c in &designs {
             c.validate()?;
@@ -870,7 +934,7 @@ impl GainScheduledController {
         order.sort_by(|&a, &b| designs[a].x_trim[ix::VX].total_cmp(&designs[b].x_trim[ix::VX]));
         for w in order.windows(2) {
             let (a, b) = (&designs[w[0]], &designs[w[1]]);
-            if !(a.x_trim[ix::VX] < b.x_trim[ix::VX]) {
+            if a.x_trim[ix::VX] >= b.x_trim[ix::VX] {
                 return Err(AmtcError::config(
                     "gain schedule",
                     "x_trim[6]",
@@ -880,7 +944,10 @@ impl GainScheduledController {
             }
         }
         let sorted = order.iter().map(|&k| designs[k].clone()).collect();
-        Ok(GainScheduledController { designs: sorted, index: order })
+        Ok(GainScheduledController {
+            designs: sorted,
+            index: order,
+        })
     }
 
     /// The designs, ascending trim speed.
@@ -889,7 +956,10 @@ impl GainScheduledController {
     }
     /// Trim speed of sorted design `k`, ft/s.
     fn speed(&self, k: usize) -> f64 {
-        self.designs.get(k).map(|d| d.x_trim[ix::VX]).unwrap_or(f64::NAN)
+        self.designs
+            .get(k)
+            .map(|d| d.x_trim[ix::VX])
+            .unwrap_or(f64::NAN)
     }
 
     /// Gains and trims at forward speed `speed_ft_s` (a NaN speed gives the slowest design).
@@ -898,7 +968,7 @@ impl GainScheduledController {
         let n = self.designs.len();
         let last = n.saturating_sub(1);
         // find the segment [lo, lo+1] holding v; clamped ends have weight 0
-        let (lo, hi, w) = if !(speed_ft_s > self.speed(0)) {
+        let (lo, hi, w) = if speed_ft_s.is_nan() || speed_ft_s <= self.speed(0) {
             (0, 0, 0.0)
         } else if speed_ft_s >= self.speed(last) {
             (last, last, 0.0)

@@ -105,11 +105,29 @@ fn pair_index_is_lexicographic_and_labels_match() {
         assert_eq!(pair_index(n, 0, n), None);
     }
     let labels = code_labels(&NAMES);
-    assert_eq!(labels, vec!["hover", "fwd20", "fwd50", "hover~fwd20", "hover~fwd50", "fwd20~fwd50"]);
+    assert_eq!(
+        labels,
+        vec![
+            "hover",
+            "fwd20",
+            "fwd50",
+            "hover~fwd20",
+            "hover~fwd50",
+            "fwd20~fwd50"
+        ]
+    );
     for i in 0..3 {
         for j in (i + 1)..3 {
-            let a = Active::Transition { i, j, configured: true, dominant: i };
-            assert_eq!(labels[active_code(3, &a)], format!("{}~{}", NAMES[i], NAMES[j]));
+            let a = Active::Transition {
+                i,
+                j,
+                configured: true,
+                dominant: i,
+            };
+            assert_eq!(
+                labels[active_code(3, &a)],
+                format!("{}~{}", NAMES[i], NAMES[j])
+            );
         }
         assert_eq!(labels[active_code(3, &Active::Mode(i))], NAMES[i]);
     }
@@ -140,7 +158,11 @@ fn acm_reproduces_membership_ratio_along_the_trajectory() {
         }
         let rms = (sq / n as f64).sqrt();
         assert!(rms < 0.02, "({i},{j}): rms {rms}");
-        assert!(acm.training_rms() < 0.02, "({i},{j}): training rms {}", acm.training_rms());
+        assert!(
+            acm.training_rms() < 0.02,
+            "({i},{j}): training rms {}",
+            acm.training_rms()
+        );
         // ends: pure mode i at its centre, pure mode j at its centre
         assert!(acm.alpha_of_vector(&ms[i].m).0 < 0.03);
         assert!(acm.alpha_of_vector(&ms[j].m).0 > 0.97);
@@ -199,7 +221,9 @@ fn acm_blend_is_convex_for_any_state() {
             x[i] = match r.random_range(0..10) {
                 0 => uni(&mut r, -1e6, 1e6),
                 1 => [1e6, -1e6, 1e300, -1e300][r.random_range(0..4)],
-                2 if k % 7 == 0 => [f64::NAN, f64::INFINITY, f64::NEG_INFINITY][r.random_range(0..3)],
+                2 if k % 7 == 0 => {
+                    [f64::NAN, f64::INFINITY, f64::NEG_INFINITY][r.random_range(0..3)]
+                }
                 _ => uni(&mut r, -80.0, 80.0),
             };
         }
@@ -216,7 +240,10 @@ fn acm_blend_is_convex_for_any_state() {
     }
     // both paths an input can take were exercised (the ratio path needs a net that
     // overflows: acm_fallback_is_the_log_domain_membership_ratio)
-    assert!(sources[AlphaSource::Fnn as usize] > 1000 && sources[AlphaSource::Midpoint as usize] > 100, "{sources:?}");
+    assert!(
+        sources[AlphaSource::Fnn as usize] > 1000 && sources[AlphaSource::Midpoint as usize] > 100,
+        "{sources:?}"
+    );
 }
 
 #[test]
@@ -268,7 +295,10 @@ fn acm_rls_update_moves_alpha_toward_the_target_and_refuses_nan() {
     assert!((a0 - 0.5).abs() < 0.05, "{a0}");
     let before = acm.clone();
     assert_eq!(acm.rls_update(&x, f64::NAN), RlsStatus::RejectedNonFinite);
-    assert_eq!(acm.rls_update(&x, f64::INFINITY), RlsStatus::RejectedNonFinite);
+    assert_eq!(
+        acm.rls_update(&x, f64::INFINITY),
+        RlsStatus::RejectedNonFinite
+    );
     let mut xn = x;
     xn[ix::VX] = f64::NAN;
     assert_eq!(acm.rls_update(&xn, 0.5), RlsStatus::RejectedNonFinite);
@@ -304,10 +334,14 @@ fn acm_serde_round_trip_is_bit_identical() {
     // tampered files are refused
     let mut data: AcmData = acm.clone().into();
     data.inputs = vec![NX];
-    assert!(serde_json::from_str::<ActiveControlModel>(&serde_json::to_string(&data).unwrap()).is_err());
+    assert!(
+        serde_json::from_str::<ActiveControlModel>(&serde_json::to_string(&data).unwrap()).is_err()
+    );
     let mut data: AcmData = acm.clone().into();
     data.scale = vec![0.0];
-    assert!(serde_json::from_str::<ActiveControlModel>(&serde_json::to_string(&data).unwrap()).is_err());
+    assert!(
+        serde_json::from_str::<ActiveControlModel>(&serde_json::to_string(&data).unwrap()).is_err()
+    );
     let mut data: AcmData = acm.into();
     data.offset.push(1.0);
     assert!(ActiveControlModel::try_from(data).is_err());
@@ -332,12 +366,18 @@ fn acm_training_rejects_bad_options() {
 // Mode transition controller
 // ---------------------------------------------------------------------------------------
 
-fn mtc_with_one_acm() -> (ModeTransitionController, ActiveControlModel, Vec<LocalController>) {
+fn mtc_with_one_acm() -> (
+    ModeTransitionController,
+    ActiveControlModel,
+    Vec<LocalController>,
+) {
     let ms = memberships();
     let cs = local_controllers(42);
     let acm = ActiveControlModel::train(&ms[0], &ms[1], 300, 7, 6).unwrap();
     let modes: Vec<_> = cs.iter().cloned().zip(ms).collect();
-    let mtc = ModeTransitionController::new(modes, vec![("hover".into(), "fwd20".into(), acm.clone())]).unwrap();
+    let mtc =
+        ModeTransitionController::new(modes, vec![("hover".into(), "fwd20".into(), acm.clone())])
+            .unwrap();
     (mtc, acm, cs)
 }
 
@@ -376,7 +416,9 @@ fn mtc_output_is_the_local_blend_or_fallback_law() {
             assert_eq!(j, i + 1, "neighbours by speed");
             let code = 3 + pair_index(3, i, j).unwrap();
             assert_eq!(out.code, code);
-            assert!(matches!(out.active, Active::Transition { i: ai, j: aj, .. } if (ai, aj) == (i, j)));
+            assert!(
+                matches!(out.active, Active::Transition { i: ai, j: aj, .. } if (ai, aj) == (i, j))
+            );
             if (i, j) == (0, 1) {
                 n_blend += 1;
                 let a = acm.alpha(&x);
@@ -397,7 +439,10 @@ fn mtc_output_is_the_local_blend_or_fallback_law() {
             }
         }
     }
-    assert!(n_mode > 100 && n_blend > 100 && n_fallback > 100, "{n_mode} {n_blend} {n_fallback}");
+    assert!(
+        n_mode > 100 && n_blend > 100 && n_fallback > 100,
+        "{n_mode} {n_blend} {n_fallback}"
+    );
     let c = mtc.counters();
     assert_eq!(c.steps, 4000);
     assert_eq!(c.blended_steps, n_blend);
@@ -429,13 +474,19 @@ fn mtc_blend_is_smooth_inside_the_transition_and_jumps_by_the_ratio_at_its_edges
             match (po.active, out.active) {
                 (Active::Mode(0), Active::Transition { .. }) => {
                     entries += 1;
-                    assert!((out.alpha - 1.0 / 9.0).abs() < 0.02, "entry α {}", out.alpha);
+                    assert!(
+                        (out.alpha - 1.0 / 9.0).abs() < 0.02,
+                        "entry α {}",
+                        out.alpha
+                    );
                 }
                 (Active::Transition { .. }, Active::Mode(1)) => {
                     exits += 1;
                     assert!((po.alpha - 8.0 / 9.0).abs() < 0.02, "exit α {}", po.alpha);
                 }
-                (a, b) if active_code(3, &a) == active_code(3, &b) => max_inside = max_inside.max((u - pu).amax()),
+                (a, b) if active_code(3, &a) == active_code(3, &b) => {
+                    max_inside = max_inside.max((u - pu).amax())
+                }
                 (a, b) => panic!("unexpected switch {a:?} -> {b:?}"),
             }
         }
@@ -453,7 +504,10 @@ fn mtc_blend_is_smooth_inside_the_transition_and_jumps_by_the_ratio_at_its_edges
     let _ = cs[0].compute(&x_mid, &xd, &mut u0);
     let _ = cs[1].compute(&x_mid, &xd, &mut u1);
     let gap = (u1 - u0).amax();
-    assert!(max_inside < 0.01 * gap, "max step {max_inside} vs gap {gap}");
+    assert!(
+        max_inside < 0.01 * gap,
+        "max step {max_inside} vs gap {gap}"
+    );
 }
 
 #[test]
@@ -504,24 +558,46 @@ fn mtc_non_finite_inputs_hold_the_last_trim() {
 fn mtc_construction_checks_the_acms() {
     let ms = memberships();
     let cs = local_controllers(1);
-    let modes = || -> Vec<(LocalController, ModeMembership)> { cs.iter().cloned().zip(ms.clone()).collect() };
+    let modes = || -> Vec<(LocalController, ModeMembership)> {
+        cs.iter().cloned().zip(ms.clone()).collect()
+    };
     let acm01 = ActiveControlModel::train(&ms[0], &ms[1], 100, 4, 0).unwrap();
     let acm10 = ActiveControlModel::train(&ms[1], &ms[0], 100, 4, 0).unwrap();
     // reversed order
-    assert!(ModeTransitionController::new(modes(), vec![("fwd20".into(), "hover".into(), acm10.clone())]).is_err());
-    // trained for other memberships
-    assert!(ModeTransitionController::new(modes(), vec![("hover".into(), "fwd20".into(), acm10)]).is_err());
-    assert!(ModeTransitionController::new(modes(), vec![("fwd20".into(), "fwd50".into(), acm01.clone())]).is_err());
-    // unknown and duplicate
-    assert!(ModeTransitionController::new(modes(), vec![("hover".into(), "cruise".into(), acm01.clone())]).is_err());
     assert!(ModeTransitionController::new(
         modes(),
-        vec![("hover".into(), "fwd20".into(), acm01.clone()), ("hover".into(), "fwd20".into(), acm01.clone())]
+        vec![("fwd20".into(), "hover".into(), acm10.clone())]
+    )
+    .is_err());
+    // trained for other memberships
+    assert!(
+        ModeTransitionController::new(modes(), vec![("hover".into(), "fwd20".into(), acm10)])
+            .is_err()
+    );
+    assert!(ModeTransitionController::new(
+        modes(),
+        vec![("fwd20".into(), "fwd50".into(), acm01.clone())]
+    )
+    .is_err());
+    // unknown and duplicate
+    assert!(ModeTransitionController::new(
+        modes(),
+        vec![("hover".into(), "cruise".into(), acm01.clone())]
+    )
+    .is_err());
+    assert!(ModeTransitionController::new(
+        modes(),
+        vec![
+            ("hover".into(), "fwd20".into(), acm01.clone()),
+            ("hover".into(), "fwd20".into(), acm01.clone())
+        ]
     )
     .is_err());
     // the training constructor accepts either order and trains in mode order
     let cfg = AcmTrainConfig::new(100, 4, 0);
-    let mtc = ModeTransitionController::train(modes(), &[("fwd50", "fwd20"), ("hover", "fwd20")], &cfg).unwrap();
+    let mtc =
+        ModeTransitionController::train(modes(), &[("fwd50", "fwd20"), ("hover", "fwd20")], &cfg)
+            .unwrap();
     assert!(mtc.acm(0, 1).is_some() && mtc.acm(1, 2).is_some() && mtc.acm(0, 2).is_none());
     assert_eq!(mtc.acm(1, 2).unwrap().mode_i(), &ms[1]);
     assert!(mtc.manager().is_configured(2, 1));
@@ -554,14 +630,17 @@ fn gain_schedule_equals_designs_and_interpolates_between() {
             let _ = cs[sorted].compute(&x, &xd, &mut ul);
             // the heading transform rounds v by an ulp: exact design only at exact speeds
             let vx = membership_vector(&x)[ix::VX];
-            if vx == v || v < 0.0 || v > 50.0 {
+            if vx == v || !(0.0..=50.0).contains(&v) {
                 assert_eq!(u, ul);
             } else {
                 assert!((u - ul).amax() < 1e-9 * (1.0 + ul.amax()));
             }
         }
         let s = gs.schedule(v);
-        assert_eq!((s.k, s.u_trim, s.x_trim), (cs[sorted].k, cs[sorted].u_trim, cs[sorted].x_trim));
+        assert_eq!(
+            (s.k, s.u_trim, s.x_trim),
+            (cs[sorted].k, cs[sorted].u_trim, cs[sorted].x_trim)
+        );
     }
     // midpoints and random speeds against a hand interpolation
     for _ in 0..400 {
@@ -570,7 +649,11 @@ fn gain_schedule_equals_designs_and_interpolates_between() {
             1 => (1, 2, 35.0),
             _ => {
                 let v = uni(&mut r, 0.0, 50.0);
-                if v < 20.0 { (0, 1, v) } else { (1, 2, v) }
+                if v < 20.0 {
+                    (0, 1, v)
+                } else {
+                    (1, 2, v)
+                }
             }
         };
         let w = (v - speeds[lo]) / (speeds[hi] - speeds[lo]);
@@ -578,7 +661,11 @@ fn gain_schedule_equals_designs_and_interpolates_between() {
         let ut = cs[lo].u_trim * (1.0 - w) + cs[hi].u_trim * w;
         let xt = cs[lo].x_trim * (1.0 - w) + cs[hi].x_trim * w;
         let s = gs.schedule(v);
-        assert!((s.k - k).amax() < 1e-14 && (s.u_trim - ut).amax() < 1e-14 && (s.x_trim - xt).amax() < 1e-12);
+        assert!(
+            (s.k - k).amax() < 1e-14
+                && (s.u_trim - ut).amax() < 1e-14
+                && (s.x_trim - xt).amax() < 1e-12
+        );
         assert_eq!((s.lower, s.upper), (code_of(lo), code_of(hi)));
         let x = state_at_speed(&mut r, v);
         let xd = setpoint_near(&mut r, &x);
@@ -598,7 +685,10 @@ fn gain_schedule_equals_designs_and_interpolates_between() {
         e[ix::VY] = -sn * evx + c * evy;
         e[ix::PSI] = wrap_pi(xd[ix::PSI] - x[ix::PSI]);
         let want = k * e + ut;
-        assert!((u - want).amax() < 1e-9 * (1.0 + want.amax()), "{u} vs {want}");
+        assert!(
+            (u - want).amax() < 1e-9 * (1.0 + want.amax()),
+            "{u} vs {want}"
+        );
     }
     // non-finite: trim of the scheduled (or slowest) design
     let mut u = Input::zeros();

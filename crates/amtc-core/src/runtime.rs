@@ -1939,9 +1939,17 @@ mod profile_tests {
     fn graph() -> Graph {
         let mut b = GraphBuilder::new();
         for (name, period, offset) in SCHEDULES {
-            b.add(name, Counter { period, offset, fired: 0 });
+            b.add(
+                name,
+                Counter {
+                    period,
+                    offset,
+                    fired: 0,
+                },
+            );
         }
-        b.build(&GraphConfig::new(0.01, Vec::new())).expect("graph builds")
+        b.build(&GraphConfig::new(0.01, Vec::new()))
+            .expect("graph builds")
     }
 
     /// Firings of a (period, offset) component in ticks `[from, to)`, by enumeration.
@@ -1977,7 +1985,10 @@ mod profile_tests {
         let before = fired(&g);
         g.set_profiling(true);
         g.run_ticks(137);
-        let expected: Vec<u64> = SCHEDULES.iter().map(|&(_, p, o)| firings(p, o, 100, 237)).collect();
+        let expected: Vec<u64> = SCHEDULES
+            .iter()
+            .map(|&(_, p, o)| firings(p, o, 100, 237))
+            .collect();
         assert_eq!(expected, [137, 27, 20]);
         assert_eq!(calls(&g), expected);
         let delta: Vec<u64> = fired(&g).iter().zip(&before).map(|(a, b)| a - b).collect();
@@ -1985,7 +1996,10 @@ mod profile_tests {
         for p in g.profile() {
             // Orderings only: the values are wall-clock and never compared with a number.
             assert!(p.p50_us <= p.p99_us && p.p99_us <= p.max_us, "{p:?}");
-            assert!(p.mean_us <= p.max_us && p.mean_us >= 0.0 && p.total_s >= 0.0, "{p:?}");
+            assert!(
+                p.mean_us <= p.max_us && p.mean_us >= 0.0 && p.total_s >= 0.0,
+                "{p:?}"
+            );
         }
 
         // Off again: the figures stay, and do not grow.
@@ -2010,7 +2024,10 @@ mod profile_tests {
         assert_eq!(calls(&g), [0, 0, 0]);
         assert!(g.is_profiling());
         g.step_tick(); // tick 287 again, after the restore
-        assert_eq!(calls(&g), [1, firings(5, 2, 287, 288), firings(7, 3, 287, 288)]);
+        assert_eq!(
+            calls(&g),
+            [1, firings(5, 2, 287, 288), firings(7, 3, 287, 288)]
+        );
     }
 
     #[test]
@@ -2018,8 +2035,16 @@ mod profile_tests {
         let mut next = 0u64;
         for bin in 0..PROFILE_BINS {
             let (lo, width) = profile_bin_range(bin);
-            assert_eq!(lo, next, "bin {bin} starts where bin {} ends", bin.wrapping_sub(1));
-            assert!(width == 1 || width * PROFILE_SUB as u64 <= lo, "bin {bin}: width {width}, lo {lo}");
+            assert_eq!(
+                lo,
+                next,
+                "bin {bin} starts where bin {} ends",
+                bin.wrapping_sub(1)
+            );
+            assert!(
+                width == 1 || width * PROFILE_SUB as u64 <= lo,
+                "bin {bin}: width {width}, lo {lo}"
+            );
             assert_eq!(profile_bin(lo), bin);
             assert_eq!(profile_bin(lo + width - 1), bin);
             next = lo + width;

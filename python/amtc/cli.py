@@ -236,7 +236,7 @@ def design_cmd(
 @app.command()
 def compare(
     scenario: str = typer.Argument(..., help="Built-in scenario name or scenario YAML file."),
-    controllers: str = typer.Option(",".join(["hover-lqr", "switched"]), "--controllers", help="Comma-separated controller names."),
+    controllers: str = typer.Option("amtc,switched,gain-scheduled", "--controllers", help="Comma-separated controller names."),
     seeds: int = typer.Option(1, "--seeds", min=1, max=100, help="Number of seeds (the scenario's and the ones after it)."),
     out: Path = typer.Option(Path("out/compare"), "--out", help="Output directory for compare.json and compare.png."),
     design: Optional[Path] = typer.Option(None, "--design", help="Design file from `amtc design`."),

@@ -301,6 +301,7 @@ def sim_config(scenario: Scenario, dsg: Design, *, controller: str, seed: int | 
         "trim_schedule": dsg.schedule,
         "controller": controller,
         "modes": dsg.core_modes(),
+        "transitions": [{"modes": t["modes"], "acm": t["acm"]} for t in dsg.transitions],
         "replans": replans,
         "duration_limit_s": float(scenario.duration_limit_s),
     }

@@ -67,7 +67,7 @@ __all__ = [
 ]
 
 #: Controller implementations a scenario may name (the plug-and-play box of SPEC §1).
-CONTROLLERS: tuple[str, ...] = ("hover-lqr", "switched")
+CONTROLLERS: tuple[str, ...] = ("amtc", "switched", "gain-scheduled", "hover-lqr")
 
 #: Vehicles known by name; anything else is a path to a vehicle TOML file.
 BUILTIN_VEHICLES: tuple[str, ...] = ("rmax",)

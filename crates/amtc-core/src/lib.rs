@@ -16,11 +16,13 @@
 //! - [`error`]: the one error enum of the crate.
 
 pub mod angles;
+pub mod bridge;
 pub mod control;
 pub mod error;
 pub mod fnn;
 pub mod lq;
 pub mod mission;
+pub mod mtc;
 pub mod plant;
 pub mod rls;
 pub mod runtime;

@@ -23,6 +23,10 @@
 //!   adaptation of SPEC §7 step 7 ([`ActiveControlModel::rls_update`]).
 //! - [`ModeTransitionController`]: [`ModeTransitionManager`] + local controllers + one ACM per
 //!   configured pair; fallback for an unconfigured pair: the higher-μ local controller.
+//!   At the edge of a region `μ ≥ 0.5` the manager switches between a local law and the
+//!   blend, whose α there is the ratio `μ_j/(μ_i+μ_j)` ≠ 0 (1/9 for equal σ = √ln2/(gap/3)),
+//!   so `u` steps by that fraction of `u_j − u_i`: a property of SPEC §6's manager and
+//!   targets, not of the net (tested).
 //! - [`GainScheduledController`]: `K`, `u_trim`, `x_trim` linearly interpolated in the
 //!   heading-frame forward speed between neighbouring designs.
 //!

@@ -19,6 +19,7 @@ use nalgebra::SMatrix;
 use serde::Deserialize;
 
 use crate::control::{HoverLqr, LocalController, ModeMembership, SwitchedController};
+use crate::mtc::{ActiveControlModel, GainScheduledController, ModeTransitionController};
 use crate::error::{AmtcError, Result};
 use crate::mission::{FailurePolicy, Geofence, Mission, MissionPlanner, PlannerEvent, ReplanHow, Section};
 use crate::plant::{Helicopter, PlantConfig, SimulatedVehicle};
@@ -434,6 +435,12 @@ pub enum ControllerImpl {
     HoverLqr(HoverLqr),
     /// The local LQR of the highest-membership mode, switched hard (`switched`).
     Switched(SwitchedController),
+    /// The mode transition controller: local LQRs in the modes, blended by the active
+    /// control models in the transitions (`amtc`).
+    Amtc(Box<ModeTransitionController>),
+    /// K, u_trim and x_trim interpolated in forward speed between the local designs
+    /// (`gain-scheduled`, the classical peer).
+    GainScheduled(GainScheduledController),
 }
 
 /// The controller box (SPEC §6). Inputs: `state` (13), `setpoint` (13). Outputs: `u` (5),
@@ -463,6 +470,8 @@ impl Component for ControllerBox {
         match self.imp {
             ControllerImpl::HoverLqr(_) => "HoverLqr",
             ControllerImpl::Switched(_) => "SwitchedController",
+            ControllerImpl::Amtc(_) => "ModeTransitionController",
+            ControllerImpl::GainScheduled(_) => "GainScheduledController",
         }
     }
     fn inputs(&self) -> &[PortSpec] {
@@ -486,12 +495,23 @@ impl Component for ControllerBox {
             return ComponentStatus::Fault(1);
         };
         let mut u = Input::zeros();
+        let mut alpha = f64::NAN;
         let (code, status) = match &mut self.imp {
             ControllerImpl::HoverLqr(c) => (0usize, c.compute(&x, &xd, &mut u)),
             ControllerImpl::Switched(c) => c.compute(&x, &xd, &mut u),
+            ControllerImpl::GainScheduled(c) => c.compute(&x, &xd, &mut u),
+            ControllerImpl::Amtc(c) => {
+                let out = c.compute(&x, &xd, &mut u);
+                alpha = out.alpha;
+                let st = match out.status {
+                    crate::mtc::MtcStatus::NonFinite => crate::control::ControlStatus::NonFinite,
+                    _ => crate::control::ControlStatus::Ok,
+                };
+                (out.code, st)
+            }
         };
         let _ = outputs.set_vector(0, &u);
-        let _ = outputs.set(1, &[code as f64, f64::NAN]);
+        let _ = outputs.set(1, &[code as f64, alpha]);
         if code as f64 != self.last_code {
             self.last_code = code as f64;
             let name = self.labels.get(code).map(String::as_str).unwrap_or("?");
@@ -617,6 +637,16 @@ pub struct ModeDesign {
     pub sigma: [f64; NX],
 }
 
+/// A transition's design: the two mode names (slower first) and its trained ACM.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TransitionDesign {
+    /// The two modes.
+    pub modes: [String; 2],
+    /// The active control model (None: the transition uses the documented fallback).
+    pub acm: Option<ActiveControlModel>,
+}
+
 /// Wind of a flight.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -674,6 +704,9 @@ pub struct SimConfig {
     pub controller: String,
     /// Mode designs (the first is hover for `hover-lqr`).
     pub modes: Vec<ModeDesign>,
+    /// Transition designs (for `amtc`).
+    #[serde(default)]
+    pub transitions: Vec<TransitionDesign>,
     /// Scheduled re-plans.
     #[serde(default)]
     pub replans: Vec<ReplanConfig>,
@@ -699,7 +732,7 @@ pub struct TrimScheduleConfig {
 }
 
 /// Names of the controller implementations this build offers.
-pub const CONTROLLERS: [&str; 2] = ["hover-lqr", "switched"];
+pub const CONTROLLERS: [&str; 4] = ["amtc", "switched", "gain-scheduled", "hover-lqr"];
 
 /// Labels of the `mode` codes: modes `0..n`, then the transitions `a~b`.
 #[derive(Debug, Clone)]
@@ -724,7 +757,7 @@ fn membership(m: &ModeDesign) -> Result<ModeMembership> {
 ///
 /// # Errors
 /// [`AmtcError::Config`] for an unknown name, a bad gain or an overlapping mode set.
-pub fn build_controller(name: &str, modes: &[ModeDesign]) -> Result<ControllerImpl> {
+pub fn build_controller(name: &str, modes: &[ModeDesign], transitions: &[TransitionDesign]) -> Result<ControllerImpl> {
     if modes.is_empty() {
         return Err(AmtcError::config("design", "modes", "[]", "at least one mode is needed"));
     }
@@ -736,6 +769,26 @@ pub fn build_controller(name: &str, modes: &[ModeDesign]) -> Result<ControllerIm
                 set.push((local_controller(m)?, membership(m)?));
             }
             Ok(ControllerImpl::Switched(SwitchedController::new(set)?))
+        }
+        "gain-scheduled" => {
+            let mut set = Vec::with_capacity(modes.len());
+            for m in modes {
+                set.push(local_controller(m)?);
+            }
+            Ok(ControllerImpl::GainScheduled(GainScheduledController::new(set)?))
+        }
+        "amtc" => {
+            let mut set = Vec::with_capacity(modes.len());
+            for m in modes {
+                set.push((local_controller(m)?, membership(m)?));
+            }
+            let mut acms = Vec::with_capacity(transitions.len());
+            for t in transitions {
+                if let Some(acm) = &t.acm {
+                    acms.push((t.modes[0].clone(), t.modes[1].clone(), acm.clone()));
+                }
+            }
+            Ok(ControllerImpl::Amtc(Box::new(ModeTransitionController::new(set, acms)?)))
         }
         other => Err(AmtcError::config(
             "scenario",
@@ -910,7 +963,7 @@ impl FlightParts {
                 Ok(Box::new(MidLevel::new(generator, self.x0, self.control_ticks)))
             }
             "controller" => {
-                let controller = build_controller(&cfg.controller, &cfg.modes)?;
+                let controller = build_controller(&cfg.controller, &cfg.modes, &cfg.transitions)?;
                 Ok(Box::new(ControllerBox::new(controller, self.u0, self.control_ticks, self.labels.clone())))
             }
             "vehicle" => {

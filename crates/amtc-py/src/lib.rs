@@ -184,6 +184,36 @@ fn check_modes_disjoint(modes_json: &str) -> PyResult<()> {
     amtc_core::control::check_modes_disjoint(&set).map_err(to_py_err)
 }
 
+/// Train the active control model of the transition between two modes (SPEC §6): JSON
+/// `{"name", "x_trim", "sigma"}` for each; returns the ACM as JSON (design files keep it).
+#[pyfunction]
+#[pyo3(signature = (mode_i_json, mode_j_json, samples=400, n_rules=7, seed=1))]
+fn train_acm(mode_i_json: &str, mode_j_json: &str, samples: usize, n_rules: usize, seed: u64) -> PyResult<String> {
+    #[derive(serde::Deserialize)]
+    struct M {
+        #[allow(dead_code)]
+        name: String,
+        x_trim: [f64; NX],
+        sigma: [f64; NX],
+    }
+    let parse = |t: &str| -> PyResult<amtc_core::control::ModeMembership> {
+        let m: M = serde_json::from_str(t).map_err(|e| ConfigError::new_err(format!("mode: {e}")))?;
+        amtc_core::control::ModeMembership::new(State::from_column_slice(&m.x_trim), State::from_column_slice(&m.sigma))
+            .map_err(to_py_err)
+    };
+    let (mi, mj) = (parse(mode_i_json)?, parse(mode_j_json)?);
+    let acm = amtc_core::mtc::ActiveControlModel::train(&mi, &mj, samples, n_rules, seed).map_err(to_py_err)?;
+    serde_json::to_string(&acm).map_err(|e| SolverError::new_err(format!("acm: {e}")))
+}
+
+/// Blending gain α of a trained ACM (JSON) at state `x` (for tests and reports).
+#[pyfunction]
+fn acm_alpha(acm_json: &str, x: PyReadonlyArray1<'_, f64>) -> PyResult<f64> {
+    let acm: amtc_core::mtc::ActiveControlModel =
+        serde_json::from_str(acm_json).map_err(|e| ConfigError::new_err(format!("acm: {e}")))?;
+    Ok(acm.alpha(&vec_n::<NX>(&x, "x")?))
+}
+
 /// Names of the built-in vehicles.
 #[pyfunction]
 fn builtin_vehicles() -> Vec<&'static str> {
@@ -340,6 +370,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(wrap_pi, m)?)?;
     m.add_function(wrap_pyfunction!(fly_hold, m)?)?;
     m.add_function(wrap_pyfunction!(check_modes_disjoint, m)?)?;
+    m.add_function(wrap_pyfunction!(train_acm, m)?)?;
+    m.add_function(wrap_pyfunction!(acm_alpha, m)?)?;
     m.add("STATE_NAMES", CORE_STATE_NAMES.to_vec())?;
     m.add("INPUT_NAMES", CORE_INPUT_NAMES.to_vec())?;
     m.add("LOG_WIDTH", sim::LOG_WIDTH)?;

@@ -8,7 +8,7 @@ description: "Reference mission: hover → 20 → 50 ft/s → hold → 20 → ho
 vehicle: rmax
 dt_s: 0.02
 duration_limit_s: 400
-controller: switched
+controller: amtc
 seed: 1
 start: {position_ned_ft: [0, 0, -50], heading_deg: 0, speed_ft_s: 0}
 geofence: {radius_ft: 5000, min_altitude_ft: 10, max_altitude_ft: 500}

@@ -1,0 +1,371 @@
+//! The middleware bridge and the component host: one box of the flight graph run on its
+//! own, its inputs fed from outside (SPEC §1 (b), §8: one process per component).
+//!
+//! A [`ComponentHost`] is a two-node graph, `[bridge, <component>]`. The [`Bridge`] has no
+//! inputs; its outputs mirror the hosted component's inputs port for port and are written
+//! from outside between ticks with [`Graph::set_output`] (the zero-order hold of the
+//! runtime keeps them until the next write). The bridge is added first, so every edge
+//! `bridge.p → <component>.p` is a forward edge: a value set before a tick is the value
+//! the component reads in that tick. The component itself is built by
+//! [`FlightParts::component`] from the same [`SimConfig`] as the in-process flight, so
+//! the distributed and the lock-step runs execute the same code.
+//!
+//! The middleware (Zenoh, in `python/amtc/distributed`) stays outside this crate: the core
+//! only exposes ports as `f64` slices.
+
+use std::any::Any;
+
+use crate::error::{AmtcError, Result};
+use crate::mission::Geofence;
+use crate::runtime::{
+    restore_clone, snapshot_clone, Component, ComponentStatus, Connection, EventKind, Graph, GraphBuilder,
+    GraphConfig, Inputs, OutputId, Outputs, PortSpec, StepContext,
+};
+use crate::sim::{build_controller, ControllerBox, FlightParts, HighLevel, SimConfig};
+use crate::state::{ix, Vec3, NU};
+
+/// Name of the bridge node inside a host graph.
+pub const BRIDGE_NAME: &str = "bridge";
+
+/// A source of externally set values: no inputs, one output per port of `ports`, fires
+/// every tick and writes nothing (its outputs are set by [`Graph::set_output`]).
+#[derive(Clone)]
+pub struct Bridge {
+    outputs: Vec<PortSpec>,
+}
+
+impl Bridge {
+    /// A bridge whose outputs are `ports` (names, sizes and initial values).
+    pub fn new(ports: Vec<PortSpec>) -> Self {
+        Bridge { outputs: ports }
+    }
+}
+
+impl Component for Bridge {
+    fn kind(&self) -> &'static str {
+        "Bridge"
+    }
+    fn inputs(&self) -> &[PortSpec] {
+        &[]
+    }
+    fn outputs(&self) -> &[PortSpec] {
+        &self.outputs
+    }
+    fn period_ticks(&self) -> u32 {
+        1
+    }
+    fn step(&mut self, _ctx: &mut StepContext<'_>, _inputs: &Inputs<'_>, _outputs: &mut Outputs<'_>) -> ComponentStatus {
+        ComponentStatus::Ok
+    }
+    fn snapshot(&self) -> Box<dyn Any + Send> {
+        snapshot_clone(self)
+    }
+    fn restore(&mut self, s: &dyn Any) -> Result<()> {
+        restore_clone(self, s)
+    }
+}
+
+/// A port of a hosted component: name and size.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct PortInfo {
+    /// Port name (as in the flight graph).
+    pub name: String,
+    /// Number of `f64` elements.
+    pub size: usize,
+}
+
+/// One flight component run by itself, its inputs set from outside.
+///
+/// [`ComponentHost::step`] advances one *host period*: the component's own period, except
+/// for the `vehicle` (which fires every plant step) whose host period is the control
+/// period — the rate at which its only input, `u`, changes.
+pub struct ComponentHost {
+    name: String,
+    graph: Graph,
+    parts: FlightParts,
+    cfg: SimConfig,
+    inputs: Vec<(PortInfo, OutputId)>,
+    outputs: Vec<(PortInfo, OutputId)>,
+    period_ticks: u32,
+    step_ticks: u32,
+    /// Vehicle only: position-limit flags OR-ed over the last [`ComponentHost::step`].
+    saturated: [bool; NU],
+    id_status: Option<OutputId>,
+    id_true_state: Option<OutputId>,
+    geofence: Option<(Geofence, Vec3)>,
+    geofence_violated: bool,
+    fault: Option<String>,
+    events: Vec<(f64, String, String, String)>,
+}
+
+impl ComponentHost {
+    /// Host component `name` (one of [`crate::sim::COMPONENTS`]) of the flight `cfg`.
+    ///
+    /// Before the first [`ComponentHost::set_input`], an input holds a sensible start
+    /// value: `state` and `setpoint` the start state, `u` the start actuators, message
+    /// ports zeros ("no message yet").
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] for an invalid configuration or an unknown component name.
+    pub fn new(cfg: &SimConfig, name: &str) -> Result<ComponentHost> {
+        let parts = FlightParts::new(cfg)?;
+        let component = parts.component(name)?;
+        let period_ticks = component.period_ticks();
+        let mut bridge_ports = Vec::with_capacity(component.inputs().len());
+        let mut connections = Vec::with_capacity(component.inputs().len());
+        for p in component.inputs() {
+            let start: Option<Vec<f64>> = match &*p.name {
+                "state" | "setpoint" if p.size == parts.x0.len() => Some(parts.x0.as_slice().to_vec()),
+                "u" if p.size == NU => Some(parts.u0.as_slice().to_vec()),
+                _ => None,
+            };
+            let mut spec = PortSpec::owned(p.name.to_string(), p.size);
+            if let Some(v) = start {
+                spec = spec.with_default(v);
+            }
+            bridge_ports.push(spec);
+            connections.push(Connection::new(format!("{BRIDGE_NAME}.{}", p.name), format!("{name}.{}", p.name)));
+        }
+        let in_specs: Vec<PortInfo> =
+            component.inputs().iter().map(|p| PortInfo { name: p.name.to_string(), size: p.size }).collect();
+        let out_specs: Vec<PortInfo> =
+            component.outputs().iter().map(|p| PortInfo { name: p.name.to_string(), size: p.size }).collect();
+        let mut b = GraphBuilder::new();
+        b.source_name(format!("{}:{name}", cfg.name));
+        b.add(BRIDGE_NAME, Bridge::new(bridge_ports));
+        b.add_boxed(name, component);
+        let graph = b.build(&GraphConfig::new(parts.base_dt_s, connections))?;
+        let mut inputs = Vec::with_capacity(in_specs.len());
+        for p in in_specs {
+            let id = graph.output_id(&format!("{BRIDGE_NAME}.{}", p.name))?;
+            inputs.push((p, id));
+        }
+        let mut outputs = Vec::with_capacity(out_specs.len());
+        for p in out_specs {
+            let id = graph.output_id(&format!("{name}.{}", p.name))?;
+            outputs.push((p, id));
+        }
+        let is_vehicle = name == "vehicle";
+        let step_ticks = if is_vehicle { parts.control_ticks } else { period_ticks };
+        let (id_status, id_true_state, geofence) = if is_vehicle {
+            (
+                Some(graph.output_id("vehicle.status")?),
+                Some(graph.output_id("vehicle.true_state")?),
+                Some((parts.mission.geofence.clone(), parts.start_pos)),
+            )
+        } else {
+            (None, None, None)
+        };
+        Ok(ComponentHost {
+            name: name.to_string(),
+            graph,
+            parts,
+            cfg: cfg.clone(),
+            inputs,
+            outputs,
+            period_ticks,
+            step_ticks,
+            saturated: [false; NU],
+            id_status,
+            id_true_state,
+            geofence,
+            geofence_violated: false,
+            fault: None,
+            events: Vec::new(),
+        })
+    }
+
+    /// Instance name of the hosted component.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The hosted component's input ports.
+    pub fn input_ports(&self) -> Vec<PortInfo> {
+        self.inputs.iter().map(|(p, _)| p.clone()).collect()
+    }
+
+    /// The hosted component's output ports.
+    pub fn output_ports(&self) -> Vec<PortInfo> {
+        self.outputs.iter().map(|(p, _)| p.clone()).collect()
+    }
+
+    /// The component's own period, s.
+    pub fn period_s(&self) -> f64 {
+        f64::from(self.period_ticks) * self.parts.base_dt_s
+    }
+
+    /// The host period advanced by [`ComponentHost::step`], s.
+    pub fn step_period_s(&self) -> f64 {
+        f64::from(self.step_ticks) * self.parts.base_dt_s
+    }
+
+    /// Control period of the flight, s.
+    pub fn control_period_s(&self) -> f64 {
+        f64::from(self.parts.control_ticks) * self.parts.base_dt_s
+    }
+
+    /// Local simulated time of the host (time of the next tick), s.
+    pub fn time_s(&self) -> f64 {
+        self.graph.time_s()
+    }
+
+    /// Set input `port` (held until set again).
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] for an unknown port or a wrong length.
+    pub fn set_input(&mut self, port: &str, values: &[f64]) -> Result<()> {
+        let Some((p, id)) = self.inputs.iter().find(|(p, _)| p.name == port) else {
+            return Err(AmtcError::config("host", format!("{}.inputs", self.name), port, "no such input port"));
+        };
+        if values.len() != p.size {
+            return Err(AmtcError::config(
+                "host",
+                format!("{}.{port}", self.name),
+                values.len(),
+                format!("expected {} values", p.size),
+            ));
+        }
+        self.graph.set_output(*id, values)
+    }
+
+    /// Current value of input `port` (as last set).
+    pub fn input(&self, port: &str) -> Option<&[f64]> {
+        self.inputs.iter().find(|(p, _)| p.name == port).map(|(_, id)| self.graph.output_by_id(*id))
+    }
+
+    /// Current value of output `port`.
+    pub fn output(&self, port: &str) -> Option<&[f64]> {
+        self.outputs.iter().find(|(p, _)| p.name == port).map(|(_, id)| self.graph.output_by_id(*id))
+    }
+
+    /// Advance one host period (see the type's docs). Returns false once the component
+    /// has faulted (it then no longer runs; see [`ComponentHost::fault`]).
+    pub fn step(&mut self) -> bool {
+        let n = self.step_ticks;
+        self.step_ticks_n(n)
+    }
+
+    /// Advance `n` base ticks (the vehicle host uses it to read the applied input after
+    /// the first plant step of a control period, as the in-process log does).
+    pub fn step_ticks_n(&mut self, n: u32) -> bool {
+        if self.fault.is_some() {
+            return false;
+        }
+        if n > 0 && self.graph.tick() % u64::from(self.step_ticks) == 0 {
+            self.saturated = [false; NU];
+        }
+        for _ in 0..n {
+            let report = self.graph.step_tick();
+            if let Some(id) = self.id_status {
+                let st = self.graph.output_by_id(id);
+                for (i, s) in self.saturated.iter_mut().enumerate() {
+                    *s |= st.get(i).is_some_and(|v| *v > 0.5);
+                }
+            }
+            if report.status.is_fault() {
+                self.fault = Some(format!("{} faulted ({:?}) at t = {:.3} s", self.name, report.status, self.graph.time_s()));
+                self.graph.push_event("host", EventKind::Fault, self.fault.clone().unwrap_or_default());
+                break;
+            }
+        }
+        self.check_geofence();
+        self.collect_events();
+        self.fault.is_none()
+    }
+
+    fn check_geofence(&mut self) {
+        let (Some((fence, center)), Some(id)) = (&self.geofence, self.id_true_state) else { return };
+        if self.geofence_violated {
+            return;
+        }
+        let x = self.graph.output_by_id(id);
+        if x.len() <= ix::Z {
+            return;
+        }
+        let p = Vec3::new(x[ix::X], x[ix::Y], x[ix::Z]);
+        if let Some(why) = fence.violation(center, &p) {
+            self.geofence_violated = true;
+            self.graph.push_event("simulation", EventKind::Fault, format!("geofence: {why}"));
+        }
+    }
+
+    fn collect_events(&mut self) {
+        for ev in self.graph.drain_events() {
+            self.events.push((ev.time_s, ev.component.to_string(), format!("{:?}", ev.kind), ev.message.to_string()));
+        }
+    }
+
+    /// Events since the last call: `(local t_s, component, kind, message)`.
+    pub fn drain_events(&mut self) -> Vec<(f64, String, String, String)> {
+        self.collect_events();
+        std::mem::take(&mut self.events)
+    }
+
+    /// The fault that stopped the component, if any.
+    pub fn fault(&self) -> Option<&str> {
+        self.fault.as_deref()
+    }
+
+    /// Vehicle: actuators at a position limit during the last [`ComponentHost::step`].
+    pub fn saturated(&self) -> [bool; NU] {
+        self.saturated
+    }
+
+    /// Vehicle: the true state left the geofence at some point.
+    pub fn geofence_violated(&self) -> bool {
+        self.geofence_violated
+    }
+
+    /// High level: the planner has no task left.
+    pub fn mission_done(&self) -> Option<bool> {
+        self.graph.component::<HighLevel>(&self.name).map(|h| h.planner().is_done())
+    }
+
+    /// High level: `(total, succeeded, failed, preempted)` as in
+    /// [`crate::sim::Simulation::counts`].
+    pub fn counts(&self) -> Option<(u32, u32, u32, u32)> {
+        self.graph.component::<HighLevel>(&self.name).map(|h| {
+            let c = h.planner().counts();
+            (c.started + h.planner().queue_len() as u32, c.succeeded, c.failed, c.preempted)
+        })
+    }
+
+    /// Mode-code labels of the flight (modes, then `a~b` pairs).
+    pub fn mode_labels(&self) -> &[String] {
+        &self.parts.labels
+    }
+
+    /// Controller only: swap the controller implementation for `controller` (one of
+    /// [`crate::sim::CONTROLLERS`]) behind the same ports, between ticks.
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] when this host is not the controller or the name is unknown.
+    pub fn replace_controller(&mut self, controller: &str) -> Result<()> {
+        if self.graph.component::<ControllerBox>(&self.name).is_none() {
+            return Err(AmtcError::config("host", "controller", &self.name, "this host does not run the controller box"));
+        }
+        let imp = build_controller(controller, &self.parts_modes())?;
+        let new = ControllerBox::new(imp, self.parts.u0, self.parts.control_ticks, self.parts.labels.clone());
+        // Bumpless: the box's init writes u0; restore the command it last gave.
+        let last_u: Vec<f64> = self.output("u").map(<[f64]>::to_vec).unwrap_or_default();
+        let name = self.name.clone();
+        self.graph.replace_component(&name, Box::new(new))?;
+        if let Some((_, id)) = self.outputs.iter().find(|(p, _)| p.name == "u") {
+            if last_u.len() == NU {
+                self.graph.set_output(*id, &last_u)?;
+            }
+        }
+        self.collect_events();
+        Ok(())
+    }
+
+    fn parts_modes(&self) -> Vec<crate::sim::ModeDesign> {
+        self.cfg.modes.clone()
+    }
+
+    /// Log an event from outside the tick (a stale input, a command), stamped now.
+    pub fn push_event(&mut self, source: &str, kind: EventKind, message: String) {
+        self.graph.push_event(source, kind, message);
+    }
+}

@@ -259,7 +259,7 @@ def compare(
 
 @app.command()
 def demo(out: Path = typer.Option(Path("out"), "--out", help="Output directory.")) -> None:
-    """Hold each mode of the RMax under its local LQR, then fly the paper mission."""
+    """Hold each mode under its local LQR, fly the paper mission with amtc, compare the controllers."""
     from rich.console import Console
     from rich.table import Table
 
@@ -275,12 +275,17 @@ def demo(out: Path = typer.Option(Path("out"), "--out", help="Output directory."
         t.add_row(name, f"{f['position_ft']:.3f}", f"{f['speed_ft_s']:.3f}", f"{f['heading_deg']:.3f}",
                   f"{m['position_ft']:.2f}", f"{r['saturated_fraction']:.3f}")
     console.print(t)
+    from amtc.compare import compare as compare_fn, print_table
+
     try:
-        res = _fly_with_progress("paper", out=out, controller=None, seed=None, quiet=False)
+        res = _fly_with_progress("paper", out=out, controller="amtc", seed=None, quiet=False)
+        cmp = compare_fn("paper", ["amtc", "switched", "gain-scheduled", "hover-lqr"], out_dir=out / "compare")
     except AmtcError as exc:
         _fail(exc, 2)
     console.print(_summary_line(res.summary))
+    print_table(cmp)
     console.print(f"report: {(out / 'report.html').resolve()}")
+    console.print(f"comparison: {(out / 'compare' / 'compare.json').resolve()}, {(out / 'compare' / 'compare.png').resolve()}")
     if not res.completed:
         raise typer.Exit(1)
 

@@ -21,7 +21,7 @@ use crate::runtime::{
     restore_clone, snapshot_clone, Component, ComponentStatus, Connection, EventKind, Graph, GraphBuilder,
     GraphConfig, Inputs, OutputId, Outputs, PortSpec, StepContext,
 };
-use crate::sim::{build_controller, ControllerBox, FlightParts, HighLevel, SimConfig};
+use crate::sim::{ControllerBox, FlightParts, HighLevel, SimConfig};
 use crate::state::{ix, Vec3, NU};
 
 /// Name of the bridge node inside a host graph.
@@ -83,7 +83,6 @@ pub struct ComponentHost {
     name: String,
     graph: Graph,
     parts: FlightParts,
-    cfg: SimConfig,
     inputs: Vec<(PortInfo, OutputId)>,
     outputs: Vec<(PortInfo, OutputId)>,
     period_ticks: u32,
@@ -160,7 +159,6 @@ impl ComponentHost {
             name: name.to_string(),
             graph,
             parts,
-            cfg: cfg.clone(),
             inputs,
             outputs,
             period_ticks,
@@ -345,7 +343,7 @@ impl ComponentHost {
         if self.graph.component::<ControllerBox>(&self.name).is_none() {
             return Err(AmtcError::config("host", "controller", &self.name, "this host does not run the controller box"));
         }
-        let imp = build_controller(controller, &self.parts_modes())?;
+        let imp = self.parts.controller_impl(controller)?;
         let new = ControllerBox::new(imp, self.parts.u0, self.parts.control_ticks, self.parts.labels.clone());
         // Bumpless: the box's init writes u0; restore the command it last gave.
         let last_u: Vec<f64> = self.output("u").map(<[f64]>::to_vec).unwrap_or_default();
@@ -358,10 +356,6 @@ impl ComponentHost {
         }
         self.collect_events();
         Ok(())
-    }
-
-    fn parts_modes(&self) -> Vec<crate::sim::ModeDesign> {
-        self.cfg.modes.clone()
     }
 
     /// Log an event from outside the tick (a stale input, a command), stamped now.

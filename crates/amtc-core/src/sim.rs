@@ -937,6 +937,15 @@ impl FlightParts {
         Ok(parts)
     }
 
+    /// The controller implementation `name` (one of [`CONTROLLERS`]) from this flight's
+    /// mode and transition designs (for a run-time swap of the controller box).
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] for an unknown name or an invalid design.
+    pub fn controller_impl(&self, name: &str) -> Result<ControllerImpl> {
+        build_controller(name, &self.cfg.modes, &self.cfg.transitions)
+    }
+
     /// Build one component of the flight graph by name (see [`COMPONENTS`]).
     ///
     /// # Errors

@@ -62,3 +62,12 @@ def amtc_exe() -> Path:
 def cli() -> CliRunner:
     """Typer's in-process runner for the ``amtc`` app (stdout and stderr separate)."""
     return CliRunner()
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _private_design_cache(tmp_path_factory: pytest.TempPathFactory) -> None:
+    """Keep the design cache of `amtc fly` inside the test session (never in ~/.cache);
+    subprocesses inherit it through the environment."""
+    import os
+
+    os.environ["AMTC_CACHE_DIR"] = str(tmp_path_factory.mktemp("amtc-cache"))

@@ -168,13 +168,15 @@ def _fly_with_progress(
         TimeElapsedColumn(),
         transient=True,
     ) as bar:
-        task = bar.add_task(sc.name, total=float(sc.duration_limit_s))
+        from amtc.flight import duration_limit_s
+
+        task = bar.add_task(sc.name, total=duration_limit_s(sc))
 
         def cb(t: float, total: float) -> None:
             bar.update(task, completed=t)
 
         res = fly_fn(sc, controller=controller, seed=seed, out_dir=out, progress=cb, design_path=design)
-        bar.update(task, completed=float(sc.duration_limit_s))
+        bar.update(task, completed=duration_limit_s(sc))
     return res
 
 

@@ -264,6 +264,10 @@ def vehicle_for(scenario: Scenario) -> Any:
 def sim_config(scenario: Scenario, dsg: Design, *, controller: str, seed: int | None) -> dict[str, Any]:
     """The native ``SimConfig`` for a scenario, a design and the run's options."""
     heli = vehicle_for(scenario)
+    flown = heli
+    mm = scenario.vehicle_mismatch
+    if mm is not None:
+        flown = heli.with_mismatch(mm.inertia_scale, mm.lift_slope_scale, mm.engine_torque_scale)
     start = scenario.start
     start_trim = design.trim(start.speed_ft_s, heading_deg=start.heading_deg, vehicle=heli)
     x0 = start_trim.x.copy()
@@ -271,7 +275,11 @@ def sim_config(scenario: Scenario, dsg: Design, *, controller: str, seed: int | 
     turb = scenario.wind.turbulence
     turb_seed = int(seed) if seed is not None else int(turb.seed)
     replans = []
+    payloads = []
     for i, ev in enumerate(scenario.events):
+        if ev.payload is not None:
+            payloads.append({"at_s": ev.at_s, "delta_weight_lb": ev.payload.delta_weight_lb})
+            continue
         if ev.adaptation is not None or ev.controller is not None:
             what = "adaptation" if ev.adaptation is not None else "controller"
             raise ConfigError(
@@ -287,8 +295,8 @@ def sim_config(scenario: Scenario, dsg: Design, *, controller: str, seed: int | 
         "name": scenario.name,
         "dt_s": scenario.dt_s,
         "substep_s": PLANT_STEP_S,
-        "vehicle_toml": heli.to_toml(),
-        "vehicle_source": heli.source,
+        "vehicle_toml": flown.to_toml(),
+        "vehicle_source": flown.source,
         "start_state": x0.tolist(),
         "start_input": start_trim.u.tolist(),
         "wind": {
@@ -303,8 +311,18 @@ def sim_config(scenario: Scenario, dsg: Design, *, controller: str, seed: int | 
         "modes": dsg.core_modes(),
         "transitions": [{"modes": t["modes"], "acm": t["acm"]} for t in dsg.transitions],
         "replans": replans,
-        "duration_limit_s": float(scenario.duration_limit_s),
+        "payload_events": payloads,
+        "duration_limit_s": duration_limit_s(scenario),
     }
+
+
+#: Simulated-time limit of a scenario that gives none, s.
+DEFAULT_DURATION_LIMIT_S = 1800.0
+
+
+def duration_limit_s(scenario: Scenario) -> float:
+    """The scenario's simulated-time limit (:data:`DEFAULT_DURATION_LIMIT_S` if it gives none)."""
+    return float(scenario.duration_limit_s) if scenario.duration_limit_s is not None else DEFAULT_DURATION_LIMIT_S
 
 
 @dataclass
@@ -384,7 +402,7 @@ def fly(
     cfg = sim_config(sc, dsg, controller=ctrl, seed=seed)
     wall0 = time.perf_counter()
     sim = _core.Simulation(json.dumps(cfg, allow_nan=False))
-    total = float(sc.duration_limit_s)
+    total = duration_limit_s(sc)
     chunk = 2.0
     t = 0.0
     done = False

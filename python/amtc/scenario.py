@@ -366,23 +366,43 @@ class AdaptationSwitch(_Model):
         return self
 
 
+class Payload(_Model):
+    """A weight change during the flight (a disturbance, SPEC §3): positive is heavier."""
+
+    delta_weight_lb: Annotated[float, Strict(), Field(ge=-100.0, le=100.0)]
+
+
+class VehicleMismatch(_Model):
+    """How the flown vehicle differs from the one the controllers were designed for
+    (a disturbance the adaptation is for): each a factor on the designed value."""
+
+    inertia_scale: Annotated[float, Strict(), Field(gt=0.2, le=5.0)] = 1.0
+    lift_slope_scale: Annotated[float, Strict(), Field(gt=0.5, le=2.0)] = 1.0
+    engine_torque_scale: Annotated[float, Strict(), Field(gt=0.5, le=2.0)] = 1.0
+
+
+EVENT_ACTIONS = ("replan", "adaptation", "controller", "payload")
+
+
 class Event(_Model):
     """A run-time change at simulated time ``at_s``: exactly one of the actions.
 
     ``replan`` changes the mission; ``adaptation`` switches adaptation; ``controller``
-    swaps the controller implementation at the next task boundary (SPEC §8).
+    swaps the controller implementation at the next task boundary (SPEC §8); ``payload``
+    changes the vehicle's weight.
     """
 
     at_s: Annotated[float, Strict(), Field(ge=0.0, le=_MAX_DURATION_S)]
     replan: Replan | None = None
     adaptation: AdaptationSwitch | None = None
     controller: Annotated[str, Strict()] | None = None
+    payload: Payload | None = None
 
     @model_validator(mode="after")
     def _one_action(self) -> Event:
-        given = [k for k in ("replan", "adaptation", "controller") if getattr(self, k) is not None]
+        given = [k for k in EVENT_ACTIONS if getattr(self, k) is not None]
         if len(given) != 1:
-            raise ValueError("an event has at_s and exactly one of replan, adaptation, controller")
+            raise ValueError(f"an event has at_s and exactly one of {', '.join(EVENT_ACTIONS)}")
         return self
 
     @field_validator("controller")
@@ -414,6 +434,7 @@ class Scenario(_Model):
     start: Start
     geofence: Geofence
     wind: Wind = Wind()
+    vehicle_mismatch: VehicleMismatch | None = None
     modes: list[ModeSpec] = Field(default_factory=lambda: _default_modes())
     failure_policy: FailurePolicy = FailurePolicy(kind="continue")
     sections: Annotated[list[Section], Field(min_length=1)]

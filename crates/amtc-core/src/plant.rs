@@ -148,14 +148,27 @@ fn solve_rotor(
     let c_theta = theta0 * (2.0 / 3.0) * (1.0 + 1.5 * mu2) + 0.5 * rc.twist_rad * (1.0 + mu2);
     let kt = rc.kt_per_tip_speed * tip;
     let eps2 = EPS_SPEED_FT_S * EPS_SPEED_FT_S;
-    let mut v = axial_start(rc, tip, kt, c_theta, c0);
+    let v_start = axial_start(rc, tip, kt, c_theta, c0);
+    let mut v = v_start;
+    // Safeguards for the vortex-ring region (axial descent through the disc at
+    // −2 < V/v_h < 0, e.g. a tail rotor in a strong side gust), where the momentum
+    // equation's slope can vanish: the slope is floored at a quarter of its
+    // always-positive part and a step is limited to 20 % of the tip speed. Near trim
+    // neither acts (the slope is far above the floor and the steps are tiny), so the
+    // model stays smooth there.
+    let max_step = 0.2 * tip.abs();
     for _ in 0..steps {
         let w_r = c0 + c1 * v;
         let d = v - w_r;
         let s = (vt2 + d * d + eps2).sqrt();
         let g = rc.two_rho_area * v * s - kt * (w_r + tip * c_theta - v);
         let dg = rc.two_rho_area * (s + v * d * (1.0 - c1) / s) + kt * (1.0 - c1);
-        v -= g / dg;
+        let floor = 0.25 * (rc.two_rho_area * s + kt * (1.0 - c1)).abs();
+        let step = g / dg.max(floor);
+        v -= step.max(-max_step).min(max_step);
+    }
+    if !v.is_finite() {
+        v = v_start;
     }
     let w_r = c0 + c1 * v;
     let thrust = kt * (w_r + tip * c_theta - v);
@@ -700,9 +713,12 @@ impl SimulatedVehicle {
                 };
                 self.u_applied[i] = clamp_no_panic(next, lim.min[i], lim.max[i]);
             }
+            // Dryden's V is the mean airspeed: relative to the steady wind only. Feeding
+            // back the gust itself would close a loop (gust → airspeed → filter gain →
+            // gust) that diverges in hover, where the gusts are comparable to the speed.
             let airspeed = {
                 let v = Vec3::new(self.x[ix::VX], self.x[ix::VY], self.x[ix::VZ]);
-                (v - self.wind_now_ned_ft_s).norm()
+                (v - self.wind.steady_ned_ft_s).norm()
             };
             let altitude_ft = -self.x[ix::Z];
             self.wind_now_ned_ft_s = self.wind.sample(h, airspeed, altitude_ft, self.x[ix::PSI]);

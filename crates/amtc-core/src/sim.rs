@@ -540,6 +540,9 @@ impl Component for ControllerBox {
 #[derive(Clone)]
 pub struct VehicleLink {
     vehicle: SimulatedVehicle,
+    /// Payload changes still to come: (time, weight change lb), sorted by time.
+    payload: Vec<(f64, f64)>,
+    next_payload: usize,
 }
 
 static VL_IN: [PortSpec; 1] = [PortSpec::new("u", NU)];
@@ -551,9 +554,28 @@ static VL_OUT: [PortSpec; 4] = [
 ];
 
 impl VehicleLink {
-    /// Wrap a simulated vehicle (it fires every base tick).
-    pub fn new(vehicle: SimulatedVehicle) -> Self {
-        VehicleLink { vehicle }
+    /// Wrap a simulated vehicle (it fires every base tick); `payload` lists weight
+    /// changes `(at_s, delta_weight_lb)` applied during the flight.
+    pub fn new(vehicle: SimulatedVehicle, mut payload: Vec<(f64, f64)>) -> Self {
+        payload.sort_by(|a, b| a.0.total_cmp(&b.0));
+        VehicleLink { vehicle, payload, next_payload: 0 }
+    }
+
+    /// Apply the payload changes whose time has come (a rare event: it may allocate).
+    fn apply_payload(&mut self, ctx: &mut StepContext<'_>) {
+        while self.next_payload < self.payload.len() && self.payload[self.next_payload].0 <= ctx.time_s + 1e-9 {
+            let dw = self.payload[self.next_payload].1;
+            self.next_payload += 1;
+            let p = self.vehicle.helicopter().params();
+            let w = p.weight_lb() + dw;
+            match p.with_weight_lb(w) {
+                Ok(np) => {
+                    self.vehicle.set_helicopter(Helicopter::new(np));
+                    ctx.emit(EventKind::Reconfig, format!("payload {dw:+} lb: gross weight now {w} lb"));
+                }
+                Err(e) => ctx.emit(EventKind::Warning, format!("payload change refused: {e}")),
+            }
+        }
     }
 
     /// The simulated vehicle inside.
@@ -590,6 +612,9 @@ impl Component for VehicleLink {
 
     fn step(&mut self, ctx: &mut StepContext<'_>, inputs: &Inputs<'_>, outputs: &mut Outputs<'_>) -> ComponentStatus {
         let u = inputs.vector::<NU>(0).unwrap_or_else(|| *self.vehicle.applied_input());
+        if self.next_payload < self.payload.len() {
+            self.apply_payload(ctx);
+        }
         let st = self.vehicle.step(&u, ctx.period_s);
         self.publish(outputs);
         let out = outputs.get_mut(3);
@@ -671,6 +696,16 @@ pub struct ReplanConfig {
     pub mission_json: String,
 }
 
+/// A weight change during the flight (payload picked up or dropped).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PayloadEvent {
+    /// Time, s.
+    pub at_s: f64,
+    /// Weight change, lb (positive: heavier).
+    pub delta_weight_lb: f64,
+}
+
 /// Everything a flight needs (built by the Python side from a scenario and a design).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -710,6 +745,9 @@ pub struct SimConfig {
     /// Scheduled re-plans.
     #[serde(default)]
     pub replans: Vec<ReplanConfig>,
+    /// Payload (weight) changes.
+    #[serde(default)]
+    pub payload_events: Vec<PayloadEvent>,
     /// Longest simulated time, s.
     pub duration_limit_s: f64,
     /// Planner period, s (default: the control period).
@@ -999,7 +1037,19 @@ impl FlightParts {
                     wind,
                     PlantConfig { substep_s: self.base_dt_s, sensor_noise: None },
                 );
-                Ok(Box::new(VehicleLink::new(vehicle)))
+                let mut payload = Vec::with_capacity(cfg.payload_events.len());
+                for (i, p) in cfg.payload_events.iter().enumerate() {
+                    if !(p.at_s >= 0.0 && p.delta_weight_lb.is_finite()) {
+                        return Err(AmtcError::config(
+                            "scenario",
+                            format!("payload_events[{i}]"),
+                            format!("{} lb at {} s", p.delta_weight_lb, p.at_s),
+                            "time must be ≥ 0 and the weight change finite",
+                        ));
+                    }
+                    payload.push((p.at_s, p.delta_weight_lb));
+                }
+                Ok(Box::new(VehicleLink::new(vehicle, payload)))
             }
             other => Err(AmtcError::config(
                 "flight",

@@ -324,6 +324,34 @@ impl VehicleParams {
         Ok(p)
     }
 
+    /// The same vehicle with a design-model mismatch (SPEC §3 disturbances): inertias
+    /// (Ixx, Iyy, Izz, Ixz) × `inertia_scale`, main-rotor lift slope × `lift_slope_scale`,
+    /// engine torque (its maximum power at the nominal rpm) × `engine_torque_scale`.
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] naming the scale if one is not in (0, 10], or the scaled
+    /// vehicle leaves its physical ranges.
+    pub fn with_mismatch(&self, inertia_scale: f64, lift_slope_scale: f64, engine_torque_scale: f64) -> Result<VehicleParams> {
+        for (name, v) in [
+            ("inertia_scale", inertia_scale),
+            ("lift_slope_scale", lift_slope_scale),
+            ("engine_torque_scale", engine_torque_scale),
+        ] {
+            if !(v > 0.0 && v <= 10.0) {
+                return Err(AmtcError::config("vehicle_mismatch", name, v, "must be in (0, 10]"));
+            }
+        }
+        let mut p = self.clone();
+        p.mass.ixx_slug_ft2 *= inertia_scale;
+        p.mass.iyy_slug_ft2 *= inertia_scale;
+        p.mass.izz_slug_ft2 *= inertia_scale;
+        p.mass.ixz_slug_ft2 *= inertia_scale;
+        p.main_rotor.lift_slope_per_rad *= lift_slope_scale;
+        p.engine.max_power_hp *= engine_torque_scale;
+        p.validate("vehicle_mismatch")?;
+        Ok(p)
+    }
+
     /// Actuator limits as vectors in the order of [`Input`].
     pub fn actuator_limits(&self) -> ActuatorLimits {
         let a = &self.actuators;

@@ -1,6 +1,8 @@
 //! PyO3 bindings: `amtc._core`. Converts types and delegates to amtc-core; no algorithms
 //! live here. Errors of the core become the Python exceptions of `amtc.errors`.
 
+mod host;
+
 use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -66,6 +68,13 @@ impl Helicopter {
     fn with_weight_lb(&self, weight_lb: f64) -> PyResult<Self> {
         let p = self.inner.params().with_weight_lb(weight_lb).map_err(to_py_err)?;
         Ok(Helicopter { inner: CoreHelicopter::new(p), source: self.source.clone() })
+    }
+
+    /// The same vehicle with a design-model mismatch: inertias, main-rotor lift slope
+    /// and engine torque scaled.
+    fn with_mismatch(&self, inertia_scale: f64, lift_slope_scale: f64, engine_torque_scale: f64) -> PyResult<Self> {
+        let p = self.inner.params().with_mismatch(inertia_scale, lift_slope_scale, engine_torque_scale).map_err(to_py_err)?;
+        Ok(Helicopter { inner: CoreHelicopter::new(p), source: format!("{} (mismatched)", self.source) })
     }
 
     /// The vehicle's parameters as TOML text.
@@ -363,6 +372,7 @@ struct SimSnapshot {
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    host::register(m)?;
     m.add_class::<Helicopter>()?;
     m.add_class::<Simulation>()?;
     m.add_class::<SimSnapshot>()?;

@@ -1,0 +1,162 @@
+//! `amtc._core.ComponentHost`: one flight component run on its own (see
+//! `amtc_core::bridge`). Converts types and delegates; the middleware lives in Python.
+
+use numpy::{PyArray1, PyReadonlyArray1};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+
+use amtc_core::bridge;
+use amtc_core::runtime::EventKind;
+use amtc_core::sim::SimConfig;
+
+use crate::{to_py_err, ConfigError};
+
+/// One component of a flight (`high_level`, `mid_level`, `controller` or `vehicle`) in a
+/// graph of its own, its inputs set from outside before each `step()`.
+#[pyclass(module = "amtc._core", unsendable)]
+pub struct ComponentHost {
+    inner: bridge::ComponentHost,
+}
+
+#[pymethods]
+impl ComponentHost {
+    #[new]
+    fn new(config_json: &str, name: &str) -> PyResult<Self> {
+        let cfg: SimConfig = serde_json::from_str(config_json)
+            .map_err(|e| ConfigError::new_err(format!("simulation config: {e}")))?;
+        Ok(ComponentHost { inner: bridge::ComponentHost::new(&cfg, name).map_err(to_py_err)? })
+    }
+
+    /// Name of the hosted component.
+    #[getter]
+    fn name(&self) -> String {
+        self.inner.name().to_string()
+    }
+
+    /// Input ports as `[(name, size), …]`.
+    fn input_ports(&self) -> Vec<(String, usize)> {
+        self.inner.input_ports().into_iter().map(|p| (p.name, p.size)).collect()
+    }
+
+    /// Output ports as `[(name, size), …]`.
+    fn output_ports(&self) -> Vec<(String, usize)> {
+        self.inner.output_ports().into_iter().map(|p| (p.name, p.size)).collect()
+    }
+
+    /// Set input `port` (held until set again).
+    fn set_input(&mut self, port: &str, values: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
+        let s = values.as_slice().map_err(|_| PyValueError::new_err("values: array must be contiguous"))?;
+        self.inner.set_input(port, s).map_err(to_py_err)
+    }
+
+    /// Current value of input `port`.
+    fn input<'py>(&self, py: Python<'py>, port: &str) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let v = self.inner.input(port).ok_or_else(|| ConfigError::new_err(format!("no input port {port:?}")))?;
+        Ok(PyArray1::from_slice(py, v))
+    }
+
+    /// Current value of output `port`.
+    fn output<'py>(&self, py: Python<'py>, port: &str) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let v = self.inner.output(port).ok_or_else(|| ConfigError::new_err(format!("no output port {port:?}")))?;
+        Ok(PyArray1::from_slice(py, v))
+    }
+
+    /// Advance one host period (the component's period; the control period for the
+    /// vehicle). False once the component has faulted.
+    fn step(&mut self) -> bool {
+        self.inner.step()
+    }
+
+    /// Advance `n` base ticks. False once the component has faulted.
+    fn step_ticks(&mut self, n: u32) -> bool {
+        self.inner.step_ticks_n(n)
+    }
+
+    /// Local simulated time (of the next tick), s.
+    #[getter]
+    fn time_s(&self) -> f64 {
+        self.inner.time_s()
+    }
+
+    /// The component's own period, s.
+    #[getter]
+    fn period_s(&self) -> f64 {
+        self.inner.period_s()
+    }
+
+    /// The period one `step()` advances, s.
+    #[getter]
+    fn step_period_s(&self) -> f64 {
+        self.inner.step_period_s()
+    }
+
+    /// Control period of the flight, s.
+    #[getter]
+    fn control_period_s(&self) -> f64 {
+        self.inner.control_period_s()
+    }
+
+    /// Events since the last call: `[(local t_s, component, kind, message), …]`.
+    fn events(&mut self) -> Vec<(f64, String, String, String)> {
+        self.inner.drain_events()
+    }
+
+    /// Log an event (kind `info`, `warning`, `fault` or `reconfig`), stamped now.
+    fn push_event(&mut self, source: &str, kind: &str, message: String) -> PyResult<()> {
+        let k = match kind {
+            "info" => EventKind::Info,
+            "warning" => EventKind::Warning,
+            "fault" => EventKind::Fault,
+            "reconfig" => EventKind::Reconfig,
+            other => return Err(ConfigError::new_err(format!("event kind {other:?}: one of info, warning, fault, reconfig"))),
+        };
+        self.inner.push_event(source, k, message);
+        Ok(())
+    }
+
+    /// The fault that stopped the component, if any.
+    fn fault(&self) -> Option<String> {
+        self.inner.fault().map(str::to_string)
+    }
+
+    /// Vehicle: the true state (13).
+    fn true_state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        self.output(py, "true_state")
+    }
+
+    /// Vehicle: actuators at a position limit during the last `step()` (5 bools).
+    fn saturated(&self) -> Vec<bool> {
+        self.inner.saturated().to_vec()
+    }
+
+    /// Vehicle: the true state left the geofence.
+    fn geofence_violated(&self) -> bool {
+        self.inner.geofence_violated()
+    }
+
+    /// High level: the planner has no task left (None for another component).
+    fn mission_done(&self) -> Option<bool> {
+        self.inner.mission_done()
+    }
+
+    /// High level: `(total, succeeded, failed, preempted)` (None for another component).
+    fn counts(&self) -> Option<(u32, u32, u32, u32)> {
+        self.inner.counts()
+    }
+
+    /// Labels of the mode codes.
+    fn mode_labels(&self) -> Vec<String> {
+        self.inner.mode_labels().to_vec()
+    }
+
+    /// Controller: swap the implementation (`hover-lqr`, `switched`, …) between ticks.
+    fn replace_controller(&mut self, controller: &str) -> PyResult<()> {
+        self.inner.replace_controller(controller).map_err(to_py_err)
+    }
+}
+
+/// Add the host's classes to `amtc._core`.
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<ComponentHost>()?;
+    Ok(())
+}

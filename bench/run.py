@@ -47,6 +47,79 @@ def run_bench(binary: str, *args: str) -> dict[str, Any]:
         raise SystemExit(f"bench/run.py: `{binary}` printed no JSON object ({e}): {proc.stdout[:200]!r}") from e
 
 
+def lq_problem(n: int, seed: int = 7) -> dict[str, Any]:
+    """A seeded random finite-horizon LQ problem of the adaptation's size (13 states, 5
+    inputs), with a non-zero affine term Δf*; Φ from a real design (the paper's fwd20
+    mode) so it is representative, Γ, Q, R from that design too."""
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    sc = load_scenario(SCENARIO)
+    from amtc import design
+
+    loc = design.design_local_controller("fwd20", 20.0, dt=sc.dt_s)
+    return {
+        "phi": loc.Phi.tolist(),
+        "gamma": loc.Gamma.tolist(),
+        "q": loc.Q.tolist(),
+        "r": loc.R.tolist(),
+        "df": (rng.normal(size=13) * 0.01).tolist(),
+        "dx_d": (rng.normal(size=(n + 1, 13)) * 0.5).tolist(),
+        "n": n,
+    }
+
+
+def numpy_sweep(p: dict[str, Any]) -> Any:
+    """The same recursion (SPEC §7 steps 4–5) written straightforwardly with numpy."""
+    import numpy as np
+
+    Phi, G, Q, R = (np.asarray(p[k]) for k in ("phi", "gamma", "q", "r"))
+    df = np.asarray(p["df"])
+    dxd = np.asarray(p["dx_d"])
+    n = p["n"]
+    S = np.zeros((13, 13))
+    g = np.zeros(13)
+    u_f = None
+    for i in range(n - 1, -1, -1):
+        M = R + G.T @ S @ G
+        Minv_GT = np.linalg.solve(M, G.T)
+        u_f = -Minv_GT @ (g + S @ df)
+        L = Phi - G @ (Minv_GT @ S @ Phi)
+        g_new = L.T @ (g + S @ df) - Q @ dxd[i]
+        S = Q + Phi.T @ S @ L
+        g = g_new
+    return u_f
+
+
+def lq_bench(n: int = 20) -> dict[str, Any]:
+    """Rust sweep against the numpy recursion on the same problem, in the same run."""
+    import time
+
+    import numpy as np
+
+    p = lq_problem(n)
+    with tempfile.TemporaryDirectory(prefix="amtc-bench-") as tmp:
+        path = Path(tmp) / "lq.json"
+        path.write_text(json.dumps(p), encoding="utf-8")
+        rust = run_bench("lq", str(path))
+    u_np = numpy_sweep(p)
+    reps, batches = 200, []
+    for _ in range(7):
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            numpy_sweep(p)
+        batches.append((time.perf_counter() - t0) / reps * 1e9)
+    ns_np = float(np.median(batches))
+    diff = float(np.max(np.abs(np.asarray(rust["u_f"]) - u_np)) / max(np.max(np.abs(u_np)), 1e-300))
+    return {
+        "horizon": n,
+        "rust_ns_per_solve": rust["ns_per_solve"],
+        "numpy_ns_per_solve": ns_np,
+        "speedup_vs_numpy": ns_np / rust["ns_per_solve"],
+        "max_relative_difference": diff,
+    }
+
+
 def main() -> int:
     cfg = paper_sim_config()
     with tempfile.TemporaryDirectory(prefix="amtc-bench-") as tmp:
@@ -54,7 +127,8 @@ def main() -> int:
         path.write_text(json.dumps(cfg, allow_nan=False), encoding="utf-8")
         plant = run_bench("plant")
         fl = run_bench("flight", str(path))
-    json.dump({"plant": plant, "flight": fl}, sys.stdout, indent=2)
+    lq = lq_bench()
+    json.dump({"plant": plant, "flight": fl, "lq_sweep": lq}, sys.stdout, indent=2)
     sys.stdout.write("\n")
     return 0
 

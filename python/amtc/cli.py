@@ -197,6 +197,8 @@ def fly(
     controller: Optional[str] = typer.Option(None, "--controller", help="Controller implementation (overrides the scenario)."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Turbulence seed (overrides the scenario)."),
     design: Optional[Path] = typer.Option(None, "--design", help="Design file from `amtc design` (default: design and cache)."),
+    distributed: bool = typer.Option(False, "--distributed", help="One process per component over Zenoh (loopback), paced by the wall clock."),
+    speed_up: float = typer.Option(1.0, "--speed-up", help="With --distributed: simulated seconds per wall second."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
 ) -> None:
     """Fly a scenario in simulation; write log.csv, events.csv, summary.json and report.html.
@@ -205,13 +207,43 @@ def fly(
     2 for a bad scenario or option.
     """
     try:
-        res = _fly_with_progress(scenario, out=out, controller=controller, seed=seed, quiet=quiet, design=design)
+        if distributed:
+            if not (speed_up > 0 and speed_up <= 100):
+                raise ConfigError(f"--speed-up = {speed_up}: must be in (0, 100]")
+            from amtc.distributed import fly_distributed
+            from amtc.flight import get_design
+            from amtc.scenario import load_scenario
+
+            sc = load_scenario(scenario)
+            res = fly_distributed(
+                sc, controller=controller, seed=seed, out_dir=out, speed_up=speed_up, report=True,
+                design_result=get_design(sc, design_path=design),
+            )
+        else:
+            res = _fly_with_progress(scenario, out=out, controller=controller, seed=seed, quiet=quiet, design=design)
     except AmtcError as exc:
         _fail(exc, 2)
     typer.echo(_summary_line(res.summary))
     typer.echo(f"report: {out / 'report.html'}")
     if not res.completed:
         raise typer.Exit(1)
+
+
+@app.command()
+def component(
+    name: str = typer.Argument(..., help="Component: high_level, mid_level, controller or vehicle."),
+    config: Path = typer.Option(..., "--config", help="Run file written by the supervisor of a distributed flight."),
+    listen: Optional[list[str]] = typer.Option(None, "--listen", help="Zenoh endpoint to listen on (tcp/127.0.0.1:PORT), repeatable."),
+    connect: Optional[list[str]] = typer.Option(None, "--connect", help="Zenoh endpoint to connect to, repeatable."),
+) -> None:
+    """Run one component of a distributed flight by itself (so components can sit on different machines)."""
+    from amtc.distributed import run_component
+
+    try:
+        code = run_component(name, config, listen=listen, connect=connect)
+    except AmtcError as exc:
+        _fail(exc, 2)
+    raise typer.Exit(code)
 
 
 @app.command(name="design")

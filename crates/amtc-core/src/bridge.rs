@@ -150,7 +150,7 @@ impl ComponentHost {
             (
                 Some(graph.output_id("vehicle.status")?),
                 Some(graph.output_id("vehicle.true_state")?),
-                Some((parts.mission.geofence.clone(), parts.start_pos)),
+                Some((parts.mission.geofence, parts.start_pos)),
             )
         } else {
             (None, None, None)
@@ -250,7 +250,7 @@ impl ComponentHost {
         if self.fault.is_some() {
             return false;
         }
-        if n > 0 && self.graph.tick() % u64::from(self.step_ticks) == 0 {
+        if n > 0 && self.graph.tick().is_multiple_of(u64::from(self.step_ticks)) {
             self.saturated = [false; NU];
         }
         for _ in 0..n {

@@ -15,6 +15,7 @@
 //! - [`runtime`]: components, ports and the deterministic multi-rate scheduler (§8).
 //! - [`error`]: the one error enum of the crate.
 
+pub mod adaptation;
 pub mod angles;
 pub mod bridge;
 pub mod control;

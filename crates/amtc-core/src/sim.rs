@@ -219,6 +219,17 @@ impl HighLevel {
         &self.planner
     }
 
+    /// Queue a re-plan (a command from outside the graph, e.g. over the bus); it applies
+    /// at the first firing at or after `r.at_s`, in time order with the scheduled ones.
+    pub fn schedule_replan(&mut self, r: ScheduledReplan) {
+        let pos = self.replans[self.next_replan..]
+            .iter()
+            .position(|q| q.at_s > r.at_s)
+            .map(|p| p + self.next_replan)
+            .unwrap_or(self.replans.len());
+        self.replans.insert(pos, r);
+    }
+
     fn forward_events(&mut self, ctx: &mut StepContext<'_>) {
         for ev in self.planner.drain_events() {
             ctx.emit(EventKind::Task, planner_event_text(&ev));

@@ -1,0 +1,493 @@
+"""One flight component as a process on the bus (SPEC §1 (b), §8).
+
+``python -m amtc.distributed.component NAME --config FILE [--listen EP] [--connect EP …]
+[--incarnation N]`` hosts component NAME (``high_level``, ``mid_level``, ``controller``,
+``vehicle``) in a :class:`amtc._core.ComponentHost`, feeds its inputs from the latest valid
+messages on the bus and publishes its outputs, paced by the wall clock:
+simulated time = ``speed_up`` × (wall time − epoch).
+
+Step ``k`` of a component with host period ``P`` stands for simulated time ``k·P`` and
+fires at ``(k + phase)·P``: the vehicle integrates ``[kP, (k+1)P]`` at phase ½ and
+publishes ``x((k+1)P)``; trajectory generator and planner fire at −¼ (they need that
+state), the controller at 0 (it needs state and set point). With the messages on time,
+each component sees exactly what it sees in the lock-step graph; a late message is
+replaced by the previous one (zero-order hold), a stale one by the component's fallback.
+
+Freshness: an input is stale when its newest message is older (in simulated time) than
+``max(stale_periods · P_source, min_stale_wall_s · speed_up)``. Fallbacks: the controller
+holds a hover at the position where its set point went stale; the vehicle holds the last
+command; the others keep their last inputs. Each change is an event.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import signal
+import sys
+import threading
+import time
+from collections import OrderedDict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from amtc.distributed import wire
+from amtc.distributed.bus import Bus
+from amtc.distributed.wire import Kind, Message
+
+COMPONENT_NAMES = ("high_level", "mid_level", "controller", "vehicle")
+#: Firing phase within a host period, in periods (see the module docs).
+PHASE = {"vehicle": 0.5, "mid_level": -0.25, "high_level": -0.25, "controller": 0.0}
+#: Inputs: port → (kind, source component).
+INPUTS: dict[str, dict[str, tuple[Kind, str]]] = {
+    "high_level": {"state": (Kind.STATE, "vehicle"), "task_status": (Kind.TASK_STATUS, "mid_level")},
+    "mid_level": {"state": (Kind.STATE, "vehicle"), "task": (Kind.TASK, "high_level")},
+    "controller": {"state": (Kind.STATE, "vehicle"), "setpoint": (Kind.SETPOINT, "mid_level")},
+    "vehicle": {"u": (Kind.U, "controller")},
+}
+#: Sequence numbers inside TASK/TASK_STATUS bodies are offset by incarnation × this, so
+#: a restarted publisher's messages are never mistaken for old ones.
+INCARNATION_SEQ_STRIDE = 1_000_000
+HEARTBEAT_WALL_S = 0.1
+NX = 13
+IX_X, IX_Y, IX_Z, IX_PHI, IX_THETA, IX_PSI, IX_VX, IX_RPM = 0, 1, 2, 3, 4, 5, 6, 12
+
+
+def load_run_config(path: str | Path) -> dict[str, Any]:
+    """Read a run file written by the supervisor (see :mod:`amtc.distributed.run`)."""
+    from amtc.errors import ConfigError
+
+    try:
+        body = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"{path}: cannot read the run file ({exc})") from exc
+    if body.get("format") != "amtc-distributed-run" or body.get("version") != 1:
+        raise ConfigError(f"{path}: not an amtc distributed run file of version 1")
+    for k in ("vehicle", "sim_config", "speed_up", "endpoints", "out_dir"):
+        if k not in body:
+            raise ConfigError(f"{path}: missing key {k!r}")
+    return body
+
+
+class ComponentProcess:
+    """The loop of one component process (see the module docs)."""
+
+    def __init__(self, name: str, run: dict[str, Any], *, listen: list[str], connect: list[str],
+                 incarnation: int = 0) -> None:
+        from amtc import _core
+
+        if name not in COMPONENT_NAMES:
+            raise ValueError(f"component {name!r}: one of {', '.join(COMPONENT_NAMES)}")
+        self.name = name
+        self.run = run
+        self.incarnation = int(incarnation)
+        self.speed_up = float(run["speed_up"])
+        self.out_dir = Path(run["out_dir"])
+        cfg = run["sim_config"]
+        self.host = _core.ComponentHost(json.dumps(cfg, allow_nan=False), name)
+        self.P = float(self.host.step_period_s)
+        self.control_P = float(self.host.control_period_s)
+        self.labels = list(self.host.mode_labels())
+        self.bus = Bus(run["vehicle"], listen=listen, connect=connect)
+        self.events: list[dict[str, Any]] = []
+        self.stop = threading.Event()
+        self.started = threading.Event()
+        self.epoch: float | None = run.get("epoch")
+        self.t_offset = 0.0
+        self.k = 0
+        self.k0 = 0
+        self._resumed = False
+        stale_periods = float(run.get("stale_periods", 3.0))
+        min_wall = float(run.get("min_stale_wall_s", 0.1))
+        self.deadline_s = {
+            port: max(stale_periods * self._source_period(src), min_wall * self.speed_up)
+            for port, (_, src) in INPUTS[name].items()
+        }
+        self.stale: dict[str, bool] = {port: False for port in INPUTS[name]}
+        self.ever: dict[str, bool] = {port: False for port in INPUTS[name]}
+        # Controller: hover hold and pending swap.
+        hover = min(cfg["modes"], key=lambda m: abs(float(m["speed_ft_s"])))
+        self.hover_trim = np.asarray(hover["x_trim"], dtype=float)
+        self.hold_setpoint: np.ndarray | None = None
+        self.pending_controller: str | None = None
+        self.last_task_id: float | None = None
+        # Vehicle: log, latency.
+        self.log_rows: list[np.ndarray] = []
+        self.state_pub_wall: OrderedDict[int, float] = OrderedDict()
+        self.latency_s: list[float] = []
+        self._seen_u_for: set[int] = set()
+        self.setpoints: OrderedDict[float, np.ndarray] = OrderedDict()
+        self.modes: OrderedDict[float, np.ndarray] = OrderedDict()
+        self.done_t: float | None = None
+        self._wire_subscriptions()
+
+    # ---------------------------------------------------------------- set-up
+    def _source_period(self, src: str) -> float:
+        if src == "high_level":
+            p = self.run["sim_config"].get("planner_period_s")
+            return float(p) if p else self.control_P
+        return self.control_P
+
+    def _wire_subscriptions(self) -> None:
+        b = self.bus
+        b.on_drop(self._on_drop)
+        for _port, (kind, _src) in INPUTS[self.name].items():
+            cb = self._on_u if kind is Kind.U else None
+            b.subscribe(kind, callback=cb)
+        if self.name == "vehicle":
+            b.subscribe(Kind.SETPOINT, callback=self._on_setpoint_log)
+            b.subscribe(Kind.MODE, callback=self._on_mode_log)
+        b.subscribe(Kind.COMMAND, callback=self._on_command)
+
+    def _on_drop(self, key_expr: str, reason: str, n: int) -> None:
+        # The first drop on a key is an event; the rest are counted (see the summary).
+        if n == 1:
+            self.event("warning", f"bad message dropped on {key_expr}: {reason} (further ones counted)")
+
+    # ---------------------------------------------------------------- time
+    def now_sim(self) -> float:
+        assert self.epoch is not None
+        return self.speed_up * (time.time() - self.epoch)
+
+    def t_global(self) -> float:
+        return self.t_offset + float(self.host.time_s)
+
+    def event(self, kind: str, detail: str, *, t_s: float | None = None, source: str | None = None) -> None:
+        t = t_s if t_s is not None else (self.now_sim() if self.epoch is not None else 0.0)
+        self.events.append({"t_s": float(t), "source": source or self.name, "kind": kind, "detail": detail})
+
+    # ---------------------------------------------------------------- callbacks
+    def _on_command(self, _key: str, msg: Message) -> None:
+        c = msg.text
+        target = c.get("target", "all")
+        if target not in ("all", self.name):
+            return
+        cmd = c.get("cmd")
+        if cmd == "start":
+            epoch = float(c["epoch"])
+            if not math.isfinite(epoch):
+                raise ValueError("epoch not finite")
+            if self.epoch is None:
+                self.epoch = epoch
+            self.started.set()
+            return
+        if cmd == "stop":
+            self.stop.set()
+            return
+        if target != self.name:
+            return
+        ok, detail = self._apply_command(cmd, c)
+        self.bus.publish(Kind.ACK, self.now_sim() if self.epoch else 0.0,
+                         {"id": c.get("id"), "from": self.name, "cmd": cmd, "ok": ok, "detail": detail})
+        self.event("reconfig", f"command {cmd} id={c.get('id')}: {'ok' if ok else 'refused'}: {detail}")
+
+    def _apply_command(self, cmd: str | None, c: dict[str, Any]) -> tuple[bool, str]:
+        from amtc import _core
+
+        if self.name == "controller" and cmd == "controller":
+            want = str(c.get("name", ""))
+            if want not in _core.CONTROLLERS:
+                return False, f"unknown controller {want!r}; one of {', '.join(_core.CONTROLLERS)}"
+            self.pending_controller = want
+            return True, f"swap to {want} at the next task boundary"
+        if self.name == "controller" and cmd == "adapt":
+            return False, "not supported: this build has no adaptation mechanism"
+        if self.name == "high_level" and cmd == "replan":
+            return False, ("not supported yet: the planner box offers no run-time re-plan entry point "
+                           "(scenario events are flown; see docs/distributed.md)")
+        return False, f"command {cmd!r} not understood by {self.name}"
+
+    def _on_u(self, _key: str, msg: Message) -> None:
+        assert msg.values is not None
+        seq = int(msg.values[-1])
+        t_pub = self.state_pub_wall.get(seq)
+        if t_pub is not None and seq not in self._seen_u_for:
+            self._seen_u_for.add(seq)
+            self.latency_s.append(time.perf_counter() - t_pub)
+
+    def _on_setpoint_log(self, _key: str, msg: Message) -> None:
+        self.setpoints[round(msg.t_s, 6)] = msg.values  # type: ignore[assignment]
+        while len(self.setpoints) > 64:
+            self.setpoints.popitem(last=False)
+
+    def _on_mode_log(self, _key: str, msg: Message) -> None:
+        self.modes[round(msg.t_s, 6)] = msg.values  # type: ignore[assignment]
+        while len(self.modes) > 64:
+            self.modes.popitem(last=False)
+
+    # ---------------------------------------------------------------- inputs
+    def _gather_inputs(self, t: float) -> bool:
+        """Set the host's inputs from the bus at global time ``t``; False if the
+        component cannot step yet (a required input never arrived)."""
+        ready = True
+        for port, (kind, src) in INPUTS[self.name].items():
+            r = self.bus.get(kind)
+            fresh = r is not None and (t - r.msg.t_s) <= self.deadline_s[port]
+            if r is None and self.k0 == 0 and t <= self.deadline_s[port]:
+                # First start: the bridge holds the in-process start values (x0, u0)
+                # until the first message; a restart has no such grace.
+                fresh = True
+            if r is not None:
+                if not self.ever[port]:
+                    self.ever[port] = True
+                vals = r.msg.values
+                assert vals is not None
+                if kind is Kind.SETPOINT:
+                    self.last_task_id_rx = float(vals[NX])
+                    vals = vals[:NX]
+                elif kind is Kind.U:
+                    vals = vals[:-1]
+                if fresh or self.name != "controller" or port != "setpoint":
+                    self.host.set_input(port, np.ascontiguousarray(vals, dtype=float))
+            if not fresh and not self.stale[port]:
+                self.stale[port] = True
+                age = "never received" if r is None else f"age {t - r.msg.t_s:.3f} s"
+                self.event("fault", f"input {port} from {src} stale ({age}); {self._fallback(port)}", t_s=t)
+            elif fresh and self.stale[port]:
+                self.stale[port] = False
+                self.event("info", f"input {port} from {src} fresh again", t_s=t)
+            if r is None and self._required(port):
+                ready = False
+        if self.name == "controller":
+            self._controller_fallback(t)
+        return ready
+
+    def _required(self, port: str) -> bool:
+        # The mid level must not start before it has heard the planner (it would
+        # otherwise publish the idle hover at the start position after a restart).
+        return (self.name, port) in {("mid_level", "task"), ("mid_level", "state"), ("controller", "state"),
+                                     ("high_level", "state")}
+
+    def _fallback(self, port: str) -> str:
+        if self.name == "controller" and port == "setpoint":
+            return "holding a hover at the present position"
+        if self.name == "vehicle":
+            return "holding the last command"
+        return "keeping the last value"
+
+    def _controller_fallback(self, t: float) -> None:
+        if not self.stale["setpoint"]:
+            self.hold_setpoint = None
+            return
+        if self.hold_setpoint is None:
+            x = np.asarray(self.host.input("state"), dtype=float)
+            xd = self.hover_trim.copy()
+            xd[IX_X:IX_Z + 1] = x[IX_X:IX_Z + 1]
+            xd[IX_PSI] = x[IX_PSI]
+            self.hold_setpoint = xd
+            self.event("reconfig", f"hover hold at ({x[0]:.1f}, {x[1]:.1f}, {x[2]:.1f}) ft", t_s=t)
+        self.host.set_input("setpoint", self.hold_setpoint)
+
+    # ---------------------------------------------------------------- outputs
+    def _seq_offset(self, body: np.ndarray) -> np.ndarray:
+        if self.incarnation and body[0] >= 1.0:
+            body = body.copy()
+            body[0] += self.incarnation * INCARNATION_SEQ_STRIDE
+        return body
+
+    def _publish_outputs(self, t: float) -> None:
+        h, b = self.host, self.bus
+        if self.name == "high_level":
+            b.publish(Kind.TASK, t, self._seq_offset(np.asarray(h.output("task"))))
+            if h.mission_done() and self.done_t is None:
+                self.done_t = t
+                self.event("info", "mission done: no task left", t_s=t)
+        elif self.name == "mid_level":
+            sp = np.concatenate([np.asarray(h.output("setpoint")), np.asarray(h.output("task_id"))])
+            if self.k0 > 0 and not self._resumed and sp[NX] >= 0:
+                self._resumed = True
+                self.event("reconfig", f"resumed task={int(sp[NX])} from the actual state; the progress "
+                           "along its path before the restart is lost", t_s=t)
+            b.publish(Kind.SETPOINT, t, sp)
+            b.publish(Kind.TASK_STATUS, t, self._seq_offset(np.asarray(h.output("task_status"))))
+        elif self.name == "controller":
+            r = self.bus.get(Kind.STATE)
+            state_seq = float(r.msg.seq) if r is not None else 0.0
+            b.publish(Kind.U, t, np.concatenate([np.asarray(h.output("u")), [state_seq]]))
+            code, alpha = (float(v) for v in h.output("mode"))
+            has = math.isfinite(alpha)
+            b.publish(Kind.MODE, t, [code, 1.0 if has else 0.0, alpha if has else 0.0])
+
+    def _vehicle_step(self, t: float) -> bool:
+        h = self.host
+        x_true = np.asarray(h.true_state(), dtype=float)
+        ok = h.step_ticks(1)
+        u_applied = np.asarray(h.output("applied_u"), dtype=float)
+        n_rest = int(round(self.P / (self.run["sim_config"]["substep_s"]))) - 1
+        ok = ok and h.step_ticks(n_rest)
+        key = round(t, 6)
+        sp = self.setpoints.get(key)
+        if sp is None:
+            r = self.bus.get(Kind.SETPOINT)
+            sp = r.msg.values if r is not None else np.concatenate([x_true, [-1.0]])
+        md = self.modes.get(key)
+        if md is None:
+            r = self.bus.get(Kind.MODE)
+            md = r.msg.values if r is not None else np.array([0.0, 0.0, 0.0])
+        md = np.array([md[0], md[2] if md[1] > 0.5 else math.nan])
+        sat = np.asarray(h.saturated(), dtype=float)
+        self.log_rows.append(np.concatenate([[t], x_true, sp[:NX], u_applied, md[:2], [sp[NX]], sat]))
+        seq = self.bus.publish(Kind.STATE, t + self.P, np.asarray(h.output("state")))
+        self.state_pub_wall[seq] = time.perf_counter()
+        while len(self.state_pub_wall) > 256:
+            self.state_pub_wall.popitem(last=False)
+        return ok
+
+    # ---------------------------------------------------------------- main loop
+    def heartbeat(self) -> None:
+        counts = self.host.counts() or (0, 0, 0, 0)
+        done = 1.0 if self.done_t is not None else 0.0
+        faulted = 1.0 if self.host.fault() is not None else 0.0
+        t = self.t_global() if self.epoch is not None else 0.0
+        ht = self.done_t if self.done_t is not None else t
+        body = [float(self.incarnation), t, done, faulted, float(self.bus.drops.total), *map(float, counts),
+                float(self.bus.peers())]
+        self.bus.publish(Kind.HEARTBEAT, ht, body, component=self.name)
+
+    def loop(self, *, wall_limit_s: float) -> None:
+        wall_end = time.time() + wall_limit_s
+        next_hb = 0.0
+        # Before the start command: heartbeat (with peer count readiness) only.
+        while not self.started.is_set() and self.epoch is None and not self.stop.is_set():
+            if time.time() > wall_end:
+                return
+            self._heartbeat_if_due(time.perf_counter())
+            time.sleep(0.02)
+        assert self.epoch is not None
+        # A (re)started process joins at the next step instant.
+        now = self.now_sim()
+        phase = PHASE[self.name]
+        self.k = max(0, math.ceil(now / self.P - phase))
+        self.t_offset = self.k * self.P
+        self.k0 = self.k
+        if self.k > 0:
+            self.event("info", f"joined at t = {self.t_offset:.3f} s (incarnation {self.incarnation})")
+        while not self.stop.is_set():
+            if time.time() > wall_end:
+                self.event("fault", "wall-clock limit reached; stopping")
+                break
+            fire_sim = (self.k + phase) * self.P
+            wait = fire_sim / self.speed_up + self.epoch - time.time()
+            if wait > 0:
+                self._heartbeat_if_due(time.perf_counter())
+                time.sleep(min(wait, HEARTBEAT_WALL_S))
+                continue
+            t = self.t_offset + float(self.host.time_s)
+            if self._gather_inputs(t):
+                self._maybe_swap_controller(t)
+                ok = self._vehicle_step(t) if self.name == "vehicle" else self.host.step()
+                self._collect_host_events()
+                if not ok:
+                    self.event("fault", f"component stopped: {self.host.fault()}", t_s=t)
+                    self._heartbeat_if_due(time.perf_counter(), force=True)
+                    break
+                if self.name != "vehicle":
+                    self._publish_outputs(t)
+            else:
+                # Not ready: keep the local clock in step with the global one.
+                self.t_offset += self.P
+            self.k += 1
+            self._heartbeat_if_due(time.perf_counter())
+
+    _last_hb = 0.0
+
+    def _heartbeat_if_due(self, now: float, *, force: bool = False) -> None:
+        if force or now - self._last_hb >= HEARTBEAT_WALL_S:
+            self._last_hb = now
+            self.heartbeat()
+
+    def _maybe_swap_controller(self, t: float) -> None:
+        if self.name != "controller":
+            return
+        tid = getattr(self, "last_task_id_rx", None)
+        if self.pending_controller is not None and tid is not None and self.last_task_id is not None \
+                and tid != self.last_task_id:
+            want, self.pending_controller = self.pending_controller, None
+            try:
+                self.host.replace_controller(want)
+                self.event("reconfig", f"controller swapped to {want} at the start of task {int(tid)}", t_s=t)
+            except Exception as exc:  # noqa: BLE001 — a refused swap keeps the old controller
+                self.event("warning", f"controller swap to {want} refused: {exc}", t_s=t)
+        if tid is not None:
+            self.last_task_id = tid
+
+    def _collect_host_events(self) -> None:
+        for t_local, source, kind, msg in self.host.events():
+            self.events.append({"t_s": self.t_offset + float(t_local), "source": source if source != "host" else self.name,
+                                "kind": kind.lower(), "detail": msg})
+
+    def finish(self) -> None:
+        """Write this process's record (events, drops, log) and close the session."""
+        self._collect_host_events()
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        stem = f"{self.name}-{self.incarnation}"
+        rec: dict[str, Any] = {
+            "component": self.name,
+            "incarnation": self.incarnation,
+            "events": self.events,
+            "dropped_by_key": self.bus.drops.by_key,
+            "dropped_by_reason": self.bus.drops.by_reason,
+            "fault": self.host.fault(),
+            "done_t_s": self.done_t,
+        }
+        if self.name == "high_level":
+            c = self.host.counts()
+            rec["counts"] = dict(zip(("total", "succeeded", "failed", "preempted"), c)) if c else None
+            rec["mission_done"] = bool(self.host.mission_done())
+        if self.name == "vehicle":
+            rec["geofence_violated"] = bool(self.host.geofence_violated())
+            rec["latency_s"] = self.latency_s
+            rows = np.vstack(self.log_rows) if self.log_rows else np.zeros((0, 40))
+            np.save(self.out_dir / f"{stem}-log.npy", rows)
+        tmp = self.out_dir / f"{stem}.json.tmp"
+        tmp.write_text(json.dumps(rec, allow_nan=False, default=_json_default), encoding="utf-8")
+        os.replace(tmp, self.out_dir / f"{stem}.json")
+        self.bus.close()
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    raise TypeError(type(o).__name__)
+
+
+def run_component(name: str, config_path: str | Path, *, listen: list[str] | None = None,
+                  connect: list[str] | None = None, incarnation: int = 0) -> int:
+    """Run component ``name`` of the run file ``config_path`` until the supervisor's stop
+    command (or the run's wall-clock limit). Endpoints default to the run file's.
+
+    Returns
+    -------
+    int
+        Exit code: 0 after a stop, 1 if the component faulted.
+    """
+    run = load_run_config(config_path)
+    eps = run["endpoints"]
+    listen = listen if listen is not None else [eps[name]]
+    connect = connect if connect is not None else [v for k, v in eps.items() if k != name]
+    proc = ComponentProcess(name, run, listen=listen, connect=connect, incarnation=incarnation)
+    signal.signal(signal.SIGTERM, lambda *_: proc.stop.set())
+    try:
+        proc.loop(wall_limit_s=float(run.get("wall_limit_s", 600.0)))
+    finally:
+        proc.finish()
+    return 1 if proc.host.fault() is not None else 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m amtc.distributed.component", description=__doc__.split("\n")[0])
+    p.add_argument("name", choices=COMPONENT_NAMES)
+    p.add_argument("--config", required=True, help="run file written by the supervisor")
+    p.add_argument("--listen", action="append", default=None, help="tcp/127.0.0.1:PORT (repeatable)")
+    p.add_argument("--connect", action="append", default=None, help="tcp/127.0.0.1:PORT (repeatable)")
+    p.add_argument("--incarnation", type=int, default=0, help="restart count (offsets message sequence numbers)")
+    a = p.parse_args(argv)
+    return run_component(a.name, a.config, listen=a.listen, connect=a.connect, incarnation=a.incarnation)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,490 @@
+"""The supervisor of a distributed flight (SPEC §1 (b), §8): one process per component
+over Zenoh on loopback, paced by the wall clock, and the same outputs as an in-process
+run (``log.csv``, ``events.csv``, ``summary.json``, optionally ``report.html``).
+
+:func:`fly_distributed` designs the scenario (the design cache is shared with
+:func:`amtc.flight.fly`), writes a run file, starts ``python -m amtc.distributed.component
+NAME`` four times, waits until every process is connected to all others, publishes the
+start (the shared epoch: simulated time = ``speed_up`` × (wall − epoch)), restarts a
+component process that dies (except the vehicle, whose physical state would be lost),
+stops everything when the planner reports the mission done (or at the duration limit),
+and assembles the vehicle's log with everyone's events.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from amtc import flight
+from amtc.distributed import wire
+from amtc.distributed.bus import Bus, endpoint, free_tcp_ports
+from amtc.distributed.component import COMPONENT_NAMES
+from amtc.distributed.wire import Kind, Message
+from amtc.errors import AmtcError, ConfigError
+from amtc.metrics import FlightLog, summarize, write_events_csv, write_log_csv, write_summary_json
+
+#: Longest wait for every process to start and connect, wall s.
+STARTUP_TIMEOUT_S = 60.0
+#: Time between the start command and simulated t = 0, wall s.
+START_LEAD_S = 0.5
+#: Longest wait for the processes to exit after the stop command, wall s.
+STOP_TIMEOUT_S = 10.0
+
+
+class DistributedError(AmtcError):
+    """The distributed run could not be set up or supervised (processes, bus)."""
+
+
+@dataclass(frozen=True)
+class Kill:
+    """Fault injection: SIGKILL ``component`` at simulated time ``at_s``."""
+
+    component: str
+    at_s: float
+
+
+@dataclass(frozen=True)
+class Command:
+    """A command published on ``amtc/<vehicle>/command`` at simulated time ``at_s``:
+    ``cmd`` one of ``replan`` (``{"file": …}``), ``adapt`` (``{"on": bool}``),
+    ``controller`` (``{"name": …}``); ``target`` the component that acts on it."""
+
+    at_s: float
+    cmd: str
+    target: str
+    args: dict[str, Any] = field(default_factory=dict)
+
+
+_DEFAULT_TARGET = {"replan": "high_level", "adapt": "controller", "controller": "controller"}
+
+
+def command(at_s: float, cmd: str, **args: Any) -> Command:
+    """A :class:`Command` with its usual target."""
+    if cmd not in _DEFAULT_TARGET:
+        raise ConfigError(f"command {cmd!r}: one of {', '.join(_DEFAULT_TARGET)}")
+    return Command(at_s=at_s, cmd=cmd, target=_DEFAULT_TARGET[cmd], args=dict(args))
+
+
+def _bad_messages(vehicle: str) -> list[tuple[str, bytes]]:
+    """One of each corruption on every key: garbage, wrong version, NaN, wrong size."""
+    keys = [(wire.key(vehicle, k), k) for k in Kind if k is not Kind.HEARTBEAT]
+    keys += [(wire.key(vehicle, Kind.HEARTBEAT, c), Kind.HEARTBEAT) for c in COMPONENT_NAMES]
+    out = []
+    for key_expr, kind in keys:
+        n = wire.BODY_SIZE[kind] or 2
+        good = wire.HEADER.pack(wire.MAGIC, wire.WIRE_VERSION, int(kind), 1, 0.0, n)
+        out.append((key_expr, b"\x00garbage\xff" * 3))
+        out.append((key_expr, wire.HEADER.pack(wire.MAGIC, 99, int(kind), 1, 0.0, n) + b"\x00" * (8 * n)))
+        if wire.BODY_SIZE[kind] is None:
+            out.append((key_expr, good + b"{}"[:1] + b"\xff"))
+        else:
+            out.append((key_expr, good + np.full(n, np.nan, dtype="<f8").tobytes()))
+        out.append((key_expr, good[:-2] + b"\x01\x00" + b"\x00" * 8))
+    return out
+
+
+class _Proc:
+    def __init__(self, name: str, popen: subprocess.Popen[bytes], incarnation: int, log: Any) -> None:
+        self.name, self.popen, self.incarnation, self.log = name, popen, incarnation, log
+
+
+class Supervisor:
+    """Starts, watches, restarts and stops the component processes of one flight."""
+
+    def __init__(self, sim_cfg: dict[str, Any], *, work_dir: Path, vehicle: str, speed_up: float,
+                 stale_periods: float, min_stale_wall_s: float, max_restarts: int,
+                 python: str) -> None:
+        if not (speed_up > 0.0 and speed_up <= 100.0):
+            raise ConfigError(f"speed_up = {speed_up}: must be in (0, 100]")
+        self.sim_cfg = sim_cfg
+        self.work = work_dir
+        self.vehicle = vehicle
+        self.speed_up = float(speed_up)
+        self.python = python
+        self.max_restarts = int(max_restarts)
+        ports = free_tcp_ports(1 + len(COMPONENT_NAMES))
+        self.endpoints = {"supervisor": endpoint(ports[0])}
+        self.endpoints.update({n: endpoint(p) for n, p in zip(COMPONENT_NAMES, ports[1:])})
+        self.run_file = self.work / "run.json"
+        self.wall_limit_s = float(sim_cfg["duration_limit_s"]) / self.speed_up + 60.0
+        self.run_body: dict[str, Any] = {
+            "format": "amtc-distributed-run",
+            "version": 1,
+            "vehicle": vehicle,
+            "sim_config": sim_cfg,
+            "speed_up": self.speed_up,
+            "endpoints": self.endpoints,
+            "out_dir": str(self.work),
+            "stale_periods": float(stale_periods),
+            "min_stale_wall_s": float(min_stale_wall_s),
+            "wall_limit_s": self.wall_limit_s,
+        }
+        self._write_run()
+        self.procs: dict[str, _Proc] = {}
+        self.restarts: dict[str, int] = {n: 0 for n in COMPONENT_NAMES}
+        self.events: list[dict[str, Any]] = []
+        self.heartbeats: dict[str, tuple[Message, float]] = {}
+        self.acks: list[dict[str, Any]] = []
+        self.epoch: float | None = None
+        self.bus = Bus(vehicle, listen=[self.endpoints["supervisor"]],
+                       connect=[v for k, v in self.endpoints.items() if k != "supervisor"])
+        self.bus.subscribe(Kind.HEARTBEAT, callback=self._on_heartbeat)
+        self.bus.subscribe(Kind.ACK, callback=self._on_ack)
+        self._cmd_seq = 0
+        self.injected = 0
+
+    def _write_run(self) -> None:
+        tmp = self.run_file.with_suffix(".tmp")
+        tmp.write_text(json.dumps(self.run_body, allow_nan=False), encoding="utf-8")
+        os.replace(tmp, self.run_file)
+
+    # ---------------------------------------------------------------- bus callbacks
+    def _on_heartbeat(self, key_expr: str, msg: Message) -> None:
+        name = key_expr.rsplit("/", 1)[-1]
+        if name in COMPONENT_NAMES:
+            self.heartbeats[name] = (msg, time.time())
+
+    def _on_ack(self, _key: str, msg: Message) -> None:
+        self.acks.append(dict(msg.text, t_s=msg.t_s))
+
+    # ---------------------------------------------------------------- processes
+    def now_sim(self) -> float:
+        return 0.0 if self.epoch is None else self.speed_up * (time.time() - self.epoch)
+
+    def event(self, kind: str, detail: str) -> None:
+        self.events.append({"t_s": self.now_sim(), "source": "supervisor", "kind": kind, "detail": detail})
+
+    def spawn(self, name: str, incarnation: int) -> None:
+        args = [self.python, "-m", "amtc.distributed.component", name, "--config", str(self.run_file),
+                "--incarnation", str(incarnation)]
+        if incarnation > 0:
+            # A restarted process listens on a fresh port and connects to everyone.
+            port = free_tcp_ports(1)[0]
+            args += ["--listen", endpoint(port)]
+            for k, v in self.endpoints.items():
+                if k != name:
+                    args += ["--connect", v]
+        log = open(self.work / f"{name}-{incarnation}.stderr", "wb")  # noqa: SIM115 — closed in stop()
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        popen = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, env=env)
+        self.procs[name] = _Proc(name, popen, incarnation, log)
+
+    def start(self) -> None:
+        for name in COMPONENT_NAMES:
+            self.spawn(name, 0)
+        deadline = time.time() + STARTUP_TIMEOUT_S
+        need = len(COMPONENT_NAMES)  # the other three components and the supervisor
+        while True:
+            ready = [n for n in COMPONENT_NAMES
+                     if n in self.heartbeats and self.heartbeats[n][0].values[9] >= need]  # type: ignore[index]
+            if len(ready) == len(COMPONENT_NAMES):
+                break
+            for p in self.procs.values():
+                if p.popen.poll() is not None:
+                    raise DistributedError(f"{p.name} exited with {p.popen.returncode} during start-up; "
+                                           f"see {self.work / f'{p.name}-0.stderr'}")
+            if time.time() > deadline:
+                raise DistributedError(f"components not connected after {STARTUP_TIMEOUT_S:.0f} s: "
+                                       f"ready {ready}")
+            time.sleep(0.05)
+        self.epoch = time.time() + START_LEAD_S
+        self.run_body["epoch"] = self.epoch
+        self._write_run()
+        for _ in range(3):
+            self.publish_command({"cmd": "start", "target": "all", "epoch": self.epoch})
+            time.sleep(0.02)
+        self.event("info", f"all components connected; started at speed_up {self.speed_up:g}")
+
+    def publish_command(self, body: dict[str, Any]) -> int:
+        self._cmd_seq += 1
+        body = dict(body, id=self._cmd_seq)
+        self.bus.publish(Kind.COMMAND, self.now_sim(), body)
+        return self._cmd_seq
+
+    def watch(self) -> list[str]:
+        """Restart dead components; returns the names of those that cannot be restarted."""
+        lost = []
+        for name, p in list(self.procs.items()):
+            rc = p.popen.poll()
+            if rc is None:
+                continue
+            p.log.close()
+            if name == "vehicle":
+                self.event("fault", f"vehicle process exited ({rc}); the plant state is lost, flight ends")
+                lost.append(name)
+                del self.procs[name]
+                continue
+            if self.restarts[name] >= self.max_restarts:
+                self.event("fault", f"{name} process exited ({rc}); restart budget of {self.max_restarts} spent")
+                lost.append(name)
+                del self.procs[name]
+                continue
+            self.restarts[name] += 1
+            inc = p.incarnation + 1
+            self.event("fault", f"{name} process exited ({rc}); restarting (incarnation {inc})")
+            self.spawn(name, inc)
+        return lost
+
+    def kill(self, name: str) -> None:
+        p = self.procs.get(name)
+        if p is not None and p.popen.poll() is None:
+            p.popen.kill()
+            self.event("fault", f"fault injection: {name} (pid {p.popen.pid}) killed")
+
+    def stop(self, reason: str) -> None:
+        self.event("info", f"stop: {reason}")
+        # Repeat the stop until everyone is gone (a process still starting up has not
+        # subscribed yet); SIGTERM (a clean stop too) after STOP_TIMEOUT_S / 2.
+        deadline = time.time() + STOP_TIMEOUT_S
+        while time.time() < deadline and any(p.popen.poll() is None for p in self.procs.values()):
+            self.publish_command({"cmd": "stop", "target": "all", "reason": reason})
+            if time.time() > deadline - STOP_TIMEOUT_S / 2:
+                for p in self.procs.values():
+                    if p.popen.poll() is None:
+                        p.popen.terminate()
+            time.sleep(0.1)
+        for p in self.procs.values():
+            try:
+                p.popen.wait(timeout=0.1)
+            except subprocess.TimeoutExpired:
+                p.popen.kill()
+                try:
+                    p.popen.wait(timeout=2.0)
+                except subprocess.TimeoutExpired:
+                    p.popen.kill()
+                    p.popen.wait(timeout=2.0)
+                self.event("warning", f"{p.name} did not stop in time and was terminated")
+            p.log.close()
+        self.bus.close()
+
+
+def _percentile_ms(v: Sequence[float], q: float) -> float | None:
+    return float(np.percentile(np.asarray(v) * 1e3, q)) if len(v) else None
+
+
+def fly_distributed(
+    scenario: Any,
+    *,
+    controller: str | None = None,
+    seed: int | None = None,
+    out_dir: str | Path | None = None,
+    speed_up: float = 5.0,
+    report: bool = False,
+    vehicle_name: str = "rmax",
+    kills: Sequence[Kill] = (),
+    commands: Sequence[Command] = (),
+    inject_bad_messages: bool = False,
+    stale_periods: float = 3.0,
+    min_stale_wall_s: float = 0.1,
+    max_restarts: int = 3,
+    design_result: flight.Design | None = None,
+    python: str | None = None,
+) -> flight.FlightResult:
+    """Fly a scenario with one process per component over Zenoh (loopback) and write the
+    same outputs as :func:`amtc.flight.fly`.
+
+    Parameters
+    ----------
+    scenario, controller, seed, out_dir, report, design_result
+        As :func:`amtc.flight.fly`.
+    speed_up
+        Simulated seconds per wall second.
+    vehicle_name
+        The key space ``amtc/<vehicle_name>/…``.
+    kills, commands
+        Fault injections and bus commands at simulated times.
+    inject_bad_messages
+        Publish garbage, wrong-version, NaN and wrong-size messages on every key during
+        the flight (each receiver must drop and count them).
+    stale_periods, min_stale_wall_s
+        An input is stale after ``max(stale_periods · source period, min_stale_wall_s ·
+        speed_up)`` simulated seconds.
+    max_restarts
+        Restarts allowed per component.
+    python
+        Interpreter for the component processes (default: this one).
+
+    Raises
+    ------
+    ConfigError
+        A bad scenario or option.
+    DistributedError
+        The processes could not be started or connected.
+    """
+    from amtc import _core
+    from amtc.scenario import Scenario, load_scenario
+
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    ctrl = controller or sc.controller
+    if ctrl not in _core.CONTROLLERS:
+        raise ConfigError(f"--controller = {ctrl!r}: unknown controller; one of {', '.join(_core.CONTROLLERS)}")
+    dsg = design_result or flight.get_design(sc)
+    cfg = flight.sim_config(sc, dsg, controller=ctrl, seed=seed)
+    out = Path(out_dir) if out_dir is not None else None
+    tmp_ctx = tempfile.TemporaryDirectory(prefix="amtc-dist-") if out is None else None
+    work = Path(tmp_ctx.name) if tmp_ctx is not None else out / "distributed"  # type: ignore[operator]
+    work.mkdir(parents=True, exist_ok=True)
+    for f in work.glob("*"):
+        if f.is_file():
+            f.unlink()
+    try:
+        return _fly(sc, dsg, cfg, ctrl, work=work, out=out, speed_up=speed_up, report=report,
+                    vehicle_name=vehicle_name, kills=kills, commands=commands,
+                    inject_bad_messages=inject_bad_messages, stale_periods=stale_periods,
+                    min_stale_wall_s=min_stale_wall_s, max_restarts=max_restarts,
+                    python=python or sys.executable)
+    finally:
+        if tmp_ctx is not None:
+            tmp_ctx.cleanup()
+
+
+def _fly(sc: Any, dsg: flight.Design, cfg: dict[str, Any], ctrl: str, *, work: Path, out: Path | None,
+         speed_up: float, report: bool, vehicle_name: str, kills: Sequence[Kill], commands: Sequence[Command],
+         inject_bad_messages: bool, stale_periods: float, min_stale_wall_s: float, max_restarts: int,
+         python: str) -> flight.FlightResult:
+    from amtc import _core
+
+    wall0 = time.perf_counter()
+    sup = Supervisor(cfg, work_dir=work, vehicle=vehicle_name, speed_up=speed_up, stale_periods=stale_periods,
+                     min_stale_wall_s=min_stale_wall_s, max_restarts=max_restarts, python=python)
+    pending_kills = sorted(kills, key=lambda k: k.at_s)
+    pending_cmds = sorted(commands, key=lambda c: c.at_s)
+    bad = _bad_messages(vehicle_name) if inject_bad_messages else []
+    reason = "?"
+    fault: str | None = None
+    done_t: float | None = None
+    try:
+        sup.start()
+        wall_start = time.perf_counter()
+        duration = float(cfg["duration_limit_s"])
+        next_bad = 0
+        while True:
+            t = sup.now_sim()
+            while pending_kills and pending_kills[0].at_s <= t:
+                sup.kill(pending_kills.pop(0).component)
+            while pending_cmds and pending_cmds[0].at_s <= t:
+                c = pending_cmds.pop(0)
+                cid = sup.publish_command({"cmd": c.cmd, "target": c.target, **c.args})
+                sup.event("reconfig", f"command {c.cmd} id={cid} to {c.target} {json.dumps(c.args)}")
+            if bad and t > 0.0:
+                for _ in range(2):
+                    k, payload = bad[next_bad % len(bad)]
+                    sup.bus.put_raw(k, payload)
+                    next_bad += 1
+                    sup.injected += 1
+            lost = sup.watch()
+            if lost:
+                fault, reason = f"component lost: {', '.join(lost)}", "component lost"
+                break
+            hl = sup.heartbeats.get("high_level")
+            if hl is not None and hl[0].values[2] > 0.5:  # type: ignore[index]
+                done_t, reason = float(hl[0].t_s), "mission done"
+                break
+            faulted = [n for n, (m, _) in sup.heartbeats.items() if m.values[3] > 0.5]  # type: ignore[index]
+            if faulted:
+                fault, reason = f"{', '.join(faulted)} faulted", "component fault"
+                break
+            if t >= duration:
+                reason = "duration limit"
+                break
+            if time.perf_counter() - wall_start > sup.wall_limit_s:
+                fault, reason = "wall-clock limit of the supervisor", "wall-clock limit"
+                break
+            time.sleep(0.01)
+    finally:
+        sup.stop(reason)
+    wall = time.perf_counter() - wall0
+
+    # ------------------------------------------------------------ assemble the outputs
+    records = []
+    for f in sorted(work.glob("*-*.json")):
+        try:
+            records.append(json.loads(f.read_text(encoding="utf-8")))
+        except (OSError, ValueError):
+            sup.event("warning", f"record {f.name} unreadable")
+    by = {(r["component"], r["incarnation"]): r for r in records}
+    veh = by.get(("vehicle", 0))
+    if veh is None:
+        raise DistributedError(f"the vehicle process left no record; see {work / 'vehicle-0.stderr'}")
+    hl_recs = sorted((r for r in records if r["component"] == "high_level"), key=lambda r: r["incarnation"])
+    hl = hl_recs[-1] if hl_recs else None
+    raw = np.load(work / "vehicle-0-log.npy")
+    if done_t is not None:
+        raw = raw[raw[:, 0] <= done_t + 1e-9]
+    labels = list(_core.ComponentHost(json.dumps(cfg, allow_nan=False), "controller").mode_labels())
+    codes = raw[:, 32].astype(int)
+    lim = flight.vehicle_for(sc).limits()
+    log = FlightLog(
+        t_s=raw[:, 0].copy(), x=raw[:, 1:14].copy(), x_d=raw[:, 14:27].copy(), u=raw[:, 27:32].copy(),
+        mode=np.array([labels[c] if 0 <= c < len(labels) else "none" for c in codes], dtype=object),
+        task_id=raw[:, 34].astype(np.int64), alpha=raw[:, 33].copy(), saturated=raw[:, 35:40] > 0.5,
+        u_min=np.asarray(lim["min"]), u_max=np.asarray(lim["max"]),
+    )
+    events = []
+    for r in records:
+        events += r["events"]
+        if r.get("fault"):
+            fault = fault or r["fault"]
+    events += sup.events
+    events.sort(key=lambda e: e["t_s"])
+    for e in events:
+        m = flight._TASK_RE.search(e["detail"])
+        e["task_id"] = int(m.group(1)) if m else None
+    events = [{k: e[k] for k in ("t_s", "source", "kind", "task_id", "detail")} for e in events]
+    counts = (hl or {}).get("counts") or {"total": 0, "succeeded": 0, "failed": 0, "preempted": 0}
+    mission_done = bool((hl or {}).get("mission_done"))
+    geofence = bool(veh.get("geofence_violated"))
+    sustained = flight._longest_run_s(log.saturated.any(axis=1), sc.dt_s)
+    completed = bool(mission_done and fault is None and not geofence and counts["failed"] == 0
+                     and counts["succeeded"] + counts["preempted"] == counts["total"]
+                     and sustained <= flight.SUSTAINED_SATURATION_S)
+    summary = summarize(
+        log, scenario=sc.name, controller=ctrl,
+        tasks={"total": counts["total"], "succeeded": counts["succeeded"], "failed": counts["failed"]},
+        completed=completed, wall_time_s=wall,
+        mode_names=tuple(m["name"] for m in dsg.modes) + tuple("~".join(t["modes"]) for t in dsg.transitions),
+    )
+    summary["switches"] = int(np.count_nonzero(log.mode[1:] != log.mode[:-1])) if len(log) > 1 else 0
+    summary["tasks"]["preempted"] = counts["preempted"]
+    summary["seed"] = cfg["wind"]["turbulence_seed"]
+    summary["geofence_violated"] = geofence
+    summary["fault"] = fault
+    summary["longest_saturation_s"] = sustained
+    dropped: dict[str, int] = {}
+    for r in records:
+        for k, n in r["dropped_by_key"].items():
+            dropped[k] = dropped.get(k, 0) + int(n)
+    for k, n in sup.bus.drops.by_key.items():
+        dropped[k] = dropped.get(k, 0) + int(n)
+    lat = veh.get("latency_s") or []
+    summary["distributed"] = {
+        "speed_up": speed_up,
+        "end": reason,
+        "restarts": dict(sup.restarts),
+        "messages_injected": sup.injected,
+        "dropped_total": int(sum(dropped.values())),
+        "dropped_by_key": dict(sorted(dropped.items())),
+        "acks": sup.acks,
+        "latency_state_to_command_ms": {"p50": _percentile_ms(lat, 50), "p99": _percentile_ms(lat, 99),
+                                        "max": _percentile_ms(lat, 100), "samples": len(lat)},
+    }
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        write_log_csv(log, out / "log.csv")
+        write_events_csv(events, out / "events.csv")
+        write_summary_json(summary, out / "summary.json")
+        if report:
+            from amtc.report import write_report
+
+            write_report(out, log, summary, events)
+    return flight.FlightResult(summary=summary, log=log, events=events, out_dir=out)

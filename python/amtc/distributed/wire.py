@@ -1,0 +1,216 @@
+"""Wire format of a distributed flight: key expressions and the message encoding.
+
+Every port message is one Zenoh sample whose payload is a fixed 24-byte little-endian
+header followed by a body::
+
+    offset size  field
+    0      4     magic   b"AMTC"
+    4      1     version (WIRE_VERSION = 1)
+    5      1     kind    (Kind)
+    6      8     seq     u64, per publisher, increasing
+    14     8     t_s     f64, simulated time the value belongs to
+    22     2     n       u16, number of body elements
+    24     8·n   body    n × f64 (port kinds) — or n bytes of UTF-8 JSON (COMMAND, ACK)
+
+A receiver checks every message (:func:`decode`): magic, version, the kind expected on
+that key, the exact size (header + body), the body length the kind requires, and that
+``t_s`` and every value are finite; a bad message raises :class:`WireError` and the
+receiving component drops and counts it (:class:`DropCounter`) instead of acting on it.
+The format is documented in ``docs/distributed.md``.
+"""
+
+from __future__ import annotations
+
+import enum
+import json
+import math
+import struct
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+MAGIC = b"AMTC"
+WIRE_VERSION = 1
+HEADER = struct.Struct("<4sBBQdH")
+HEADER_SIZE = HEADER.size  # 24
+#: Longest JSON body of a command or acknowledgement, bytes.
+MAX_TEXT_BYTES = 65535
+
+NX, NU = 13, 5
+TASK_MSG_SIZE = 21
+STATUS_MSG_SIZE = 4
+MODE_MSG_SIZE = 3
+
+
+class Kind(enum.IntEnum):
+    """Message kinds (the header's ``kind`` byte)."""
+
+    STATE = 1
+    SETPOINT = 2
+    TASK = 3
+    TASK_STATUS = 4
+    U = 5
+    MODE = 6
+    COMMAND = 7
+    ACK = 8
+    HEARTBEAT = 9
+
+
+#: Body length (f64 elements) each port kind must carry; None = text (JSON) body.
+#: ``setpoint`` = x_d (13) + the running task id; ``u`` = u (5) + the seq of the state
+#: message it was computed from (for latency measurement); ``mode`` = [code, has_alpha,
+#: alpha] (the port's NaN "no blending" becomes has_alpha 0, alpha 0); ``heartbeat`` =
+#: [incarnation, t_s, done, faulted, dropped, total, succeeded, failed, preempted, peers].
+BODY_SIZE: dict[Kind, int | None] = {
+    Kind.STATE: NX,
+    Kind.SETPOINT: NX + 1,
+    Kind.TASK: TASK_MSG_SIZE,
+    Kind.TASK_STATUS: STATUS_MSG_SIZE,
+    Kind.U: NU + 1,
+    Kind.MODE: MODE_MSG_SIZE,
+    Kind.COMMAND: None,
+    Kind.ACK: None,
+    Kind.HEARTBEAT: 10,
+}
+
+#: Topic (last key segment) of each kind; heartbeats are ``heartbeat/<component>``.
+TOPIC: dict[Kind, str] = {
+    Kind.STATE: "state",
+    Kind.SETPOINT: "setpoint",
+    Kind.TASK: "task",
+    Kind.TASK_STATUS: "task_status",
+    Kind.U: "u",
+    Kind.MODE: "mode",
+    Kind.COMMAND: "command",
+    Kind.ACK: "ack",
+    Kind.HEARTBEAT: "heartbeat",
+}
+KIND_OF_TOPIC: dict[str, Kind] = {v: k for k, v in TOPIC.items()}
+
+
+class WireError(ValueError):
+    """A received message that does not follow the wire format (dropped and counted)."""
+
+
+def key(vehicle: str, kind: Kind, component: str | None = None) -> str:
+    """Key expression of a message kind: ``amtc/<vehicle>/<topic>`` (heartbeats
+    ``amtc/<vehicle>/heartbeat/<component>``)."""
+    if not vehicle or "/" in vehicle or "*" in vehicle:
+        raise ValueError(f"vehicle name {vehicle!r}: must be non-empty, without '/' or '*'")
+    base = f"amtc/{vehicle}/{TOPIC[kind]}"
+    if kind is Kind.HEARTBEAT:
+        if not component:
+            raise ValueError("a heartbeat key needs the component name")
+        return f"{base}/{component}"
+    return base
+
+
+def kind_of_key(vehicle: str, key_expr: str) -> Kind | None:
+    """The kind a key carries, or None for a key outside this vehicle's scheme."""
+    prefix = f"amtc/{vehicle}/"
+    if not key_expr.startswith(prefix):
+        return None
+    rest = key_expr[len(prefix):].split("/")
+    if rest[0] == "heartbeat":
+        return Kind.HEARTBEAT if len(rest) == 2 and rest[1] else None
+    return KIND_OF_TOPIC.get(rest[0]) if len(rest) == 1 else None
+
+
+@dataclass(frozen=True)
+class Message:
+    """A decoded message: ``values`` for port kinds, ``text`` (parsed JSON) for
+    commands and acknowledgements."""
+
+    kind: Kind
+    seq: int
+    t_s: float
+    values: NDArray[np.float64] | None = None
+    text: Any = None
+
+
+def encode(kind: Kind, seq: int, t_s: float, values: Any) -> bytes:
+    """Encode a port message (``values``: array-like of the kind's body size) or, for
+    COMMAND/ACK, a JSON-serializable object.
+
+    Raises
+    ------
+    ValueError
+        A wrong body size, a non-finite value or time, or a too-long text.
+    """
+    if not math.isfinite(t_s):
+        raise ValueError(f"t_s = {t_s}: must be finite")
+    size = BODY_SIZE[kind]
+    if size is None:
+        body = json.dumps(values, allow_nan=False, separators=(",", ":")).encode("utf-8")
+        if len(body) > MAX_TEXT_BYTES:
+            raise ValueError(f"{kind.name} text of {len(body)} bytes exceeds {MAX_TEXT_BYTES}")
+        return HEADER.pack(MAGIC, WIRE_VERSION, int(kind), int(seq), float(t_s), len(body)) + body
+    arr = np.ascontiguousarray(values, dtype="<f8").reshape(-1)
+    if arr.size != size:
+        raise ValueError(f"{kind.name}: {arr.size} values, expected {size}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{kind.name}: non-finite value")
+    return HEADER.pack(MAGIC, WIRE_VERSION, int(kind), int(seq), float(t_s), size) + arr.tobytes()
+
+
+def decode(payload: bytes, expected: Kind) -> Message:
+    """Decode and check one message received on a key of kind ``expected``.
+
+    Raises
+    ------
+    WireError
+        Bad magic, version, kind, size or a non-finite number (the reason is the message).
+    """
+    if len(payload) < HEADER_SIZE:
+        raise WireError(f"short message ({len(payload)} bytes)")
+    magic, version, kind, seq, t_s, n = HEADER.unpack_from(payload, 0)
+    if magic != MAGIC:
+        raise WireError("bad magic")
+    if version != WIRE_VERSION:
+        raise WireError(f"wire version {version}, expected {WIRE_VERSION}")
+    if kind != int(expected):
+        raise WireError(f"kind {kind} on a {expected.name} key")
+    if not math.isfinite(t_s):
+        raise WireError("non-finite time")
+    size = BODY_SIZE[expected]
+    if size is None:
+        if len(payload) != HEADER_SIZE + n:
+            raise WireError(f"size {len(payload)} bytes, header says {HEADER_SIZE + n}")
+        try:
+            text = json.loads(payload[HEADER_SIZE:].decode("utf-8"), parse_constant=_reject_constant)
+        except (UnicodeDecodeError, ValueError) as exc:
+            raise WireError(f"bad JSON body ({exc})") from None
+        if not isinstance(text, dict):
+            raise WireError("JSON body is not an object")
+        return Message(kind=expected, seq=seq, t_s=t_s, text=text)
+    if n != size or len(payload) != HEADER_SIZE + 8 * n:
+        raise WireError(f"{n} values in {len(payload)} bytes, expected {size} values in {HEADER_SIZE + 8 * size}")
+    values = np.frombuffer(payload, dtype="<f8", count=n, offset=HEADER_SIZE).astype(np.float64)
+    if not np.all(np.isfinite(values)):
+        raise WireError("non-finite value")
+    return Message(kind=expected, seq=seq, t_s=t_s, values=values)
+
+
+def _reject_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not allowed")
+
+
+@dataclass
+class DropCounter:
+    """Messages dropped by a receiver, by key and by reason."""
+
+    by_key: dict[str, int] = field(default_factory=dict)
+    by_reason: dict[str, int] = field(default_factory=dict)
+
+    def count(self, key_expr: str, reason: str) -> int:
+        """Count one dropped message; returns how many were dropped on this key."""
+        self.by_key[key_expr] = self.by_key.get(key_expr, 0) + 1
+        short = reason.split(" (")[0]
+        self.by_reason[short] = self.by_reason.get(short, 0) + 1
+        return self.by_key[key_expr]
+
+    @property
+    def total(self) -> int:
+        return sum(self.by_key.values())

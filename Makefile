@@ -27,7 +27,7 @@ demo: build
 	$(VENV)/bin/amtc demo --out $(OUT)
 
 test: build
-	cargo test --workspace --exclude amtc-py
+	cargo test --release -p amtc-core
 	$(PY) -m pytest
 
 bench: build

@@ -120,6 +120,18 @@ def lq_bench(n: int = 20) -> dict[str, Any]:
     }
 
 
+def adapt_bench() -> dict[str, Any]:
+    """One full adaptive control step (``ControlAdaptation::step`` at N = 20, and the plant
+    adaptation step before it) on the ``paper`` design's hover~fwd20 transition: p50, p99
+    and mean µs per call (``bench/src/bin/adapt.rs``)."""
+    sc = load_scenario(SCENARIO)
+    cfg = flight.sim_config(sc, flight.design_for(sc), controller="amtc", seed=None)
+    with tempfile.TemporaryDirectory(prefix="amtc-bench-") as tmp:
+        path = Path(tmp) / "adapt.simconfig.json"
+        path.write_text(json.dumps(cfg, allow_nan=False), encoding="utf-8")
+        return run_bench("adapt", str(path))
+
+
 def main() -> int:
     cfg = paper_sim_config()
     with tempfile.TemporaryDirectory(prefix="amtc-bench-") as tmp:
@@ -128,7 +140,8 @@ def main() -> int:
         plant = run_bench("plant")
         fl = run_bench("flight", str(path))
     lq = lq_bench()
-    json.dump({"plant": plant, "flight": fl, "lq_sweep": lq}, sys.stdout, indent=2)
+    adapt = adapt_bench()
+    json.dump({"plant": plant, "flight": fl, "lq_sweep": lq, "adaptive_step": adapt}, sys.stdout, indent=2)
     sys.stdout.write("\n")
     return 0
 

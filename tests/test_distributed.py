@@ -4,7 +4,8 @@ process per component over Zenoh on loopback.
 The host is checked against the in-process graph bit for bit (four hosts wired by hand
 in lock-step reproduce ``amtc.flight.fly``); the wire format against every corruption;
 the distributed runs against the in-process run of the same seed, under bad messages on
-every key, and with the mid level killed mid-flight. Each distributed flight of
+every key, with the mid level killed mid-flight, and (one authenticated TLS flight) with
+``amtc cmd`` / ``amtc monitor`` from outside and refused unauthenticated peers. Each distributed flight of
 ``hover-short`` at speed-up 5 takes ~25 s of wall time; every process is bounded by the
 supervisor's wall-clock limit.
 """
@@ -46,7 +47,8 @@ def test_hosts_in_lock_step_reproduce_the_in_process_flight(short_cfg: dict[str,
     fly the same trajectory as the one-graph simulation, bit for bit."""
     text = json.dumps(short_cfg)
     hl, mid, ct, veh = (_core.ComponentHost(text, n) for n in ("high_level", "mid_level", "controller", "vehicle"))
-    assert [p for p, _ in ct.input_ports()] == ["state", "setpoint"]
+    # (``acm_update`` as well, once the adaptation box exists: it holds "no update".)
+    assert [p for p, _ in ct.input_ports()][:2] == ["state", "setpoint"]
     assert veh.step_period_s == pytest.approx(0.02) and veh.period_s == pytest.approx(0.002)
     xs = []
     for _ in range(len(in_process.log)):
@@ -190,3 +192,122 @@ def test_killed_mid_level_is_restarted_and_the_mission_completes(tmp_path: Any,
     seg = (res.log.t_s >= t0) & (res.log.t_s <= t1)
     p = res.log.x[seg, 0:3]
     assert np.max(np.linalg.norm(p - p[0], axis=1)) < 15.0
+
+
+# ------------------------------------------------------------------ commands, monitor and security
+
+
+REPLAN_APPEND = """\
+how: append
+sections:
+  - limits: {max_speed_ft_s: 15, max_accel_ft_s2: 3}
+    commands:
+      - hover: {duration_s: 3}
+"""
+REPLAN_OUTSIDE = """\
+how: append
+sections:
+  - limits: {max_speed_ft_s: 15, max_accel_ft_s2: 3}
+    commands:
+      - goto: {position_ned_ft: [5000, 0, -50], speed_ft_s: 10}
+"""
+
+
+def test_cli_commands_monitor_and_authentication_during_a_flight(tmp_path: Any, short_design: flight.Design) -> None:
+    """One flight with user/password authentication and mutual TLS (hover-lqr at the
+    start) and, while it flies, from outside: ``amtc cmd adapt off`` (a real process),
+    ``controller switched``, two re-plans (one applied, one refused by the planner),
+    ``amtc monitor --once``, and commands from peers without the password, with a wrong
+    one, or with a certificate of another CA (they cannot connect: no acknowledgement)."""
+    import subprocess
+    import sys
+    import threading
+    import time
+    from pathlib import Path
+
+    from amtc.cli import app
+    from amtc.distributed.bus import Security
+    from amtc.distributed.client import BusClientError, Target, read_bus_file, send_command
+    from typer.testing import CliRunner
+
+    bus_file = tmp_path / "bus-rmax.json"
+    out = tmp_path / "flight"
+    box: dict[str, Any] = {}
+
+    def fly() -> None:
+        try:
+            box["res"] = fly_distributed("hover-short", design_result=short_design, out_dir=out, speed_up=SPEED_UP,
+                                         controller="hover-lqr", auth=True, tls=True, bus_file=bus_file)
+        except BaseException as exc:  # noqa: BLE001 — re-raised in the test thread
+            box["err"] = exc
+
+    th = threading.Thread(target=fly, daemon=True)
+    th.start()
+    t_end = time.monotonic() + 90.0
+    while not bus_file.is_file() and th.is_alive() and time.monotonic() < t_end:
+        time.sleep(0.1)
+    assert bus_file.is_file(), box
+    info = read_bus_file(bus_file)
+    assert info["security"]["auth_file"] and all(ep.startswith("tls/127.0.0.1:") for ep in info["endpoints"].values())
+    assert (Path(info["security"]["auth_file"]).stat().st_mode & 0o077) == 0
+    exe = Path(sys.executable).parent / "amtc"
+    runner = CliRunner()
+    (tmp_path / "append.yaml").write_text(REPLAN_APPEND)
+    (tmp_path / "outside.yaml").write_text(REPLAN_OUTSIDE)
+    try:
+        t0 = time.monotonic()
+        p = subprocess.run([str(exe), "cmd", "adapt", "off", "--bus", str(bus_file), "--json"],
+                           capture_output=True, text=True, timeout=60)
+        cli_s = time.monotonic() - t0
+        assert p.returncode == 0, p.stderr
+        ack = json.loads(p.stdout)
+        assert ack["ok"] and ack["from"] == "controller" and ack["cmd"] == "adapt", ack
+        r = runner.invoke(app, ["cmd", "controller", "switched", "--bus", str(bus_file)])
+        assert r.exit_code == 0 and "controller: applied" in r.output, r.output
+        r = runner.invoke(app, ["cmd", "adapt", "on", "--bus", str(bus_file)])
+        assert r.exit_code == 1 and "not supported" in r.output, r.output
+        r = runner.invoke(app, ["cmd", "replan", str(tmp_path / "append.yaml"), "--bus", str(bus_file), "--json"])
+        assert r.exit_code == 0, r.output
+        assert json.loads(r.output)["ok"] and "1 tasks added" in json.loads(r.output)["detail"], r.output
+        r = runner.invoke(app, ["cmd", "replan", str(tmp_path / "outside.yaml"), "--bus", str(bus_file)])
+        assert r.exit_code == 1 and "refused by the planner" in r.output, r.output
+        r = runner.invoke(app, ["monitor", "--once", "--json", "--bus", str(bus_file)])
+        assert r.exit_code == 0, r.output
+        snap = json.loads(r.output)
+        assert len(snap["state"]) == 13 and snap["mode"] and snap["tasks"][0] == 5, snap
+        # Peers without the password, with a wrong one, or with a certificate of another
+        # CA cannot even connect.
+        from amtc.distributed.bus import make_test_certificates
+
+        eps = list(info["endpoints"].values())
+        good = Security.from_json(info["security"])
+        bad_pw = tmp_path / "wrong.txt"
+        bad_pw.write_text("amtc:not-the-password\n")
+        other_ca = make_test_certificates(tmp_path / "other-ca")
+        for sec in (Security(tls_dir=good.tls_dir), Security(auth_file=str(bad_pw), user="amtc", tls_dir=good.tls_dir),
+                    Security(auth_file=good.auth_file, user=good.user, tls_dir=str(other_ca))):
+            t1 = time.monotonic()
+            with pytest.raises(BusClientError, match="not acknowledged.*no peer reachable"):
+                send_command(Target("rmax", eps, sec), {"cmd": "controller", "target": "controller",
+                                                        "name": "amtc"}, timeout_s=1.5)
+            assert time.monotonic() - t1 < 5.0
+        print(f"\n`amtc cmd adapt off` as a process: {cli_s:.2f} s wall (start-up, connect, ack)")
+    finally:
+        th.join(timeout=120)
+    assert not th.is_alive() and "err" not in box, box
+    res = box["res"]
+    s, d = res.summary, res.summary["distributed"]
+    assert s["completed"], s
+    assert d["security"] == {"auth": True, "tls": True}
+    assert s["tasks"]["total"] == 5 and s["tasks"]["succeeded"] == 5, s["tasks"]
+    from_cli = [a for a in d["acks"] if str(a["id"]).startswith("cli-")]
+    assert [(a["cmd"], a["ok"]) for a in from_cli] == [("adapt", True), ("controller", True), ("adapt", False),
+                                                       ("replan", True), ("replan", False)], from_cli
+    assert not any(a.get("name") == "amtc" for a in d["acks"])  # the unauthenticated commands never arrived
+    # The swap took effect at the first task boundary after its acknowledgement.
+    swaps = _kinds(res.events, "controller swapped to switched")
+    assert len(swaps) == 1 and swaps[0]["t_s"] > from_cli[1]["t_s"], (swaps, from_cli)
+    nxt = min(e["t_s"] for e in res.events if e["detail"].startswith("TaskStarted") and e["t_s"] > from_cli[1]["t_s"])
+    assert swaps[0]["t_s"] <= nxt + 0.1 and "task boundary" in swaps[0]["detail"], (swaps, nxt)
+    print(f"acks at t = {[round(a['t_s'], 2) for a in from_cli]} s; swap at {swaps[0]['t_s']:.2f} s")
+    assert not bus_file.exists()  # removed at the end of the flight

@@ -178,7 +178,7 @@ def test_csv_round_trip_bit_exact(tmp_path: Path) -> None:
     write_log_csv(back, p2)
     assert p1.read_bytes() == p2.read_bytes()
     header = p1.read_text().splitlines()[0].split(",")
-    assert tuple(header) == LOG_COLUMNS and len(header) == 1 + 13 + 13 + 5 + 3 + 5
+    assert tuple(header) == LOG_COLUMNS and len(header) == 1 + 13 + 13 + 5 + 3 + 5 + 1  # + apm_error
     assert header[1:4] == ["x_ft", "y_ft", "z_ft"] and header[14] == "xd_x_ft" and header[27] == "u_throttle"
     (tmp_path / "bad.csv").write_text("t_s,x\n0,1\n")
     with pytest.raises(ConfigError, match="header"):

@@ -45,6 +45,28 @@ def wrap_pi(a: float) -> float: ...
 def check_modes_disjoint(modes_json: str) -> None: ...
 def train_acm(mode_i_json: str, mode_j_json: str, samples: int = 400, n_rules: int = 7, seed: int = 1) -> str: ...
 def acm_alpha(acm_json: str, x: NDArray[np.float64]) -> float: ...
+def pretrain_apm(
+    heli: Helicopter,
+    x_i: NDArray[np.float64],
+    u_i: NDArray[np.float64],
+    x_j: NDArray[np.float64],
+    u_j: NDArray[np.float64],
+    dt_s: float,
+    samples: int = 3000,
+    n_rules: int = 6,
+    seed: int = 1,
+) -> str: ...
+def apm_relative_error(
+    apm_json: str,
+    heli: Helicopter,
+    x_i: NDArray[np.float64],
+    u_i: NDArray[np.float64],
+    x_j: NDArray[np.float64],
+    u_j: NDArray[np.float64],
+    dt_s: float,
+    samples: int = 500,
+    seed: int = 99,
+) -> float: ...
 def fly_hold(
     heli: Helicopter,
     k: NDArray[np.float64],
@@ -75,6 +97,8 @@ class Simulation:
     def snapshot(self) -> SimSnapshot: ...
     def restore(self, snap: SimSnapshot) -> None: ...
     def fault(self) -> str | None: ...
+    def adaptation_counts(self) -> dict[str, Any] | None: ...
+    def adaptation_acm(self, i: int, j: int) -> str | None: ...
 
 class ComponentHost:
     """One flight component run on its own (distributed runs)."""

@@ -151,7 +151,8 @@ def scenarios() -> None:
 
 
 def _fly_with_progress(
-    scenario: str, *, out: Path, controller: Optional[str], seed: Optional[int], quiet: bool, design: Optional[Path] = None
+    scenario: str, *, out: Path, controller: Optional[str], seed: Optional[int], quiet: bool, design: Optional[Path] = None,
+    adapt: Optional[bool] = None, plant_adapt: Optional[bool] = None,
 ):
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -160,7 +161,7 @@ def _fly_with_progress(
 
     sc = load_scenario(scenario)
     if quiet:
-        return fly_fn(sc, controller=controller, seed=seed, out_dir=out, design_path=design)
+        return fly_fn(sc, controller=controller, seed=seed, out_dir=out, design_path=design, adapt=adapt, plant_adapt=plant_adapt)
     with Progress(
         TextColumn("[bold]flying[/] {task.description}"),
         BarColumn(),
@@ -175,7 +176,8 @@ def _fly_with_progress(
         def cb(t: float, total: float) -> None:
             bar.update(task, completed=t)
 
-        res = fly_fn(sc, controller=controller, seed=seed, out_dir=out, progress=cb, design_path=design)
+        res = fly_fn(sc, controller=controller, seed=seed, out_dir=out, progress=cb, design_path=design,
+                     adapt=adapt, plant_adapt=plant_adapt)
         bar.update(task, completed=duration_limit_s(sc))
     return res
 
@@ -200,6 +202,8 @@ def fly(
     distributed: bool = typer.Option(False, "--distributed", help="One process per component over Zenoh (loopback), paced by the wall clock."),
     speed_up: float = typer.Option(1.0, "--speed-up", help="With --distributed: simulated seconds per wall second."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
+    adapt: Optional[bool] = typer.Option(None, "--adapt/--no-adapt", help="Control adaptation on/off at the start (amtc; default: the scenario's)."),
+    plant_adapt: Optional[bool] = typer.Option(None, "--plant-adapt/--no-plant-adapt", help="Plant adaptation on/off at the start (amtc; default: the scenario's)."),
 ) -> None:
     """Fly a scenario in simulation; write log.csv, events.csv, summary.json and report.html.
 
@@ -220,7 +224,8 @@ def fly(
                 design_result=get_design(sc, design_path=design),
             )
         else:
-            res = _fly_with_progress(scenario, out=out, controller=controller, seed=seed, quiet=quiet, design=design)
+            res = _fly_with_progress(scenario, out=out, controller=controller, seed=seed, quiet=quiet, design=design,
+                                     adapt=adapt, plant_adapt=plant_adapt)
     except AmtcError as exc:
         _fail(exc, 2)
     typer.echo(_summary_line(res.summary))
@@ -270,21 +275,28 @@ def design_cmd(
 @app.command()
 def compare(
     scenario: str = typer.Argument(..., help="Built-in scenario name or scenario YAML file."),
-    controllers: str = typer.Option("amtc,switched,gain-scheduled", "--controllers", help="Comma-separated controller names."),
+    controllers: str = typer.Option("amtc,switched,gain-scheduled", "--controllers", help="Comma-separated controller names; amtc:no-adapt / amtc:no-plant-adapt fly amtc without (plant) adaptation."),
     seeds: int = typer.Option(1, "--seeds", min=1, max=100, help="Number of seeds (the scenario's and the ones after it)."),
     out: Path = typer.Option(Path("out/compare"), "--out", help="Output directory for compare.json and compare.png."),
     design: Optional[Path] = typer.Option(None, "--design", help="Design file from `amtc design`."),
+    adapt: Optional[bool] = typer.Option(None, "--adapt/--no-adapt", help="Control adaptation on/off at the start for every amtc run without a suffix."),
+    plant_adapt: Optional[bool] = typer.Option(None, "--plant-adapt/--no-plant-adapt", help="Plant adaptation on/off at the start for every amtc run without a suffix."),
 ) -> None:
     """Fly a scenario with several controllers, same design and seeds; print and write the figures side by side."""
     from amtc import _core
     from amtc.compare import compare as compare_fn, print_table
+    from amtc.flight import parse_controller
 
     names = [c.strip() for c in controllers.split(",") if c.strip()]
     for c in names:
-        if c not in _core.CONTROLLERS:
+        if c.partition(":")[0] not in _core.CONTROLLERS:
             _fail(ConfigError(f"--controllers: {c!r} is not a controller; one of {', '.join(_core.CONTROLLERS)}"), 2)
+        try:
+            parse_controller(c)
+        except ConfigError as exc:
+            _fail(exc, 2)
     try:
-        result = compare_fn(scenario, names, seeds=seeds, out_dir=out, design_path=design)
+        result = compare_fn(scenario, names, seeds=seeds, out_dir=out, design_path=design, adapt=adapt, plant_adapt=plant_adapt)
     except AmtcError as exc:
         _fail(exc, 2)
     print_table(result)
@@ -330,3 +342,6 @@ def main() -> None:  # pragma: no cover - console entry point
 
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(app())
+
+from amtc.cli_bus import register as _register_bus  # noqa: E402
+_register_bus(app)

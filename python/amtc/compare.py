@@ -27,7 +27,19 @@ ROWS: tuple[tuple[str, Callable[[dict[str, Any]], float]], ...] = (
     ("total variation (sum)", lambda s: float(np.sum(s["control"]["total_variation"]))),
     ("saturated fraction", lambda s: s["control"]["saturated_fraction"]),
     ("mode/transition switches", lambda s: float(s["switches"])),
+    ("transition position error rms (ft)", lambda s: _num(s.get("transition_position_error_ft", {}).get("rms"))),
+    ("ACM updates", lambda s: float(s.get("adaptation", {}).get("acm_updates", 0))),
 )
+
+
+def _num(v: Any) -> float:
+    return float("nan") if v is None else float(v)
+
+
+def _mean_or_none(values: list[float]) -> float | None:
+    """Mean of the finite values; None when there are none (e.g. no transition flown)."""
+    finite = [v for v in values if np.isfinite(v)]
+    return float(np.mean(finite)) if finite else None
 
 
 def compare(
@@ -37,19 +49,27 @@ def compare(
     seeds: int = 1,
     out_dir: str | Path | None = None,
     design_path: str | Path | None = None,
+    adapt: bool | None = None,
+    plant_adapt: bool | None = None,
 ) -> dict[str, Any]:
     """Fly ``scenario`` with each controller over ``seeds`` seeds; return the comparison.
 
-    The seeds are the scenario's turbulence seed and the ``seeds − 1`` that follow it.
+    The seeds are the scenario's turbulence seed and the ``seeds − 1`` that follow it. A
+    controller may carry a suffix (``amtc:no-adapt``, ``amtc:no-plant-adapt``) to fly the
+    same controller with its adaptation switched off; ``adapt`` / ``plant_adapt`` set the
+    start switches of the runs without a suffix.
     """
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     dsg = get_design(sc, design_path=design_path)
     base = int(sc.wind.turbulence.seed)
     runs: dict[str, list[FlightResult]] = {}
     for ctrl in controllers:
-        runs[ctrl] = [fly(sc, controller=ctrl, seed=base + k, design_result=dsg, report=False) for k in range(seeds)]
+        runs[ctrl] = [
+            fly(sc, controller=ctrl, seed=base + k, design_result=dsg, report=False, adapt=adapt, plant_adapt=plant_adapt)
+            for k in range(seeds)
+        ]
     table = {
-        label: {ctrl: float(np.mean([f(r.summary) for r in runs[ctrl]])) for ctrl in controllers} for label, f in ROWS
+        label: {ctrl: _mean_or_none([f(r.summary) for r in runs[ctrl]]) for ctrl in controllers} for label, f in ROWS
     }
     result = {
         "scenario": sc.name,
@@ -104,5 +124,5 @@ def print_table(result: dict[str, Any]) -> None:
     for c in result["controllers"]:
         t.add_column(c, justify="right")
     for label, row in result["table"].items():
-        t.add_row(label, *[f"{row[c]:.4g}" for c in result["controllers"]])
+        t.add_row(label, *["-" if row[c] is None else f"{row[c]:.4g}" for c in result["controllers"]])
     Console().print(t)

@@ -19,7 +19,14 @@ import numpy as np
 
 from amtc import _core, design
 from amtc.errors import ConfigError
-from amtc.metrics import FlightLog, summarize, write_events_csv, write_log_csv, write_summary_json
+from amtc.metrics import (
+    FlightLog,
+    summarize,
+    transition_position_error,
+    write_events_csv,
+    write_log_csv,
+    write_summary_json,
+)
 from amtc.scenario import PLANT_STEP_S, STATE_NAMES, ModeSpec, Scenario, load_scenario
 
 NX, NU = 13, 5
@@ -34,6 +41,16 @@ SUSTAINED_SATURATION_S = 1.0
 #: Extra trim-schedule speeds between the modes, ft/s (the set point's attitude and rotor
 #: speed are interpolated in this table).
 SCHEDULE_STEP_FT_S = 10.0
+#: Pre-training of each transition's active plant model (SPEC §7): plant samples around
+#: the two mode trims, fuzzy rules, seed. 3000 one-step samples and 6 rules train in well
+#: under a second and predict the increments to a few per cent (see docs/design-notes.md).
+APM_SAMPLES = 3000
+APM_RULES = 6
+APM_SEED = 7
+#: Suffixes of a controller name that switch the adaptation off (``amtc:no-adapt``:
+#: neither control nor plant adaptation; ``amtc:no-plant-adapt``: control adaptation on a
+#: fixed plant model).
+CONTROLLER_SUFFIXES = ("no-adapt", "no-plant-adapt")
 
 
 @dataclass(frozen=True)
@@ -50,8 +67,10 @@ class Design:
     schedule
         Trim schedule: ``speeds_ft_s``, ``roll_rad``, ``pitch_rad``, ``rpm``.
     transitions
-        Per transition: ``modes`` (the two names, slower first) and ``acm`` (the trained
-        active control model, as the core serializes it) or None.
+        Per transition: ``modes`` (the two names, slower first), ``acm`` (the trained
+        active control model, as the core serializes it) or None, and ``apm`` (the
+        pre-trained active plant model) or None (absent in designs made before it: such
+        a transition is flown without adaptation).
     dt_s
         Control period the gains were designed for.
     fingerprint
@@ -88,8 +107,8 @@ class Design:
 
     def core_modes(self) -> list[dict[str, Any]]:
         """The modes as the native ``ModeDesign`` reads them."""
-        keys = ("name", "speed_ft_s", "k", "x_trim", "u_trim", "sigma")
-        return [{k: m[k] for k in keys} for m in self.modes]
+        keys = ("name", "speed_ft_s", "k", "x_trim", "u_trim", "sigma", "q", "r")
+        return [{k: m[k] for k in keys if k in m} for m in self.modes]
 
 
 def default_sigma(modes: list[ModeSpec]) -> list[np.ndarray]:
@@ -190,7 +209,13 @@ def design_for(scenario: Scenario, *, vehicle: Any = None) -> Design:
     by_name = {r["name"]: r for r in results}
     transitions = []
     for a, b in transition_pairs(modes):
-        transitions.append({"modes": [a, b], "acm": _train_acm(by_name[a], by_name[b])})
+        transitions.append(
+            {
+                "modes": [a, b],
+                "acm": _train_acm(by_name[a], by_name[b]),
+                "apm": _pretrain_apm(heli, by_name[a], by_name[b], scenario.dt_s),
+            }
+        )
     return Design(
         modes=results,
         schedule=schedule,
@@ -255,14 +280,57 @@ def _train_acm(mode_i: dict[str, Any], mode_j: dict[str, Any]) -> Any:
     return json.loads(train(json.dumps({k: mode_i[k] for k in keys}), json.dumps({k: mode_j[k] for k in keys})))
 
 
+def _pretrain_apm(heli: Any, mode_i: dict[str, Any], mode_j: dict[str, Any], dt_s: float) -> Any:
+    """Pre-train the active plant model of the transition ``mode_i ~ mode_j`` on the design
+    vehicle around the two mode trims (SPEC §7)."""
+    f = lambda m, k: np.asarray(m[k], dtype=float)  # noqa: E731
+    text = _core.pretrain_apm(
+        heli, f(mode_i, "x_trim"), f(mode_i, "u_trim"), f(mode_j, "x_trim"), f(mode_j, "u_trim"), dt_s,
+        samples=APM_SAMPLES, n_rules=APM_RULES, seed=APM_SEED,
+    )
+    return json.loads(text)
+
+
+def parse_controller(name: str) -> tuple[str, bool | None, bool | None]:
+    """Split ``amtc:no-adapt`` into the controller and the adaptation switches it forces
+    (``(controller, control, plant)``, None = as the scenario says).
+
+    Raises
+    ------
+    ConfigError
+        An unknown controller or suffix, or a suffix on a controller without adaptation.
+    """
+    base, sep, suffix = name.partition(":")
+    if base not in _core.CONTROLLERS:
+        raise ConfigError(f"--controller = {name!r}: unknown controller; one of {', '.join(_core.CONTROLLERS)}")
+    if not sep:
+        return base, None, None
+    if suffix not in CONTROLLER_SUFFIXES or base != "amtc":
+        raise ConfigError(
+            f"--controller = {name!r}: unknown suffix; only amtc takes :{' or :'.join(CONTROLLER_SUFFIXES)}"
+        )
+    return (base, False, False) if suffix == "no-adapt" else (base, None, False)
+
+
 def vehicle_for(scenario: Scenario) -> Any:
     """The native helicopter of a scenario (built-in or file)."""
     path = scenario.vehicle_path
     return design.load_vehicle(str(path) if path is not None else scenario.vehicle)
 
 
-def sim_config(scenario: Scenario, dsg: Design, *, controller: str, seed: int | None) -> dict[str, Any]:
-    """The native ``SimConfig`` for a scenario, a design and the run's options."""
+def sim_config(
+    scenario: Scenario,
+    dsg: Design,
+    *,
+    controller: str,
+    seed: int | None,
+    adapt: bool | None = None,
+    plant_adapt: bool | None = None,
+) -> dict[str, Any]:
+    """The native ``SimConfig`` for a scenario, a design and the run's options.
+
+    ``adapt`` / ``plant_adapt`` override the scenario's ``adaptation.control`` /
+    ``adaptation.plant`` at the start (scenario events still switch them later)."""
     heli = vehicle_for(scenario)
     flown = heli
     mm = scenario.vehicle_mismatch
@@ -276,18 +344,22 @@ def sim_config(scenario: Scenario, dsg: Design, *, controller: str, seed: int | 
     turb_seed = int(seed) if seed is not None else int(turb.seed)
     replans = []
     payloads = []
+    switches = []
     for i, ev in enumerate(scenario.events):
         if ev.payload is not None:
             payloads.append({"at_s": ev.at_s, "delta_weight_lb": ev.payload.delta_weight_lb})
             continue
-        if ev.adaptation is not None or ev.controller is not None:
-            what = "adaptation" if ev.adaptation is not None else "controller"
+        if ev.adaptation is not None:
+            switches.append({"at_s": ev.at_s, "control": ev.adaptation.control, "plant": ev.adaptation.plant})
+            continue
+        if ev.controller is not None:
             raise ConfigError(
-                f"{scenario.source}: events[{i}].{what}: this build has no adaptation mechanism or "
-                "run-time controller swap yet; only replan events are flown"
+                f"{scenario.source}: events[{i}].controller: the in-process flight has no run-time "
+                "controller swap yet (the distributed run has); only replan, payload and adaptation events are flown"
             )
         if ev.replan is not None:
             replans.append({"at_s": ev.at_s, "how": ev.replan.how, "mission_json": scenario.replan_json(i)})
+    ad = scenario.adaptation
     policy: Any = scenario.failure_policy.kind
     if policy == "retry":
         policy = {"retry": {"max_retries": scenario.failure_policy.max_retries}}
@@ -309,7 +381,14 @@ def sim_config(scenario: Scenario, dsg: Design, *, controller: str, seed: int | 
         "trim_schedule": dsg.schedule,
         "controller": controller,
         "modes": dsg.core_modes(),
-        "transitions": [{"modes": t["modes"], "acm": t["acm"]} for t in dsg.transitions],
+        "transitions": [{"modes": t["modes"], "acm": t["acm"], "apm": t.get("apm")} for t in dsg.transitions],
+        "adaptation": {
+            "control": bool(ad.control if adapt is None else adapt),
+            "plant": bool(ad.plant if plant_adapt is None else plant_adapt),
+            "horizon": int(ad.horizon),
+            "max_prediction_error": ad.max_prediction_error,
+            "switches": switches,
+        },
         "replans": replans,
         "payload_events": payloads,
         "duration_limit_s": duration_limit_s(scenario),
@@ -368,6 +447,8 @@ def fly(
     progress: Callable[[float, float], None] | None = None,
     design_result: Design | None = None,
     design_path: str | Path | None = None,
+    adapt: bool | None = None,
+    plant_adapt: bool | None = None,
 ) -> FlightResult:
     """Fly a scenario and (with ``out_dir``) write log, events, summary and report.
 
@@ -376,7 +457,8 @@ def fly(
     scenario
         A scenario object, a built-in name or a file.
     controller
-        Override the scenario's controller (``hover-lqr`` or ``switched``).
+        Override the scenario's controller (one of ``_core.CONTROLLERS``, ``amtc`` optionally
+        with a suffix ``:no-adapt`` or ``:no-plant-adapt``, see :func:`parse_controller`).
     seed
         Override the turbulence seed.
     out_dir
@@ -388,6 +470,9 @@ def fly(
     design_result, design_path
         Fly this design (object, or file written by ``amtc design``) instead of the cached
         or freshly computed one.
+    adapt, plant_adapt
+        Switch control / plant adaptation on or off at the start (None: as the scenario
+        says; a controller suffix wins).
 
     Raises
     ------
@@ -395,11 +480,14 @@ def fly(
         A bad scenario or option.
     """
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-    ctrl = controller or sc.controller
-    if ctrl not in _core.CONTROLLERS:
-        raise ConfigError(f"--controller = {ctrl!r}: unknown controller; one of {', '.join(_core.CONTROLLERS)}")
+    label = controller or sc.controller
+    ctrl, c_on, p_on = parse_controller(label)
+    adapt = c_on if c_on is not None else adapt
+    plant_adapt = p_on if p_on is not None else plant_adapt
+    if c_on is False:
+        plant_adapt = False
     dsg = design_result or get_design(sc, design_path=design_path)
-    cfg = sim_config(sc, dsg, controller=ctrl, seed=seed)
+    cfg = sim_config(sc, dsg, controller=ctrl, seed=seed, adapt=adapt, plant_adapt=plant_adapt)
     wall0 = time.perf_counter()
     sim = _core.Simulation(json.dumps(cfg, allow_nan=False))
     total = duration_limit_s(sc)
@@ -429,6 +517,7 @@ def fly(
         saturated=raw[:, 35:40] > 0.5,
         u_min=np.asarray(lim["min"]),
         u_max=np.asarray(lim["max"]),
+        apm_error=raw[:, 40].copy(),
     )
     events = _events(sim.events())
     counts = dict(sim.counts())
@@ -444,7 +533,7 @@ def fly(
     summary = summarize(
         log,
         scenario=sc.name,
-        controller=ctrl,
+        controller=label,
         tasks={"total": counts["total"], "succeeded": counts["succeeded"], "failed": counts["failed"]},
         completed=completed,
         wall_time_s=wall,
@@ -456,6 +545,8 @@ def fly(
     summary["geofence_violated"] = bool(sim.geofence_violated())
     summary["fault"] = sim.fault()
     summary["longest_saturation_s"] = sustained
+    summary["transition_position_error_ft"] = transition_position_error(log)
+    summary["adaptation"] = _adaptation_summary(sim, log, events)
     out = None
     if out_dir is not None:
         out = Path(out_dir)
@@ -466,5 +557,39 @@ def fly(
         if report:
             from amtc.report import write_report
 
-            write_report(out, log, summary, events)
+            write_report(out, log, summary, events, unadapted_alpha=_unadapted_alpha(log, dsg))
     return FlightResult(summary=summary, log=log, events=events, out_dir=out)
+
+
+def _adaptation_summary(sim: Any, log: FlightLog, events: list[dict[str, Any]]) -> dict[str, Any]:
+    """``summary["adaptation"]``: the switches at the end, counts, and the APM's running
+    prediction error inside the adapted transitions (mean, max)."""
+    counts = sim.adaptation_counts()
+    if counts is None:
+        return {"control": False, "plant": False, "acm_updates": 0, "apm_updates": 0, "frozen_events": 0,
+                "apm_error": {"mean": None, "max": None}}
+    apm = log.apm_error if log.apm_error is not None else np.full(len(log), np.nan)
+    finite = apm[np.isfinite(apm)]
+    out = dict(counts)
+    out["apm_error"] = {
+        "mean": float(np.mean(finite)) if finite.size else None,
+        "max": float(np.max(finite)) if finite.size else None,
+    }
+    out["frozen_reasons"] = [e["detail"] for e in events if "frozen:" in e["detail"]]
+    return out
+
+
+def _unadapted_alpha(log: FlightLog, dsg: Design) -> np.ndarray | None:
+    """α the design's (un-adapted) ACMs give at the logged states, NaN outside the
+    transitions: the "without adaptation" curve of the report (no second flight needed;
+    it is the blend the same states would have got, not a second trajectory)."""
+    by_label = {"~".join(t["modes"]): t.get("acm") for t in dsg.transitions}
+    if not any(by_label.values()):
+        return None
+    out = np.full(len(log), np.nan)
+    texts = {k: json.dumps(v) for k, v in by_label.items() if v is not None}
+    for k, m in enumerate(log.mode.tolist()):
+        t = texts.get(str(m))
+        if t is not None:
+            out[k] = _core.acm_alpha(t, log.x[k])
+    return out

@@ -89,7 +89,10 @@ LOG_COLUMNS: tuple[str, ...] = (
     + tuple(f"u_{n}" for n in ACTUATOR_NAMES)
     + ("mode", "alpha", "task_id")
     + tuple(f"sat_{i}" for i in range(5))
+    + ("apm_error",)
 )
+#: The columns of logs written before the adaptation mechanism (no ``apm_error``): still read.
+_LOG_COLUMNS_V1: tuple[str, ...] = LOG_COLUMNS[:-1]
 
 #: Columns of the events CSV, in order.
 EVENT_COLUMNS: tuple[str, ...] = ("t_s", "source", "kind", "task_id", "detail")
@@ -121,6 +124,10 @@ class FlightLog:
         Blending gain α of the active transition, NaN in a local mode.
     saturated : ndarray of bool, shape (n, 5)
         The plant clipped that actuator at a position limit in that step.
+    apm_error : ndarray, shape (n,), optional
+        Running relative one-step prediction error of the active transition's active
+        plant model (SPEC §7), NaN outside adapted transitions; None (NaN column in the
+        CSV) for a run without adaptation.
     u_min, u_max : ndarray, shape (5,), optional
         Actuator position limits (not stored in the CSV).
     """
@@ -135,6 +142,7 @@ class FlightLog:
     saturated: NDArray[np.bool_]
     u_min: NDArray[np.float64] | None = None
     u_max: NDArray[np.float64] | None = None
+    apm_error: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
         conv = {
@@ -163,6 +171,15 @@ class FlightLog:
                 if arr.shape != (5,):
                     raise ConfigError(f"FlightLog: {name} has shape {arr.shape}, expected (5,)")
                 object.__setattr__(self, name, arr)
+        if self.apm_error is not None:
+            arr = np.asarray(self.apm_error, dtype=np.float64)
+            if arr.shape != (n,):
+                raise ConfigError(f"FlightLog: apm_error has shape {arr.shape}, expected {(n,)}")
+            object.__setattr__(self, "apm_error", arr)
+
+    def in_transition(self) -> NDArray[np.bool_]:
+        """Samples whose mode label is a transition (contains ``~``)."""
+        return np.array(["~" in str(m) for m in self.mode.tolist()], dtype=bool)
 
     def __len__(self) -> int:
         return int(self.t_s.shape[0])
@@ -314,6 +331,15 @@ def summarize(
     }
 
 
+def transition_position_error(log: FlightLog) -> dict[str, float | None]:
+    """RMS and max 3-D position error over the samples inside a transition (mode label
+    with ``~``); ``None`` when the run never was in one."""
+    m = log.in_transition()
+    if not m.any():
+        return {"rms": None, "max": None}
+    return _rms_max(np.linalg.norm(log.x_d[m, 0:3] - log.x[m, 0:3], axis=1))
+
+
 def write_summary_json(summary: Mapping[str, Any], path: str | Path) -> None:
     """Write a summary as indented JSON (strict: no NaN tokens).
 
@@ -359,6 +385,7 @@ def write_log_csv(log: FlightLog, path: str | Path) -> None:
         alpha = log.alpha.tolist()
         task = log.task_id.tolist()
         sat = log.saturated.astype(np.int8).tolist()
+        apm = (log.apm_error if log.apm_error is not None else np.full(len(log), np.nan)).tolist()
         for k in range(len(log)):
             writer.writerow(
                 [_f(t[k])]
@@ -367,6 +394,7 @@ def write_log_csv(log: FlightLog, path: str | Path) -> None:
                 + [_f(v) for v in u[k]]
                 + [mode[k], _f(alpha[k]), str(task[k])]
                 + [str(s) for s in sat[k]]
+                + [_f(apm[k])]
             )
 
 
@@ -396,17 +424,18 @@ def read_log_csv(
     """
     with open(path, encoding="utf-8", newline="") as fh:
         rows = list(csv.reader(fh))
-    if not rows or tuple(rows[0]) != LOG_COLUMNS:
+    if not rows or tuple(rows[0]) not in (LOG_COLUMNS, _LOG_COLUMNS_V1):
         got = rows[0] if rows else []
         raise ConfigError(f"{path}: header = {','.join(got)[:80]}: not the amtc flight-log columns")
+    columns = tuple(rows[0])
     body = rows[1:]
     n = len(body)
-    idx = {name: i for i, name in enumerate(LOG_COLUMNS)}
+    idx = {name: i for i, name in enumerate(columns)}
     try:
         num = np.array(
-            [[float(r[i]) for i in range(len(LOG_COLUMNS)) if LOG_COLUMNS[i] != "mode"] for r in body],
+            [[float(r[i]) for i in range(len(columns)) if columns[i] != "mode"] for r in body],
             dtype=np.float64,
-        ).reshape(n, len(LOG_COLUMNS) - 1)
+        ).reshape(n, len(columns) - 1)
     except (ValueError, IndexError) as exc:
         raise ConfigError(f"{path}: a row does not parse: {exc}") from None
     # Column positions in the numeric array (mode removed).
@@ -427,6 +456,7 @@ def read_log_csv(
         task_id=num[:, col("task_id")].astype(np.int64),
         alpha=num[:, col("alpha")],
         saturated=num[:, sats] != 0.0,
+        apm_error=num[:, col("apm_error")] if "apm_error" in idx else None,
         u_min=None if u_min is None else np.asarray(u_min, dtype=np.float64),
         u_max=None if u_max is None else np.asarray(u_max, dtype=np.float64),
     )

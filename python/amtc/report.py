@@ -32,7 +32,7 @@ from numpy.typing import ArrayLike  # noqa: E402
 
 from amtc.metrics import ACTUATOR_NAMES, FlightLog, wrap_pi  # noqa: E402
 
-__all__ = ["PLOTS", "write_report"]
+__all__ = ["ADAPTATION_PLOT", "PLOTS", "write_report"]
 
 #: The report's plots, in page order: file name and caption.
 PLOTS: tuple[tuple[str, str], ...] = (
@@ -43,6 +43,12 @@ PLOTS: tuple[tuple[str, str], ...] = (
     ("modes.png", "Active mode / transition, blending gain α, task boundaries"),
     ("actuators.png", "Actuators and their limits"),
     ("rotor_rpm.png", "Rotor speed"),
+)
+
+#: Added after :data:`PLOTS` when the run had an adaptation mechanism.
+ADAPTATION_PLOT: tuple[str, str] = (
+    "adaptation.png",
+    "Adaptation: α flown (adapted ACM) and α of the design's ACM at the same states; APM prediction error",
 )
 
 _ACTUATOR_LABELS = ("throttle [-]", "collective [rad]", "lon. cyclic [rad]", "lat. cyclic [rad]", "pedal [rad]")
@@ -208,6 +214,25 @@ def _plot_rotor(log: FlightLog, path: Path) -> None:
     _save(fig, path)
 
 
+def _plot_adaptation(log: FlightLog, unadapted_alpha: np.ndarray | None, path: Path) -> None:
+    fig, (ax0, ax1) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    ax0.plot(log.t_s, log.alpha, color="k", lw=1.2, label="α flown (with adaptation)")
+    if unadapted_alpha is not None:
+        ax0.plot(log.t_s, unadapted_alpha, "--", color="tab:orange", lw=1.0, label="α of the design ACM (without)")
+    ax0.set_ylabel("blending gain α")
+    ax0.set_ylim(-0.05, 1.05)
+    ax0.legend(loc="upper right")
+    ax0.grid(True, alpha=0.3)
+    apm = log.apm_error if log.apm_error is not None else np.full(len(log), np.nan)
+    ax1.plot(log.t_s, apm, color="tab:red", lw=1.0, label="APM running relative one-step error")
+    ax1.set_ylabel("prediction error [-]")
+    ax1.set_xlabel("time [s]")
+    ax1.legend(loc="upper right")
+    ax1.grid(True, alpha=0.3)
+    fig.tight_layout()
+    _save(fig, path)
+
+
 def _flatten(prefix: str, value: Any, out: list[tuple[str, str]]) -> None:
     if isinstance(value, Mapping):
         for k, v in value.items():
@@ -298,6 +323,7 @@ def write_report(
     summary: Mapping[str, Any],
     events: Sequence[Mapping[str, Any]],
     plan_path: ArrayLike | None = None,
+    unadapted_alpha: ArrayLike | None = None,
 ) -> Path:
     """Write the plots and ``report.html`` of a run into ``out_dir``.
 
@@ -314,6 +340,9 @@ def write_report(
     plan_path : array_like, shape (m, 3), optional
         Planned waypoints, NED ft (e.g. the start and the mission's waypoints), drawn as
         markers in ``path3d.png``; the set-point path itself comes from ``log.x_d``.
+    unadapted_alpha : array_like, shape (n,), optional
+        α the design's (un-adapted) ACMs give at the logged states. With it, or with a
+        finite ``log.apm_error``, the report adds :data:`ADAPTATION_PLOT`.
 
     Returns
     -------
@@ -332,8 +361,14 @@ def write_report(
         "actuators.png": lambda p: _plot_actuators(log, p),
         "rotor_rpm.png": lambda p: _plot_rotor(log, p),
     }
+    plots = list(PLOTS)
+    ua = None if unadapted_alpha is None else np.asarray(unadapted_alpha, dtype=np.float64).reshape(-1)
+    has_apm = log.apm_error is not None and bool(np.isfinite(log.apm_error).any())
+    if ua is not None or has_apm:
+        drawers[ADAPTATION_PLOT[0]] = lambda p: _plot_adaptation(log, ua, p)
+        plots.append(ADAPTATION_PLOT)
     images: list[tuple[str, str, bytes]] = []
-    for name, caption in PLOTS:
+    for name, caption in plots:
         before = set(plt.get_fignums())
         try:
             drawers[name](out / name)

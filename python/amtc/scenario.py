@@ -366,6 +366,18 @@ class AdaptationSwitch(_Model):
         return self
 
 
+class Adaptation(_Model):
+    """The adaptation mechanism's options (SPEC §7; used by the ``amtc`` controller):
+    control adaptation (ACM updates) and plant adaptation (APM updates) on at the start,
+    the LQ horizon N (also the mid level's preview), and optionally the freeze bound on
+    the APM's running relative prediction error (default 0.5)."""
+
+    control: Annotated[bool, Strict()] = True
+    plant: Annotated[bool, Strict()] = True
+    horizon: Annotated[int, Strict(), Field(ge=1, le=200)] = 20
+    max_prediction_error: Annotated[float, Strict(), Field(gt=0.0, le=1e6)] | None = None
+
+
 class Payload(_Model):
     """A weight change during the flight (a disturbance, SPEC §3): positive is heavier."""
 
@@ -435,6 +447,7 @@ class Scenario(_Model):
     geofence: Geofence
     wind: Wind = Wind()
     vehicle_mismatch: VehicleMismatch | None = None
+    adaptation: Adaptation = Adaptation()
     modes: list[ModeSpec] = Field(default_factory=lambda: _default_modes())
     failure_policy: FailurePolicy = FailurePolicy(kind="continue")
     sections: Annotated[list[Section], Field(min_length=1)]

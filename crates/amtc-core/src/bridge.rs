@@ -16,12 +16,12 @@
 use std::any::Any;
 
 use crate::error::{AmtcError, Result};
-use crate::mission::Geofence;
+use crate::mission::{Geofence, Mission, ReplanHow};
 use crate::runtime::{
     restore_clone, snapshot_clone, Component, ComponentStatus, Connection, EventKind, Graph, GraphBuilder,
     GraphConfig, Inputs, OutputId, Outputs, PortSpec, StepContext,
 };
-use crate::sim::{ControllerBox, FlightParts, HighLevel, SimConfig};
+use crate::sim::{ControllerBox, FlightParts, HighLevel, ScheduledReplan, SimConfig};
 use crate::state::{ix, Vec3, NU};
 
 /// Name of the bridge node inside a host graph.
@@ -355,6 +355,37 @@ impl ComponentHost {
             }
         }
         self.collect_events();
+        Ok(())
+    }
+
+    /// High level only: queue a re-plan (a command from the bus). `how` is one of
+    /// `append`, `replace_after_current`, `replace_now`, `clear`; `mission_json` is
+    /// `{"geofence": …, "sections": […]}` as [`Mission::from_json`] reads it (the
+    /// geofence is ignored: the flight's stays); it applies at the planner's first firing
+    /// at or after local time `at_s`. Whether the planner accepted it shows in the events
+    /// of that firing (`replan rejected, queue unchanged: …` on a refusal, the planner's
+    /// `Replanned` task event otherwise).
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] when this host is not the high level, `how` is unknown, or
+    /// the sections do not parse.
+    pub fn schedule_replan(&mut self, how: &str, mission_json: &str, at_s: f64) -> Result<()> {
+        if self.graph.component::<HighLevel>(&self.name).is_none() {
+            return Err(AmtcError::config("host", "replan", &self.name, "this host does not run the high level"));
+        }
+        let how: ReplanHow = serde_json::from_value(serde_json::Value::String(how.to_string())).map_err(|_| {
+            AmtcError::config("command", "replan.how", how, "one of append, replace_after_current, replace_now, clear")
+        })?;
+        if !at_s.is_finite() {
+            return Err(AmtcError::config("command", "replan.at_s", at_s, "must be finite"));
+        }
+        let m = Mission::from_json(mission_json, "command.replan")?;
+        let name = self.name.clone();
+        let hl = self
+            .graph
+            .component_mut::<HighLevel>(&name)
+            .ok_or_else(|| AmtcError::config("host", "replan", &name, "this host does not run the high level"))?;
+        hl.schedule_replan(ScheduledReplan { at_s, how, sections: m.sections });
         Ok(())
     }
 

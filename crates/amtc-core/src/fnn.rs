@@ -232,6 +232,27 @@ impl Fnn {
         Ok(())
     }
 
+    /// Overwrite the consequents from a column-major slice of the same shape (an update
+    /// received as a message); allocation-free.
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`]: wrong length or a non-finite element (the net unchanged).
+    pub fn set_consequents_slice(&mut self, theta: &[f64]) -> Result<()> {
+        if theta.len() != self.consequents.len() {
+            return Err(AmtcError::config(
+                "fnn",
+                "consequents",
+                theta.len(),
+                format!("need {} elements", self.consequents.len()),
+            ));
+        }
+        if !theta.iter().all(|v| v.is_finite()) {
+            return Err(AmtcError::config("fnn", "consequents", "non-finite", "must be finite"));
+        }
+        self.consequents.as_mut_slice().copy_from_slice(theta);
+        Ok(())
+    }
+
     /// Log firing strength ℓ_r(x) = −½ Σ_j (x_j − c_rj)²/σ_rj².
     #[inline]
     fn log_firing(&self, r: usize, x: &[f64]) -> f64 {

@@ -548,6 +548,22 @@ impl ActiveControlModel {
         self.alpha_of_vector(&membership_vector(x)).0
     }
 
+    /// The net's consequent parameters, column-major (what an ACM update message carries).
+    pub fn consequents(&self) -> &[f64] {
+        self.fnn.consequents().as_slice()
+    }
+
+    /// Replace the consequents (column-major, the shape of [`Self::consequents`]) with those
+    /// of an adapted copy of this ACM (the adaptation mechanism's ACM update, SPEC §1);
+    /// the RLS estimate follows. Allocation-free.
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`]: wrong length or a non-finite element (the model unchanged).
+    pub fn set_consequents(&mut self, theta: &[f64]) -> Result<()> {
+        self.fnn.set_consequents_slice(theta)?;
+        self.rls.rls.set_theta(self.fnn.consequents())
+    }
+
     /// One on-line RLS step of the net toward `[1 − α, α]` at state `x` (NED), SPEC §7 step 7.
     /// A finite `alpha_target` is clipped to [0, 1]; a non-finite one, or a non-finite state,
     /// is refused (`RejectedNonFinite`, the model unchanged). Allocation-free.

@@ -18,6 +18,7 @@ use std::any::Any;
 use nalgebra::SMatrix;
 use serde::Deserialize;
 
+use crate::adaptation::{ActivePlantModel, AdaptConfig, AdaptStatus, ControlAdaptation};
 use crate::control::{HoverLqr, LocalController, ModeMembership, SwitchedController};
 use crate::mtc::{ActiveControlModel, GainScheduledController, ModeTransitionController};
 use crate::error::{AmtcError, Result};
@@ -309,12 +310,16 @@ impl Component for HighLevel {
 // ---------------------------------------------------------------------------------------
 
 /// The trajectory generator box (SPEC §5). Inputs: `state` (13), `task` ([`TaskMsg`]).
-/// Outputs: `setpoint` (13), `task_status` ([`StatusMsg`]), `task_id` (1, −1 when idle).
+/// Outputs: `setpoint` (13), `task_status` ([`StatusMsg`]), `task_id` (1, −1 when idle),
+/// `preview` (`(N+1)·13`: the set points `x_d(k), x_d(k+1), …, x_d(k+N)` one control
+/// period apart, flattened row by row — the adaptation mechanism's horizon, SPEC §5, §7).
 #[derive(Clone)]
 pub struct MidLevel {
     generator: TrajectoryGenerator,
     x0: State,
     period_ticks: u32,
+    outputs: Vec<PortSpec>,
+    preview: Vec<State>,
     last_task_seq: u64,
     status_seq: u64,
     /// The last task ended in success (so the next one may chain from the set point).
@@ -322,13 +327,37 @@ pub struct MidLevel {
 }
 
 static ML_IN: [PortSpec; 2] = [PortSpec::new("state", NX), PortSpec::new("task", TaskMsg::SIZE)];
-static ML_OUT: [PortSpec; 3] =
-    [PortSpec::new("setpoint", NX), PortSpec::new("task_status", StatusMsg::SIZE), PortSpec::new("task_id", 1)];
+/// Default preview horizon N of the mid level and the adaptation mechanism (SPEC §7).
+pub const DEFAULT_HORIZON: usize = 20;
 
 impl MidLevel {
-    /// A trajectory generator box hovering at `x0` until its first task.
-    pub fn new(generator: TrajectoryGenerator, x0: State, period_ticks: u32) -> Self {
-        MidLevel { generator, x0, period_ticks, last_task_seq: 0, status_seq: 0, last_succeeded: true }
+    /// A trajectory generator box hovering at `x0` until its first task, publishing a
+    /// preview of `horizon` steps (N; the port holds N + 1 set points).
+    pub fn new(generator: TrajectoryGenerator, x0: State, period_ticks: u32, horizon: usize) -> Self {
+        let outputs = vec![
+            PortSpec::new("setpoint", NX),
+            PortSpec::new("task_status", StatusMsg::SIZE),
+            PortSpec::new("task_id", 1),
+            PortSpec::new("preview", (horizon + 1) * NX),
+        ];
+        MidLevel {
+            generator,
+            x0,
+            period_ticks,
+            outputs,
+            preview: vec![State::zeros(); horizon + 1],
+            last_task_seq: 0,
+            status_seq: 0,
+            last_succeeded: true,
+        }
+    }
+
+    fn publish_preview(&mut self, t_s: f64, dt_s: f64, outputs: &mut Outputs<'_>) {
+        self.generator.preview(t_s, dt_s, &mut self.preview);
+        let out = outputs.get_mut(3);
+        for (chunk, x) in out.chunks_exact_mut(NX).zip(&self.preview) {
+            chunk.copy_from_slice(x.as_slice());
+        }
     }
 
     /// Where a new task's path starts. SPEC §5 builds it from the actual state; after a
@@ -375,18 +404,19 @@ impl Component for MidLevel {
         &ML_IN
     }
     fn outputs(&self) -> &[PortSpec] {
-        &ML_OUT
+        &self.outputs
     }
     fn period_ticks(&self) -> u32 {
         self.period_ticks
     }
 
-    fn init(&mut self, _ctx: &InitContext<'_>, outputs: &mut Outputs<'_>) -> Result<()> {
+    fn init(&mut self, ctx: &InitContext<'_>, outputs: &mut Outputs<'_>) -> Result<()> {
         self.generator.reset(&self.x0, 0.0)?;
         let mut xd = State::zeros();
         self.generator.step(0.0, &self.x0, &mut xd);
         let _ = outputs.set_vector(0, &xd);
         let _ = outputs.set_scalar(2, -1.0);
+        self.publish_preview(0.0, ctx.period_s, outputs);
         Ok(())
     }
 
@@ -420,6 +450,7 @@ impl Component for MidLevel {
         let _ = outputs.set_vector(0, &xd);
         let id = self.generator.current_task_id().map(|i| i as f64).unwrap_or(-1.0);
         let _ = outputs.set_scalar(2, id);
+        self.publish_preview(t, ctx.period_s, outputs);
         if all_finite(&xd) {
             ComponentStatus::Ok
         } else {
@@ -454,8 +485,10 @@ pub enum ControllerImpl {
     GainScheduled(GainScheduledController),
 }
 
-/// The controller box (SPEC §6). Inputs: `state` (13), `setpoint` (13). Outputs: `u` (5),
-/// `mode` (`[code, alpha]`).
+/// The controller box (SPEC §6). Inputs: `state` (13), `setpoint` (13), optional
+/// `acm_update` ([`AcmUpdateMsg`], default zeros = "no update": a graph without the
+/// adaptation mechanism still builds). Outputs: `u` (5), `mode` (`[code, alpha]`).
+/// An `amtc` box applies each new ACM update to its ACM (other implementations ignore it).
 #[derive(Clone)]
 pub struct ControllerBox {
     imp: ControllerImpl,
@@ -463,16 +496,100 @@ pub struct ControllerBox {
     period_ticks: u32,
     last_code: f64,
     labels: Vec<String>,
+    last_acm_seq: u64,
 }
 
-static CT_IN: [PortSpec; 2] = [PortSpec::new("state", NX), PortSpec::new("setpoint", NX)];
+static ACM_UPDATE_ZERO: [f64; AcmUpdateMsg::SIZE] = [0.0; AcmUpdateMsg::SIZE];
+static CT_IN: [PortSpec; 3] =
+    [PortSpec::new("state", NX), PortSpec::new("setpoint", NX), PortSpec::optional("acm_update", &ACM_UPDATE_ZERO)];
 static CT_OUT: [PortSpec; 2] = [PortSpec::new("u", NU), PortSpec::new("mode", MODE_MSG_SIZE)];
 
 impl ControllerBox {
     /// A controller box; `u0` is the output before the first firing; `labels` name the
     /// mode codes (for events).
     pub fn new(imp: ControllerImpl, u0: Input, period_ticks: u32, labels: Vec<String>) -> Self {
-        ControllerBox { imp, u0, period_ticks, last_code: -1.0, labels }
+        ControllerBox { imp, u0, period_ticks, last_code: -1.0, labels, last_acm_seq: 0 }
+    }
+
+    /// The implementation inside.
+    pub fn implementation(&self) -> &ControllerImpl {
+        &self.imp
+    }
+
+    /// Apply a new ACM update message to the `amtc` implementation's ACM.
+    fn apply_acm_update(&mut self, ctx: &mut StepContext<'_>, msg: &[f64]) {
+        let Some((seq, pair, theta)) = AcmUpdateMsg::decode(msg) else { return };
+        if seq == self.last_acm_seq {
+            return;
+        }
+        self.last_acm_seq = seq;
+        let ControllerImpl::Amtc(c) = &mut self.imp else { return };
+        let n = c.n_modes();
+        let Some((i, j)) = pair_of_index(n, pair) else {
+            ctx.emit(EventKind::Warning, "ACM update for an unknown transition dropped");
+            return;
+        };
+        match c.acm_mut(i, j) {
+            Some(acm) => {
+                if let Err(e) = acm.set_consequents(theta) {
+                    ctx.emit(EventKind::Warning, format!("ACM update refused: {e}"));
+                }
+            }
+            None => ctx.emit(EventKind::Warning, "ACM update for a transition without ACM dropped"),
+        }
+    }
+}
+
+/// The transition `(i, j)`, `i < j`, of pair index `p` among `n` modes (inverse of
+/// [`crate::mtc::pair_index`]).
+pub fn pair_of_index(n: usize, p: usize) -> Option<(usize, usize)> {
+    let mut k = 0;
+    for i in 0..n {
+        for j in (i + 1)..n {
+            if k == p {
+                return Some((i, j));
+            }
+            k += 1;
+        }
+    }
+    None
+}
+
+/// An ACM update on the adaptation's `acm_update` port (SPEC §1, "ACM updates"):
+/// `[seq, pair, n, θ_1 … θ_n, 0 …]` — `seq` ≥ 1 increasing (0: none yet), `pair` the
+/// transition's pair index ([`crate::mtc::pair_index`], = mode code − number of modes),
+/// `n` the number of consequent parameters, θ the ACM's consequents column-major
+/// ([`ActiveControlModel::consequents`]); fixed size [`AcmUpdateMsg::SIZE`].
+pub struct AcmUpdateMsg;
+
+impl AcmUpdateMsg {
+    /// Size of the message, f64 elements (room for 253 consequents).
+    pub const SIZE: usize = 256;
+    /// Largest number of consequents a message carries.
+    pub const MAX_CONSEQUENTS: usize = Self::SIZE - 3;
+
+    /// Encode; false (nothing written) when θ does not fit.
+    pub fn encode(seq: u64, pair: usize, theta: &[f64], out: &mut [f64]) -> bool {
+        if out.len() < Self::SIZE || theta.len() > Self::MAX_CONSEQUENTS {
+            return false;
+        }
+        out[0] = seq as f64;
+        out[1] = pair as f64;
+        out[2] = theta.len() as f64;
+        out[3..3 + theta.len()].copy_from_slice(theta);
+        true
+    }
+
+    /// Decode: `(seq, pair, θ)`; `None` for "no update yet" or a malformed message.
+    pub fn decode(m: &[f64]) -> Option<(u64, usize, &[f64])> {
+        if m.len() < Self::SIZE || !(m[0] >= 1.0 && m[1] >= 0.0 && m[2] >= 0.0) {
+            return None;
+        }
+        let n = m[2] as usize;
+        if n > Self::MAX_CONSEQUENTS {
+            return None;
+        }
+        Some((m[0] as u64, m[1] as usize, &m[3..3 + n]))
     }
 }
 
@@ -505,6 +622,7 @@ impl Component for ControllerBox {
         let (Some(x), Some(xd)) = (inputs.vector::<NX>(0), inputs.vector::<NX>(1)) else {
             return ComponentStatus::Fault(1);
         };
+        self.apply_acm_update(ctx, inputs.get(2));
         let mut u = Input::zeros();
         let mut alpha = f64::NAN;
         let (code, status) = match &mut self.imp {
@@ -532,6 +650,400 @@ impl Component for ControllerBox {
             crate::control::ControlStatus::Ok => ComponentStatus::Ok,
             crate::control::ControlStatus::NonFinite => ComponentStatus::Warning(1),
         }
+    }
+
+    fn snapshot(&self) -> Box<dyn Any + Send> {
+        snapshot_clone(self)
+    }
+    fn restore(&mut self, s: &dyn Any) -> Result<()> {
+        restore_clone(self, s)
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// AdaptationMechanism: APMs, finite-horizon LQ, RLS of APM and ACM (SPEC §1, §7)
+// ---------------------------------------------------------------------------------------
+
+/// Size of the adaptation's `status` port: `[apm_error, control_on, plant_on, frozen,
+/// acm_updates, apm_updates, frozen_events, alpha_target]` — `apm_error` the active
+/// transition's running relative one-step prediction error
+/// ([`ActivePlantModel::prediction_error`]) and `alpha_target` the last α of SPEC §7
+/// step 6, both NaN outside a transition with adaptation; `frozen` 1 while that
+/// transition's adaptation is frozen.
+pub const ADAPT_STATUS_SIZE: usize = 8;
+
+/// A switch of control and/or plant adaptation at a time (scenario event or bus command).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AdaptationSwitch {
+    /// Simulated time, s.
+    pub at_s: f64,
+    /// New state of control adaptation (None: unchanged).
+    #[serde(default)]
+    pub control: Option<bool>,
+    /// New state of plant adaptation (None: unchanged).
+    #[serde(default)]
+    pub plant: Option<bool>,
+}
+
+fn default_true() -> bool {
+    true
+}
+fn default_horizon() -> usize {
+    DEFAULT_HORIZON
+}
+
+/// Adaptation options of a flight (scenario key `adaptation:`).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AdaptationConfig {
+    /// Control adaptation (ACM updates) on at the start.
+    #[serde(default = "default_true")]
+    pub control: bool,
+    /// Plant adaptation (APM updates) on at the start.
+    #[serde(default = "default_true")]
+    pub plant: bool,
+    /// Horizon N of the LQ problem and of the mid level's preview.
+    #[serde(default = "default_horizon")]
+    pub horizon: usize,
+    /// Override of the freeze bound on the APM's running prediction error (default
+    /// [`AdaptGuards::new`]'s 0.5).
+    #[serde(default)]
+    pub max_prediction_error: Option<f64>,
+    /// Switches at run time.
+    #[serde(default)]
+    pub switches: Vec<AdaptationSwitch>,
+}
+
+impl Default for AdaptationConfig {
+    fn default() -> Self {
+        AdaptationConfig {
+            control: true,
+            plant: true,
+            horizon: DEFAULT_HORIZON,
+            max_prediction_error: None,
+            switches: Vec::new(),
+        }
+    }
+}
+
+/// One adapted transition: its models and its control adaptation.
+#[derive(Clone)]
+struct AdaptSlot {
+    i: usize,
+    j: usize,
+    pair: usize,
+    label: String,
+    acm: ActiveControlModel,
+    apm: ActivePlantModel,
+    ca: ControlAdaptation,
+}
+
+/// Counters of the adaptation box.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct AdaptationCounts {
+    /// ACM updates sent.
+    pub acm_updates: u64,
+    /// APM RLS updates applied.
+    pub apm_updates: u64,
+    /// Freezes (each logged with its reason).
+    pub frozen_events: u64,
+}
+
+/// The adaptation mechanism box (SPEC §1, §7). Inputs: `state` (13, x(k)), `applied_u`
+/// (5, the vehicle's applied actuators over the last step = u(k−1)), `preview`
+/// (`(N+1)·13`, the mid level's), `mode` (`[code, alpha]`, the controller's). Outputs:
+/// `acm_update` ([`AcmUpdateMsg`]) and `status` ([`ADAPT_STATUS_SIZE`]).
+///
+/// While a transition with an ACM and an APM is active it runs, each firing: plant
+/// adaptation on the sample `(x(k−1), u(k−1), x(k))` ([`ControlAdaptation::plant_step`]),
+/// then control adaptation ([`ControlAdaptation::step`]) on its own copies of the two
+/// local controllers, the ACM and the APM, and sends each updated ACM's consequents to
+/// the controller. A freeze (latched, the controller keeps the last good ACM) lasts until
+/// the transition is next entered or control adaptation is switched on again. Events:
+/// each freeze with its reason, each switch. Allocation-free per step except events.
+#[derive(Clone)]
+pub struct AdaptationMechanism {
+    period_ticks: u32,
+    n_modes: usize,
+    locals: Vec<LocalController>,
+    slots: Vec<AdaptSlot>,
+    /// Pair index → slot.
+    by_pair: Vec<Option<usize>>,
+    inputs: Vec<PortSpec>,
+    preview: Vec<State>,
+    x_prev: State,
+    has_prev: bool,
+    active: Option<usize>,
+    control_on: bool,
+    plant_on: bool,
+    switches: Vec<AdaptationSwitch>,
+    next_switch: usize,
+    seq: u64,
+    counts: AdaptationCounts,
+}
+
+static AD_OUT: [PortSpec; 2] =
+    [PortSpec::new("acm_update", AcmUpdateMsg::SIZE), PortSpec::new("status", ADAPT_STATUS_SIZE)];
+
+impl AdaptationMechanism {
+    /// The adaptation box over `modes` (local designs, with `q`, `r`) and the transitions
+    /// that carry both an ACM and an APM; `u_range` the actuator ranges (max − min).
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] for a bad design (missing weights, an ACM too large for the
+    /// message, bad options).
+    pub fn new(
+        modes: &[ModeDesign],
+        transitions: &[TransitionDesign],
+        cfg: &AdaptationConfig,
+        u_range: Input,
+        period_ticks: u32,
+    ) -> Result<Self> {
+        let n = modes.len();
+        let mut locals = Vec::with_capacity(n);
+        for m in modes {
+            locals.push(local_controller(m)?);
+        }
+        let mut slots = Vec::new();
+        let mut by_pair = vec![None; crate::mtc::n_pairs(n)];
+        for (t_idx, t) in transitions.iter().enumerate() {
+            let (Some(acm), Some(apm)) = (&t.acm, &t.apm) else { continue };
+            let find = |name: &str| modes.iter().position(|m| m.name == name);
+            let (Some(a), Some(b)) = (find(&t.modes[0]), find(&t.modes[1])) else {
+                return Err(AmtcError::config("design", format!("transitions[{t_idx}].modes"), t.modes.join("~"), "unknown mode"));
+            };
+            let (i, j) = if a < b { (a, b) } else { (b, a) };
+            if acm.consequents().len() > AcmUpdateMsg::MAX_CONSEQUENTS {
+                return Err(AmtcError::config(
+                    "design",
+                    format!("transitions[{t_idx}].acm"),
+                    acm.consequents().len(),
+                    format!("at most {} consequents fit an ACM update", AcmUpdateMsg::MAX_CONSEQUENTS),
+                ));
+            }
+            let (qi, ri) = weights(&modes[i])?;
+            let (qj, rj) = weights(&modes[j])?;
+            let mut ac = AdaptConfig::blended(&qi, &ri, &qj, &rj, u_range);
+            ac.horizon = cfg.horizon;
+            if let Some(e) = cfg.max_prediction_error {
+                ac.guards.max_prediction_error = e;
+            }
+            let mut ca = ControlAdaptation::new(ac)?;
+            ca.set_control_adaptation(cfg.control);
+            ca.set_plant_adaptation(cfg.plant);
+            let pair = crate::mtc::pair_index(n, i, j).ok_or_else(|| {
+                AmtcError::config("design", format!("transitions[{t_idx}]"), t.modes.join("~"), "not a pair of modes")
+            })?;
+            by_pair[pair] = Some(slots.len());
+            slots.push(AdaptSlot {
+                i,
+                j,
+                pair,
+                label: format!("{}~{}", modes[i].name, modes[j].name),
+                acm: acm.clone(),
+                apm: apm.clone(),
+                ca,
+            });
+        }
+        let mut switches = cfg.switches.clone();
+        for (k, s) in switches.iter().enumerate() {
+            if !(s.at_s >= 0.0 && s.at_s.is_finite()) {
+                return Err(AmtcError::config("scenario", format!("adaptation.switches[{k}].at_s"), s.at_s, "must be ≥ 0"));
+            }
+        }
+        switches.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
+        let h = cfg.horizon;
+        let inputs = vec![
+            PortSpec::new("state", NX),
+            PortSpec::new("applied_u", NU),
+            PortSpec::new("preview", (h + 1) * NX),
+            PortSpec::new("mode", MODE_MSG_SIZE),
+        ];
+        Ok(AdaptationMechanism {
+            period_ticks,
+            n_modes: n,
+            locals,
+            slots,
+            by_pair,
+            inputs,
+            preview: vec![State::zeros(); h + 1],
+            x_prev: State::zeros(),
+            has_prev: false,
+            active: None,
+            control_on: cfg.control,
+            plant_on: cfg.plant,
+            switches,
+            next_switch: 0,
+            seq: 0,
+            counts: AdaptationCounts::default(),
+        })
+    }
+
+    /// Counters so far.
+    pub fn counts(&self) -> AdaptationCounts {
+        self.counts
+    }
+
+    /// Control and plant adaptation switched on?
+    pub fn switches_on(&self) -> (bool, bool) {
+        (self.control_on, self.plant_on)
+    }
+
+    /// The adapted ACM of transition (i, j), if this box adapts it.
+    pub fn acm(&self, i: usize, j: usize) -> Option<&ActiveControlModel> {
+        self.slots.iter().find(|s| s.i == i && s.j == j).map(|s| &s.acm)
+    }
+
+    /// The APM of transition (i, j), if this box adapts it.
+    pub fn apm(&self, i: usize, j: usize) -> Option<&ActivePlantModel> {
+        self.slots.iter().find(|s| s.i == i && s.j == j).map(|s| &s.apm)
+    }
+
+    /// Switch control and/or plant adaptation (a scenario event or a command from the bus);
+    /// switching control adaptation on clears a freeze. Logged.
+    pub fn switch(&mut self, ctx: &mut StepContext<'_>, control: Option<bool>, plant: Option<bool>) {
+        if let Some(c) = control {
+            self.control_on = c;
+            for s in &mut self.slots {
+                s.ca.set_control_adaptation(c);
+                if c {
+                    s.ca.unfreeze();
+                }
+            }
+        }
+        if let Some(p) = plant {
+            self.plant_on = p;
+            for s in &mut self.slots {
+                s.ca.set_plant_adaptation(p);
+            }
+        }
+        let on = |b: bool| if b { "on" } else { "off" };
+        ctx.emit(
+            EventKind::Reconfig,
+            format!("adaptation: control {}, plant {}", on(self.control_on), on(self.plant_on)),
+        );
+    }
+}
+
+fn weights(m: &ModeDesign) -> Result<(crate::state::MatA, SMatrix<f64, NU, NU>)> {
+    let (Some(q), Some(r)) = (&m.q, &m.r) else {
+        return Err(AmtcError::config("design", format!("modes.{}.q", m.name), "missing", "the adaptation needs each mode's Q and R diagonals"));
+    };
+    if q.len() != NX || r.len() != NU {
+        return Err(AmtcError::config("design", format!("modes.{}.q", m.name), "shape", "Q needs 13 and R 5 diagonal elements"));
+    }
+    let q = crate::state::MatA::from_diagonal(&State::from_column_slice(q));
+    let r = SMatrix::<f64, NU, NU>::from_diagonal(&Input::from_column_slice(r));
+    Ok((q, r))
+}
+
+impl Component for AdaptationMechanism {
+    fn kind(&self) -> &'static str {
+        "AdaptationMechanism"
+    }
+    fn inputs(&self) -> &[PortSpec] {
+        &self.inputs
+    }
+    fn outputs(&self) -> &[PortSpec] {
+        &AD_OUT
+    }
+    fn period_ticks(&self) -> u32 {
+        self.period_ticks
+    }
+
+    fn init(&mut self, _ctx: &InitContext<'_>, outputs: &mut Outputs<'_>) -> Result<()> {
+        let out = outputs.get_mut(1);
+        out[0] = f64::NAN;
+        out[1] = if self.control_on { 1.0 } else { 0.0 };
+        out[2] = if self.plant_on { 1.0 } else { 0.0 };
+        out[7] = f64::NAN;
+        Ok(())
+    }
+
+    fn step(&mut self, ctx: &mut StepContext<'_>, inputs: &Inputs<'_>, outputs: &mut Outputs<'_>) -> ComponentStatus {
+        let (Some(x), Some(u_prev)) = (inputs.vector::<NX>(0), inputs.vector::<NU>(1)) else {
+            return ComponentStatus::Fault(1);
+        };
+        while self.next_switch < self.switches.len() && self.switches[self.next_switch].at_s <= ctx.time_s + 1e-9 {
+            let s = self.switches[self.next_switch];
+            self.next_switch += 1;
+            self.switch(ctx, s.control, s.plant);
+        }
+        for (slot, chunk) in self.preview.iter_mut().zip(inputs.get(2).chunks_exact(NX)) {
+            slot.copy_from_slice(chunk);
+        }
+        let mode = inputs.get(3);
+        let code = mode.first().copied().unwrap_or(-1.0);
+        let slot = if code.is_finite() && code >= self.n_modes as f64 {
+            self.by_pair.get(code as usize - self.n_modes).copied().flatten()
+        } else {
+            None
+        };
+        if slot != self.active {
+            if let Some(k) = slot {
+                // A new passage through the transition: a freeze of the last one is lifted.
+                let s = &mut self.slots[k];
+                if s.ca.frozen().is_some() {
+                    s.ca.unfreeze();
+                    ctx.emit(EventKind::Reconfig, format!("adaptation of {} resumed", s.label));
+                }
+            }
+            self.active = slot;
+        }
+        let mut apm_error = f64::NAN;
+        let mut alpha_target = f64::NAN;
+        let mut frozen = false;
+        if let Some(k) = slot {
+            let s = &mut self.slots[k];
+            if self.has_prev {
+                if let crate::adaptation::PlantUpdate::Updated(st) = s.ca.plant_step(&mut s.apm, &self.x_prev, &u_prev, &x) {
+                    if st.applied() {
+                        self.counts.apm_updates += 1;
+                    }
+                }
+            }
+            apm_error = s.apm.prediction_error();
+            let (mut u_i, mut u_j) = (Input::zeros(), Input::zeros());
+            let xd = self.preview[0];
+            let _ = self.locals[s.i].compute(&x, &xd, &mut u_i);
+            let _ = self.locals[s.j].compute(&x, &xd, &mut u_j);
+            let was_frozen = s.ca.frozen().is_some();
+            match s.ca.step(&x, &u_prev, &self.preview, &u_i, &u_j, &mut s.acm, &s.apm) {
+                AdaptStatus::Updated(_) => {
+                    self.seq += 1;
+                    self.counts.acm_updates += 1;
+                    alpha_target = s.ca.last().alpha;
+                    let _ = AcmUpdateMsg::encode(self.seq, s.pair, s.acm.consequents(), outputs.get_mut(0));
+                }
+                AdaptStatus::Frozen(r) if !was_frozen => {
+                    self.counts.frozen_events += 1;
+                    ctx.emit(
+                        EventKind::Warning,
+                        format!(
+                            "adaptation of {} frozen: {r:?} (prediction error {:.3}); the last good ACM keeps flying",
+                            s.label, apm_error
+                        ),
+                    );
+                }
+                _ => {}
+            }
+            frozen = s.ca.frozen().is_some();
+        }
+        self.x_prev = x;
+        self.has_prev = true;
+        let out = outputs.get_mut(1);
+        if out.len() == ADAPT_STATUS_SIZE {
+            out[0] = apm_error;
+            out[1] = if self.control_on { 1.0 } else { 0.0 };
+            out[2] = if self.plant_on { 1.0 } else { 0.0 };
+            out[3] = if frozen { 1.0 } else { 0.0 };
+            out[4] = self.counts.acm_updates as f64;
+            out[5] = self.counts.apm_updates as f64;
+            out[6] = self.counts.frozen_events as f64;
+            out[7] = alpha_target;
+        }
+        ComponentStatus::Ok
     }
 
     fn snapshot(&self) -> Box<dyn Any + Send> {
@@ -671,6 +1183,12 @@ pub struct ModeDesign {
     pub u_trim: [f64; NU],
     /// Membership Σ diagonal (13).
     pub sigma: [f64; NX],
+    /// LQR state weight diagonal (13; the adaptation's LQ problem uses it).
+    #[serde(default)]
+    pub q: Option<Vec<f64>>,
+    /// LQR input weight diagonal (5).
+    #[serde(default)]
+    pub r: Option<Vec<f64>>,
 }
 
 /// A transition's design: the two mode names (slower first) and its trained ACM.
@@ -681,6 +1199,9 @@ pub struct TransitionDesign {
     pub modes: [String; 2],
     /// The active control model (None: the transition uses the documented fallback).
     pub acm: Option<ActiveControlModel>,
+    /// The pre-trained active plant model (None: the transition is not adapted).
+    #[serde(default)]
+    pub apm: Option<ActivePlantModel>,
 }
 
 /// Wind of a flight.
@@ -764,6 +1285,12 @@ pub struct SimConfig {
     /// Planner period, s (default: the control period).
     #[serde(default)]
     pub planner_period_s: Option<f64>,
+    /// Adaptation options (used by the `amtc` controller only).
+    #[serde(default)]
+    pub adaptation: AdaptationConfig,
+    /// Period of the adaptation mechanism, s (default: the control period).
+    #[serde(default)]
+    pub adaptation_period_s: Option<f64>,
 }
 
 /// Trim schedule table.
@@ -853,8 +1380,9 @@ pub fn build_controller(name: &str, modes: &[ModeDesign], transitions: &[Transit
 // ---------------------------------------------------------------------------------------
 
 /// Columns of one log row: `t_s`, `x` (13), `x_d` (13), `u` (5, applied), `mode` code,
-/// `alpha`, `task_id`, saturation flags (5).
-pub const LOG_WIDTH: usize = 1 + NX + NX + NU + 3 + NU;
+/// `alpha`, `task_id`, saturation flags (5), `apm_error` (the adaptation's running APM
+/// prediction error, NaN outside an adapted transition or without adaptation).
+pub const LOG_WIDTH: usize = 1 + NX + NX + NU + 3 + NU + 1;
 
 /// Task counts at the end of a flight.
 #[derive(Debug, Clone, Copy, Default)]
@@ -882,6 +1410,7 @@ pub struct Simulation {
     id_mode: OutputId,
     id_task: OutputId,
     id_status: OutputId,
+    id_adapt: Option<OutputId>,
     sat_accum: [bool; NU],
     geofence: Geofence,
     fence_center: Vec3,
@@ -907,8 +1436,30 @@ pub fn default_connections() -> Vec<Connection> {
     .collect()
 }
 
-/// Names of the flight graph's components, in firing order.
+/// Names of the flight graph's components, in firing order (the adaptation mechanism,
+/// [`ADAPTATION`], joins them between `controller` and `vehicle` when the flight has one:
+/// see [`FlightParts::components`]).
 pub const COMPONENTS: [&str; 4] = ["high_level", "mid_level", "controller", "vehicle"];
+
+/// Name of the adaptation mechanism component.
+pub const ADAPTATION: &str = "adaptation";
+
+/// Connections of the adaptation mechanism (added when the flight has one). State and
+/// applied actuators come from the vehicle (feedback: x(k) and u(k−1) at tick k), the
+/// preview and the mode from this tick's mid level and controller; `acm_update` goes back
+/// to the controller (feedback: applied at the next control step).
+pub fn adaptation_connections() -> Vec<Connection> {
+    [
+        ("vehicle.state", "adaptation.state"),
+        ("vehicle.applied_u", "adaptation.applied_u"),
+        ("mid_level.preview", "adaptation.preview"),
+        ("controller.mode", "adaptation.mode"),
+        ("adaptation.acm_update", "controller.acm_update"),
+    ]
+    .into_iter()
+    .map(|(a, b)| Connection::new(a, b))
+    .collect()
+}
 
 /// The validated pieces of a flight, from which each component can be built on its own
 /// (the in-process graph builds all four; a distributed run builds one per process).
@@ -930,6 +1481,8 @@ pub struct FlightParts {
     pub mission: Mission,
     /// Mode-code labels (modes, then `a~b` pairs).
     pub labels: Vec<String>,
+    /// Period of the adaptation mechanism in base ticks.
+    pub adaptation_ticks: u32,
 }
 
 impl FlightParts {
@@ -956,6 +1509,13 @@ impl FlightParts {
             None => control_ticks,
             Some(p) => crate::runtime::period_ticks_from_s(p, base)?,
         };
+        let adaptation_ticks = match cfg.adaptation_period_s {
+            None => control_ticks,
+            Some(p) => crate::runtime::period_ticks_from_s(p, base)?,
+        };
+        if !(cfg.adaptation.horizon >= 1 && cfg.adaptation.horizon <= 1000) {
+            return Err(AmtcError::config("scenario", "adaptation.horizon", cfg.adaptation.horizon, "must be in 1..=1000"));
+        }
         let x0 = State::from_column_slice(&cfg.start_state);
         let u0 = Input::from_column_slice(&cfg.start_input);
         if !all_finite(&x0) || !all_finite(&u0) {
@@ -978,12 +1538,29 @@ impl FlightParts {
             start_pos: Vec3::new(x0[ix::X], x0[ix::Y], x0[ix::Z]),
             mission,
             labels,
+            adaptation_ticks,
         };
         // Build every component once so that any configuration error shows here.
-        for name in COMPONENTS {
+        for name in parts.components() {
             parts.component(name)?;
         }
         Ok(parts)
+    }
+
+    /// True when the flight has an adaptation mechanism: the `amtc` controller with at
+    /// least one transition carrying both an ACM and an APM.
+    pub fn has_adaptation(&self) -> bool {
+        self.cfg.controller == "amtc" && self.cfg.transitions.iter().any(|t| t.acm.is_some() && t.apm.is_some())
+    }
+
+    /// The flight's components in firing order: [`COMPONENTS`], with [`ADAPTATION`] after
+    /// the controller when [`Self::has_adaptation`].
+    pub fn components(&self) -> Vec<&'static str> {
+        let mut v = COMPONENTS.to_vec();
+        if self.has_adaptation() {
+            v.insert(3, ADAPTATION);
+        }
+        v
     }
 
     /// The controller implementation `name` (one of [`CONTROLLERS`]) from this flight's
@@ -1018,11 +1595,23 @@ impl FlightParts {
                 let schedule =
                     TrimSchedule::new(ts.speeds_ft_s.clone(), ts.roll_rad.clone(), ts.pitch_rad.clone(), ts.rpm.clone())?;
                 let generator = TrajectoryGenerator::new(cfg.trajectory.clone(), schedule)?;
-                Ok(Box::new(MidLevel::new(generator, self.x0, self.control_ticks)))
+                Ok(Box::new(MidLevel::new(generator, self.x0, self.control_ticks, cfg.adaptation.horizon)))
             }
             "controller" => {
                 let controller = build_controller(&cfg.controller, &cfg.modes, &cfg.transitions)?;
                 Ok(Box::new(ControllerBox::new(controller, self.u0, self.control_ticks, self.labels.clone())))
+            }
+            ADAPTATION => {
+                let params = VehicleParams::from_toml_str(&cfg.vehicle_toml, &cfg.vehicle_source)?;
+                let lim = Helicopter::new(params).limits().clone();
+                let u_range = lim.max - lim.min;
+                Ok(Box::new(AdaptationMechanism::new(
+                    &cfg.modes,
+                    &cfg.transitions,
+                    &cfg.adaptation,
+                    u_range,
+                    self.adaptation_ticks,
+                )?))
             }
             "vehicle" => {
                 let params = VehicleParams::from_toml_str(&cfg.vehicle_toml, &cfg.vehicle_source)?;
@@ -1083,10 +1672,14 @@ impl Simulation {
         let control_ticks = parts.control_ticks;
         let mut b = GraphBuilder::new();
         b.source_name(cfg.name.clone());
-        for name in COMPONENTS {
+        let mut connections = default_connections();
+        for name in parts.components() {
             b.add_boxed(name, parts.component(name)?);
         }
-        let graph = b.build(&GraphConfig::new(base, default_connections()))?;
+        if parts.has_adaptation() {
+            connections.extend(adaptation_connections());
+        }
+        let graph = b.build(&GraphConfig::new(base, connections))?;
         let mission = &parts.mission;
         let start_pos = parts.start_pos;
         let labels = parts.labels.clone();
@@ -1101,6 +1694,7 @@ impl Simulation {
             id_mode: id(&graph, "controller.mode")?,
             id_task: id(&graph, "mid_level.task_id")?,
             id_status: id(&graph, "vehicle.status")?,
+            id_adapt: if parts.has_adaptation() { Some(id(&graph, "adaptation.status")?) } else { None },
             graph,
             control_ticks: control_ticks as u64,
             max_ticks,
@@ -1158,6 +1752,11 @@ impl Simulation {
             for i in 0..NU {
                 self.log.push(if self.sat_accum[i] { 1.0 } else { 0.0 });
             }
+            let apm_error = match self.id_adapt {
+                Some(id) => self.graph.output_by_id(id)[0],
+                None => f64::NAN,
+            };
+            self.log.push(apm_error);
             self.sat_accum = [false; NU];
             let p = Vec3::new(x_now[ix::X], x_now[ix::Y], x_now[ix::Z]);
             if !self.geofence_violated {
@@ -1202,6 +1801,11 @@ impl Simulation {
     /// Labels of the mode codes in the log.
     pub fn mode_labels(&self) -> &[String] {
         &self.labels.labels
+    }
+
+    /// The adaptation mechanism, when the flight has one.
+    pub fn adaptation(&self) -> Option<&AdaptationMechanism> {
+        self.graph.component::<AdaptationMechanism>(ADAPTATION)
     }
 
     /// Task counts so far.

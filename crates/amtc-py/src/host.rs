@@ -153,6 +153,13 @@ impl ComponentHost {
     fn replace_controller(&mut self, controller: &str) -> PyResult<()> {
         self.inner.replace_controller(controller).map_err(to_py_err)
     }
+    /// High level: queue a re-plan (`how`: append, replace_after_current, replace_now,
+    /// clear; `mission_json`: `{"geofence": …, "sections": […]}`) applied at the first
+    /// firing at or after local time `at_s`; the planner's verdict is in that firing's
+    /// events (`replan rejected, …` on a refusal).
+    fn schedule_replan(&mut self, how: &str, mission_json: &str, at_s: f64) -> PyResult<()> {
+        self.inner.schedule_replan(how, mission_json, at_s).map_err(to_py_err)
+    }
 }
 
 /// Add the host's classes to `amtc._core`.

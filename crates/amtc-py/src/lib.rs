@@ -215,6 +215,69 @@ fn train_acm(mode_i_json: &str, mode_j_json: &str, samples: usize, n_rules: usiz
     serde_json::to_string(&acm).map_err(|e| SolverError::new_err(format!("acm: {e}")))
 }
 
+/// Pre-train the active plant model of a transition (SPEC §7) on the design vehicle
+/// around the two mode trims `(x_i, u_i)`, `(x_j, u_j)`; returns the APM as JSON (design
+/// files keep it) — see `ActivePlantModel::pretrain`.
+#[pyfunction]
+#[pyo3(signature = (heli, x_i, u_i, x_j, u_j, dt_s, samples=3000, n_rules=6, seed=1))]
+#[allow(clippy::too_many_arguments)]
+fn pretrain_apm<'py>(
+    py: Python<'py>,
+    heli: &Helicopter,
+    x_i: PyReadonlyArray1<'py, f64>,
+    u_i: PyReadonlyArray1<'py, f64>,
+    x_j: PyReadonlyArray1<'py, f64>,
+    u_j: PyReadonlyArray1<'py, f64>,
+    dt_s: f64,
+    samples: usize,
+    n_rules: usize,
+    seed: u64,
+) -> PyResult<String> {
+    let trims = [
+        (vec_n::<NX>(&x_i, "x_i")?, vec_n::<NU>(&u_i, "u_i")?),
+        (vec_n::<NX>(&x_j, "x_j")?, vec_n::<NU>(&u_j, "u_j")?),
+    ];
+    let h = heli.inner.clone();
+    let apm = py
+        .detach(|| amtc_core::adaptation::ActivePlantModel::pretrain(&h, &trims, dt_s, samples, n_rules, seed))
+        .map_err(to_py_err)?;
+    serde_json::to_string(&apm).map_err(|e| SolverError::new_err(format!("apm: {e}")))
+}
+
+/// Relative one-step prediction error of an APM (JSON) on fresh plant data around the two
+/// trims (`generate_plant_data` with `seed`): RMS error over RMS increment (for tests).
+#[pyfunction]
+#[pyo3(signature = (apm_json, heli, x_i, u_i, x_j, u_j, dt_s, samples=500, seed=99))]
+#[allow(clippy::too_many_arguments)]
+fn apm_relative_error<'py>(
+    apm_json: &str,
+    heli: &Helicopter,
+    x_i: PyReadonlyArray1<'py, f64>,
+    u_i: PyReadonlyArray1<'py, f64>,
+    x_j: PyReadonlyArray1<'py, f64>,
+    u_j: PyReadonlyArray1<'py, f64>,
+    dt_s: f64,
+    samples: usize,
+    seed: u64,
+) -> PyResult<f64> {
+    let apm: amtc_core::adaptation::ActivePlantModel =
+        serde_json::from_str(apm_json).map_err(|e| ConfigError::new_err(format!("apm: {e}")))?;
+    let trims = [
+        (vec_n::<NX>(&x_i, "x_i")?, vec_n::<NU>(&u_i, "u_i")?),
+        (vec_n::<NX>(&x_j, "x_j")?, vec_n::<NU>(&u_j, "u_j")?),
+    ];
+    let data = amtc_core::adaptation::generate_plant_data(
+        &heli.inner,
+        &trims,
+        dt_s,
+        samples,
+        seed,
+        &amtc_core::adaptation::PerturbationConfig::default(),
+    )
+    .map_err(to_py_err)?;
+    Ok(apm.relative_error(&data))
+}
+
 /// Blending gain α of a trained ACM (JSON) at state `x` (for tests and reports).
 #[pyfunction]
 fn acm_alpha(acm_json: &str, x: PyReadonlyArray1<'_, f64>) -> PyResult<f64> {
@@ -362,6 +425,28 @@ impl Simulation {
     fn fault(&self) -> Option<String> {
         self.inner.fault().map(str::to_string)
     }
+
+    /// The adaptation mechanism's state: dict `control`, `plant` (switches now),
+    /// `acm_updates`, `apm_updates`, `frozen_events`; None without adaptation.
+    fn adaptation_counts<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        let Some(a) = self.inner.adaptation() else { return Ok(None) };
+        let c = a.counts();
+        let (control, plant) = a.switches_on();
+        let d = PyDict::new(py);
+        d.set_item("control", control)?;
+        d.set_item("plant", plant)?;
+        d.set_item("acm_updates", c.acm_updates)?;
+        d.set_item("apm_updates", c.apm_updates)?;
+        d.set_item("frozen_events", c.frozen_events)?;
+        Ok(Some(d))
+    }
+
+    /// The adaptation mechanism's current (adapted) ACM of transition `(i, j)` (mode
+    /// indices, i < j) as JSON; None without adaptation of that transition.
+    fn adaptation_acm(&self, i: usize, j: usize) -> PyResult<Option<String>> {
+        let Some(acm) = self.inner.adaptation().and_then(|a| a.acm(i, j)) else { return Ok(None) };
+        serde_json::to_string(acm).map(Some).map_err(|e| SolverError::new_err(format!("acm: {e}")))
+    }
 }
 
 /// An opaque snapshot of a [`Simulation`].
@@ -382,6 +467,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(check_modes_disjoint, m)?)?;
     m.add_function(wrap_pyfunction!(train_acm, m)?)?;
     m.add_function(wrap_pyfunction!(acm_alpha, m)?)?;
+    m.add_function(wrap_pyfunction!(pretrain_apm, m)?)?;
+    m.add_function(wrap_pyfunction!(apm_relative_error, m)?)?;
     m.add("STATE_NAMES", CORE_STATE_NAMES.to_vec())?;
     m.add("INPUT_NAMES", CORE_INPUT_NAMES.to_vec())?;
     m.add("LOG_WIDTH", sim::LOG_WIDTH)?;

@@ -3,7 +3,8 @@
 - :mod:`amtc.distributed.wire` — key expressions and the versioned message encoding;
 - :mod:`amtc.distributed.bus` — Zenoh session (peer mode, loopback, no scouting);
 - :mod:`amtc.distributed.component` — one component process (``run_component``);
-- :mod:`amtc.distributed.run` — the supervisor (``fly_distributed``).
+- :mod:`amtc.distributed.run` — the supervisor (``fly_distributed``);
+- :mod:`amtc.distributed.client` — bus file, commands with acknowledgement, monitor.
 
 See ``docs/distributed.md``.
 """

@@ -1,18 +1,21 @@
 """The Zenoh side of a distributed flight: session configuration and a small bus that
 publishes encoded messages and keeps the latest valid message per key.
 
-Peer mode on loopback only: every process listens on its own ``tcp/127.0.0.1:<port>``
+Peer mode on loopback by default: every process listens on its own ``tcp/127.0.0.1:<port>``
 and connects to the others' endpoints explicitly; multicast and gossip scouting are off,
 so nothing leaves the machine and nothing is discovered that was not configured.
+:class:`Security` adds Zenoh's user/password authentication and mutual TLS on every link.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import socket
 import threading
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Callable
 
 from amtc.distributed import wire
@@ -34,29 +37,128 @@ def free_tcp_ports(n: int) -> list[int]:
     return ports
 
 
-def endpoint(port: int) -> str:
-    """The Zenoh locator of a loopback TCP port."""
-    return f"tcp/127.0.0.1:{int(port)}"
+def endpoint(port: int, *, tls: bool = False, host: str = "127.0.0.1") -> str:
+    """The Zenoh locator of a TCP (or TLS) port, loopback by default."""
+    return f"{'tls' if tls else 'tcp'}/{host}:{int(port)}"
+
+
+def check_endpoint(locator: str, *, allow_remote: bool = False) -> None:
+    """Refuse an endpoint that is not TCP/TLS on 127.0.0.1, unless ``allow_remote``
+    (then any ``tcp/`` or ``tls/`` locator is accepted)."""
+    if locator.startswith(("tcp/127.0.0.1:", "tls/127.0.0.1:")):
+        return
+    if allow_remote and locator.startswith(("tcp/", "tls/")):
+        return
+    raise ValueError(f"endpoint {locator!r}: only tcp/127.0.0.1:<port> or tls/127.0.0.1:<port> is allowed "
+                     "(set allow_remote in the run file to bind elsewhere)")
 
 
 def check_loopback(locator: str) -> None:
-    """Refuse any endpoint that is not TCP on 127.0.0.1 (the loopback-only policy)."""
-    if not locator.startswith("tcp/127.0.0.1:"):
-        raise ValueError(f"endpoint {locator!r}: only tcp/127.0.0.1:<port> is allowed")
+    """Refuse any endpoint that is not on 127.0.0.1 (the loopback-only policy)."""
+    check_endpoint(locator, allow_remote=False)
 
 
-def zenoh_config(listen: list[str], connect: list[str]) -> Any:
-    """A peer-mode Zenoh configuration with explicit endpoints and no scouting."""
+@dataclass(frozen=True)
+class Security:
+    """Link security of every session of a flight (Zenoh's own mechanisms).
+
+    ``auth_file``: a Zenoh user/password dictionary (lines ``user:password``); every
+    listener accepts only peers presenting one of its pairs, and every process presents
+    ``user`` with its password from that file. ``tls_dir``: ``ca.pem``, ``node.pem``,
+    ``node.key`` — every link is TLS with mutual certificate authentication against that
+    CA (endpoints ``tls/…``). ``allow_remote``: accept endpoints off loopback.
+    """
+
+    auth_file: str | None = None
+    user: str | None = None
+    tls_dir: str | None = None
+    allow_remote: bool = False
+
+    @property
+    def auth(self) -> bool:
+        return self.auth_file is not None
+
+    @property
+    def tls(self) -> bool:
+        return self.tls_dir is not None
+
+    def to_json(self) -> dict[str, Any]:
+        return {"auth_file": self.auth_file, "user": self.user, "tls_dir": self.tls_dir,
+                "allow_remote": self.allow_remote}
+
+    @classmethod
+    def from_json(cls, body: dict[str, Any] | None) -> Security:
+        body = body or {}
+        return cls(auth_file=body.get("auth_file"), user=body.get("user"), tls_dir=body.get("tls_dir"),
+                   allow_remote=bool(body.get("allow_remote", False)))
+
+    def password(self) -> str:
+        """The password of :attr:`user` in :attr:`auth_file`."""
+        assert self.auth_file is not None
+        for line in Path(self.auth_file).read_text(encoding="utf-8").splitlines():
+            u, sep, pw = line.partition(":")
+            if sep and u == self.user:
+                return pw
+        raise ValueError(f"{self.auth_file}: no entry for user {self.user!r}")
+
+
+def write_auth_file(path: Path, user: str = "amtc") -> Security:
+    """Create a user/password dictionary with one random password (mode 0600)."""
+    import secrets
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    with os.fdopen(fd, "w", encoding="utf-8") as f:
+        f.write(f"{user}:{secrets.token_urlsafe(24)}\n")
+    return Security(auth_file=str(path), user=user)
+
+
+def make_test_certificates(directory: Path) -> Path:
+    """A throw-away CA and one node certificate for 127.0.0.1/localhost (``openssl``),
+    good for 30 days: ``ca.pem``, ``node.pem``, ``node.key`` in ``directory``."""
+    import subprocess
+
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    (d / "ext.cnf").write_text("subjectAltName=IP:127.0.0.1,DNS:localhost\nbasicConstraints=CA:FALSE\n"
+                               "keyUsage=digitalSignature\nextendedKeyUsage=serverAuth,clientAuth\n")
+    ec = ["-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes"]
+    run = lambda *a: subprocess.run(["openssl", *a], cwd=d, check=True, capture_output=True)  # noqa: E731
+    run("req", "-x509", *ec, "-keyout", "ca.key", "-out", "ca.pem", "-days", "30", "-subj", "/CN=amtc-ca")
+    run("req", *ec, "-keyout", "node.key", "-out", "node.csr", "-subj", "/CN=localhost")
+    run("x509", "-req", "-in", "node.csr", "-CA", "ca.pem", "-CAkey", "ca.key", "-CAcreateserial",
+        "-out", "node.pem", "-days", "30", "-extfile", "ext.cnf")
+    for f in ("ca.key", "node.key"):
+        os.chmod(d / f, 0o600)
+    return d
+
+
+def zenoh_config(listen: list[str], connect: list[str], security: Security | None = None) -> Any:
+    """A peer-mode Zenoh configuration with explicit endpoints, no scouting, and the
+    link security of ``security``."""
     import zenoh
 
+    sec = security or Security()
     for loc in [*listen, *connect]:
-        check_loopback(loc)
+        check_endpoint(loc, allow_remote=sec.allow_remote)
+        if sec.tls != loc.startswith("tls/"):
+            raise ValueError(f"endpoint {loc!r}: {'tls/' if sec.tls else 'tcp/'} expected with this security setting")
     conf = zenoh.Config()
     conf.insert_json5("mode", '"peer"')
     conf.insert_json5("listen/endpoints", json.dumps(listen))
     conf.insert_json5("connect/endpoints", json.dumps(connect))
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("scouting/gossip/enabled", "false")
+    if sec.auth:
+        conf.insert_json5("transport/auth/usrpwd", json.dumps(
+            {"user": sec.user, "password": sec.password(), "dictionary_file": sec.auth_file}))
+    if sec.tls:
+        d = Path(sec.tls_dir)  # type: ignore[arg-type]
+        conf.insert_json5("transport/link/tls", json.dumps({
+            "root_ca_certificate": str(d / "ca.pem"), "enable_mtls": True, "verify_name_on_connect": True,
+            "listen_private_key": str(d / "node.key"), "listen_certificate": str(d / "node.pem"),
+            "connect_private_key": str(d / "node.key"), "connect_certificate": str(d / "node.pem"),
+        }))
     return conf
 
 
@@ -78,9 +180,12 @@ class Bus:
         The vehicle name of the key space (``amtc/<vehicle>/…``).
     listen, connect
         Loopback endpoints.
+    security
+        User/password authentication and TLS (:class:`Security`); none by default.
     """
 
-    def __init__(self, vehicle: str, *, listen: list[str], connect: list[str]) -> None:
+    def __init__(self, vehicle: str, *, listen: list[str], connect: list[str],
+                 security: Security | None = None) -> None:
         import zenoh
 
         self.vehicle = vehicle
@@ -88,7 +193,7 @@ class Bus:
         self.latest: dict[str, Received] = {}
         self._lock = threading.Lock()
         self._pub_lock = threading.Lock()
-        self._session = zenoh.open(zenoh_config(listen, connect))
+        self._session = zenoh.open(zenoh_config(listen, connect, security))
         self._pubs: dict[str, Any] = {}
         self._subs: list[Any] = []
         self._seq: dict[str, int] = {}

@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from amtc.distributed import wire
-from amtc.distributed.bus import Bus
+from amtc.distributed.bus import Bus, Security
 from amtc.distributed.wire import Kind, Message
 
 COMPONENT_NAMES = ("high_level", "mid_level", "controller", "vehicle")
@@ -92,7 +92,15 @@ class ComponentProcess:
         self.P = float(self.host.step_period_s)
         self.control_P = float(self.host.control_period_s)
         self.labels = list(self.host.mode_labels())
-        self.bus = Bus(run["vehicle"], listen=listen, connect=connect)
+        self.security = Security.from_json(run.get("security"))
+        self.bus = Bus(run["vehicle"], listen=listen, connect=connect, security=self.security)
+        # Commands: acknowledgements by command id (a repeated id is re-acknowledged,
+        # never applied twice); re-plans wait for the main loop (the host is not
+        # thread-safe) and are acknowledged after the planner firing that applied them.
+        self._cmd_lock = threading.Lock()
+        self._acks: dict[str, dict[str, Any] | None] = {}
+        self._replans: list[tuple[dict[str, Any], str, str]] = []
+        self._replan_waiting: dict[str, Any] | None = None
         self.events: list[dict[str, Any]] = []
         self.stop = threading.Event()
         self.started = threading.Event()
@@ -180,10 +188,84 @@ class ComponentProcess:
             return
         if target != self.name:
             return
+        cid = json.dumps(c.get("id"))
+        with self._cmd_lock:
+            if cid in self._acks:
+                # A retry of a command already seen: acknowledge again, never re-apply.
+                done = self._acks[cid]
+                if done is not None:
+                    self.bus.publish(Kind.ACK, self.now_sim() if self.epoch else 0.0, done)
+                return
+            self._acks[cid] = None
+        if cmd == "replan" and self.name == "high_level":
+            try:
+                how, mission_json = self._parse_replan(c)
+            except Exception as exc:  # noqa: BLE001 — any bad body is a refusal
+                self._ack(c, False, f"refused: {exc}")
+                return
+            with self._cmd_lock:
+                self._replans.append((c, how, mission_json))
+            return  # acknowledged by the main loop once the planner has applied it
         ok, detail = self._apply_command(cmd, c)
-        self.bus.publish(Kind.ACK, self.now_sim() if self.epoch else 0.0,
-                         {"id": c.get("id"), "from": self.name, "cmd": cmd, "ok": ok, "detail": detail})
+        self._ack(c, ok, detail)
+
+    def _ack(self, c: dict[str, Any], ok: bool, detail: str) -> None:
+        cmd = c.get("cmd")
+        body = {"id": c.get("id"), "from": self.name, "cmd": cmd, "ok": bool(ok), "detail": detail}
+        for k in ("name", "on", "how"):
+            if k in c:
+                body[k] = c[k]
+        with self._cmd_lock:
+            self._acks[json.dumps(c.get("id"))] = body
+        self.bus.publish(Kind.ACK, self.now_sim() if self.epoch else 0.0, body)
         self.event("reconfig", f"command {cmd} id={c.get('id')}: {'ok' if ok else 'refused'}: {detail}")
+
+    def _parse_replan(self, c: dict[str, Any]) -> tuple[str, str]:
+        """Check a re-plan command body with the scenario model; the planner's mission
+        JSON of its sections, inside the flight's geofence."""
+        from pydantic import ValidationError
+
+        from amtc.scenario import Replan
+
+        if "sections" not in c and c.get("how") != "clear":
+            raise ValueError("a replan command carries 'how' and 'sections' (see `amtc cmd replan FILE`)")
+        try:
+            r = Replan.model_validate({k: c[k] for k in ("how", "sections") if k in c})
+        except ValidationError as exc:
+            first = exc.errors()[0]
+            where = ".".join(str(p) for p in first.get("loc", ()))
+            raise ValueError(f"{where}: {first.get('msg')}" if where else str(first.get("msg"))) from None
+        fence = json.loads(self.run["sim_config"]["mission_json"])["geofence"]
+        sections = [s.model_dump(mode="json", exclude_unset=True, exclude_none=True) for s in (r.sections or [])]
+        return r.how, json.dumps({"geofence": fence, "sections": sections}, allow_nan=False)
+
+    def _start_replan(self) -> None:
+        """High level, main loop, before a firing: hand one queued re-plan to the planner."""
+        if self._replan_waiting is not None:
+            return
+        with self._cmd_lock:
+            if not self._replans:
+                return
+            c, how, mission_json = self._replans.pop(0)
+        try:
+            self.host.schedule_replan(how, mission_json, float(self.host.time_s))
+        except Exception as exc:  # noqa: BLE001 — the planner refused the sections
+            self._ack(c, False, f"refused: {exc}")
+            return
+        self._replan_waiting = c
+
+    def _finish_replan(self, new_events: list[dict[str, Any]], t: float) -> None:
+        """High level, main loop, after a firing: acknowledge the re-plan it applied."""
+        c = self._replan_waiting
+        if c is None:
+            return
+        self._replan_waiting = None
+        for e in new_events:
+            if "replan rejected" in e["detail"]:
+                self._ack(c, False, f"refused by the planner: {e['detail'].split(': ', 1)[-1]}")
+                return
+        applied = [e["detail"] for e in new_events if e["detail"].startswith("Replanned")]
+        self._ack(c, True, f"applied at t = {t:.3f} s" + (f": {applied[0].split('task=- ', 1)[-1]}" if applied else ""))
 
     def _apply_command(self, cmd: str | None, c: dict[str, Any]) -> tuple[bool, str]:
         from amtc import _core
@@ -194,11 +276,14 @@ class ComponentProcess:
                 return False, f"unknown controller {want!r}; one of {', '.join(_core.CONTROLLERS)}"
             self.pending_controller = want
             return True, f"swap to {want} at the next task boundary"
-        if self.name == "controller" and cmd == "adapt":
-            return False, "not supported: this build has no adaptation mechanism"
-        if self.name == "high_level" and cmd == "replan":
-            return False, ("not supported yet: the planner box offers no run-time re-plan entry point "
-                           "(scenario events are flown; see docs/distributed.md)")
+        if self.name == "controller" and cmd in ("adapt", "plant_adapt"):
+            what = "control" if cmd == "adapt" else "plant"
+            on = c.get("on")
+            if not isinstance(on, bool):
+                return False, "'on' must be true or false"
+            if on:
+                return False, f"not supported: this build has no {what} adaptation mechanism"
+            return True, f"{what} adaptation is off (this build has no adaptation mechanism; it never runs)"
         return False, f"command {cmd!r} not understood by {self.name}"
 
     def _on_u(self, _key: str, msg: Message) -> None:
@@ -379,8 +464,13 @@ class ComponentProcess:
             t = self.t_offset + float(self.host.time_s)
             if self._gather_inputs(t):
                 self._maybe_swap_controller(t)
+                if self.name == "high_level":
+                    self._start_replan()
                 ok = self._vehicle_step(t) if self.name == "vehicle" else self.host.step()
+                n_ev = len(self.events)
                 self._collect_host_events()
+                if self.name == "high_level":
+                    self._finish_replan(self.events[n_ev:], t)
                 if not ok:
                     self.event("fault", f"component stopped: {self.host.fault()}", t_s=t)
                     self._heartbeat_if_due(time.perf_counter(), force=True)
@@ -409,7 +499,9 @@ class ComponentProcess:
             want, self.pending_controller = self.pending_controller, None
             try:
                 self.host.replace_controller(want)
-                self.event("reconfig", f"controller swapped to {want} at the start of task {int(tid)}", t_s=t)
+                new = "idle" if tid < 0 else f"task {int(tid)}"
+                old = "idle" if self.last_task_id < 0 else f"task {int(self.last_task_id)}"
+                self.event("reconfig", f"controller swapped to {want} at the task boundary ({old} -> {new})", t_s=t)
             except Exception as exc:  # noqa: BLE001 — a refused swap keeps the old controller
                 self.event("warning", f"controller swap to {want} refused: {exc}", t_s=t)
         if tid is not None:

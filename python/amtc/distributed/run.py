@@ -27,7 +27,8 @@ import numpy as np
 
 from amtc import flight
 from amtc.distributed import wire
-from amtc.distributed.bus import Bus, endpoint, free_tcp_ports
+from amtc.distributed.bus import Bus, Security, endpoint, free_tcp_ports, make_test_certificates, write_auth_file
+from amtc.distributed.client import remove_bus_file, write_bus_file
 from amtc.distributed.component import COMPONENT_NAMES
 from amtc.distributed.wire import Kind, Message
 from amtc.errors import AmtcError, ConfigError
@@ -65,7 +66,8 @@ class Command:
     args: dict[str, Any] = field(default_factory=dict)
 
 
-_DEFAULT_TARGET = {"replan": "high_level", "adapt": "controller", "controller": "controller"}
+_DEFAULT_TARGET = {"replan": "high_level", "adapt": "controller", "plant_adapt": "controller",
+                   "controller": "controller"}
 
 
 def command(at_s: float, cmd: str, **args: Any) -> Command:
@@ -103,7 +105,7 @@ class Supervisor:
 
     def __init__(self, sim_cfg: dict[str, Any], *, work_dir: Path, vehicle: str, speed_up: float,
                  stale_periods: float, min_stale_wall_s: float, max_restarts: int,
-                 python: str) -> None:
+                 python: str, security: Security | None = None, bus_file: Path | None = None) -> None:
         if not (speed_up > 0.0 and speed_up <= 100.0):
             raise ConfigError(f"speed_up = {speed_up}: must be in (0, 100]")
         self.sim_cfg = sim_cfg
@@ -112,9 +114,14 @@ class Supervisor:
         self.speed_up = float(speed_up)
         self.python = python
         self.max_restarts = int(max_restarts)
+        self.security = security or Security()
         ports = free_tcp_ports(1 + len(COMPONENT_NAMES))
-        self.endpoints = {"supervisor": endpoint(ports[0])}
-        self.endpoints.update({n: endpoint(p) for n, p in zip(COMPONENT_NAMES, ports[1:])})
+        tls = self.security.tls
+        self.endpoints = {"supervisor": endpoint(ports[0], tls=tls)}
+        self.endpoints.update({n: endpoint(p, tls=tls) for n, p in zip(COMPONENT_NAMES, ports[1:])})
+        #: Where each process listens now (a restarted one on a fresh port).
+        self.live_endpoints = dict(self.endpoints)
+        self.bus_files = [self.work / "bus.json"] + ([bus_file] if bus_file is not None else [])
         self.run_file = self.work / "run.json"
         self.wall_limit_s = float(sim_cfg["duration_limit_s"]) / self.speed_up + 60.0
         self.run_body: dict[str, Any] = {
@@ -128,6 +135,7 @@ class Supervisor:
             "stale_periods": float(stale_periods),
             "min_stale_wall_s": float(min_stale_wall_s),
             "wall_limit_s": self.wall_limit_s,
+            "security": self.security.to_json(),
         }
         self._write_run()
         self.procs: dict[str, _Proc] = {}
@@ -137,7 +145,7 @@ class Supervisor:
         self.acks: list[dict[str, Any]] = []
         self.epoch: float | None = None
         self.bus = Bus(vehicle, listen=[self.endpoints["supervisor"]],
-                       connect=[v for k, v in self.endpoints.items() if k != "supervisor"])
+                       connect=[v for k, v in self.endpoints.items() if k != "supervisor"], security=self.security)
         self.bus.subscribe(Kind.HEARTBEAT, callback=self._on_heartbeat)
         self.bus.subscribe(Kind.ACK, callback=self._on_ack)
         self._cmd_seq = 0
@@ -147,6 +155,17 @@ class Supervisor:
         tmp = self.run_file.with_suffix(".tmp")
         tmp.write_text(json.dumps(self.run_body, allow_nan=False), encoding="utf-8")
         os.replace(tmp, self.run_file)
+
+    def write_bus_files(self) -> None:
+        """The discovery file of the running flight (``amtc cmd``, ``amtc monitor``)."""
+        from amtc import _core
+
+        labels = list(_core.ComponentHost(json.dumps(self.sim_cfg, allow_nan=False), "controller").mode_labels())
+        body = {"vehicle": self.vehicle, "endpoints": self.live_endpoints, "security": self.security.to_json(),
+                "speed_up": self.speed_up, "epoch": self.epoch, "run_file": str(self.run_file),
+                "mode_labels": labels, "supervisor_pid": os.getpid()}
+        for f in self.bus_files:
+            write_bus_file(f, body)
 
     # ---------------------------------------------------------------- bus callbacks
     def _on_heartbeat(self, key_expr: str, msg: Message) -> None:
@@ -170,10 +189,13 @@ class Supervisor:
         if incarnation > 0:
             # A restarted process listens on a fresh port and connects to everyone.
             port = free_tcp_ports(1)[0]
-            args += ["--listen", endpoint(port)]
-            for k, v in self.endpoints.items():
+            self.live_endpoints[name] = endpoint(port, tls=self.security.tls)
+            args += ["--listen", self.live_endpoints[name]]
+            for k, v in self.live_endpoints.items():
                 if k != name:
                     args += ["--connect", v]
+            if self.epoch is not None:
+                self.write_bus_files()
         log = open(self.work / f"{name}-{incarnation}.stderr", "wb")  # noqa: SIM115 — closed in stop()
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         popen = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, env=env)
@@ -203,6 +225,7 @@ class Supervisor:
         for _ in range(3):
             self.publish_command({"cmd": "start", "target": "all", "epoch": self.epoch})
             time.sleep(0.02)
+        self.write_bus_files()
         self.event("info", f"all components connected; started at speed_up {self.speed_up:g}")
 
     def publish_command(self, body: dict[str, Any]) -> int:
@@ -265,6 +288,8 @@ class Supervisor:
                     p.popen.wait(timeout=2.0)
                 self.event("warning", f"{p.name} did not stop in time and was terminated")
             p.log.close()
+        for f in self.bus_files[1:]:
+            remove_bus_file(f)
         self.bus.close()
 
 
@@ -289,6 +314,9 @@ def fly_distributed(
     max_restarts: int = 3,
     design_result: flight.Design | None = None,
     python: str | None = None,
+    auth: bool | str | Path | None = None,
+    tls: bool | str | Path | None = None,
+    bus_file: str | Path | None | bool = True,
 ) -> flight.FlightResult:
     """Fly a scenario with one process per component over Zenoh (loopback) and write the
     same outputs as :func:`amtc.flight.fly`.
@@ -313,6 +341,19 @@ def fly_distributed(
         Restarts allowed per component.
     python
         Interpreter for the component processes (default: this one).
+    auth
+        Zenoh user/password authentication on every link: True (a fresh random
+        password in ``<work>/auth.txt``) or the path of a dictionary file (lines
+        ``user:password``; the first user is the one the processes present). Default:
+        the environment variable ``AMTC_BUS_AUTH`` (``1`` or a path), else off.
+    tls
+        Mutual TLS on every link: True (a throw-away CA and certificate made with
+        ``openssl`` in ``<work>/tls``) or a directory with ``ca.pem``, ``node.pem``,
+        ``node.key``. Default: ``AMTC_BUS_TLS`` (``1`` or a directory), else off.
+    bus_file
+        Where to write the discovery file for ``amtc cmd`` / ``amtc monitor``: True for
+        the default (:func:`amtc.distributed.client.default_bus_file`), a path, or
+        False/None for ``<work>/bus.json`` only.
 
     Raises
     ------
@@ -337,8 +378,37 @@ def fly_distributed(
     for f in work.glob("*"):
         if f.is_file():
             f.unlink()
+    if auth is None and os.environ.get("AMTC_BUS_AUTH"):
+        auth = True if os.environ["AMTC_BUS_AUTH"] == "1" else os.environ["AMTC_BUS_AUTH"]
+    if tls is None and os.environ.get("AMTC_BUS_TLS"):
+        tls = True if os.environ["AMTC_BUS_TLS"] == "1" else os.environ["AMTC_BUS_TLS"]
+    sec = Security()
+    if auth is True:
+        sec = write_auth_file(work / "auth.txt")
+    elif auth:
+        text = Path(auth).read_text(encoding="utf-8") if Path(auth).is_file() else ""
+        first = next((ln.split(":", 1)[0] for ln in text.splitlines() if ":" in ln), None)
+        if first is None:
+            raise ConfigError(f"auth = {auth}: not a user/password file (lines user:password)")
+        sec = Security(auth_file=str(Path(auth).resolve()), user=first)
+    if tls is True:
+        try:
+            tls_dir = make_test_certificates(work / "tls")
+        except (OSError, subprocess.CalledProcessError) as exc:
+            raise DistributedError(f"cannot make TLS certificates with openssl: {exc}") from exc
+        sec = Security(auth_file=sec.auth_file, user=sec.user, tls_dir=str(tls_dir))
+    elif tls:
+        d = Path(tls)
+        missing = [f for f in ("ca.pem", "node.pem", "node.key") if not (d / f).is_file()]
+        if missing:
+            raise ConfigError(f"tls = {tls}: missing {', '.join(missing)}")
+        sec = Security(auth_file=sec.auth_file, user=sec.user, tls_dir=str(d.resolve()))
+    from amtc.distributed.client import default_bus_file
+
+    bfile = default_bus_file(vehicle_name) if bus_file is True else (Path(bus_file) if bus_file else None)
     try:
-        return _fly(sc, dsg, cfg, ctrl, work=work, out=out, speed_up=speed_up, report=report,
+        return _fly(sc, dsg, cfg, ctrl, work=work, out=out, speed_up=speed_up, report=report, security=sec,
+                    bus_file=bfile,
                     vehicle_name=vehicle_name, kills=kills, commands=commands,
                     inject_bad_messages=inject_bad_messages, stale_periods=stale_periods,
                     min_stale_wall_s=min_stale_wall_s, max_restarts=max_restarts,
@@ -351,18 +421,22 @@ def fly_distributed(
 def _fly(sc: Any, dsg: flight.Design, cfg: dict[str, Any], ctrl: str, *, work: Path, out: Path | None,
          speed_up: float, report: bool, vehicle_name: str, kills: Sequence[Kill], commands: Sequence[Command],
          inject_bad_messages: bool, stale_periods: float, min_stale_wall_s: float, max_restarts: int,
-         python: str) -> flight.FlightResult:
+         python: str, security: Security, bus_file: Path | None) -> flight.FlightResult:
     from amtc import _core
 
     wall0 = time.perf_counter()
     sup = Supervisor(cfg, work_dir=work, vehicle=vehicle_name, speed_up=speed_up, stale_periods=stale_periods,
-                     min_stale_wall_s=min_stale_wall_s, max_restarts=max_restarts, python=python)
+                     min_stale_wall_s=min_stale_wall_s, max_restarts=max_restarts, python=python,
+                     security=security, bus_file=bus_file)
     pending_kills = sorted(kills, key=lambda k: k.at_s)
     pending_cmds = sorted(commands, key=lambda c: c.at_s)
     bad = _bad_messages(vehicle_name) if inject_bad_messages else []
     reason = "?"
     fault: str | None = None
     done_t: float | None = None
+    if cfg.get("controller") == "amtc" and any(t.get("acm") and t.get("apm") for t in cfg.get("transitions", [])):
+        sup.event("warning", "this flight has an adaptation mechanism in process; the distributed run does not "
+                  "host it yet (no adaptation process): flown without adaptation")
     try:
         sup.start()
         wall_start = time.perf_counter()
@@ -475,6 +549,7 @@ def _fly(sc: Any, dsg: flight.Design, cfg: dict[str, Any], ctrl: str, *, work: P
         "dropped_total": int(sum(dropped.values())),
         "dropped_by_key": dict(sorted(dropped.items())),
         "acks": sup.acks,
+        "security": {"auth": security.auth, "tls": security.tls},
         "latency_state_to_command_ms": {"p50": _percentile_ms(lat, 50), "p99": _percentile_ms(lat, 99),
                                         "max": _percentile_ms(lat, 100), "samples": len(lat)},
     }

@@ -1,0 +1,239 @@
+"""``amtc cmd …`` and ``amtc monitor``: commands to, and a live view of, a running
+distributed flight (``amtc fly SCENARIO --distributed``) over its Zenoh bus.
+
+The flight is found through the discovery file its supervisor writes (see
+:mod:`amtc.distributed.client`; ``--bus FILE`` to give one, ``--vehicle`` to pick the
+default file of another vehicle) or explicit ``--connect`` endpoints. Exit status: 0
+acknowledged and applied, 1 refused by the component or not acknowledged in time (one
+line on standard error), 2 a bad file or option.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any, Optional
+
+import typer
+
+from amtc.errors import AmtcError, ConfigError
+
+cmd_app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                      help="Send a run-time command to a running distributed flight and wait for its acknowledgement.")
+
+_BUS = typer.Option(None, "--bus", help="Bus file of the flight (default: the one the supervisor writes for --vehicle).")
+_CONNECT = typer.Option(None, "--connect", help="Endpoint of a flight process (tcp/127.0.0.1:PORT), repeatable; instead of the bus file.")
+_VEHICLE = typer.Option("rmax", "--vehicle", help="Vehicle name of the key space amtc/<vehicle>/….")
+_AUTH = typer.Option(None, "--auth-file", help="User/password file (lines user:password) when the flight uses authentication (default: from the bus file).")
+_USER = typer.Option(None, "--user", help="User to present (default: from the bus file, else the first of --auth-file).")
+_TLS = typer.Option(None, "--tls-dir", help="Directory with ca.pem, node.pem, node.key when the flight uses TLS (default: from the bus file).")
+_TIMEOUT = typer.Option(5.0, "--timeout", help="Seconds to wait for the acknowledgement.")
+_JSON = typer.Option(False, "--json", help="Print the acknowledgement as one JSON object.")
+
+
+def _err(msg: str, code: int) -> None:
+    typer.echo(f"amtc: error: {msg}", err=True)
+    raise typer.Exit(code)
+
+
+def _target(bus: Optional[Path], connect: Optional[list[str]], vehicle: str, auth_file: Optional[Path],
+            user: Optional[str], tls_dir: Optional[Path]) -> Any:
+    from amtc.distributed.client import resolve_target
+
+    if user is None and auth_file is not None and auth_file.is_file():
+        user = next((ln.split(":", 1)[0] for ln in auth_file.read_text(encoding="utf-8").splitlines() if ":" in ln), None)
+    return resolve_target(bus_file=bus, connect=connect or None, vehicle=vehicle,
+                          auth_file=str(auth_file) if auth_file is not None else None, user=user,
+                          tls_dir=str(tls_dir) if tls_dir is not None else None)
+
+
+def _send(body: dict[str, Any], bus: Optional[Path], connect: Optional[list[str]], vehicle: str,
+          auth_file: Optional[Path], user: Optional[str], tls_dir: Optional[Path], timeout: float,
+          as_json: bool) -> None:
+    from amtc.distributed.client import BusClientError, send_command
+
+    try:
+        target = _target(bus, connect, vehicle, auth_file, user, tls_dir)
+        ack = send_command(target, body, timeout_s=timeout)
+    except BusClientError as exc:
+        _err(str(exc), 1)
+    except (AmtcError, OSError, ValueError) as exc:
+        _err(str(exc), 2)
+    if as_json:
+        typer.echo(json.dumps(ack, allow_nan=False))
+    else:
+        typer.echo(f"{ack.get('from')}: {'applied' if ack.get('ok') else 'refused'}: {ack.get('detail')}")
+    if not ack.get("ok"):
+        raise typer.Exit(1)
+
+
+def _on_off(value: str) -> bool:
+    v = value.strip().lower()
+    if v not in ("on", "off"):
+        raise typer.BadParameter(f"{value!r}: on or off")
+    return v == "on"
+
+
+def load_replan_file(path: Path) -> dict[str, Any]:
+    """Read a re-plan file (YAML, like a scenario's ``events[].replan``: ``how`` and
+    ``sections``) and check it with the scenario model; the command body."""
+    import yaml
+    from pydantic import ValidationError
+
+    from amtc.scenario import Replan, _UniqueKeyLoader
+
+    try:
+        doc = yaml.load(path.read_text(encoding="utf-8"), Loader=_UniqueKeyLoader)  # noqa: S506 — a SafeLoader
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: invalid YAML ({str(exc).splitlines()[0]})") from None
+    if isinstance(doc, dict) and set(doc) == {"replan"}:
+        doc = doc["replan"]
+    if not isinstance(doc, dict):
+        raise ConfigError(f"{path}: a mapping with how and sections expected")
+    try:
+        r = Replan.model_validate(doc)
+    except ValidationError as exc:
+        e = exc.errors()[0]
+        where = ".".join(str(p) for p in e.get("loc", ()))
+        raise ConfigError(f"{path}: {where + ': ' if where else ''}{e.get('msg')}") from None
+    body: dict[str, Any] = {"cmd": "replan", "target": "high_level", "how": r.how}
+    if r.sections is not None:
+        body["sections"] = [s.model_dump(mode="json", exclude_unset=True, exclude_none=True) for s in r.sections]
+    return body
+
+
+@cmd_app.command("replan")
+def replan(
+    file: Path = typer.Argument(..., help="YAML file: how (append, replace_after_current, replace_now, clear) and sections, as a scenario event's replan."),
+    bus: Optional[Path] = _BUS, connect: Optional[list[str]] = _CONNECT, vehicle: str = _VEHICLE,
+    auth_file: Optional[Path] = _AUTH, user: Optional[str] = _USER, tls_dir: Optional[Path] = _TLS,
+    timeout: float = _TIMEOUT, as_json: bool = _JSON,
+) -> None:
+    """Change the mission of the running flight (the planner applies it at its next firing)."""
+    try:
+        body = load_replan_file(file)
+    except ConfigError as exc:
+        _err(str(exc), 2)
+    _send(body, bus, connect, vehicle, auth_file, user, tls_dir, timeout, as_json)
+
+
+@cmd_app.command("adapt")
+def adapt(
+    state: str = typer.Argument(..., help="on or off"),
+    bus: Optional[Path] = _BUS, connect: Optional[list[str]] = _CONNECT, vehicle: str = _VEHICLE,
+    auth_file: Optional[Path] = _AUTH, user: Optional[str] = _USER, tls_dir: Optional[Path] = _TLS,
+    timeout: float = _TIMEOUT, as_json: bool = _JSON,
+) -> None:
+    """Switch control adaptation on or off."""
+    _send({"cmd": "adapt", "target": "controller", "on": _on_off(state)}, bus, connect, vehicle, auth_file,
+          user, tls_dir, timeout, as_json)
+
+
+@cmd_app.command("plant-adapt")
+def plant_adapt(
+    state: str = typer.Argument(..., help="on or off"),
+    bus: Optional[Path] = _BUS, connect: Optional[list[str]] = _CONNECT, vehicle: str = _VEHICLE,
+    auth_file: Optional[Path] = _AUTH, user: Optional[str] = _USER, tls_dir: Optional[Path] = _TLS,
+    timeout: float = _TIMEOUT, as_json: bool = _JSON,
+) -> None:
+    """Switch plant (model) adaptation on or off."""
+    _send({"cmd": "plant_adapt", "target": "controller", "on": _on_off(state)}, bus, connect, vehicle,
+          auth_file, user, tls_dir, timeout, as_json)
+
+
+@cmd_app.command("controller")
+def controller(
+    name: str = typer.Argument(..., help="Controller implementation: amtc, switched, gain-scheduled, hover-lqr."),
+    bus: Optional[Path] = _BUS, connect: Optional[list[str]] = _CONNECT, vehicle: str = _VEHICLE,
+    auth_file: Optional[Path] = _AUTH, user: Optional[str] = _USER, tls_dir: Optional[Path] = _TLS,
+    timeout: float = _TIMEOUT, as_json: bool = _JSON,
+) -> None:
+    """Swap the controller implementation at the next task boundary (plug-and-play)."""
+    _send({"cmd": "controller", "target": "controller", "name": name}, bus, connect, vehicle, auth_file, user,
+          tls_dir, timeout, as_json)
+
+
+def _table(snap: Any, vehicle: str) -> Any:
+    from rich.table import Table
+
+    t = Table(title=f"amtc/{vehicle}" + (f"  t = {snap.t_s:.2f} s" if snap.t_s is not None else "  (no state yet)"))
+    t.add_column("quantity")
+    t.add_column("value")
+    if snap.state is not None:
+        x = snap.state
+        t.add_row("position NED, ft", f"{x[0]:9.2f} {x[1]:9.2f} {x[2]:9.2f}")
+        t.add_row("velocity body, ft/s", f"{x[6]:8.2f} {x[7]:8.2f} {x[8]:8.2f}")
+        t.add_row("roll, pitch, yaw, deg", " ".join(f"{v * 57.29577951308232:8.2f}" for v in x[3:6]))
+        t.add_row("rotor speed", f"{x[12]:.1f}")
+    if snap.setpoint is not None:
+        e = [a - b for a, b in zip(snap.state or snap.setpoint, snap.setpoint)]
+        t.add_row("position error, ft", f"{(e[0] ** 2 + e[1] ** 2 + e[2] ** 2) ** 0.5:.2f}")
+    t.add_row("mode", "-" if snap.mode is None else snap.mode + (f" (α {snap.alpha:.2f})" if snap.alpha is not None else ""))
+    t.add_row("task", "idle" if snap.task_id is None or snap.task_id < 0 else str(snap.task_id))
+    if snap.tasks is not None:
+        total, ok, failed, pre = snap.tasks
+        t.add_row("tasks", f"{ok}/{total} done, {failed} failed, {pre} preempted" + ("  (mission done)" if snap.done else ""))
+    for name, hb in sorted(snap.components.items()):
+        t.add_row(f"  {name}", f"inc {int(hb['incarnation'])}, t {hb['t_s']:.1f} s, peers {int(hb['peers'])}, "
+                  f"dropped {int(hb['dropped'])}" + (", FAULTED" if hb["faulted"] > 0.5 else ""))
+    for a in snap.acks[-3:]:
+        t.add_row("  ack", f"{a.get('from')} {a.get('cmd')}: {'ok' if a.get('ok') else 'refused'}: {a.get('detail')}")
+    return t
+
+
+def monitor(
+    bus: Optional[Path] = _BUS, connect: Optional[list[str]] = _CONNECT, vehicle: str = _VEHICLE,
+    auth_file: Optional[Path] = _AUTH, user: Optional[str] = _USER, tls_dir: Optional[Path] = _TLS,
+    seconds: Optional[float] = typer.Option(None, "--seconds", help="Stop after this many seconds (default: until the flight ends or Ctrl-C)."),
+    once: bool = typer.Option(False, "--once", help="Print one snapshot as soon as a state arrives (or after --timeout) and exit."),
+    timeout: float = typer.Option(5.0, "--timeout", help="With --once: longest wait for the first state, s."),
+    as_json: bool = typer.Option(False, "--json", help="With --once: print the snapshot as one JSON object."),
+) -> None:
+    """Live view of a running distributed flight: state, mode, task, components, acknowledgements."""
+    from rich.console import Console
+    from rich.live import Live
+
+    from amtc.distributed.client import BusClientError, Monitor
+
+    try:
+        mon = Monitor(_target(bus, connect, vehicle, auth_file, user, tls_dir))
+    except BusClientError as exc:
+        _err(str(exc), 1)
+    except (AmtcError, OSError, ValueError) as exc:
+        _err(str(exc), 2)
+    console = Console()
+    try:
+        if once:
+            end = time.monotonic() + timeout
+            while mon.snapshot().state is None and time.monotonic() < end:
+                time.sleep(0.05)
+            time.sleep(0.15)  # the other keys and heartbeats
+            snap = mon.snapshot()
+            if as_json:
+                typer.echo(json.dumps(snap.to_json(), allow_nan=False))
+            else:
+                console.print(_table(snap, mon.target.vehicle))
+            if snap.state is None:
+                _err(f"no state received within {timeout:g} s (flight not running or not reachable)", 1)
+            return
+        end = time.monotonic() + seconds if seconds is not None else None
+        with Live(_table(mon.snapshot(), mon.target.vehicle), console=console, refresh_per_second=4) as live:
+            while end is None or time.monotonic() < end:
+                time.sleep(0.25)
+                snap = mon.snapshot()
+                live.update(_table(snap, mon.target.vehicle))
+                if snap.done and end is None:
+                    break
+    except KeyboardInterrupt:
+        pass
+    finally:
+        mon.close()
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``cmd`` (replan, adapt, plant-adapt, controller) and ``monitor`` to ``app``."""
+    app.add_typer(cmd_app, name="cmd")
+    app.command("monitor")(monitor)

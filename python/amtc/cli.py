@@ -201,6 +201,8 @@ def fly(
     design: Optional[Path] = typer.Option(None, "--design", help="Design file from `amtc design` (default: design and cache)."),
     distributed: bool = typer.Option(False, "--distributed", help="One process per component over Zenoh (loopback), paced by the wall clock."),
     speed_up: float = typer.Option(1.0, "--speed-up", help="With --distributed: simulated seconds per wall second."),
+    auth: Optional[str] = typer.Option(None, "--auth", help="With --distributed: Zenoh user/password on every link ('1' = a fresh random password, or a password file)."),
+    tls: Optional[str] = typer.Option(None, "--tls", help="With --distributed: mutual TLS on every link ('1' = locally generated certificates, or a certificate directory)."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
     adapt: Optional[bool] = typer.Option(None, "--adapt/--no-adapt", help="Control adaptation on/off at the start (amtc; default: the scenario's)."),
     plant_adapt: Optional[bool] = typer.Option(None, "--plant-adapt/--no-plant-adapt", help="Plant adaptation on/off at the start (amtc; default: the scenario's)."),
@@ -222,6 +224,8 @@ def fly(
             res = fly_distributed(
                 sc, controller=controller, seed=seed, out_dir=out, speed_up=speed_up, report=True,
                 design_result=get_design(sc, design_path=design),
+                auth=None if auth is None else (True if auth == "1" else auth),
+                tls=None if tls is None else (True if tls == "1" else tls),
             )
         else:
             res = _fly_with_progress(scenario, out=out, controller=controller, seed=seed, quiet=quiet, design=design,
@@ -336,12 +340,15 @@ def demo(out: Path = typer.Option(Path("out"), "--out", help="Output directory."
         raise typer.Exit(1)
 
 
+# The bus commands (`amtc cmd …`, `amtc monitor`) of distributed flights.
+from amtc.cli_bus import register as _register_bus  # noqa: E402
+
+_register_bus(app)
+
+
 def main() -> None:  # pragma: no cover - console entry point
     app()
 
 
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(app())
-
-from amtc.cli_bus import register as _register_bus  # noqa: E402
-_register_bus(app)

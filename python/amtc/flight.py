@@ -344,6 +344,7 @@ def sim_config(
     turb_seed = int(seed) if seed is not None else int(turb.seed)
     replans = []
     payloads = []
+    swaps: list[dict[str, Any]] = []
     switches = []
     for i, ev in enumerate(scenario.events):
         if ev.payload is not None:
@@ -353,10 +354,8 @@ def sim_config(
             switches.append({"at_s": ev.at_s, "control": ev.adaptation.control, "plant": ev.adaptation.plant})
             continue
         if ev.controller is not None:
-            raise ConfigError(
-                f"{scenario.source}: events[{i}].controller: the in-process flight has no run-time "
-                "controller swap yet (the distributed run has); only replan, payload and adaptation events are flown"
-            )
+            swaps.append({"at_s": ev.at_s, "controller": ev.controller})
+            continue
         if ev.replan is not None:
             replans.append({"at_s": ev.at_s, "how": ev.replan.how, "mission_json": scenario.replan_json(i)})
     ad = scenario.adaptation
@@ -391,6 +390,7 @@ def sim_config(
         },
         "replans": replans,
         "payload_events": payloads,
+        "controller_events": swaps,
         "duration_limit_s": duration_limit_s(scenario),
     }
 

@@ -924,6 +924,20 @@ impl AdaptationMechanism {
             format!("adaptation: control {}, plant {}", on(self.control_on), on(self.plant_on)),
         );
     }
+
+    /// Queue a switch (a command from the bus) applied, and logged, at the first firing
+    /// at or after `s.at_s` (local time), after the switches already due by then.
+    pub fn schedule_switch(&mut self, s: AdaptationSwitch) {
+        let rest = &self.switches[self.next_switch..];
+        let pos = self.next_switch + rest.partition_point(|w| w.at_s <= s.at_s);
+        self.switches.insert(pos, s);
+    }
+
+    /// Forget the previous sample x(k−1): the next firing learns no plant sample (the
+    /// inputs had a gap, e.g. a late or missing message on a distributed bus).
+    pub fn forget_sample(&mut self) {
+        self.has_prev = false;
+    }
 }
 
 fn weights(m: &ModeDesign) -> Result<(crate::state::MatA, SMatrix<f64, NU, NU>)> {
@@ -1228,6 +1242,17 @@ pub struct ReplanConfig {
     pub mission_json: String,
 }
 
+/// A swap of the controller implementation, requested at a time and carried out at the
+/// next task boundary (SPEC §8 run-time reconfiguration).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerEvent {
+    /// Time of the request, s.
+    pub at_s: f64,
+    /// The implementation to swap in (one of [`CONTROLLERS`]).
+    pub controller: String,
+}
+
 /// A weight change during the flight (payload picked up or dropped).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -1280,6 +1305,9 @@ pub struct SimConfig {
     /// Payload (weight) changes.
     #[serde(default)]
     pub payload_events: Vec<PayloadEvent>,
+    /// Controller swaps.
+    #[serde(default)]
+    pub controller_events: Vec<ControllerEvent>,
     /// Longest simulated time, s.
     pub duration_limit_s: f64,
     /// Planner period, s (default: the control period).
@@ -1410,6 +1438,7 @@ pub struct Simulation {
     id_mode: OutputId,
     id_task: OutputId,
     id_status: OutputId,
+    id_ctrl_u: OutputId,
     id_adapt: Option<OutputId>,
     sat_accum: [bool; NU],
     geofence: Geofence,
@@ -1418,6 +1447,15 @@ pub struct Simulation {
     fault: Option<String>,
     labels: ModeLabels,
     finished: bool,
+    /// The validated flight (to build a swapped-in controller).
+    parts: FlightParts,
+    /// Controller swaps requested by time, sorted; the next one to request.
+    swaps: Vec<ControllerEvent>,
+    next_swap: usize,
+    /// A swap requested and waiting for the next task boundary.
+    pending_swap: Option<String>,
+    /// The mid level's task id at the previous control step (a change is a task boundary).
+    last_task_id: f64,
 }
 
 /// Default connections of the flight graph.
@@ -1686,6 +1724,21 @@ impl Simulation {
 
         let max_ticks = (cfg.duration_limit_s / base).ceil() as u64;
         let rows = (max_ticks / control_ticks as u64 + 2) as usize;
+        let mut swaps = cfg.controller_events.clone();
+        for (i, e) in swaps.iter().enumerate() {
+            if !(e.at_s >= 0.0 && e.at_s.is_finite()) {
+                return Err(AmtcError::config("scenario", format!("controller_events[{i}].at_s"), e.at_s, "must be ≥ 0"));
+            }
+            parts.controller_impl(&e.controller).map_err(|_| {
+                AmtcError::config(
+                    "scenario",
+                    format!("controller_events[{i}].controller"),
+                    &e.controller,
+                    format!("unknown controller; one of {}", CONTROLLERS.join(", ")),
+                )
+            })?;
+        }
+        swaps.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
         let id = |g: &Graph, p: &str| g.output_id(p);
         Ok(Simulation {
             id_true_state: id(&graph, "vehicle.true_state")?,
@@ -1694,6 +1747,7 @@ impl Simulation {
             id_mode: id(&graph, "controller.mode")?,
             id_task: id(&graph, "mid_level.task_id")?,
             id_status: id(&graph, "vehicle.status")?,
+            id_ctrl_u: id(&graph, "controller.u")?,
             id_adapt: if parts.has_adaptation() { Some(id(&graph, "adaptation.status")?) } else { None },
             graph,
             control_ticks: control_ticks as u64,
@@ -1707,7 +1761,47 @@ impl Simulation {
             fault: None,
             labels: ModeLabels { labels },
             finished: false,
+            parts,
+            swaps,
+            next_swap: 0,
+            pending_swap: None,
+            last_task_id: f64::NAN,
         })
+    }
+
+    /// Requests that have come due become pending; a pending swap is carried out when the
+    /// mid level starts a new task (its task id changes). The new controller box starts
+    /// from the last command, so the swap is bumpless; a failure leaves the old box flying.
+    fn controller_swaps(&mut self, t: f64) {
+        while self.next_swap < self.swaps.len() && self.swaps[self.next_swap].at_s <= t + 1e-9 {
+            let name = self.swaps[self.next_swap].controller.clone();
+            self.next_swap += 1;
+            self.graph.push_event(
+                "simulation",
+                EventKind::Reconfig,
+                format!("controller swap to {name} requested; at the next task boundary"),
+            );
+            self.pending_swap = Some(name);
+        }
+        let task = self.graph.output_by_id(self.id_task)[0];
+        let boundary = task != self.last_task_id && !self.last_task_id.is_nan();
+        self.last_task_id = task;
+        if !boundary {
+            return;
+        }
+        let Some(name) = self.pending_swap.take() else { return };
+        let mut u_last = Input::zeros();
+        u_last.copy_from_slice(self.graph.output_by_id(self.id_ctrl_u));
+        let result = self.parts.controller_impl(&name).and_then(|imp| {
+            let b = ControllerBox::new(imp, u_last, self.parts.control_ticks, self.parts.labels.clone());
+            self.graph.replace_component("controller", Box::new(b))?;
+            self.graph.set_output(self.id_ctrl_u, u_last.as_slice())
+        });
+        let msg = match result {
+            Ok(()) => format!("controller swapped to {name} at the task boundary"),
+            Err(e) => format!("controller swap to {name} refused, the old one keeps flying: {e}"),
+        };
+        self.graph.push_event("simulation", EventKind::Reconfig, msg);
     }
 
     /// Run until `t_s` (simulated) or the end of the flight. Returns true when the flight
@@ -1758,6 +1852,9 @@ impl Simulation {
             };
             self.log.push(apm_error);
             self.sat_accum = [false; NU];
+            if !self.swaps.is_empty() {
+                self.controller_swaps(t);
+            }
             let p = Vec3::new(x_now[ix::X], x_now[ix::Y], x_now[ix::Z]);
             if !self.geofence_violated {
                 if let Some(why) = self.geofence.violation(&self.fence_center, &p) {
@@ -1856,23 +1953,53 @@ impl Simulation {
     }
 
     /// Snapshot of the whole flight state (graph and log length).
-    pub fn snapshot(&self) -> (GraphSnapshot, usize, usize) {
-        (self.graph.snapshot(), self.log.len(), self.events.len())
+    pub fn snapshot(&self) -> SimSnapshot {
+        SimSnapshot {
+            graph: self.graph.snapshot(),
+            log_len: self.log.len(),
+            events_len: self.events.len(),
+            geofence_violated: self.geofence_violated,
+            sat_accum: self.sat_accum,
+            next_swap: self.next_swap,
+            pending_swap: self.pending_swap.clone(),
+            last_task_id: self.last_task_id,
+        }
     }
 
-    /// Go back to a snapshot taken by [`Simulation::snapshot`].
+    /// Go back to a snapshot taken by [`Simulation::snapshot`] of this flight.
     ///
     /// # Errors
-    /// As [`Graph::restore`].
-    pub fn restore(&mut self, snap: &(GraphSnapshot, usize, usize)) -> Result<()> {
-        self.graph.restore(&snap.0)?;
-        self.log.truncate(snap.1);
-        self.events.truncate(snap.2);
+    /// As [`Graph::restore`] (e.g. a snapshot taken before a controller swap); nothing
+    /// changes then.
+    pub fn restore(&mut self, snap: &SimSnapshot) -> Result<()> {
+        if snap.log_len > self.log.len() || snap.events_len > self.events.len() {
+            return Err(AmtcError::config("simulation", "snapshot", "newer", "the snapshot is not from this flight's past"));
+        }
+        self.graph.restore(&snap.graph)?;
+        self.log.truncate(snap.log_len);
+        self.events.truncate(snap.events_len);
         self.finished = false;
         self.fault = None;
-        self.sat_accum = [false; NU];
+        self.geofence_violated = snap.geofence_violated;
+        self.sat_accum = snap.sat_accum;
+        self.next_swap = snap.next_swap;
+        self.pending_swap = snap.pending_swap.clone();
+        self.last_task_id = snap.last_task_id;
         Ok(())
     }
+}
+
+/// Everything needed to put a [`Simulation`] back where it was: the graph (components,
+/// ports, tick), the log and event lengths, and the flight's own bookkeeping.
+pub struct SimSnapshot {
+    graph: GraphSnapshot,
+    log_len: usize,
+    events_len: usize,
+    geofence_violated: bool,
+    sat_accum: [bool; NU],
+    next_swap: usize,
+    pending_swap: Option<String>,
+    last_task_id: f64,
 }
 
 // ---------------------------------------------------------------------------------------

@@ -452,7 +452,7 @@ impl Simulation {
 /// An opaque snapshot of a [`Simulation`].
 #[pyclass(module = "amtc._core", unsendable)]
 struct SimSnapshot {
-    inner: (amtc_core::runtime::GraphSnapshot, usize, usize),
+    inner: amtc_core::sim::SimSnapshot,
 }
 
 #[pymodule]

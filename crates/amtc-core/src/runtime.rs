@@ -1883,7 +1883,7 @@ impl Graph {
 
 #[cfg(test)]
 #[path = "runtime_tests.rs"]
-mod tests;
+pub(crate) mod tests;
 
 #[cfg(test)]
 mod profile_tests {

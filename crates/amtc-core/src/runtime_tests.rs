@@ -50,7 +50,7 @@ unsafe impl GlobalAlloc for CountingAlloc {
 static GLOBAL: CountingAlloc = CountingAlloc;
 
 /// Runs `f` and returns how many allocations it made on this thread.
-fn count_allocs<R>(f: impl FnOnce() -> R) -> (R, u64) {
+pub(crate) fn count_allocs<R>(f: impl FnOnce() -> R) -> (R, u64) {
     ALLOCS.with(|n| n.set(0));
     ARMED.with(|a| a.set(true));
     let r = f();

@@ -2073,3 +2073,7 @@ pub fn fly_hold(
     }
     Ok(run)
 }
+
+#[cfg(test)]
+#[path = "sim_tests.rs"]
+mod tests;

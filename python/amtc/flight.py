@@ -395,6 +395,26 @@ def sim_config(
     }
 
 
+def plan_waypoints(scenario: Scenario) -> np.ndarray:
+    """The planned path as the report draws it: the start, then every goto/goto_hover
+    waypoint and the end of every hold (flown on at the speed and direction the previous
+    leg ends with) of the mission, not its re-plans; NED ft."""
+    pts = [np.asarray(scenario.start.position_ned_ft, dtype=float)]
+    direction, speed = np.zeros(3), float(scenario.start.speed_ft_s)
+    for sec in scenario.sections:
+        for c in sec.commands:
+            if c.kind in ("goto", "goto_hover"):
+                p = np.asarray(c.body.position_ned_ft, dtype=float)
+                leg = p - pts[-1]
+                if np.linalg.norm(leg) > 0:
+                    direction = leg / np.linalg.norm(leg)
+                speed = 0.0 if c.kind == "goto_hover" else float(c.body.speed_ft_s)
+                pts.append(p)
+            elif c.kind == "hold" and speed > 0:
+                pts.append(pts[-1] + direction * speed * float(c.body.duration_s))
+    return np.asarray(pts)
+
+
 #: Simulated-time limit of a scenario that gives none, s.
 DEFAULT_DURATION_LIMIT_S = 1800.0
 
@@ -557,7 +577,7 @@ def fly(
         if report:
             from amtc.report import write_report
 
-            write_report(out, log, summary, events, unadapted_alpha=_unadapted_alpha(log, dsg))
+            write_report(out, log, summary, events, plan_path=plan_waypoints(sc), unadapted_alpha=_unadapted_alpha(log, dsg))
     return FlightResult(summary=summary, log=log, events=events, out_dir=out)
 
 

@@ -85,9 +85,14 @@ def _plot_path3d(log: FlightLog, plan_ned_ft: np.ndarray | None, path: Path) -> 
             mid = 0.5 * (lo + hi)
             ax.set_xlim(mid[0] - horiz / 2, mid[0] + horiz / 2)
             ax.set_ylim(mid[1] - horiz / 2, mid[1] + horiz / 2)
-            vert = max(span[2], horiz / 4.0 / 4.0)
-            ax.set_zlim(mid[2] - vert / 2 - 1, mid[2] + vert / 2 + 1)
-            ax.set_box_aspect((1, 1, 0.25 + 0.75 * min(1.0, 4 * vert / horiz)))
+            # Altitude gets its own scale (a 10 ft climb over a mile must show): the box
+            # is a third as tall as wide, and the title says how much it is stretched.
+            vert = max(1.4 * span[2], 10.0)
+            ax.set_zlim(mid[2] - vert / 2, mid[2] + vert / 2)
+            ax.set_box_aspect((1, 1, 1 / 3))
+            stretch = (horiz / 3) / vert
+            if stretch > 1.5:
+                ax.set_title(f"altitude stretched ×{stretch:.0f}", fontsize=9)
     ax.set_xlabel("north [ft]")
     ax.set_ylabel("east [ft]")
     ax.set_zlabel("altitude [ft]")

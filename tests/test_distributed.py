@@ -5,9 +5,12 @@ The host is checked against the in-process graph bit for bit (four hosts wired b
 in lock-step reproduce ``amtc.flight.fly``); the wire format against every corruption;
 the distributed runs against the in-process run of the same seed, under bad messages on
 every key, with the mid level killed mid-flight, and (one authenticated TLS flight) with
-``amtc cmd`` / ``amtc monitor`` from outside and refused unauthenticated peers. Each distributed flight of
-``hover-short`` at speed-up 5 takes ~25 s of wall time; every process is bounded by the
-supervisor's wall-clock limit.
+``amtc cmd`` / ``amtc monitor`` from outside and refused unauthenticated peers. A short
+flight with adaptation (``adapt-short``, built from ``hover-short``: through hover~fwd20 to
+20 ft/s and back) runs the adaptation as a fifth process, under bad messages, with
+adaptation switched off by command and the adaptation process killed and restarted. Each
+distributed flight at speed-up 5 takes ~20–25 s of wall time; every process is bounded by
+the supervisor's wall-clock limit.
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ import pytest
 from amtc import _core, flight
 from amtc.distributed import Kill, command, fly_distributed, wire
 from amtc.distributed.wire import Kind, WireError
-from amtc.scenario import load_scenario
+from amtc.scenario import load_scenario, parse_scenario
 
 import zenoh  # noqa: F401 — a dependency of amtc: its absence is an error, not a skip
 
@@ -36,6 +39,40 @@ def short_cfg(short_design: flight.Design) -> dict[str, Any]:
 @pytest.fixture(scope="module")
 def in_process(short_design: flight.Design) -> flight.FlightResult:
     return flight.fly("hover-short", design_result=short_design, report=False)
+
+
+#: ``hover-short`` with the ``amtc`` controller and a goto to 20 ft/s and back: through the
+#: adapted hover~fwd20 transition twice (≈ 7.3–9.5 s and 32.3–34.5 s), ≈ 42 s of flight.
+ADAPT_SHORT = """\
+name: adapt-short
+description: "hover-short through hover~fwd20 to 20 ft/s and back, with adaptation"
+vehicle: rmax
+dt_s: 0.02
+duration_limit_s: 120
+controller: amtc
+seed: 1
+start: {position_ned_ft: [0, 0, -50], heading_deg: 0, speed_ft_s: 0}
+geofence: {radius_ft: 2000, min_altitude_ft: 10, max_altitude_ft: 200}
+modes: default
+failure_policy: continue
+sections:
+  - limits: {max_speed_ft_s: 25, max_accel_ft_s2: 3}
+    commands:
+      - hover: {duration_s: 5}
+      - goto: {position_ned_ft: [400, 0, -50], speed_ft_s: 20}
+      - goto_hover: {position_ned_ft: [500, 0, -50], speed_ft_s: 10, hover_s: 5}
+"""
+#: Adaptation off between the two passes (the in-process twin of the bus commands).
+ADAPT_OFF_AT_S = 12.0
+
+
+def _adapt_short(events: str = "") -> Any:
+    return parse_scenario(ADAPT_SHORT + events, source_name="adapt-short")
+
+
+@pytest.fixture(scope="module")
+def adapt_cfg(short_design: flight.Design) -> dict[str, Any]:
+    return flight.sim_config(_adapt_short(), short_design, controller="amtc", seed=None)
 
 
 # ------------------------------------------------------------------ component host
@@ -71,6 +108,54 @@ def test_hosts_in_lock_step_reproduce_the_in_process_flight(short_cfg: dict[str,
     assert xs_a.shape == in_process.log.x.shape
     assert np.array_equal(xs_a, in_process.log.x)
     assert hl.counts() == (4, 4, 0, 0)
+
+
+def test_five_hosts_in_lock_step_reproduce_the_flight_with_adaptation(adapt_cfg: dict[str, Any],
+                                                                     short_design: flight.Design) -> None:
+    """With adaptation, the fifth host (fired after the controller; its ACM update fed
+    back to the controller's next firing) reproduces the in-process flight bit for bit,
+    its ACM updates and APM prediction error included."""
+    ref = flight.fly(_adapt_short(), design_result=short_design, report=False)
+    text = json.dumps(adapt_cfg)
+    hl, mid, ct, ad, veh = (_core.ComponentHost(text, n)
+                            for n in ("high_level", "mid_level", "controller", "adaptation", "vehicle"))
+    assert ct.components() == ["high_level", "mid_level", "controller", "adaptation", "vehicle"]
+    assert ct.has_adaptation() and not _core.ComponentHost(json.dumps(
+        flight.sim_config(load_scenario("hover-short"), short_design, controller="switched", seed=None)),
+        "controller").has_adaptation()
+    assert [p for p, _ in ad.input_ports()] == ["state", "applied_u", "preview", "mode"]
+    assert dict(ad.output_ports()) == {"acm_update": wire.ACM_UPDATE_SIZE, "status": 8}
+    xs, apm = [], []
+    for _ in range(len(ref.log)):
+        x, ua = veh.output("state"), veh.output("applied_u")
+        xs.append(veh.true_state())
+        hl.set_input("state", x)
+        hl.set_input("task_status", mid.output("task_status"))
+        hl.step()
+        mid.set_input("state", x)
+        mid.set_input("task", hl.output("task"))
+        mid.step()
+        ct.set_input("state", x)
+        ct.set_input("setpoint", mid.output("setpoint"))
+        ct.set_input("acm_update", ad.output("acm_update"))
+        ct.step()
+        for port, v in (("state", x), ("applied_u", ua), ("preview", mid.output("preview")), ("mode", ct.output("mode"))):
+            ad.set_input(port, v)
+        ad.step()
+        apm.append(ad.output("status")[0])
+        veh.set_input("u", ct.output("u"))
+        veh.step()
+        if hl.mission_done():
+            break
+    assert np.array_equal(np.array(xs), ref.log.x)
+    assert np.array_equal(np.array(apm), ref.log.apm_error, equal_nan=True)
+    c = ad.adaptation_counts()
+    assert c["acm_updates"] == ref.summary["adaptation"]["acm_updates"] > 100, c
+    # A bus command switches it between firings (applied and logged at the next one).
+    ad.schedule_adaptation_switch(False, None, ad.time_s)
+    ad.step()
+    assert ad.adaptation_counts()["control"] is False and ad.adaptation_counts()["plant"] is True
+    assert any(m == "adaptation: control off, plant on" for *_, m in ad.events())
 
 
 def test_host_rejects_unknown_ports_and_sizes(short_cfg: dict[str, Any]) -> None:
@@ -112,6 +197,27 @@ def test_wire_round_trip_and_every_corruption_rejected(kind: Kind) -> None:
         with pytest.raises(WireError):
             wire.decode(payload, kind)
         assert what  # every corruption above raised
+
+
+def test_wire_adaptation_kinds() -> None:
+    """The preview's length is the flight's (13·(N+1)); the adaptation status carries its
+    NaN fields as flags; every adaptation key is in the flight's kinds."""
+    v = np.arange(13 * 6, dtype=float)
+    m = wire.decode(wire.encode(Kind.PREVIEW, 1, 0.5, v, size=v.size), Kind.PREVIEW, size=v.size)
+    assert np.array_equal(m.values, v)
+    with pytest.raises(WireError):  # a preview of another horizon
+        wire.decode(wire.encode(Kind.PREVIEW, 1, 0.5, v, size=v.size), Kind.PREVIEW, size=13 * 21)
+    with pytest.raises(ValueError):
+        wire.encode(Kind.PREVIEW, 1, 0.5, v[:-1], size=v.size - 1)
+    st = [math.nan, 1.0, 0.0, 0.0, 5.0, 7.0, 0.0, math.nan]
+    body = wire.adapt_status_to_wire(st)
+    assert len(body) == wire.BODY_SIZE[Kind.ADAPT_STATUS] and all(math.isfinite(b) for b in body)
+    assert np.array_equal(wire.adapt_status_from_wire(body), st, equal_nan=True)
+    st[0], st[7] = 0.03, 0.4
+    assert wire.adapt_status_from_wire(wire.adapt_status_to_wire(st)) == st
+    assert set(wire.flight_kinds(True)) - set(wire.flight_kinds(False)) == set(wire.ADAPTATION_KINDS)
+    assert wire.key("rmax", Kind.ACM_UPDATE) == "amtc/rmax/acm_update"
+    assert wire.kind_of_key("rmax", "amtc/rmax/adaptation_status") is Kind.ADAPT_STATUS
 
 
 def test_wire_text_messages_and_keys() -> None:
@@ -160,7 +266,7 @@ def test_bad_messages_on_every_key_are_dropped_and_counted(tmp_path: Any, short_
     s, d = res.summary, res.summary["distributed"]
     assert s["completed"], s
     assert d["messages_injected"] > 100
-    every_key = {wire.key("rmax", k) for k in Kind if k is not Kind.HEARTBEAT}
+    every_key = {wire.key("rmax", k) for k in wire.flight_kinds(adaptation=False)}
     every_key |= {wire.key("rmax", Kind.HEARTBEAT, c) for c in ("high_level", "mid_level", "controller", "vehicle")}
     missing = every_key - {k for k, n in d["dropped_by_key"].items() if n > 0}
     assert not missing, missing
@@ -192,6 +298,55 @@ def test_killed_mid_level_is_restarted_and_the_mission_completes(tmp_path: Any,
     seg = (res.log.t_s >= t0) & (res.log.t_s <= t1)
     p = res.log.x[seg, 0:3]
     assert np.max(np.linalg.norm(p - p[0], axis=1)) < 15.0
+
+
+def test_distributed_flight_with_adaptation(tmp_path: Any, short_design: flight.Design) -> None:
+    """``adapt-short`` with the adaptation as a fifth process, bad messages on every key
+    of the flight, ``adapt off`` and ``plant_adapt off`` by command between the two passes
+    through hover~fwd20, and the adaptation process killed after them: completes within
+    25 % of the in-process RMS (same switches as scenario events); ACM updates arrive in
+    the first pass and none is sent after the acknowledged switch; the restarted process
+    starts with the commanded switches."""
+    ref = flight.fly(_adapt_short(f"events:\n  - at_s: {ADAPT_OFF_AT_S}\n    adaptation: {{control: false, "
+                                  "plant: false}\n"), design_result=short_design, report=False)
+    cmds = [command(ADAPT_OFF_AT_S, "adapt", on=False), command(ADAPT_OFF_AT_S + 0.5, "plant_adapt", on=False)]
+    res = fly_distributed(_adapt_short(), design_result=short_design, out_dir=tmp_path, speed_up=SPEED_UP,
+                          commands=cmds, kills=[Kill("adaptation", 15.0)], inject_bad_messages=True)
+    s, d, ad = res.summary, res.summary["distributed"], res.summary["adaptation"]
+    assert s["completed"], s
+    rms, ref_rms = s["position_error_ft"]["rms"], ref.summary["position_error_ft"]["rms"]
+    assert abs(rms - ref_rms) <= 0.25 * ref_rms, (rms, ref_rms)
+    # ACM updates were computed, sent and applied by the controller (first pass).
+    assert ad["acm_updates"] > 50 and ad["apm_updates"] > 50 and ad["acm_updates_received"] > 50, ad
+    assert ad["acm_update_t_s"][0] == pytest.approx(7.3, abs=0.5)
+    assert ad["frozen_events"] == 0 and ad["apm_error"]["max"] < 0.2, ad
+    # Both switches acknowledged by the adaptation process; no update sent after them,
+    # although the vehicle went through hover~fwd20 again.
+    acks = {a["cmd"]: a for a in d["acks"]}
+    assert acks["adapt"]["ok"] and acks["adapt"]["from"] == "adaptation", d["acks"]
+    assert acks["plant_adapt"]["ok"] and acks["plant_adapt"]["from"] == "adaptation", d["acks"]
+    assert ad["last_acm_update_t_s"] < acks["adapt"]["t_s"], (ad["last_acm_update_t_s"], acks["adapt"])
+    second = (res.log.t_s > 25.0) & (res.log.mode == "hover~fwd20")
+    assert np.count_nonzero(second) > 50
+    assert not ad["control"] and not ad["plant"]
+    # The adaptation process was restarted, with the switches commanded before its death;
+    # meanwhile the controller flew its last ACM.
+    assert d["restarts"]["adaptation"] == 1
+    joined = _kinds(res.events, "joined at")
+    assert joined and joined[0]["source"] == "adaptation", [e["detail"] for e in res.events]
+    assert _kinds(res.events, "input acm_update from adaptation stale")
+    assert any(e["source"] == "adaptation" and e["detail"] == "adaptation: control off, plant off"
+               and e["t_s"] >= joined[0]["t_s"] for e in res.events)
+    # Every key of the flight dropped garbage, and counted it.
+    every_key = {wire.key("rmax", k) for k in wire.flight_kinds(adaptation=True)}
+    every_key |= {wire.key("rmax", Kind.HEARTBEAT, c)
+                  for c in ("high_level", "mid_level", "controller", "adaptation", "vehicle")}
+    missing = every_key - {k for k, n in d["dropped_by_key"].items() if n > 0}
+    assert not missing, missing
+    lat = d["latency_state_to_command_ms"]
+    print(f"\nwith adaptation: RMS {rms:.3f} vs {ref_rms:.3f} ft in process; latency p50 {lat['p50']:.2f} ms, "
+          f"p99 {lat['p99']:.2f} ms; ACM updates {ad['acm_updates']} sent, {ad['acm_updates_received']} received, "
+          f"steps late {ad['steps_late']}, held {ad['steps_held']}")
 
 
 # ------------------------------------------------------------------ commands, monitor and security

@@ -240,7 +240,7 @@ def fly(
 
 @app.command()
 def component(
-    name: str = typer.Argument(..., help="Component: high_level, mid_level, controller or vehicle."),
+    name: str = typer.Argument(..., help="Component: high_level, mid_level, controller, adaptation or vehicle."),
     config: Path = typer.Option(..., "--config", help="Run file written by the supervisor of a distributed flight."),
     listen: Optional[list[str]] = typer.Option(None, "--listen", help="Zenoh endpoint to listen on (tcp/127.0.0.1:PORT), repeatable."),
     connect: Optional[list[str]] = typer.Option(None, "--connect", help="Zenoh endpoint to connect to, repeatable."),

@@ -21,7 +21,7 @@ use crate::runtime::{
     restore_clone, snapshot_clone, Component, ComponentStatus, Connection, EventKind, Graph, GraphBuilder,
     GraphConfig, Inputs, OutputId, Outputs, PortSpec, StepContext,
 };
-use crate::sim::{ControllerBox, FlightParts, HighLevel, ScheduledReplan, SimConfig};
+use crate::sim::{AdaptationCounts, AdaptationMechanism, AdaptationSwitch, ControllerBox, FlightParts, HighLevel, ScheduledReplan, SimConfig};
 use crate::state::{ix, Vec3, NU};
 
 /// Name of the bridge node inside a host graph.
@@ -115,7 +115,7 @@ impl ComponentHost {
         for p in component.inputs() {
             let start: Option<Vec<f64>> = match &*p.name {
                 "state" | "setpoint" if p.size == parts.x0.len() => Some(parts.x0.as_slice().to_vec()),
-                "u" if p.size == NU => Some(parts.u0.as_slice().to_vec()),
+                "u" | "applied_u" if p.size == NU => Some(parts.u0.as_slice().to_vec()),
                 _ => None,
             };
             let mut spec = PortSpec::owned(p.name.to_string(), p.size);
@@ -387,6 +387,55 @@ impl ComponentHost {
             .ok_or_else(|| AmtcError::config("host", "replan", &name, "this host does not run the high level"))?;
         hl.schedule_replan(ScheduledReplan { at_s, how, sections: m.sections });
         Ok(())
+    }
+
+    /// True when the flight has an adaptation mechanism ([`FlightParts::has_adaptation`]).
+    pub fn has_adaptation(&self) -> bool {
+        self.parts.has_adaptation()
+    }
+
+    /// The flight's components in firing order ([`FlightParts::components`]).
+    pub fn components(&self) -> Vec<&'static str> {
+        self.parts.components()
+    }
+
+    /// Adaptation only: its counters and switches `(counts, control_on, plant_on)`.
+    pub fn adaptation_state(&self) -> Option<(AdaptationCounts, bool, bool)> {
+        self.graph.component::<AdaptationMechanism>(&self.name).map(|a| {
+            let (c, p) = a.switches_on();
+            (a.counts(), c, p)
+        })
+    }
+
+    /// Adaptation only: switch control and/or plant adaptation (a bus command) at the
+    /// first firing at or after local time `at_s` (logged by the box then).
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] when this host is not the adaptation or `at_s` is not finite.
+    pub fn schedule_adaptation_switch(&mut self, control: Option<bool>, plant: Option<bool>, at_s: f64) -> Result<()> {
+        if !at_s.is_finite() {
+            return Err(AmtcError::config("command", "adapt.at_s", at_s, "must be finite"));
+        }
+        let name = self.name.clone();
+        let a = self
+            .graph
+            .component_mut::<AdaptationMechanism>(&name)
+            .ok_or_else(|| AmtcError::config("host", "adapt", &name, "this host does not run the adaptation"))?;
+        a.schedule_switch(AdaptationSwitch { at_s, control, plant });
+        Ok(())
+    }
+
+    /// Adaptation only: the inputs had a gap, the next firing learns no plant sample
+    /// ([`AdaptationMechanism::forget_sample`]). False for another component.
+    pub fn adaptation_forget_sample(&mut self) -> bool {
+        let name = self.name.clone();
+        match self.graph.component_mut::<AdaptationMechanism>(&name) {
+            Some(a) => {
+                a.forget_sample();
+                true
+            }
+            None => false,
+        }
     }
 
     /// Log an event from outside the tick (a stale input, a command), stamped now.

@@ -153,6 +153,41 @@ impl ComponentHost {
     fn replace_controller(&mut self, controller: &str) -> PyResult<()> {
         self.inner.replace_controller(controller).map_err(to_py_err)
     }
+    /// True when the flight has an adaptation mechanism (a fifth component).
+    fn has_adaptation(&self) -> bool {
+        self.inner.has_adaptation()
+    }
+
+    /// The flight's components in firing order (with `adaptation` when it has one).
+    fn components(&self) -> Vec<String> {
+        self.inner.components().into_iter().map(str::to_string).collect()
+    }
+
+    /// Adaptation: dict `control`, `plant` (switches now), `acm_updates`, `apm_updates`,
+    /// `frozen_events`; None for another component.
+    fn adaptation_counts<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, pyo3::types::PyDict>>> {
+        let Some((c, control, plant)) = self.inner.adaptation_state() else { return Ok(None) };
+        let d = pyo3::types::PyDict::new(py);
+        d.set_item("control", control)?;
+        d.set_item("plant", plant)?;
+        d.set_item("acm_updates", c.acm_updates)?;
+        d.set_item("apm_updates", c.apm_updates)?;
+        d.set_item("frozen_events", c.frozen_events)?;
+        Ok(Some(d))
+    }
+
+    /// Adaptation: switch control and/or plant adaptation (None: unchanged) at the first
+    /// firing at or after local time `at_s`.
+    #[pyo3(signature = (control, plant, at_s))]
+    fn schedule_adaptation_switch(&mut self, control: Option<bool>, plant: Option<bool>, at_s: f64) -> PyResult<()> {
+        self.inner.schedule_adaptation_switch(control, plant, at_s).map_err(to_py_err)
+    }
+
+    /// Adaptation: the inputs had a gap; the next firing learns no plant sample.
+    fn adaptation_forget_sample(&mut self) -> bool {
+        self.inner.adaptation_forget_sample()
+    }
+
     /// High level: queue a re-plan (`how`: append, replace_after_current, replace_now,
     /// clear; `mission_json`: `{"geofence": …, "sections": […]}`) applied at the first
     /// firing at or after local time `at_s`; the planner's verdict is in that firing's

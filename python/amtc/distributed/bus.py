@@ -200,8 +200,10 @@ class Bus:
         self._drop_hooks: list[Callable[[str, str, int], None]] = []
 
     # ---------------------------------------------------------------- publishing
-    def publish(self, kind: Kind, t_s: float, values: Any, *, component: str | None = None) -> int:
-        """Publish one message on the kind's key; returns its sequence number."""
+    def publish(self, kind: Kind, t_s: float, values: Any, *, component: str | None = None,
+                size: int | None = None) -> int:
+        """Publish one message on the kind's key (``size``: the flight's body length of a
+        variable-size kind); returns its sequence number."""
         k = wire.key(self.vehicle, kind, component)
         with self._pub_lock:
             pub = self._pubs.get(k)
@@ -212,7 +214,7 @@ class Bus:
                 self._pubs[k] = pub
             seq = self._seq.get(k, 0) + 1
             self._seq[k] = seq
-            payload = wire.encode(kind, seq, t_s, values)
+            payload = wire.encode(kind, seq, t_s, values, size=size)
         pub.put(payload)
         return seq
 
@@ -226,9 +228,10 @@ class Bus:
         self._drop_hooks.append(hook)
 
     def subscribe(self, kind: Kind, *, component: str | None = None,
-                  callback: Callable[[str, Message], None] | None = None) -> None:
-        """Receive messages of ``kind`` (heartbeats: of ``component``, or all with None).
-        Valid ones are stored in :attr:`latest` and passed to ``callback``."""
+                  callback: Callable[[str, Message], None] | None = None, size: int | None = None) -> None:
+        """Receive messages of ``kind`` (heartbeats: of ``component``, or all with None;
+        ``size``: the flight's body length of a variable-size kind). Valid ones are
+        stored in :attr:`latest` and passed to ``callback``."""
         if kind is Kind.HEARTBEAT:
             k = wire.key(self.vehicle, kind, component or "*")
         else:
@@ -239,7 +242,7 @@ class Bus:
             now = time.perf_counter()
             try:
                 payload = sample.payload.to_bytes()
-                msg = wire.decode(payload, kind)
+                msg = wire.decode(payload, kind, size=size)
             except WireError as exc:
                 n = self.drops.count(key_expr, str(exc))
                 for h in self._drop_hooks:

@@ -2,21 +2,25 @@
 
 ``python -m amtc.distributed.component NAME --config FILE [--listen EP] [--connect EP …]
 [--incarnation N]`` hosts component NAME (``high_level``, ``mid_level``, ``controller``,
-``vehicle``) in a :class:`amtc._core.ComponentHost`, feeds its inputs from the latest valid
-messages on the bus and publishes its outputs, paced by the wall clock:
+``adaptation``, ``vehicle``) in a :class:`amtc._core.ComponentHost`, feeds its inputs from
+the latest valid messages on the bus and publishes its outputs, paced by the wall clock:
 simulated time = ``speed_up`` × (wall time − epoch).
 
 Step ``k`` of a component with host period ``P`` stands for simulated time ``k·P`` and
 fires at ``(k + phase)·P``: the vehicle integrates ``[kP, (k+1)P]`` at phase ½ and
 publishes ``x((k+1)P)``; trajectory generator and planner fire at −¼ (they need that
-state), the controller at 0 (it needs state and set point). With the messages on time,
+state), the controller at 0 (it needs state and set point), the adaptation (a flight with
+adaptation only) a quarter control period after the controller (it needs this step's state,
+applied input, preview and mode; its ACM update reaches the controller's next firing, as
+the feedback edge of the lock-step graph does). With the messages on time,
 each component sees exactly what it sees in the lock-step graph; a late message is
 replaced by the previous one (zero-order hold), a stale one by the component's fallback.
 
 Freshness: an input is stale when its newest message is older (in simulated time) than
 ``max(stale_periods · P_source, min_stale_wall_s · speed_up)``. Fallbacks: the controller
 holds a hover at the position where its set point went stale; the vehicle holds the last
-command; the others keep their last inputs. Each change is an event.
+command; the adaptation holds (it neither learns nor sends; the controller keeps flying
+its last ACM); the others keep their last inputs. Each change is an event.
 """
 
 from __future__ import annotations
@@ -39,20 +43,48 @@ from amtc.distributed import wire
 from amtc.distributed.bus import Bus, Security
 from amtc.distributed.wire import Kind, Message
 
-COMPONENT_NAMES = ("high_level", "mid_level", "controller", "vehicle")
-#: Firing phase within a host period, in periods (see the module docs).
-PHASE = {"vehicle": 0.5, "mid_level": -0.25, "high_level": -0.25, "controller": 0.0}
-#: Inputs: port → (kind, source component).
+#: The components of a flight without adaptation, in firing order.
+BASE_COMPONENTS = ("high_level", "mid_level", "controller", "vehicle")
+#: Every component a process can host (a flight with adaptation has all five).
+COMPONENT_NAMES = ("high_level", "mid_level", "controller", "adaptation", "vehicle")
+#: Firing phase within a host period, in periods (see the module docs); the adaptation's
+#: is in control periods (its own period may be longer).
+PHASE = {"vehicle": 0.5, "mid_level": -0.25, "high_level": -0.25, "controller": 0.0, "adaptation": 0.25}
+#: Inputs: port → (kind, source component). The controller's ``acm_update`` exists only
+#: in a flight with adaptation (:func:`inputs_of`).
 INPUTS: dict[str, dict[str, tuple[Kind, str]]] = {
     "high_level": {"state": (Kind.STATE, "vehicle"), "task_status": (Kind.TASK_STATUS, "mid_level")},
     "mid_level": {"state": (Kind.STATE, "vehicle"), "task": (Kind.TASK, "high_level")},
     "controller": {"state": (Kind.STATE, "vehicle"), "setpoint": (Kind.SETPOINT, "mid_level")},
+    "adaptation": {"state": (Kind.STATE, "vehicle"), "applied_u": (Kind.APPLIED_U, "vehicle"),
+                   "preview": (Kind.PREVIEW, "mid_level"), "mode": (Kind.MODE, "controller")},
     "vehicle": {"u": (Kind.U, "controller")},
 }
+#: How long the adaptation waits past its firing instant for this step's inputs, in
+#: control periods (its output is needed at the controller's next firing; later, it is
+#: applied one control step late, which the learning does not mind).
+ADAPT_WAIT_PERIODS = 1.5
+#: Messages the adaptation keeps per input, by time (it pairs the inputs of one step).
+ADAPT_HISTORY = 32
+
+
+def inputs_of(name: str, adaptation: bool) -> dict[str, tuple[Kind, str]]:
+    """The bus inputs of component ``name`` in a flight with or without adaptation."""
+    ins = dict(INPUTS[name])
+    if name == "controller" and adaptation:
+        ins["acm_update"] = (Kind.ACM_UPDATE, "adaptation")
+    return ins
+
+
+def flight_components(run: dict[str, Any]) -> tuple[str, ...]:
+    """The components of the flight of a run file."""
+    return tuple(run.get("components") or BASE_COMPONENTS)
 #: Sequence numbers inside TASK/TASK_STATUS bodies are offset by incarnation × this, so
 #: a restarted publisher's messages are never mistaken for old ones.
 INCARNATION_SEQ_STRIDE = 1_000_000
 HEARTBEAT_WALL_S = 0.1
+#: Period of a component's checkpoint record, wall s.
+RECORD_WALL_S = 1.0
 NX = 13
 IX_X, IX_Y, IX_Z, IX_PHI, IX_THETA, IX_PSI, IX_VX, IX_RPM = 0, 1, 2, 3, 4, 5, 6, 12
 
@@ -88,7 +120,23 @@ class ComponentProcess:
         self.speed_up = float(run["speed_up"])
         self.out_dir = Path(run["out_dir"])
         cfg = run["sim_config"]
-        self.host = _core.ComponentHost(json.dumps(cfg, allow_nan=False), name)
+        host_cfg = cfg
+        self.adapt_switches: list[dict[str, Any]] = []
+        if name == "adaptation":
+            # The scenario's switches are applied by this loop at their global times (the
+            # host's local clock starts at the join time of a restarted process), merged
+            # with the switches commanded on the bus before a restart (from the run file).
+            host_cfg = json.loads(json.dumps(cfg))
+            host_cfg["adaptation"]["switches"] = []
+            sw = list(cfg.get("adaptation", {}).get("switches", [])) + list(run.get("adaptation_commands", []))
+            self.adapt_switches = sorted(sw, key=lambda w: float(w["at_s"]))
+        self.host = _core.ComponentHost(json.dumps(host_cfg, allow_nan=False), name)
+        self.has_adaptation = bool(self.host.has_adaptation())
+        if name == "adaptation" and not self.has_adaptation:
+            raise ValueError("component 'adaptation': this flight has no adaptation mechanism")
+        self.inputs = inputs_of(name, self.has_adaptation)
+        sizes = dict(self.host.input_ports()) | dict(self.host.output_ports())
+        self.preview_size = int(sizes.get("preview", wire.DEFAULT_PREVIEW_SIZE))
         self.P = float(self.host.step_period_s)
         self.control_P = float(self.host.control_period_s)
         self.labels = list(self.host.mode_labels())
@@ -113,10 +161,23 @@ class ComponentProcess:
         min_wall = float(run.get("min_stale_wall_s", 0.1))
         self.deadline_s = {
             port: max(stale_periods * self._source_period(src), min_wall * self.speed_up)
-            for port, (_, src) in INPUTS[name].items()
+            for port, (_, src) in self.inputs.items()
         }
-        self.stale: dict[str, bool] = {port: False for port in INPUTS[name]}
-        self.ever: dict[str, bool] = {port: False for port in INPUTS[name]}
+        self.stale: dict[str, bool] = {port: False for port in self.inputs}
+        self.ever: dict[str, bool] = {port: False for port in self.inputs}
+        # Adaptation: queued switch commands, steps held (stale) or skipped (late),
+        # times of the ACM updates sent. Controller: ACM updates received and applied.
+        self._adapt_cmds: list[tuple[dict[str, Any], bool | None, bool | None]] = []
+        self._adapt_acks: list[tuple[dict[str, Any], str]] = []
+        self.adapt_held = 0
+        self.adapt_late = 0
+        self.adapt_late_ports: dict[str, int] = {}
+        self.acm_update_t: list[float] = []
+        self._last_acm_seq = 0.0
+        self.acm_received = 0
+        self.apm_errors: OrderedDict[float, float] = OrderedDict()
+        self._history: dict[str, OrderedDict[float, Any]] = {}
+        self._hist_lock = threading.Lock()
         # Controller: hover hold and pending swap.
         hover = min(cfg["modes"], key=lambda m: abs(float(m["speed_ft_s"])))
         self.hover_trim = np.asarray(hover["x_trim"], dtype=float)
@@ -135,21 +196,44 @@ class ComponentProcess:
 
     # ---------------------------------------------------------------- set-up
     def _source_period(self, src: str) -> float:
+        cfg = self.run["sim_config"]
         if src == "high_level":
-            p = self.run["sim_config"].get("planner_period_s")
+            p = cfg.get("planner_period_s")
+            return float(p) if p else self.control_P
+        if src == "adaptation":
+            p = cfg.get("adaptation_period_s")
             return float(p) if p else self.control_P
         return self.control_P
+
+    def _phase_s(self) -> float:
+        """Offset of the firing instant from the step time, simulated s."""
+        return PHASE[self.name] * (self.control_P if self.name == "adaptation" else self.P)
 
     def _wire_subscriptions(self) -> None:
         b = self.bus
         b.on_drop(self._on_drop)
-        for _port, (kind, _src) in INPUTS[self.name].items():
+        for port, (kind, _src) in self.inputs.items():
             cb = self._on_u if kind is Kind.U else None
-            b.subscribe(kind, callback=cb)
+            if self.name == "adaptation":
+                self._history[port] = OrderedDict()
+                cb = self._history_callback(port)
+            b.subscribe(kind, callback=cb, size=self.preview_size if kind is Kind.PREVIEW else None)
         if self.name == "vehicle":
             b.subscribe(Kind.SETPOINT, callback=self._on_setpoint_log)
             b.subscribe(Kind.MODE, callback=self._on_mode_log)
+            if self.has_adaptation:
+                b.subscribe(Kind.ADAPT_STATUS, callback=self._on_adapt_status_log)
         b.subscribe(Kind.COMMAND, callback=self._on_command)
+
+    def _history_callback(self, port: str) -> Any:
+        hist = self._history[port]
+
+        def on_msg(_key: str, msg: Message) -> None:
+            with self._hist_lock:
+                hist[round(msg.t_s, 6)] = msg.values
+                while len(hist) > ADAPT_HISTORY:
+                    hist.popitem(last=False)
+        return on_msg
 
     def _on_drop(self, key_expr: str, reason: str, n: int) -> None:
         # The first drop on a key is an event; the rest are counted (see the summary).
@@ -172,9 +256,9 @@ class ComponentProcess:
     def _on_command(self, _key: str, msg: Message) -> None:
         c = msg.text
         target = c.get("target", "all")
-        if target not in ("all", self.name):
-            return
         cmd = c.get("cmd")
+        if target != "all" and not self._handles(cmd, target):
+            return
         if cmd == "start":
             epoch = float(c["epoch"])
             if not math.isfinite(epoch):
@@ -186,7 +270,7 @@ class ComponentProcess:
         if cmd == "stop":
             self.stop.set()
             return
-        if target != self.name:
+        if target == "all":
             return
         cid = json.dumps(c.get("id"))
         with self._cmd_lock:
@@ -197,6 +281,14 @@ class ComponentProcess:
                     self.bus.publish(Kind.ACK, self.now_sim() if self.epoch else 0.0, done)
                 return
             self._acks[cid] = None
+        if cmd in ("adapt", "plant_adapt") and self.name == "adaptation":
+            on = c.get("on")
+            if not isinstance(on, bool):
+                self._ack(c, False, "'on' must be true or false")
+                return
+            with self._cmd_lock:
+                self._adapt_cmds.append((c, on if cmd == "adapt" else None, on if cmd == "plant_adapt" else None))
+            return  # switched and acknowledged by the main loop
         if cmd == "replan" and self.name == "high_level":
             try:
                 how, mission_json = self._parse_replan(c)
@@ -208,6 +300,15 @@ class ComponentProcess:
             return  # acknowledged by the main loop once the planner has applied it
         ok, detail = self._apply_command(cmd, c)
         self._ack(c, ok, detail)
+
+    def _handles(self, cmd: Any, target: Any) -> bool:
+        """Whether this process acts on (and acknowledges) a command. ``adapt`` and
+        ``plant_adapt`` go to the adaptation process when the flight has one, whether
+        addressed to ``adaptation`` or (as ``amtc cmd`` does) to ``controller``; in a
+        flight without adaptation the controller answers them."""
+        if cmd in ("adapt", "plant_adapt") and target in ("adaptation", "controller"):
+            return self.name == ("adaptation" if self.has_adaptation else "controller")
+        return target == self.name
 
     def _ack(self, c: dict[str, Any], ok: bool, detail: str) -> None:
         cmd = c.get("cmd")
@@ -282,8 +383,9 @@ class ComponentProcess:
             if not isinstance(on, bool):
                 return False, "'on' must be true or false"
             if on:
-                return False, f"not supported: this build has no {what} adaptation mechanism"
-            return True, f"{what} adaptation is off (this build has no adaptation mechanism; it never runs)"
+                return False, f"not supported: this flight has no adaptation mechanism (controller " \
+                              f"{self.run['sim_config'].get('controller')}, or no transition with an ACM and an APM)"
+            return True, f"{what} adaptation is off (this flight has no adaptation mechanism; it never runs)"
         return False, f"command {cmd!r} not understood by {self.name}"
 
     def _on_u(self, _key: str, msg: Message) -> None:
@@ -304,12 +406,17 @@ class ComponentProcess:
         while len(self.modes) > 64:
             self.modes.popitem(last=False)
 
+    def _on_adapt_status_log(self, _key: str, msg: Message) -> None:
+        self.apm_errors[round(msg.t_s, 6)] = wire.adapt_status_from_wire(msg.values)[0]
+        while len(self.apm_errors) > 64:
+            self.apm_errors.popitem(last=False)
+
     # ---------------------------------------------------------------- inputs
     def _gather_inputs(self, t: float) -> bool:
         """Set the host's inputs from the bus at global time ``t``; False if the
         component cannot step yet (a required input never arrived)."""
         ready = True
-        for port, (kind, src) in INPUTS[self.name].items():
+        for port, (kind, src) in self.inputs.items():
             r = self.bus.get(kind)
             fresh = r is not None and (t - r.msg.t_s) <= self.deadline_s[port]
             if r is None and self.k0 == 0 and t <= self.deadline_s[port]:
@@ -326,6 +433,9 @@ class ComponentProcess:
                     vals = vals[:NX]
                 elif kind is Kind.U:
                     vals = vals[:-1]
+                elif kind is Kind.ACM_UPDATE and vals[0] >= 1.0 and vals[0] != self._last_acm_seq:
+                    self._last_acm_seq = float(vals[0])
+                    self.acm_received += 1
                 if fresh or self.name != "controller" or port != "setpoint":
                     self.host.set_input(port, np.ascontiguousarray(vals, dtype=float))
             if not fresh and not self.stale[port]:
@@ -352,6 +462,10 @@ class ComponentProcess:
             return "holding a hover at the present position"
         if self.name == "vehicle":
             return "holding the last command"
+        if self.name == "controller" and port == "acm_update":
+            return "no ACM updates; flying the last ACM"
+        if self.name == "adaptation":
+            return "holding: no learning, no ACM updates (the controller flies its last ACM)"
         return "keeping the last value"
 
     def _controller_fallback(self, t: float) -> None:
@@ -389,6 +503,8 @@ class ComponentProcess:
                            "along its path before the restart is lost", t_s=t)
             b.publish(Kind.SETPOINT, t, sp)
             b.publish(Kind.TASK_STATUS, t, self._seq_offset(np.asarray(h.output("task_status"))))
+            if self.has_adaptation:
+                b.publish(Kind.PREVIEW, t, np.asarray(h.output("preview")), size=self.preview_size)
         elif self.name == "controller":
             r = self.bus.get(Kind.STATE)
             state_seq = float(r.msg.seq) if r is not None else 0.0
@@ -415,7 +531,12 @@ class ComponentProcess:
             md = r.msg.values if r is not None else np.array([0.0, 0.0, 0.0])
         md = np.array([md[0], md[2] if md[1] > 0.5 else math.nan])
         sat = np.asarray(h.saturated(), dtype=float)
-        self.log_rows.append(np.concatenate([[t], x_true, sp[:NX], u_applied, md[:2], [sp[NX]], sat]))
+        apm_error = self.apm_errors.get(key, math.nan)
+        self.log_rows.append(np.concatenate([[t], x_true, sp[:NX], u_applied, md[:2], [sp[NX]], sat, [apm_error]]))
+        if self.has_adaptation:
+            # x((k+1)P) and the input applied over the last plant step (u(k) after any
+            # rate limit), stamped with the step they are the adaptation's inputs of.
+            self.bus.publish(Kind.APPLIED_U, t + self.P, np.asarray(h.output("applied_u")))
         seq = self.bus.publish(Kind.STATE, t + self.P, np.asarray(h.output("state")))
         self.state_pub_wall[seq] = time.perf_counter()
         while len(self.state_pub_wall) > 256:
@@ -445,8 +566,8 @@ class ComponentProcess:
         assert self.epoch is not None
         # A (re)started process joins at the next step instant.
         now = self.now_sim()
-        phase = PHASE[self.name]
-        self.k = max(0, math.ceil(now / self.P - phase))
+        phase_s = self._phase_s()
+        self.k = max(0, math.ceil((now - phase_s) / self.P - 1e-9))
         self.t_offset = self.k * self.P
         self.k0 = self.k
         if self.k > 0:
@@ -455,14 +576,18 @@ class ComponentProcess:
             if time.time() > wall_end:
                 self.event("fault", "wall-clock limit reached; stopping")
                 break
-            fire_sim = (self.k + phase) * self.P
+            fire_sim = self.k * self.P + phase_s
             wait = fire_sim / self.speed_up + self.epoch - time.time()
             if wait > 0:
                 self._heartbeat_if_due(time.perf_counter())
                 time.sleep(min(wait, HEARTBEAT_WALL_S))
                 continue
             t = self.t_offset + float(self.host.time_s)
-            if self._gather_inputs(t):
+            if self.name == "adaptation":
+                if not self._adaptation_fire(t, fire_sim):
+                    self._heartbeat_if_due(time.perf_counter(), force=True)
+                    break
+            elif self._gather_inputs(t):
                 self._maybe_swap_controller(t)
                 if self.name == "high_level":
                     self._start_replan()
@@ -485,10 +610,114 @@ class ComponentProcess:
 
     _last_hb = 0.0
 
+    # ---------------------------------------------------------------- adaptation
+    def _adaptation_inputs(self, t: float) -> tuple[str, dict[str, Any]]:
+        """The adaptation's inputs for step ``t``: ``("ready", values)`` when every one is
+        this step's message (the lock-step graph's values), else ``"late"`` (some are
+        older but fresh) or ``"stale"`` / ``"missing"``."""
+        vals: dict[str, Any] = {}
+        worst = "ready"
+        key = round(t, 6)
+        for port, (kind, _src) in self.inputs.items():
+            r = self.bus.get(kind)
+            if r is None:
+                # First start: x(0) and u(0) are never published; the bridge holds them.
+                if self.k0 == 0 and t < 1e-9 and port in ("state", "applied_u"):
+                    continue
+                return "missing", vals
+            with self._hist_lock:
+                v = self._history[port].get(key)
+            if v is None:
+                age = t - r.msg.t_s
+                worst = "stale" if age > self.deadline_s[port] else ("late" if worst == "ready" else worst)
+                self._late_port = port
+                continue
+            if kind is Kind.MODE:
+                v = np.array([v[0], v[2] if v[1] > 0.5 else math.nan])
+            vals[port] = np.ascontiguousarray(v, dtype=float)
+        return worst, vals
+
+    def _adaptation_fire(self, t: float, fire_sim: float) -> bool:
+        """One firing of the adaptation at step time ``t``: wait (up to
+        :data:`ADAPT_WAIT_PERIODS`) for this step's inputs, then step and publish; with
+        late or stale inputs hold (forget the last sample, send nothing). Also applies
+        the switches due (scenario, commands). False when the host faulted."""
+        limit = self.epoch + (fire_sim + ADAPT_WAIT_PERIODS * self.control_P) / self.speed_up  # type: ignore[operator]
+        while True:
+            status, vals = self._adaptation_inputs(t)
+            if status == "ready" or time.time() >= limit or self.stop.is_set():
+                break
+            time.sleep(0.0003)
+        # Freshness events per port (an input older than its deadline is stale).
+        for port, (kind, src) in self.inputs.items():
+            r = self.bus.get(kind)
+            fresh = (r is not None and (t - r.msg.t_s) <= self.deadline_s[port]) or \
+                    (r is None and self.k0 == 0 and t <= self.deadline_s[port])
+            if not fresh and not self.stale[port]:
+                self.stale[port] = True
+                age = "never received" if r is None else f"age {t - r.msg.t_s:.3f} s"
+                self.event("fault", f"input {port} from {src} stale ({age}); {self._fallback(port)}", t_s=t)
+            elif fresh and self.stale[port]:
+                self.stale[port] = False
+                self.event("info", f"input {port} from {src} fresh again", t_s=t)
+        local = float(self.host.time_s)
+        due: dict[str, bool] = {}
+        while self.adapt_switches and float(self.adapt_switches[0]["at_s"]) <= t + 1e-9:
+            w = self.adapt_switches.pop(0)
+            due.update({k: bool(w[k]) for k in ("control", "plant") if w.get(k) is not None})
+        if due:  # (several due at once, e.g. at a restart's join: one switch, their net effect)
+            self.host.schedule_adaptation_switch(due.get("control"), due.get("plant"), local)
+        with self._cmd_lock:
+            cmds, self._adapt_cmds = self._adapt_cmds, []
+        for c, control, plant in cmds:
+            self.host.schedule_adaptation_switch(control, plant, local)
+            self._adapt_acks.append((c, "control" if control is not None else "plant"))
+        if status != "ready":
+            # Hold: no step (a gap: the next firing learns no plant sample from it).
+            self.host.adaptation_forget_sample()
+            self.t_offset += self.P
+            if status == "late":
+                self.adapt_late += 1
+                lp = getattr(self, "_late_port", "?")
+                self.adapt_late_ports[lp] = self.adapt_late_ports.get(lp, 0) + 1
+            else:
+                self.adapt_held += 1
+            for c, what in self._adapt_acks:
+                on = c.get("on")
+                self._ack(c, True, f"{what} adaptation {'on' if on else 'off'} from the adaptation's next firing "
+                          f"(holding now: inputs {status})")
+            self._adapt_acks = []
+            return True
+        for port, v in vals.items():
+            self.host.set_input(port, v)
+        ok = self.host.step()
+        self._collect_host_events()
+        if not ok:
+            self.event("fault", f"component stopped: {self.host.fault()}", t_s=t)
+            return False
+        acm = self._seq_offset(np.asarray(self.host.output("acm_update"), dtype=float))
+        if acm[0] >= 1.0 and acm[0] != self._last_acm_seq:
+            self._last_acm_seq = float(acm[0])
+            self.acm_update_t.append(t)
+        self.bus.publish(Kind.ACM_UPDATE, t, acm)
+        self.bus.publish(Kind.ADAPT_STATUS, t, wire.adapt_status_to_wire(self.host.output("status")))
+        st = self.host.adaptation_counts() or {}
+        for c, what in self._adapt_acks:
+            on = bool(c.get("on"))
+            now_on = bool(st.get(what))
+            if now_on == on:
+                self._ack(c, True, f"{what} adaptation {'on' if on else 'off'} at t = {t:.3f} s")
+            else:
+                self._ack(c, False, f"{what} adaptation still {'on' if now_on else 'off'} after the switch")
+        self._adapt_acks = []
+        return True
+
     def _heartbeat_if_due(self, now: float, *, force: bool = False) -> None:
         if force or now - self._last_hb >= HEARTBEAT_WALL_S:
             self._last_hb = now
             self.heartbeat()
+            if self.epoch is not None:
+                self._record_if_due(now)
 
     def _maybe_swap_controller(self, t: float) -> None:
         if self.name != "controller":
@@ -515,6 +744,21 @@ class ComponentProcess:
     def finish(self) -> None:
         """Write this process's record (events, drops, log) and close the session."""
         self._collect_host_events()
+        self.write_record(final=True)
+        self.bus.close()
+
+    _last_record = 0.0
+
+    def _record_if_due(self, now: float) -> None:
+        # A process killed outright leaves its last checkpoint (events and counts up to
+        # about a second before), not nothing. The vehicle writes its log at the end only.
+        if self.name != "vehicle" and now - self._last_record >= RECORD_WALL_S:
+            self._last_record = now
+            self._collect_host_events()
+            self.write_record(final=False)
+
+    def write_record(self, *, final: bool) -> None:
+        """Write this process's record ``<name>-<incarnation>.json`` (atomically)."""
         self.out_dir.mkdir(parents=True, exist_ok=True)
         stem = f"{self.name}-{self.incarnation}"
         rec: dict[str, Any] = {
@@ -530,15 +774,24 @@ class ComponentProcess:
             c = self.host.counts()
             rec["counts"] = dict(zip(("total", "succeeded", "failed", "preempted"), c)) if c else None
             rec["mission_done"] = bool(self.host.mission_done())
+        if self.name == "adaptation":
+            rec["adaptation"] = self.host.adaptation_counts()
+            rec["acm_update_t_s"] = self.acm_update_t
+            rec["steps_held"] = self.adapt_held
+            rec["steps_late"] = self.adapt_late
+            rec["steps_late_by_input"] = self.adapt_late_ports
+        if self.name == "controller":
+            rec["acm_updates_received"] = self.acm_received
         if self.name == "vehicle":
             rec["geofence_violated"] = bool(self.host.geofence_violated())
             rec["latency_s"] = self.latency_s
-            rows = np.vstack(self.log_rows) if self.log_rows else np.zeros((0, 40))
-            np.save(self.out_dir / f"{stem}-log.npy", rows)
+            rows = np.vstack(self.log_rows) if self.log_rows else np.zeros((0, 41))
+            if final:
+                np.save(self.out_dir / f"{stem}-log.npy", rows)
+        rec["final"] = final
         tmp = self.out_dir / f"{stem}.json.tmp"
         tmp.write_text(json.dumps(rec, allow_nan=False, default=_json_default), encoding="utf-8")
         os.replace(tmp, self.out_dir / f"{stem}.json")
-        self.bus.close()
 
 
 def _json_default(o: Any) -> Any:

@@ -4,7 +4,7 @@ run (``log.csv``, ``events.csv``, ``summary.json``, optionally ``report.html``).
 
 :func:`fly_distributed` designs the scenario (the design cache is shared with
 :func:`amtc.flight.fly`), writes a run file, starts ``python -m amtc.distributed.component
-NAME`` four times, waits until every process is connected to all others, publishes the
+NAME`` once per component (four, five with an adaptation mechanism), waits until every process is connected to all others, publishes the
 start (the shared epoch: simulated time = ``speed_up`` × (wall − epoch)), restarts a
 component process that dies (except the vehicle, whose physical state would be lost),
 stops everything when the planner reports the mission done (or at the duration limit),
@@ -14,8 +14,10 @@ and assembles the vehicle's log with everyone's events.
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
+import threading
 import sys
 import tempfile
 import time
@@ -29,10 +31,11 @@ from amtc import flight
 from amtc.distributed import wire
 from amtc.distributed.bus import Bus, Security, endpoint, free_tcp_ports, make_test_certificates, write_auth_file
 from amtc.distributed.client import remove_bus_file, write_bus_file
-from amtc.distributed.component import COMPONENT_NAMES
+from amtc.distributed.component import BASE_COMPONENTS
 from amtc.distributed.wire import Kind, Message
 from amtc.errors import AmtcError, ConfigError
-from amtc.metrics import FlightLog, summarize, write_events_csv, write_log_csv, write_summary_json
+from amtc.metrics import (FlightLog, summarize, transition_position_error, write_events_csv, write_log_csv,
+                          write_summary_json)
 
 #: Longest wait for every process to start and connect, wall s.
 STARTUP_TIMEOUT_S = 60.0
@@ -66,6 +69,8 @@ class Command:
     args: dict[str, Any] = field(default_factory=dict)
 
 
+#: ``adapt``/``plant_adapt`` addressed to the controller (as ``amtc cmd`` does) are taken by
+#: the adaptation process when the flight has one, else answered by the controller.
 _DEFAULT_TARGET = {"replan": "high_level", "adapt": "controller", "plant_adapt": "controller",
                    "controller": "controller"}
 
@@ -77,13 +82,16 @@ def command(at_s: float, cmd: str, **args: Any) -> Command:
     return Command(at_s=at_s, cmd=cmd, target=_DEFAULT_TARGET[cmd], args=dict(args))
 
 
-def _bad_messages(vehicle: str) -> list[tuple[str, bytes]]:
-    """One of each corruption on every key: garbage, wrong version, NaN, wrong size."""
-    keys = [(wire.key(vehicle, k), k) for k in Kind if k is not Kind.HEARTBEAT]
-    keys += [(wire.key(vehicle, Kind.HEARTBEAT, c), Kind.HEARTBEAT) for c in COMPONENT_NAMES]
+def _bad_messages(vehicle: str, components: Sequence[str] = BASE_COMPONENTS, *,
+                  preview_size: int = wire.DEFAULT_PREVIEW_SIZE) -> list[tuple[str, bytes]]:
+    """One of each corruption on every key of the flight: garbage, wrong version, NaN,
+    wrong size."""
+    kinds = wire.flight_kinds("adaptation" in components)
+    keys = [(wire.key(vehicle, k), k) for k in kinds]
+    keys += [(wire.key(vehicle, Kind.HEARTBEAT, c), Kind.HEARTBEAT) for c in components]
     out = []
     for key_expr, kind in keys:
-        n = wire.BODY_SIZE[kind] or 2
+        n = (preview_size if kind is Kind.PREVIEW else wire.BODY_SIZE[kind]) or 2
         good = wire.HEADER.pack(wire.MAGIC, wire.WIRE_VERSION, int(kind), 1, 0.0, n)
         out.append((key_expr, b"\x00garbage\xff" * 3))
         out.append((key_expr, wire.HEADER.pack(wire.MAGIC, 99, int(kind), 1, 0.0, n) + b"\x00" * (8 * n)))
@@ -115,10 +123,18 @@ class Supervisor:
         self.python = python
         self.max_restarts = int(max_restarts)
         self.security = security or Security()
-        ports = free_tcp_ports(1 + len(COMPONENT_NAMES))
+        from amtc import _core
+
+        probe = _core.ComponentHost(json.dumps(sim_cfg, allow_nan=False), "controller")
+        #: The flight's components in firing order (with ``adaptation`` when it has one).
+        self.components: tuple[str, ...] = tuple(probe.components())
+        self.labels = list(probe.mode_labels())
+        self.preview_size = int(dict(_core.ComponentHost(json.dumps(sim_cfg, allow_nan=False), "mid_level")
+                                     .output_ports()).get("preview", wire.DEFAULT_PREVIEW_SIZE))
+        ports = free_tcp_ports(1 + len(self.components))
         tls = self.security.tls
         self.endpoints = {"supervisor": endpoint(ports[0], tls=tls)}
-        self.endpoints.update({n: endpoint(p, tls=tls) for n, p in zip(COMPONENT_NAMES, ports[1:])})
+        self.endpoints.update({n: endpoint(p, tls=tls) for n, p in zip(self.components, ports[1:])})
         #: Where each process listens now (a restarted one on a fresh port).
         self.live_endpoints = dict(self.endpoints)
         self.bus_files = [self.work / "bus.json"] + ([bus_file] if bus_file is not None else [])
@@ -132,14 +148,17 @@ class Supervisor:
             "speed_up": self.speed_up,
             "endpoints": self.endpoints,
             "out_dir": str(self.work),
+            "components": list(self.components),
+            "adaptation_commands": [],
             "stale_periods": float(stale_periods),
             "min_stale_wall_s": float(min_stale_wall_s),
             "wall_limit_s": self.wall_limit_s,
             "security": self.security.to_json(),
         }
+        self._run_lock = threading.Lock()
         self._write_run()
         self.procs: dict[str, _Proc] = {}
-        self.restarts: dict[str, int] = {n: 0 for n in COMPONENT_NAMES}
+        self.restarts: dict[str, int] = {n: 0 for n in self.components}
         self.events: list[dict[str, Any]] = []
         self.heartbeats: dict[str, tuple[Message, float]] = {}
         self.acks: list[dict[str, Any]] = []
@@ -152,29 +171,36 @@ class Supervisor:
         self.injected = 0
 
     def _write_run(self) -> None:
-        tmp = self.run_file.with_suffix(".tmp")
-        tmp.write_text(json.dumps(self.run_body, allow_nan=False), encoding="utf-8")
-        os.replace(tmp, self.run_file)
+        with self._run_lock:
+            tmp = self.run_file.with_suffix(".tmp")
+            tmp.write_text(json.dumps(self.run_body, allow_nan=False), encoding="utf-8")
+            os.replace(tmp, self.run_file)
 
     def write_bus_files(self) -> None:
         """The discovery file of the running flight (``amtc cmd``, ``amtc monitor``)."""
-        from amtc import _core
-
-        labels = list(_core.ComponentHost(json.dumps(self.sim_cfg, allow_nan=False), "controller").mode_labels())
         body = {"vehicle": self.vehicle, "endpoints": self.live_endpoints, "security": self.security.to_json(),
                 "speed_up": self.speed_up, "epoch": self.epoch, "run_file": str(self.run_file),
-                "mode_labels": labels, "supervisor_pid": os.getpid()}
+                "mode_labels": self.labels, "components": list(self.components), "supervisor_pid": os.getpid()}
         for f in self.bus_files:
             write_bus_file(f, body)
 
     # ---------------------------------------------------------------- bus callbacks
     def _on_heartbeat(self, key_expr: str, msg: Message) -> None:
         name = key_expr.rsplit("/", 1)[-1]
-        if name in COMPONENT_NAMES:
+        if name in self.components:
             self.heartbeats[name] = (msg, time.time())
 
     def _on_ack(self, _key: str, msg: Message) -> None:
-        self.acks.append(dict(msg.text, t_s=msg.t_s))
+        a = dict(msg.text, t_s=msg.t_s)
+        self.acks.append(a)
+        if a.get("from") == "adaptation" and a.get("ok") and a.get("cmd") in ("adapt", "plant_adapt") \
+                and isinstance(a.get("on"), bool) and math.isfinite(msg.t_s):
+            # A restarted adaptation process starts with the switches commanded so far.
+            what = "control" if a["cmd"] == "adapt" else "plant"
+            seen = {json.dumps(c.get("id")) for c in self.run_body["adaptation_commands"]}
+            if json.dumps(a.get("id")) not in seen:
+                self.run_body["adaptation_commands"].append({"at_s": float(msg.t_s), what: a["on"], "id": a.get("id")})
+                self._write_run()
 
     # ---------------------------------------------------------------- processes
     def now_sim(self) -> float:
@@ -202,14 +228,14 @@ class Supervisor:
         self.procs[name] = _Proc(name, popen, incarnation, log)
 
     def start(self) -> None:
-        for name in COMPONENT_NAMES:
+        for name in self.components:
             self.spawn(name, 0)
         deadline = time.time() + STARTUP_TIMEOUT_S
-        need = len(COMPONENT_NAMES)  # the other three components and the supervisor
+        need = len(self.components)  # the other components and the supervisor
         while True:
-            ready = [n for n in COMPONENT_NAMES
+            ready = [n for n in self.components
                      if n in self.heartbeats and self.heartbeats[n][0].values[9] >= need]  # type: ignore[index]
-            if len(ready) == len(COMPONENT_NAMES):
+            if len(ready) == len(self.components):
                 break
             for p in self.procs.values():
                 if p.popen.poll() is not None:
@@ -291,6 +317,39 @@ class Supervisor:
         for f in self.bus_files[1:]:
             remove_bus_file(f)
         self.bus.close()
+
+
+def _adaptation_summary(records: list[dict[str, Any]], log: FlightLog, events: list[dict[str, Any]]) -> dict[str, Any]:
+    """``summary["adaptation"]`` as in process (switches at the end, counts over every
+    incarnation, the APM's running prediction error), plus the distributed figures: ACM
+    updates received by the controller, steps the adaptation held (stale inputs) or
+    skipped (late inputs), the time of the last ACM update sent."""
+    ad = sorted((r for r in records if r["component"] == "adaptation"), key=lambda r: r["incarnation"])
+    if not ad:
+        return {"control": False, "plant": False, "acm_updates": 0, "apm_updates": 0, "frozen_events": 0,
+                "apm_error": {"mean": None, "max": None}}
+    last = ad[-1].get("adaptation") or {}
+    out: dict[str, Any] = {"control": bool(last.get("control")), "plant": bool(last.get("plant"))}
+    for k in ("acm_updates", "apm_updates", "frozen_events"):
+        out[k] = int(sum((r.get("adaptation") or {}).get(k, 0) for r in ad))
+    apm = log.apm_error if log.apm_error is not None else np.full(len(log), np.nan)
+    finite = apm[np.isfinite(apm)]
+    out["apm_error"] = {"mean": float(np.mean(finite)) if finite.size else None,
+                        "max": float(np.max(finite)) if finite.size else None}
+    out["frozen_reasons"] = [e["detail"] for e in events if "frozen:" in e["detail"]]
+    times = sorted(t for r in ad for t in r.get("acm_update_t_s", []))
+    out["last_acm_update_t_s"] = times[-1] if times else None
+    out["acm_update_t_s"] = times
+    out["acm_updates_received"] = int(sum(r.get("acm_updates_received", 0) for r in records
+                                          if r["component"] == "controller"))
+    out["steps_held"] = int(sum(r.get("steps_held", 0) for r in ad))
+    out["steps_late"] = int(sum(r.get("steps_late", 0) for r in ad))
+    late: dict[str, int] = {}
+    for r in ad:
+        for k, n in (r.get("steps_late_by_input") or {}).items():
+            late[k] = late.get(k, 0) + int(n)
+    out["steps_late_by_input"] = late
+    return out
 
 
 def _percentile_ms(v: Sequence[float], q: float) -> float | None:
@@ -430,13 +489,10 @@ def _fly(sc: Any, dsg: flight.Design, cfg: dict[str, Any], ctrl: str, *, work: P
                      security=security, bus_file=bus_file)
     pending_kills = sorted(kills, key=lambda k: k.at_s)
     pending_cmds = sorted(commands, key=lambda c: c.at_s)
-    bad = _bad_messages(vehicle_name) if inject_bad_messages else []
+    bad = _bad_messages(vehicle_name, sup.components, preview_size=sup.preview_size) if inject_bad_messages else []
     reason = "?"
     fault: str | None = None
     done_t: float | None = None
-    if cfg.get("controller") == "amtc" and any(t.get("acm") and t.get("apm") for t in cfg.get("transitions", [])):
-        sup.event("warning", "this flight has an adaptation mechanism in process; the distributed run does not "
-                  "host it yet (no adaptation process): flown without adaptation")
     try:
         sup.start()
         wall_start = time.perf_counter()
@@ -495,7 +551,7 @@ def _fly(sc: Any, dsg: flight.Design, cfg: dict[str, Any], ctrl: str, *, work: P
     raw = np.load(work / "vehicle-0-log.npy")
     if done_t is not None:
         raw = raw[raw[:, 0] <= done_t + 1e-9]
-    labels = list(_core.ComponentHost(json.dumps(cfg, allow_nan=False), "controller").mode_labels())
+    labels = sup.labels
     codes = raw[:, 32].astype(int)
     lim = flight.vehicle_for(sc).limits()
     log = FlightLog(
@@ -503,6 +559,7 @@ def _fly(sc: Any, dsg: flight.Design, cfg: dict[str, Any], ctrl: str, *, work: P
         mode=np.array([labels[c] if 0 <= c < len(labels) else "none" for c in codes], dtype=object),
         task_id=raw[:, 34].astype(np.int64), alpha=raw[:, 33].copy(), saturated=raw[:, 35:40] > 0.5,
         u_min=np.asarray(lim["min"]), u_max=np.asarray(lim["max"]),
+        apm_error=raw[:, 40].copy() if raw.shape[1] > 40 else None,
     )
     events = []
     for r in records:
@@ -534,6 +591,8 @@ def _fly(sc: Any, dsg: flight.Design, cfg: dict[str, Any], ctrl: str, *, work: P
     summary["geofence_violated"] = geofence
     summary["fault"] = fault
     summary["longest_saturation_s"] = sustained
+    summary["transition_position_error_ft"] = transition_position_error(log)
+    summary["adaptation"] = _adaptation_summary(records, log, events)
     dropped: dict[str, int] = {}
     for r in records:
         for k, n in r["dropped_by_key"].items():

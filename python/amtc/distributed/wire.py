@@ -12,6 +12,9 @@ header followed by a body::
     22     2     n       u16, number of body elements
     24     8·n   body    n × f64 (port kinds) — or n bytes of UTF-8 JSON (COMMAND, ACK)
 
+The body length of every port kind is fixed, except PREVIEW whose length depends on
+the flight's horizon N (13·(N+1)): its receivers and senders pass the flight's size.
+
 A receiver checks every message (:func:`decode`): magic, version, the kind expected on
 that key, the exact size (header + body), the body length the kind requires, and that
 ``t_s`` and every value are finite; a bad message raises :class:`WireError` and the
@@ -42,6 +45,14 @@ NX, NU = 13, 5
 TASK_MSG_SIZE = 21
 STATUS_MSG_SIZE = 4
 MODE_MSG_SIZE = 3
+#: The adaptation's ACM update message (``AcmUpdateMsg::SIZE`` in ``sim.rs``).
+ACM_UPDATE_SIZE = 256
+#: The adaptation's status on the wire: ``[has_apm_error, apm_error, control_on, plant_on,
+#: frozen, acm_updates, apm_updates, frozen_events, has_alpha_target, alpha_target]`` (the
+#: port's two NaN "outside a transition" fields travel as a flag and 0).
+ADAPT_STATUS_WIRE_SIZE = 10
+#: The mid level's preview of a flight with the default horizon N = 20 (13·(N+1)).
+DEFAULT_PREVIEW_SIZE = NX * 21
 
 
 class Kind(enum.IntEnum):
@@ -56,6 +67,10 @@ class Kind(enum.IntEnum):
     COMMAND = 7
     ACK = 8
     HEARTBEAT = 9
+    APPLIED_U = 10
+    PREVIEW = 11
+    ACM_UPDATE = 12
+    ADAPT_STATUS = 13
 
 
 #: Body length (f64 elements) each port kind must carry; None = text (JSON) body.
@@ -73,7 +88,13 @@ BODY_SIZE: dict[Kind, int | None] = {
     Kind.COMMAND: None,
     Kind.ACK: None,
     Kind.HEARTBEAT: 10,
+    Kind.APPLIED_U: NU,
+    Kind.PREVIEW: DEFAULT_PREVIEW_SIZE,
+    Kind.ACM_UPDATE: ACM_UPDATE_SIZE,
+    Kind.ADAPT_STATUS: ADAPT_STATUS_WIRE_SIZE,
 }
+#: Kinds whose body length is the flight's (a multiple of NX), passed as ``size``.
+VARIABLE_SIZE = {Kind.PREVIEW}
 
 #: Topic (last key segment) of each kind; heartbeats are ``heartbeat/<component>``.
 TOPIC: dict[Kind, str] = {
@@ -86,7 +107,34 @@ TOPIC: dict[Kind, str] = {
     Kind.COMMAND: "command",
     Kind.ACK: "ack",
     Kind.HEARTBEAT: "heartbeat",
+    Kind.APPLIED_U: "applied_u",
+    Kind.PREVIEW: "preview",
+    Kind.ACM_UPDATE: "acm_update",
+    Kind.ADAPT_STATUS: "adaptation_status",
 }
+#: Kinds on the wire of every flight (heartbeats aside), and those added by an
+#: adaptation process.
+BASE_KINDS = (Kind.STATE, Kind.SETPOINT, Kind.TASK, Kind.TASK_STATUS, Kind.U, Kind.MODE, Kind.COMMAND, Kind.ACK)
+ADAPTATION_KINDS = (Kind.APPLIED_U, Kind.PREVIEW, Kind.ACM_UPDATE, Kind.ADAPT_STATUS)
+
+
+def flight_kinds(adaptation: bool) -> tuple[Kind, ...]:
+    """The kinds (heartbeats aside) a flight puts on the wire and receives."""
+    return BASE_KINDS + (ADAPTATION_KINDS if adaptation else ())
+
+
+def adapt_status_to_wire(status: Any) -> list[float]:
+    """The adaptation's ``status`` port (8, NaN fields) as its wire body (10, finite)."""
+    s = [float(v) for v in status]
+    ae, at = s[0], s[7]
+    return [1.0 if math.isfinite(ae) else 0.0, ae if math.isfinite(ae) else 0.0, *s[1:7],
+            1.0 if math.isfinite(at) else 0.0, at if math.isfinite(at) else 0.0]
+
+
+def adapt_status_from_wire(body: Any) -> list[float]:
+    """Inverse of :func:`adapt_status_to_wire` (the port's 8 values, NaN restored)."""
+    b = [float(v) for v in body]
+    return [b[1] if b[0] > 0.5 else math.nan, *b[2:8], b[9] if b[8] > 0.5 else math.nan]
 KIND_OF_TOPIC: dict[str, Kind] = {v: k for k, v in TOPIC.items()}
 
 
@@ -130,9 +178,9 @@ class Message:
     text: Any = None
 
 
-def encode(kind: Kind, seq: int, t_s: float, values: Any) -> bytes:
-    """Encode a port message (``values``: array-like of the kind's body size) or, for
-    COMMAND/ACK, a JSON-serializable object.
+def encode(kind: Kind, seq: int, t_s: float, values: Any, *, size: int | None = None) -> bytes:
+    """Encode a port message (``values``: array-like of the kind's body size — ``size``
+    for a kind of :data:`VARIABLE_SIZE`) or, for COMMAND/ACK, a JSON-serializable object.
 
     Raises
     ------
@@ -141,7 +189,7 @@ def encode(kind: Kind, seq: int, t_s: float, values: Any) -> bytes:
     """
     if not math.isfinite(t_s):
         raise ValueError(f"t_s = {t_s}: must be finite")
-    size = BODY_SIZE[kind]
+    size = _size(kind, size)
     if size is None:
         body = json.dumps(values, allow_nan=False, separators=(",", ":")).encode("utf-8")
         if len(body) > MAX_TEXT_BYTES:
@@ -155,8 +203,17 @@ def encode(kind: Kind, seq: int, t_s: float, values: Any) -> bytes:
     return HEADER.pack(MAGIC, WIRE_VERSION, int(kind), int(seq), float(t_s), size) + arr.tobytes()
 
 
-def decode(payload: bytes, expected: Kind) -> Message:
-    """Decode and check one message received on a key of kind ``expected``.
+def _size(kind: Kind, size: int | None) -> int | None:
+    if kind in VARIABLE_SIZE and size is not None:
+        if not (size >= 2 * NX and size % NX == 0 and size <= 65535):
+            raise ValueError(f"{kind.name}: body size {size} is not a multiple of {NX} in [{2 * NX}, 65535]")
+        return int(size)
+    return BODY_SIZE[kind]
+
+
+def decode(payload: bytes, expected: Kind, *, size: int | None = None) -> Message:
+    """Decode and check one message received on a key of kind ``expected`` (``size``: the
+    flight's body length of a kind of :data:`VARIABLE_SIZE`).
 
     Raises
     ------
@@ -174,7 +231,7 @@ def decode(payload: bytes, expected: Kind) -> Message:
         raise WireError(f"kind {kind} on a {expected.name} key")
     if not math.isfinite(t_s):
         raise WireError("non-finite time")
-    size = BODY_SIZE[expected]
+    size = _size(expected, size)
     if size is None:
         if len(payload) != HEADER_SIZE + n:
             raise WireError(f"size {len(payload)} bytes, header says {HEADER_SIZE + n}")

@@ -127,7 +127,7 @@ def test_design_file_round_trip_flies_identically(tmp_path: Path, paper_design: 
     designfile.save(path, paper_design.to_dict())
     sc = load_scenario("paper")
     a = flight.fly(sc, controller="amtc", design_result=paper_design, out_dir=tmp_path / "a", report=False)
-    b = flight.fly(sc, controller="amtc", design_path=path, out_dir=tmp_path / "b", report=False)
+    flight.fly(sc, controller="amtc", design_path=path, out_dir=tmp_path / "b", report=False)
     assert a.summary["completed"]
     assert (tmp_path / "a" / "log.csv").read_bytes() == (tmp_path / "b" / "log.csv").read_bytes()
 

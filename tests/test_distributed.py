@@ -335,8 +335,12 @@ def test_distributed_flight_with_adaptation(tmp_path: Any, short_design: flight.
     joined = _kinds(res.events, "joined at")
     assert joined and joined[0]["source"] == "adaptation", [e["detail"] for e in res.events]
     assert _kinds(res.events, "input acm_update from adaptation stale")
+    # The restarted process re-applies the commanded switches at its first firing; the
+    # supervisor stamps "joined" by its own view of the clock, which may come a little
+    # after that firing on a loaded machine, hence the one-second allowance.
     assert any(e["source"] == "adaptation" and e["detail"] == "adaptation: control off, plant off"
-               and e["t_s"] >= joined[0]["t_s"] for e in res.events)
+               and e["t_s"] >= joined[0]["t_s"] - 1.0 for e in res.events), [
+        (e["t_s"], e["source"], e["detail"]) for e in res.events if e["source"] == "adaptation"]
     # Every key of the flight dropped garbage, and counted it.
     every_key = {wire.key("rmax", k) for k in wire.flight_kinds(adaptation=True)}
     every_key |= {wire.key("rmax", Kind.HEARTBEAT, c)

@@ -540,12 +540,52 @@ def fly(
         apm_error=raw[:, 40].copy(),
     )
     events = _events(sim.events())
-    counts = dict(sim.counts())
+    summary = flight_summary(
+        sc,
+        dsg,
+        cfg,
+        controller=label,
+        log=log,
+        events=events,
+        counts=dict(sim.counts()),
+        mission_done=sim.mission_done(),
+        fault=sim.fault(),
+        geofence_violated=sim.geofence_violated(),
+        wall_time_s=wall,
+        adaptation=_adaptation_summary(sim, log, events),
+    )
+    out = write_outputs(out_dir, sc, dsg, log, summary, events, report=report)
+    return FlightResult(summary=summary, log=log, events=events, out_dir=out)
+
+
+def flight_summary(
+    sc: Scenario,
+    dsg: Design,
+    cfg: dict[str, Any],
+    *,
+    controller: str,
+    log: FlightLog,
+    events: list[dict[str, Any]],
+    counts: dict[str, int],
+    mission_done: bool,
+    fault: str | None,
+    geofence_violated: bool,
+    wall_time_s: float,
+    adaptation: dict[str, Any],
+) -> dict[str, Any]:
+    """The ``summary.json`` of a flight, in process or distributed: the metrics of
+    :func:`amtc.metrics.summarize` plus completion and the flight's bookkeeping.
+
+    A flight is *completed* when the mission ran out of tasks, every task succeeded (a
+    preempted one does not count against it), no component faulted, the vehicle never left
+    the geofence, and no actuator stayed at a position limit longer than
+    :data:`SUSTAINED_SATURATION_S`.
+    """
     sustained = _longest_run_s(log.saturated.any(axis=1), sc.dt_s)
     completed = bool(
-        sim.mission_done()
-        and sim.fault() is None
-        and not sim.geofence_violated()
+        mission_done
+        and fault is None
+        and not geofence_violated
         and counts["failed"] == 0
         and counts["succeeded"] + counts["preempted"] == counts["total"]
         and sustained <= SUSTAINED_SATURATION_S
@@ -553,32 +593,47 @@ def fly(
     summary = summarize(
         log,
         scenario=sc.name,
-        controller=label,
+        controller=controller,
         tasks={"total": counts["total"], "succeeded": counts["succeeded"], "failed": counts["failed"]},
         completed=completed,
-        wall_time_s=wall,
+        wall_time_s=wall_time_s,
         mode_names=tuple(m["name"] for m in dsg.modes) + tuple("~".join(t["modes"]) for t in dsg.transitions),
     )
     summary["switches"] = int(np.count_nonzero(log.mode[1:] != log.mode[:-1])) if len(log) > 1 else 0
     summary["tasks"]["preempted"] = counts["preempted"]
     summary["seed"] = cfg["wind"]["turbulence_seed"]
-    summary["geofence_violated"] = bool(sim.geofence_violated())
-    summary["fault"] = sim.fault()
+    summary["geofence_violated"] = bool(geofence_violated)
+    summary["fault"] = fault
     summary["longest_saturation_s"] = sustained
     summary["transition_position_error_ft"] = transition_position_error(log)
-    summary["adaptation"] = _adaptation_summary(sim, log, events)
-    out = None
-    if out_dir is not None:
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        write_log_csv(log, out / "log.csv")
-        write_events_csv(events, out / "events.csv")
-        write_summary_json(summary, out / "summary.json")
-        if report:
-            from amtc.report import write_report
+    summary["adaptation"] = adaptation
+    return summary
 
-            write_report(out, log, summary, events, plan_path=plan_waypoints(sc), unadapted_alpha=_unadapted_alpha(log, dsg))
-    return FlightResult(summary=summary, log=log, events=events, out_dir=out)
+
+def write_outputs(
+    out_dir: str | Path | None,
+    sc: Scenario,
+    dsg: Design,
+    log: FlightLog,
+    summary: dict[str, Any],
+    events: list[dict[str, Any]],
+    *,
+    report: bool,
+) -> Path | None:
+    """Write ``log.csv``, ``events.csv``, ``summary.json`` and (with ``report``) the report
+    into ``out_dir``; the log first, so that a failure later still leaves it."""
+    if out_dir is None:
+        return None
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    write_log_csv(log, out / "log.csv")
+    write_events_csv(events, out / "events.csv")
+    write_summary_json(summary, out / "summary.json")
+    if report:
+        from amtc.report import write_report
+
+        write_report(out, log, summary, events, plan_path=plan_waypoints(sc), unadapted_alpha=_unadapted_alpha(log, dsg))
+    return out
 
 
 def _adaptation_summary(sim: Any, log: FlightLog, events: list[dict[str, Any]]) -> dict[str, Any]:

@@ -556,7 +556,6 @@ class ComponentProcess:
 
     def loop(self, *, wall_limit_s: float) -> None:
         wall_end = time.time() + wall_limit_s
-        next_hb = 0.0
         # Before the start command: heartbeat (with peer count readiness) only.
         while not self.started.is_set() and self.epoch is None and not self.stop.is_set():
             if time.time() > wall_end:

@@ -34,8 +34,7 @@ from amtc.distributed.client import remove_bus_file, write_bus_file
 from amtc.distributed.component import BASE_COMPONENTS
 from amtc.distributed.wire import Kind, Message
 from amtc.errors import AmtcError, ConfigError
-from amtc.metrics import (FlightLog, summarize, transition_position_error, write_events_csv, write_log_csv,
-                          write_summary_json)
+from amtc.metrics import FlightLog
 
 #: Longest wait for every process to start and connect, wall s.
 STARTUP_TIMEOUT_S = 60.0
@@ -481,8 +480,6 @@ def _fly(sc: Any, dsg: flight.Design, cfg: dict[str, Any], ctrl: str, *, work: P
          speed_up: float, report: bool, vehicle_name: str, kills: Sequence[Kill], commands: Sequence[Command],
          inject_bad_messages: bool, stale_periods: float, min_stale_wall_s: float, max_restarts: int,
          python: str, security: Security, bus_file: Path | None) -> flight.FlightResult:
-    from amtc import _core
-
     wall0 = time.perf_counter()
     sup = Supervisor(cfg, work_dir=work, vehicle=vehicle_name, speed_up=speed_up, stale_periods=stale_periods,
                      min_stale_wall_s=min_stale_wall_s, max_restarts=max_restarts, python=python,
@@ -575,24 +572,10 @@ def _fly(sc: Any, dsg: flight.Design, cfg: dict[str, Any], ctrl: str, *, work: P
     counts = (hl or {}).get("counts") or {"total": 0, "succeeded": 0, "failed": 0, "preempted": 0}
     mission_done = bool((hl or {}).get("mission_done"))
     geofence = bool(veh.get("geofence_violated"))
-    sustained = flight._longest_run_s(log.saturated.any(axis=1), sc.dt_s)
-    completed = bool(mission_done and fault is None and not geofence and counts["failed"] == 0
-                     and counts["succeeded"] + counts["preempted"] == counts["total"]
-                     and sustained <= flight.SUSTAINED_SATURATION_S)
-    summary = summarize(
-        log, scenario=sc.name, controller=ctrl,
-        tasks={"total": counts["total"], "succeeded": counts["succeeded"], "failed": counts["failed"]},
-        completed=completed, wall_time_s=wall,
-        mode_names=tuple(m["name"] for m in dsg.modes) + tuple("~".join(t["modes"]) for t in dsg.transitions),
+    summary = flight.flight_summary(
+        sc, dsg, cfg, controller=ctrl, log=log, events=events, counts=counts, mission_done=mission_done,
+        fault=fault, geofence_violated=geofence, wall_time_s=wall, adaptation=_adaptation_summary(records, log, events),
     )
-    summary["switches"] = int(np.count_nonzero(log.mode[1:] != log.mode[:-1])) if len(log) > 1 else 0
-    summary["tasks"]["preempted"] = counts["preempted"]
-    summary["seed"] = cfg["wind"]["turbulence_seed"]
-    summary["geofence_violated"] = geofence
-    summary["fault"] = fault
-    summary["longest_saturation_s"] = sustained
-    summary["transition_position_error_ft"] = transition_position_error(log)
-    summary["adaptation"] = _adaptation_summary(records, log, events)
     dropped: dict[str, int] = {}
     for r in records:
         for k, n in r["dropped_by_key"].items():
@@ -612,13 +595,5 @@ def _fly(sc: Any, dsg: flight.Design, cfg: dict[str, Any], ctrl: str, *, work: P
         "latency_state_to_command_ms": {"p50": _percentile_ms(lat, 50), "p99": _percentile_ms(lat, 99),
                                         "max": _percentile_ms(lat, 100), "samples": len(lat)},
     }
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        write_log_csv(log, out / "log.csv")
-        write_events_csv(events, out / "events.csv")
-        write_summary_json(summary, out / "summary.json")
-        if report:
-            from amtc.report import write_report
-
-            write_report(out, log, summary, events)
-    return flight.FlightResult(summary=summary, log=log, events=events, out_dir=out)
+    written = flight.write_outputs(out, sc, dsg, log, summary, events, report=report)
+    return flight.FlightResult(summary=summary, log=log, events=events, out_dir=written)

@@ -28,6 +28,7 @@ demo: build
 
 test: build
 	cargo test --release -p amtc-core
+	cargo build --release -q -p amtc-bench   # the benchmarks keep compiling
 	$(PY) -m pytest
 
 bench: build

@@ -320,6 +320,9 @@ pub struct MidLevel {
     period_ticks: u32,
     outputs: Vec<PortSpec>,
     preview: Vec<State>,
+    /// Whether anything reads the preview (the adaptation mechanism): computing it costs
+    /// N + 1 set-point evaluations per step, so it is skipped when nothing does.
+    publish_preview: bool,
     last_task_seq: u64,
     status_seq: u64,
     /// The last task ended in success (so the next one may chain from the set point).
@@ -331,9 +334,16 @@ static ML_IN: [PortSpec; 2] = [PortSpec::new("state", NX), PortSpec::new("task",
 pub const DEFAULT_HORIZON: usize = 20;
 
 impl MidLevel {
-    /// A trajectory generator box hovering at `x0` until its first task, publishing a
-    /// preview of `horizon` steps (N; the port holds N + 1 set points).
-    pub fn new(generator: TrajectoryGenerator, x0: State, period_ticks: u32, horizon: usize) -> Self {
+    /// A trajectory generator box hovering at `x0` until its first task, with a preview
+    /// port of `horizon` steps (N; the port holds N + 1 set points), filled each step when
+    /// `publish_preview` (a flight with an adaptation mechanism) and left at zeros otherwise.
+    pub fn new(
+        generator: TrajectoryGenerator,
+        x0: State,
+        period_ticks: u32,
+        horizon: usize,
+        publish_preview: bool,
+    ) -> Self {
         let outputs = vec![
             PortSpec::new("setpoint", NX),
             PortSpec::new("task_status", StatusMsg::SIZE),
@@ -346,6 +356,7 @@ impl MidLevel {
             period_ticks,
             outputs,
             preview: vec![State::zeros(); horizon + 1],
+            publish_preview,
             last_task_seq: 0,
             status_seq: 0,
             last_succeeded: true,
@@ -353,6 +364,9 @@ impl MidLevel {
     }
 
     fn publish_preview(&mut self, t_s: f64, dt_s: f64, outputs: &mut Outputs<'_>) {
+        if !self.publish_preview {
+            return;
+        }
         self.generator.preview(t_s, dt_s, &mut self.preview);
         let out = outputs.get_mut(3);
         for (chunk, x) in out.chunks_exact_mut(NX).zip(&self.preview) {
@@ -1633,7 +1647,13 @@ impl FlightParts {
                 let schedule =
                     TrimSchedule::new(ts.speeds_ft_s.clone(), ts.roll_rad.clone(), ts.pitch_rad.clone(), ts.rpm.clone())?;
                 let generator = TrajectoryGenerator::new(cfg.trajectory.clone(), schedule)?;
-                Ok(Box::new(MidLevel::new(generator, self.x0, self.control_ticks, cfg.adaptation.horizon)))
+                Ok(Box::new(MidLevel::new(
+                    generator,
+                    self.x0,
+                    self.control_ticks,
+                    cfg.adaptation.horizon,
+                    self.has_adaptation(),
+                )))
             }
             "controller" => {
                 let controller = build_controller(&cfg.controller, &cfg.modes, &cfg.transitions)?;

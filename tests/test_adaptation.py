@@ -10,11 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from amtc import _core, designfile, flight
+from amtc import _core, flight
+from amtc.design import file as designfile
 from amtc.errors import ConfigError
 from amtc.scenario import load_scenario, parse_scenario
 
-PAPER_YAML = Path(flight.__file__).parent / "scenarios" / "paper.yaml"
+PAPER_YAML = Path(flight.__file__).parent.parent / "scenario" / "builtin" / "paper.yaml"
 SEEDS = 5
 
 

@@ -21,7 +21,7 @@ from typer.testing import CliRunner
 
 
 def hover_short() -> dict[str, Any]:
-    text = importlib.resources.files("amtc").joinpath("scenarios/hover-short.yaml").read_text()
+    text = importlib.resources.files("amtc").joinpath("scenario/builtin/hover-short.yaml").read_text()
     return yaml.safe_load(text)
 
 
@@ -74,7 +74,7 @@ def test_bad_scenario_exits_2_naming_the_key(cli: CliRunner, tmp_path: Path, pat
 
 
 def test_nan_in_yaml_exits_2(cli: CliRunner, tmp_path: Path) -> None:
-    text = importlib.resources.files("amtc").joinpath("scenarios/hover-short.yaml").read_text()
+    text = importlib.resources.files("amtc").joinpath("scenario/builtin/hover-short.yaml").read_text()
     assert "hover: {duration_s: 20}" in text
     res = fly_file(cli, tmp_path, text.replace("hover: {duration_s: 20}", "hover: {duration_s: .nan}"))
     assert res.exit_code == 2

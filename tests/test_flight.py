@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 import yaml
 from amtc import flight
-from amtc.metrics import LOG_COLUMNS
+from amtc.flight.metrics import LOG_COLUMNS
 from amtc.scenario import load_scenario, scenario_from_dict
 
 PNGS = ("path3d.png", "position_error.png", "speed.png", "heading.png", "modes.png", "actuators.png", "rotor_rpm.png")
@@ -172,7 +172,7 @@ def test_hover_lqr_flies_hover_short(cli: Any, tmp_path: Path) -> None:
 
 
 def turbulent_hover_short(seed: int = 7) -> dict[str, Any]:
-    text = importlib.resources.files("amtc").joinpath("scenarios/hover-short.yaml").read_text()
+    text = importlib.resources.files("amtc").joinpath("scenario/builtin/hover-short.yaml").read_text()
     data = yaml.safe_load(text)
     data["wind"] = {"steady_ned_ft_s": [0, 0, 0], "turbulence": {"intensity_ft_s": 3, "seed": seed}}
     return data

@@ -1,4 +1,4 @@
-"""Local LQR holds on the nonlinear plant (``amtc.hold.fly_hold``, SPEC §6).
+"""Local LQR holds on the nonlinear plant (``amtc.design.hold.fly_hold``, SPEC §6).
 
 From a start 5 ft, 5° and 2 ft/s off the trim, each mode's local controller must bring
 the helicopter back within 20 s, without sustained saturation, at any heading; and the
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from amtc import hold
+from amtc.design import hold
 
 DT_S = 0.02
 

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from amtc import _core
-from amtc.metrics import LOG_COLUMNS
+from amtc.flight.metrics import LOG_COLUMNS
 
 DATA = Path(__file__).parent / "data" / "legacy"
 DIGESTS = json.loads((DATA / "paper.digests.json").read_text())

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from amtc.errors import ConfigError
-from amtc.metrics import (
+from amtc.flight.metrics import (
     EVENT_COLUMNS,
     LOG_COLUMNS,
     FlightLog,

@@ -9,8 +9,8 @@ from pathlib import Path
 import matplotlib.image as mpimg
 import matplotlib.pyplot as plt
 import numpy as np
-from amtc.metrics import FlightLog, summarize
-from amtc.report import PLOTS, write_report
+from amtc.flight.metrics import FlightLog, summarize
+from amtc.flight.report import PLOTS, write_report
 
 U_MIN = np.array([0.0, -0.1, -0.2, -0.2, -0.3])
 U_MAX = np.array([1.0, 0.3, 0.2, 0.2, 0.3])

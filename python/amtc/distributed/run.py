@@ -34,7 +34,7 @@ from amtc.distributed.client import remove_bus_file, write_bus_file
 from amtc.distributed.component import BASE_COMPONENTS
 from amtc.distributed.wire import Kind, Message
 from amtc.errors import AmtcError, ConfigError
-from amtc.metrics import FlightLog
+from amtc.flight.metrics import FlightLog
 
 #: Longest wait for every process to start and connect, wall s.
 STARTUP_TIMEOUT_S = 60.0

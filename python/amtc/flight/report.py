@@ -30,7 +30,7 @@ from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 from numpy.typing import ArrayLike  # noqa: E402
 
-from amtc.metrics import ACTUATOR_NAMES, FlightLog, wrap_pi  # noqa: E402
+from amtc.flight.metrics import ACTUATOR_NAMES, FlightLog, wrap_pi  # noqa: E402
 
 __all__ = ["ADAPTATION_PLOT", "PLOTS", "write_report"]
 
@@ -339,7 +339,7 @@ def write_report(
     log : FlightLog
         The run's log.
     summary : Mapping
-        From :func:`amtc.metrics.summarize`.
+        From :func:`amtc.flight.metrics.summarize`.
     events : sequence of mappings
         The run's events (``t_s, source, kind, task_id, detail``).
     plan_path : array_like, shape (m, 3), optional

@@ -35,7 +35,7 @@ from pydantic import (
 )
 
 from amtc.errors import ConfigError
-from amtc.metrics import STATE_NAMES
+from amtc.schema import STATE_NAMES
 
 __all__ = [
     "BUILTIN_VEHICLES",
@@ -762,11 +762,11 @@ def parse_scenario(text: str, *, source_name: str = "<string>", base_dir: Path |
 
 
 def _scenarios_dir() -> Any:
-    return importlib.resources.files("amtc").joinpath("scenarios")
+    return importlib.resources.files("amtc").joinpath("scenario", "builtin")
 
 
 def builtin_scenarios() -> list[str]:
-    """Names of the built-in scenarios (the YAML files in ``amtc/scenarios/``), sorted."""
+    """Names of the built-in scenarios (the YAML files in ``amtc/scenario/builtin/``), sorted."""
     directory = _scenarios_dir()
     return sorted(
         entry.name[: -len(".yaml")]
@@ -800,7 +800,7 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
         with importlib.resources.as_file(resource) as real_path:
             return parse_scenario(
                 real_path.read_text(encoding="utf-8"),
-                source_name=f"amtc/scenarios/{text_name}.yaml",
+                source_name=f"amtc/scenario/builtin/{text_name}.yaml",
                 base_dir=real_path.parent,
             )
     path = Path(path_or_name)

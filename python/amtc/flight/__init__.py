@@ -19,7 +19,7 @@ import numpy as np
 
 from amtc import _core, design
 from amtc.errors import ConfigError
-from amtc.metrics import (
+from amtc.flight.metrics import (
     FlightLog,
     summarize,
     transition_position_error,
@@ -74,7 +74,7 @@ class Design:
     dt_s
         Control period the gains were designed for.
     fingerprint
-        What the design depends on (see :func:`amtc.designfile.fingerprint`).
+        What the design depends on (see :func:`amtc.design.file.fingerprint`).
     """
 
     modes: list[dict[str, Any]]
@@ -140,7 +140,7 @@ def _mode_fingerprint_data(modes: list[ModeSpec]) -> list[dict[str, Any]]:
 
 def scenario_fingerprint(scenario: Scenario, heli: Any) -> str:
     """The fingerprint a design for ``scenario`` must carry."""
-    from amtc import designfile
+    from amtc.design import file as designfile
 
     return designfile.fingerprint(
         vehicle_toml=heli.to_toml(),
@@ -246,7 +246,7 @@ def get_design(scenario: Scenario, *, design_path: str | Path | None = None, use
         A design file that is corrupt, of another version, or made for another vehicle,
         control period or mode set.
     """
-    from amtc import designfile
+    from amtc.design import file as designfile
 
     heli = vehicle_for(scenario)
     fp = scenario_fingerprint(scenario, heli)
@@ -574,7 +574,7 @@ def flight_summary(
     adaptation: dict[str, Any],
 ) -> dict[str, Any]:
     """The ``summary.json`` of a flight, in process or distributed: the metrics of
-    :func:`amtc.metrics.summarize` plus completion and the flight's bookkeeping.
+    :func:`amtc.flight.metrics.summarize` plus completion and the flight's bookkeeping.
 
     A flight is *completed* when the mission ran out of tasks, every task succeeded (a
     preempted one does not count against it), no component faulted, the vehicle never left
@@ -630,7 +630,7 @@ def write_outputs(
     write_events_csv(events, out / "events.csv")
     write_summary_json(summary, out / "summary.json")
     if report:
-        from amtc.report import write_report
+        from amtc.flight.report import write_report
 
         write_report(out, log, summary, events, plan_path=plan_waypoints(sc), unadapted_alpha=_unadapted_alpha(log, dsg))
     return out

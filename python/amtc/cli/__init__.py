@@ -117,7 +117,7 @@ def hold(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Fly the nonlinear plant under one speed's local LQR from a perturbed start."""
-    from amtc import hold as hold_mod
+    from amtc.design import hold as hold_mod
 
     try:
         res = hold_mod.fly_hold(
@@ -261,7 +261,7 @@ def design_cmd(
     output: Path = typer.Option(..., "-o", "--output", help="Design file to write (JSON)."),
 ) -> None:
     """Design a scenario off line (trims, LQR gains, memberships, ACMs) and write the design file."""
-    from amtc import designfile
+    from amtc.design import file as designfile
     from amtc.flight import design_for
     from amtc.scenario import load_scenario
 
@@ -288,7 +288,7 @@ def compare(
 ) -> None:
     """Fly a scenario with several controllers, same design and seeds; print and write the figures side by side."""
     from amtc import _core
-    from amtc.compare import compare as compare_fn, print_table
+    from amtc.flight.compare import compare as compare_fn, print_table
     from amtc.flight import parse_controller
 
     names = [c.strip() for c in controllers.split(",") if c.strip()]
@@ -313,7 +313,7 @@ def demo(out: Path = typer.Option(Path("out"), "--out", help="Output directory."
     from rich.console import Console
     from rich.table import Table
 
-    from amtc import hold as hold_mod
+    from amtc.design import hold as hold_mod
 
     console = Console()
     t = Table(title="Local LQR holds on the nonlinear plant (start 5 ft, 5°, 2 ft/s off; 20 s)")
@@ -325,7 +325,7 @@ def demo(out: Path = typer.Option(Path("out"), "--out", help="Output directory."
         t.add_row(name, f"{f['position_ft']:.3f}", f"{f['speed_ft_s']:.3f}", f"{f['heading_deg']:.3f}",
                   f"{m['position_ft']:.2f}", f"{r['saturated_fraction']:.3f}")
     console.print(t)
-    from amtc.compare import compare as compare_fn, print_table
+    from amtc.flight.compare import compare as compare_fn, print_table
 
     try:
         res = _fly_with_progress("paper", out=out, controller="amtc", seed=None, quiet=False)
@@ -341,7 +341,7 @@ def demo(out: Path = typer.Option(Path("out"), "--out", help="Output directory."
 
 
 # The bus commands (`amtc cmd …`, `amtc monitor`) of distributed flights.
-from amtc.cli_bus import register as _register_bus  # noqa: E402
+from amtc.cli.bus import register as _register_bus  # noqa: E402
 
 _register_bus(app)
 

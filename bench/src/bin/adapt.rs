@@ -15,18 +15,18 @@ use std::time::Instant;
 use amtc_core::adaptation::{AdaptConfig, ControlAdaptation};
 use amtc_core::control::LocalController;
 use amtc_core::plant::Helicopter;
-use amtc_core::sim::SimConfig;
+use amtc_core::flight::SimConfig;
 use amtc_core::state::{Input, MatA, State, NU, NX};
-use amtc_core::vehicle::VehicleParams;
+use amtc_core::plant::vehicle::VehicleParams;
 use nalgebra::SMatrix;
 
-fn local(m: &amtc_core::sim::ModeDesign) -> LocalController {
+fn local(m: &amtc_core::flight::ModeDesign) -> LocalController {
     let k = SMatrix::<f64, NU, NX>::from_fn(|r, c| m.k[r][c]);
     LocalController::new(m.name.clone(), k, State::from_column_slice(&m.x_trim), Input::from_column_slice(&m.u_trim))
         .expect("local controller")
 }
 
-fn weights(m: &amtc_core::sim::ModeDesign) -> (MatA, SMatrix<f64, NU, NU>) {
+fn weights(m: &amtc_core::flight::ModeDesign) -> (MatA, SMatrix<f64, NU, NU>) {
     let q = m.q.as_ref().expect("q");
     let r = m.r.as_ref().expect("r");
     (

@@ -23,10 +23,10 @@
 use std::time::Instant;
 
 use amtc_core::plant::{Helicopter, PlantConfig, SimulatedVehicle};
-use amtc_core::sim::{SimConfig, Simulation};
+use amtc_core::flight::{SimConfig, Simulation};
 use amtc_core::state::{Input, State, Vec3};
-use amtc_core::vehicle::VehicleParams;
-use amtc_core::wind::{Dryden, WindModel};
+use amtc_core::plant::vehicle::VehicleParams;
+use amtc_core::plant::wind::{Dryden, WindModel};
 use serde_json::json;
 
 /// Repetitions of the flight (each about 1 s of wall time for the paper mission).

@@ -7,7 +7,7 @@
 
 use std::time::Instant;
 
-use amtc_core::lq::LqSweep13x5;
+use amtc_core::learning::lq::LqSweep13x5;
 use nalgebra::{SMatrix, SVector};
 
 fn mat<const R: usize, const C: usize>(v: &serde_json::Value) -> SMatrix<f64, R, C> {

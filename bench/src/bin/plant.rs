@@ -18,8 +18,8 @@ use std::time::Instant;
 
 use amtc_core::plant::{Helicopter, PlantConfig, SimulatedVehicle};
 use amtc_core::state::{ix, Input, State, Vec3};
-use amtc_core::vehicle::VehicleParams;
-use amtc_core::wind::WindModel;
+use amtc_core::plant::vehicle::VehicleParams;
+use amtc_core::plant::wind::WindModel;
 use nalgebra::{SMatrix, SVector};
 use serde_json::{json, Value};
 

@@ -1,13 +1,13 @@
 //! `amtc._core.ComponentHost`: one flight component run on its own (see
-//! `amtc_core::bridge`). Converts types and delegates; the middleware lives in Python.
+//! `amtc_core::flight::host`). Converts types and delegates; the middleware lives in Python.
 
 use numpy::{PyArray1, PyReadonlyArray1};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
-use amtc_core::bridge;
+use amtc_core::flight::host;
 use amtc_core::runtime::EventKind;
-use amtc_core::sim::SimConfig;
+use amtc_core::flight::SimConfig;
 
 use crate::{to_py_err, ConfigError};
 
@@ -15,7 +15,7 @@ use crate::{to_py_err, ConfigError};
 /// graph of its own, its inputs set from outside before each `step()`.
 #[pyclass(module = "amtc._core", unsendable)]
 pub struct ComponentHost {
-    inner: bridge::ComponentHost,
+    inner: host::ComponentHost,
 }
 
 #[pymethods]
@@ -24,7 +24,7 @@ impl ComponentHost {
     fn new(config_json: &str, name: &str) -> PyResult<Self> {
         let cfg: SimConfig = serde_json::from_str(config_json)
             .map_err(|e| ConfigError::new_err(format!("simulation config: {e}")))?;
-        Ok(ComponentHost { inner: bridge::ComponentHost::new(&cfg, name).map_err(to_py_err)? })
+        Ok(ComponentHost { inner: host::ComponentHost::new(&cfg, name).map_err(to_py_err)? })
     }
 
     /// Name of the hosted component.

@@ -10,10 +10,10 @@ use pyo3::types::PyDict;
 
 use amtc_core::control::LocalController;
 use amtc_core::plant::{Diagnostics, Helicopter as CoreHelicopter};
-use amtc_core::sim::{self, SimConfig};
+use amtc_core::flight::{self, SimConfig};
 use amtc_core::state::{Input, MatK, State, Vec3, INPUT_NAMES as CORE_INPUT_NAMES, NU, NX, STATE_NAMES as CORE_STATE_NAMES};
-use amtc_core::vehicle::VehicleParams;
-use amtc_core::wind::WindModel;
+use amtc_core::plant::vehicle::VehicleParams;
+use amtc_core::plant::wind::WindModel;
 use amtc_core::AmtcError;
 
 pyo3::import_exception!(amtc.errors, ConfigError);
@@ -211,7 +211,7 @@ fn train_acm(mode_i_json: &str, mode_j_json: &str, samples: usize, n_rules: usiz
             .map_err(to_py_err)
     };
     let (mi, mj) = (parse(mode_i_json)?, parse(mode_j_json)?);
-    let acm = amtc_core::mtc::ActiveControlModel::train(&mi, &mj, samples, n_rules, seed).map_err(to_py_err)?;
+    let acm = amtc_core::control::ActiveControlModel::train(&mi, &mj, samples, n_rules, seed).map_err(to_py_err)?;
     serde_json::to_string(&acm).map_err(|e| SolverError::new_err(format!("acm: {e}")))
 }
 
@@ -281,7 +281,7 @@ fn apm_relative_error<'py>(
 /// Blending gain α of a trained ACM (JSON) at state `x` (for tests and reports).
 #[pyfunction]
 fn acm_alpha(acm_json: &str, x: PyReadonlyArray1<'_, f64>) -> PyResult<f64> {
-    let acm: amtc_core::mtc::ActiveControlModel =
+    let acm: amtc_core::control::ActiveControlModel =
         serde_json::from_str(acm_json).map_err(|e| ConfigError::new_err(format!("acm: {e}")))?;
     Ok(acm.alpha(&vec_n::<NX>(&x, "x")?))
 }
@@ -329,7 +329,7 @@ fn fly_hold<'py>(
     let u0: Input = ctrl.u_trim;
     let heli = heli.inner.clone();
     let run = py
-        .detach(|| sim::fly_hold(heli, &ctrl, &x0, &u0, &x_ref, seconds, dt_s, WindModel::calm()))
+        .detach(|| flight::fly_hold(heli, &ctrl, &x0, &u0, &x_ref, seconds, dt_s, WindModel::calm()))
         .map_err(to_py_err)?;
     let n = run.t_s.len();
     let rows = |v: &Vec<State>| -> Vec<Vec<f64>> { v.iter().map(|s| s.as_slice().to_vec()).collect() };
@@ -348,7 +348,7 @@ fn fly_hold<'py>(
 /// `amtc.fly`). Step it with `advance_to`, then read `log()` and `events()`.
 #[pyclass(module = "amtc._core", unsendable)]
 struct Simulation {
-    inner: sim::Simulation,
+    inner: flight::Simulation,
 }
 
 #[pymethods]
@@ -357,7 +357,7 @@ impl Simulation {
     fn new(config_json: &str) -> PyResult<Self> {
         let cfg: SimConfig = serde_json::from_str(config_json)
             .map_err(|e| ConfigError::new_err(format!("simulation config: {e}")))?;
-        Ok(Simulation { inner: sim::Simulation::new(&cfg).map_err(to_py_err)? })
+        Ok(Simulation { inner: flight::Simulation::new(&cfg).map_err(to_py_err)? })
     }
 
     /// Run to simulated time `t_s` or the end of the flight; True when the flight ended.
@@ -375,9 +375,9 @@ impl Simulation {
     /// The log as an (n, LOG_WIDTH) array.
     fn log<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let flat = self.inner.log();
-        let n = flat.len() / sim::LOG_WIDTH;
+        let n = flat.len() / flight::LOG_WIDTH;
         let a = PyArray1::from_slice(py, flat);
-        Ok(a.reshape([n, sim::LOG_WIDTH])?)
+        Ok(a.reshape([n, flight::LOG_WIDTH])?)
     }
 
     /// Events as a list of `(t_s, component, kind, message)`.
@@ -452,7 +452,7 @@ impl Simulation {
 /// An opaque snapshot of a [`Simulation`].
 #[pyclass(module = "amtc._core", unsendable)]
 struct SimSnapshot {
-    inner: amtc_core::sim::SimSnapshot,
+    inner: amtc_core::flight::SimSnapshot,
 }
 
 #[pymodule]
@@ -471,7 +471,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(apm_relative_error, m)?)?;
     m.add("STATE_NAMES", CORE_STATE_NAMES.to_vec())?;
     m.add("INPUT_NAMES", CORE_INPUT_NAMES.to_vec())?;
-    m.add("LOG_WIDTH", sim::LOG_WIDTH)?;
-    m.add("CONTROLLERS", sim::CONTROLLERS.to_vec())?;
+    m.add("LOG_WIDTH", flight::LOG_WIDTH)?;
+    m.add("CONTROLLERS", flight::CONTROLLERS.to_vec())?;
     Ok(())
 }

@@ -29,8 +29,8 @@ use rand_distr::{Distribution, StandardNormal};
 use crate::angles::wrap_pi;
 use crate::state::{all_finite, iu, ix, Input, State, Vec3, NU, NX};
 use crate::units::{FT_LBF_S_PER_HP, G_FT_S2, RAD_S_PER_RPM, RPM_PER_RAD_S};
-use crate::vehicle::{ActuatorLimits, VehicleParams};
-use crate::wind::WindModel;
+use crate::plant::vehicle::{ActuatorLimits, VehicleParams};
+use crate::plant::wind::WindModel;
 
 /// Newton steps on the induced velocity (quadratic convergence from the axial start;
 /// a test checks these reach the fully converged solution).
@@ -795,5 +795,5 @@ impl SimulatedVehicle {
 }
 
 #[cfg(test)]
-#[path = "plant_tests.rs"]
+#[path = "helicopter_tests.rs"]
 mod tests;

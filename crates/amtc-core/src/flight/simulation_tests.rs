@@ -13,7 +13,7 @@ use crate::adaptation::ActivePlantModel;
 use crate::runtime::tests::count_allocs;
 
 fn config() -> SimConfig {
-    let text = include_str!("../tests/data/hover-short-amtc.simconfig.json");
+    let text = include_str!("../../tests/data/hover-short-amtc.simconfig.json");
     let mut cfg: SimConfig = serde_json::from_str(text).expect("fixture parses");
     let params = VehicleParams::from_toml_str(&cfg.vehicle_toml, "fixture").expect("vehicle");
     let heli = Helicopter::new(params);

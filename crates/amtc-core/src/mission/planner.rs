@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 use crate::angles::wrap_pi;
 use crate::error::{in_range, positive, AmtcError, Result};
 use crate::state::{ix, State, Vec3};
-use crate::task::{FailureReason, HeadingMode, Task, TaskKind, TaskStatus};
+use crate::mission::task::{FailureReason, HeadingMode, Task, TaskKind, TaskStatus};
 use crate::units::RAD_PER_DEG;
 
 /// `source_name` of the errors raised while validating commands.
@@ -1592,5 +1592,5 @@ fn check_heading(deg: Option<f64>, field: &str) -> Result<Option<f64>> {
 }
 
 #[cfg(test)]
-#[path = "mission_tests.rs"]
+#[path = "planner_tests.rs"]
 mod tests;

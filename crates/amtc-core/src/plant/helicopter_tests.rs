@@ -6,7 +6,7 @@ use nalgebra::{SMatrix, SVector, UnitQuaternion};
 use crate::state::MatA;
 
 use super::*;
-use crate::vehicle::VehicleParams;
+use crate::plant::vehicle::VehicleParams;
 
 type V7 = SVector<f64, 7>;
 
@@ -591,7 +591,7 @@ fn simulation_is_deterministic_and_seeded() {
     };
     let wind = |seed| WindModel {
         steady_ned_ft_s: Vec3::new(5.0, 0.0, 0.0),
-        turbulence: Some(crate::wind::Dryden::new(2.0, seed).unwrap()),
+        turbulence: Some(crate::plant::wind::Dryden::new(2.0, seed).unwrap()),
     };
     let make = |seed| {
         SimulatedVehicle::new(

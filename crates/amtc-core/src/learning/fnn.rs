@@ -17,7 +17,7 @@
 //! the log firing strengths in each pass instead of storing them, and allocate nothing.
 
 use crate::error::{AmtcError, Result};
-use crate::rls::{Rls, RlsStatus};
+use crate::learning::rls::{Rls, RlsStatus};
 use nalgebra::{DMatrix, Dim, Matrix, StorageMut};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

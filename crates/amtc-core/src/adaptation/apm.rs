@@ -30,13 +30,13 @@
 use crate::angles::wrap_pi;
 use crate::control::{membership_vector, tracking_error};
 use crate::error::{AmtcError, Result};
-use crate::fnn::{Fnn, FnnRls, FnnStatus, PremiseConfig};
-use crate::lq::{LqStatus, LqSweep13x5};
-use crate::mtc::ActiveControlModel;
+use crate::learning::fnn::{Fnn, FnnRls, FnnStatus, PremiseConfig};
+use crate::learning::lq::{LqStatus, LqSweep13x5};
+use crate::control::ActiveControlModel;
 use crate::plant::{Helicopter, PlantConfig, SimulatedVehicle};
-use crate::rls::RlsStatus;
+use crate::learning::rls::RlsStatus;
 use crate::state::{all_finite, ix, Input, MatA, MatB, State, NU, NX};
-use crate::wind::WindModel;
+use crate::plant::wind::WindModel;
 use nalgebra::{DMatrix, SMatrix};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -1444,5 +1444,5 @@ impl ControlAdaptation {
 }
 
 #[cfg(test)]
-#[path = "adaptation_tests.rs"]
+#[path = "apm_tests.rs"]
 mod tests;

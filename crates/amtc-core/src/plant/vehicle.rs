@@ -272,7 +272,7 @@ impl VehicleParams {
     pub fn builtin(name: &str) -> Result<VehicleParams> {
         match name {
             "rmax" => {
-                Self::from_toml_str(include_str!("../vehicles/rmax.toml"), "vehicles/rmax.toml")
+                Self::from_toml_str(include_str!("../../vehicles/rmax.toml"), "vehicles/rmax.toml")
             }
             _ => Err(AmtcError::config(
                 "builtin vehicle",
@@ -659,7 +659,7 @@ mod tests {
 
     #[test]
     fn every_rmax_line_has_a_unit_and_a_source() {
-        let text = include_str!("../vehicles/rmax.toml");
+        let text = include_str!("../../vehicles/rmax.toml");
         for line in text.lines() {
             let t = line.trim();
             if t.is_empty() || t.starts_with('#') || t.starts_with('[') {
@@ -682,7 +682,7 @@ mod tests {
     }
 
     fn rmax_text() -> &'static str {
-        include_str!("../vehicles/rmax.toml")
+        include_str!("../../vehicles/rmax.toml")
     }
 
     #[test]

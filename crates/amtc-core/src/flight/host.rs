@@ -21,7 +21,7 @@ use crate::runtime::{
     restore_clone, snapshot_clone, Component, ComponentStatus, Connection, EventKind, Graph, GraphBuilder,
     GraphConfig, Inputs, OutputId, Outputs, PortSpec, StepContext,
 };
-use crate::sim::{AdaptationCounts, AdaptationMechanism, AdaptationSwitch, ControllerBox, FlightParts, HighLevel, ScheduledReplan, SimConfig};
+use crate::flight::{AdaptationCounts, AdaptationMechanism, AdaptationSwitch, ControllerBox, FlightParts, HighLevel, ScheduledReplan, SimConfig};
 use crate::state::{ix, Vec3, NU};
 
 /// Name of the bridge node inside a host graph.
@@ -98,7 +98,7 @@ pub struct ComponentHost {
 }
 
 impl ComponentHost {
-    /// Host component `name` (one of [`crate::sim::COMPONENTS`]) of the flight `cfg`.
+    /// Host component `name` (one of [`crate::flight::COMPONENTS`]) of the flight `cfg`.
     ///
     /// Before the first [`ComponentHost::set_input`], an input holds a sensible start
     /// value: `state` and `setpoint` the start state, `u` the start actuators, message
@@ -321,7 +321,7 @@ impl ComponentHost {
     }
 
     /// High level: `(total, succeeded, failed, preempted)` as in
-    /// [`crate::sim::Simulation::counts`].
+    /// [`crate::flight::Simulation::counts`].
     pub fn counts(&self) -> Option<(u32, u32, u32, u32)> {
         self.graph.component::<HighLevel>(&self.name).map(|h| {
             let c = h.planner().counts();
@@ -335,7 +335,7 @@ impl ComponentHost {
     }
 
     /// Controller only: swap the controller implementation for `controller` (one of
-    /// [`crate::sim::CONTROLLERS`]) behind the same ports, between ticks.
+    /// [`crate::flight::CONTROLLERS`]) behind the same ports, between ticks.
     ///
     /// # Errors
     /// [`AmtcError::Config`] when this host is not the controller or the name is unknown.

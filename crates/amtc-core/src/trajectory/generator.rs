@@ -24,7 +24,7 @@
 use crate::angles::{angle_diff, wrap_pi};
 use crate::error::{in_range, positive, AmtcError, Result};
 use crate::state::{all_finite, ix, State, Vec3};
-use crate::task::{FailureReason, HeadingMode, Task, TaskKind, TaskStatus};
+use crate::mission::task::{FailureReason, HeadingMode, Task, TaskKind, TaskStatus};
 use crate::units::RAD_PER_DEG;
 use serde::{Deserialize, Serialize};
 
@@ -1386,5 +1386,5 @@ impl TrajectoryGenerator {
 }
 
 #[cfg(test)]
-#[path = "trajectory_tests.rs"]
+#[path = "generator_tests.rs"]
 mod tests;

@@ -681,5 +681,5 @@ impl HoverLqr {
 }
 
 #[cfg(test)]
-#[path = "control_tests.rs"]
+#[path = "local_tests.rs"]
 mod tests;

@@ -6,7 +6,7 @@
 use super::*;
 use crate::control::ModeMembership;
 use crate::state::Vec3;
-use crate::vehicle::VehicleParams;
+use crate::plant::vehicle::VehicleParams;
 use nalgebra::{DMatrix, DVector, SVector};
 use std::sync::OnceLock;
 

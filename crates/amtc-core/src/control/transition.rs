@@ -38,8 +38,8 @@ use crate::control::{
     ModeTransitionManager,
 };
 use crate::error::{AmtcError, Result};
-use crate::fnn::{Fnn, FnnRls, FnnStatus, PremiseConfig};
-use crate::rls::RlsStatus;
+use crate::learning::fnn::{Fnn, FnnRls, FnnStatus, PremiseConfig};
+use crate::learning::rls::RlsStatus;
 use crate::state::{all_finite, ix, Input, MatK, State, NX};
 use nalgebra::DMatrix;
 use rand::{Rng, SeedableRng};
@@ -1056,5 +1056,5 @@ impl GainScheduledController {
 }
 
 #[cfg(test)]
-#[path = "mtc_tests.rs"]
+#[path = "transition_tests.rs"]
 mod tests;

@@ -1,0 +1,8 @@
+//! Adaptation (SPEC §7): active plant models, control adaptation, and the adaptation
+//! mechanism that runs them in the flight graph.
+
+mod apm;
+mod mechanism;
+
+pub use apm::*;
+pub use mechanism::*;

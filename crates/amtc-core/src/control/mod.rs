@@ -1,0 +1,9 @@
+//! Low level (SPEC §6): the heading transform, local LQR controllers, mode membership,
+//! the mode transition manager, active control models, and the controllers that fill the
+//! controller box (amtc, switched, gain-scheduled, hover-lqr).
+
+mod local;
+mod transition;
+
+pub use local::*;
+pub use transition::*;

@@ -1,0 +1,227 @@
+//! Configuration of a flight: the typed `SimConfig` (vehicle, design, mission, wind,
+//! events) both the in-process simulation and the distributed runner read.
+
+use super::*;
+
+/// One mode's design, from the Python design step (SPEC §6).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModeDesign {
+    /// Mode name.
+    pub name: String,
+    /// Trim speed, ft/s.
+    pub speed_ft_s: f64,
+    /// LQR gain K (5 rows of 13).
+    pub k: Vec<Vec<f64>>,
+    /// Trim state (heading 0).
+    pub x_trim: [f64; NX],
+    /// Trim actuators.
+    pub u_trim: [f64; NU],
+    /// Membership Σ diagonal (13).
+    pub sigma: [f64; NX],
+    /// LQR state weight diagonal (13; the adaptation's LQ problem uses it).
+    #[serde(default)]
+    pub q: Option<Vec<f64>>,
+    /// LQR input weight diagonal (5).
+    #[serde(default)]
+    pub r: Option<Vec<f64>>,
+}
+
+/// A transition's design: the two mode names (slower first) and its trained ACM.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TransitionDesign {
+    /// The two modes.
+    pub modes: [String; 2],
+    /// The active control model (None: the transition uses the documented fallback).
+    pub acm: Option<ActiveControlModel>,
+    /// The pre-trained active plant model (None: the transition is not adapted).
+    #[serde(default)]
+    pub apm: Option<ActivePlantModel>,
+}
+
+/// Wind of a flight.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WindConfig {
+    /// Steady wind, NED ft/s.
+    pub steady_ned_ft_s: [f64; 3],
+    /// Dryden turbulence intensity, ft/s (0: none).
+    pub turbulence_intensity_ft_s: f64,
+    /// Turbulence seed.
+    pub turbulence_seed: u64,
+}
+
+/// A scheduled re-plan, as the Python scenario gives it.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReplanConfig {
+    /// Time, s.
+    pub at_s: f64,
+    /// How.
+    pub how: ReplanHow,
+    /// `{"geofence": …, "sections": […]}` JSON (geofence ignored).
+    pub mission_json: String,
+}
+
+/// A swap of the controller implementation, requested at a time and carried out at the
+/// next task boundary (SPEC §8 run-time reconfiguration).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerEvent {
+    /// Time of the request, s.
+    pub at_s: f64,
+    /// The implementation to swap in (one of [`CONTROLLERS`]).
+    pub controller: String,
+}
+
+/// A weight change during the flight (payload picked up or dropped).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PayloadEvent {
+    /// Time, s.
+    pub at_s: f64,
+    /// Weight change, lb (positive: heavier).
+    pub delta_weight_lb: f64,
+}
+
+/// Everything a flight needs (built by the Python side from a scenario and a design).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimConfig {
+    /// Scenario name.
+    pub name: String,
+    /// Control period, s.
+    pub dt_s: f64,
+    /// Plant integration substep = base clock, s.
+    pub substep_s: f64,
+    /// Vehicle file text and its source name.
+    pub vehicle_toml: String,
+    /// Where the vehicle file came from (for errors).
+    pub vehicle_source: String,
+    /// Start state.
+    pub start_state: [f64; NX],
+    /// Actuators at the start.
+    pub start_input: [f64; NU],
+    /// Wind.
+    pub wind: WindConfig,
+    /// The mission (`Mission` JSON).
+    pub mission_json: String,
+    /// Failure policy.
+    pub failure_policy: FailurePolicy,
+    /// Trim schedule: speeds (ft/s), roll and pitch (rad), rotor rpm.
+    pub trim_schedule: TrimScheduleConfig,
+    /// Trajectory-generator settings.
+    #[serde(default)]
+    pub trajectory: TrajectoryConfig,
+    /// Controller name: `hover-lqr` or `switched`.
+    pub controller: String,
+    /// Mode designs (the first is hover for `hover-lqr`).
+    pub modes: Vec<ModeDesign>,
+    /// Transition designs (for `amtc`).
+    #[serde(default)]
+    pub transitions: Vec<TransitionDesign>,
+    /// Scheduled re-plans.
+    #[serde(default)]
+    pub replans: Vec<ReplanConfig>,
+    /// Payload (weight) changes.
+    #[serde(default)]
+    pub payload_events: Vec<PayloadEvent>,
+    /// Controller swaps.
+    #[serde(default)]
+    pub controller_events: Vec<ControllerEvent>,
+    /// Longest simulated time, s.
+    pub duration_limit_s: f64,
+    /// Planner period, s (default: the control period).
+    #[serde(default)]
+    pub planner_period_s: Option<f64>,
+    /// Adaptation options (used by the `amtc` controller only).
+    #[serde(default)]
+    pub adaptation: AdaptationConfig,
+    /// Period of the adaptation mechanism, s (default: the control period).
+    #[serde(default)]
+    pub adaptation_period_s: Option<f64>,
+}
+
+/// Trim schedule table.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrimScheduleConfig {
+    /// Speeds, ft/s, ascending.
+    pub speeds_ft_s: Vec<f64>,
+    /// Roll, rad.
+    pub roll_rad: Vec<f64>,
+    /// Pitch, rad.
+    pub pitch_rad: Vec<f64>,
+    /// Rotor speed, rpm.
+    pub rpm: Vec<f64>,
+}
+
+/// Names of the controller implementations this build offers.
+pub const CONTROLLERS: [&str; 4] = ["amtc", "switched", "gain-scheduled", "hover-lqr"];
+
+/// Labels of the `mode` codes: modes `0..n`, then the transitions `a~b`.
+#[derive(Debug, Clone)]
+pub struct ModeLabels {
+    /// One label per code.
+    pub labels: Vec<String>,
+}
+
+pub(crate) fn local_controller(m: &ModeDesign) -> Result<LocalController> {
+    if m.k.len() != NU || m.k.iter().any(|r| r.len() != NX) {
+        return Err(AmtcError::config("design", format!("modes.{}.k", m.name), "shape", "K must be 5×13"));
+    }
+    let k = SMatrix::<f64, NU, NX>::from_fn(|r, c| m.k[r][c]);
+    LocalController::new(m.name.clone(), k, State::from_column_slice(&m.x_trim), Input::from_column_slice(&m.u_trim))
+}
+
+pub(crate) fn membership(m: &ModeDesign) -> Result<ModeMembership> {
+    ModeMembership::new(State::from_column_slice(&m.x_trim), State::from_column_slice(&m.sigma))
+}
+
+/// Build the controller box named `name` from the mode designs.
+///
+/// # Errors
+/// [`AmtcError::Config`] for an unknown name, a bad gain or an overlapping mode set.
+pub fn build_controller(name: &str, modes: &[ModeDesign], transitions: &[TransitionDesign]) -> Result<ControllerImpl> {
+    if modes.is_empty() {
+        return Err(AmtcError::config("design", "modes", "[]", "at least one mode is needed"));
+    }
+    match name {
+        "hover-lqr" => Ok(ControllerImpl::HoverLqr(HoverLqr::new(local_controller(&modes[0])?)?)),
+        "switched" => {
+            let mut set = Vec::with_capacity(modes.len());
+            for m in modes {
+                set.push((local_controller(m)?, membership(m)?));
+            }
+            Ok(ControllerImpl::Switched(SwitchedController::new(set)?))
+        }
+        "gain-scheduled" => {
+            let mut set = Vec::with_capacity(modes.len());
+            for m in modes {
+                set.push(local_controller(m)?);
+            }
+            Ok(ControllerImpl::GainScheduled(GainScheduledController::new(set)?))
+        }
+        "amtc" => {
+            let mut set = Vec::with_capacity(modes.len());
+            for m in modes {
+                set.push((local_controller(m)?, membership(m)?));
+            }
+            let mut acms = Vec::with_capacity(transitions.len());
+            for t in transitions {
+                if let Some(acm) = &t.acm {
+                    acms.push((t.modes[0].clone(), t.modes[1].clone(), acm.clone()));
+                }
+            }
+            Ok(ControllerImpl::Amtc(Box::new(ModeTransitionController::new(set, acms)?)))
+        }
+        other => Err(AmtcError::config(
+            "scenario",
+            "controller",
+            other,
+            format!("unknown controller; one of {}", CONTROLLERS.join(", ")),
+        )),
+    }
+}
+

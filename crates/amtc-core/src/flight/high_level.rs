@@ -1,0 +1,128 @@
+//! HighLevel: the mission planner (SPEC §4) as a runtime component.
+
+use super::*;
+
+/// A re-plan scheduled at a time (a scenario event) or injected by a command.
+#[derive(Debug, Clone)]
+pub struct ScheduledReplan {
+    /// Simulated time at which it applies, s.
+    pub at_s: f64,
+    /// How it changes the queue.
+    pub how: ReplanHow,
+    /// The new sections (empty for `clear`).
+    pub sections: Vec<Section>,
+}
+
+/// The mission planner box (SPEC §4). Inputs: `state` (13), `task_status` (4). Output:
+/// `task` ([`TaskMsg`]).
+#[derive(Clone)]
+pub struct HighLevel {
+    pub(crate) planner: MissionPlanner,
+    pub(crate) replans: Vec<ScheduledReplan>,
+    pub(crate) next_replan: usize,
+    pub(crate) period_ticks: u32,
+    pub(crate) task_seq: u64,
+    pub(crate) last_status_seq: u64,
+    pub(crate) abort_pending: bool,
+}
+
+pub(crate) static HL_IN: [PortSpec; 2] = [PortSpec::new("state", NX), PortSpec::new("task_status", StatusMsg::SIZE)];
+pub(crate) static HL_OUT: [PortSpec; 1] = [PortSpec::new("task", TaskMsg::SIZE)];
+
+impl HighLevel {
+    /// A planner box firing every `period_ticks`, with re-plans sorted by time.
+    pub fn new(planner: MissionPlanner, mut replans: Vec<ScheduledReplan>, period_ticks: u32) -> Self {
+        replans.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
+        HighLevel { planner, replans, next_replan: 0, period_ticks, task_seq: 0, last_status_seq: 0, abort_pending: false }
+    }
+
+    /// The planner inside.
+    pub fn planner(&self) -> &MissionPlanner {
+        &self.planner
+    }
+
+    /// Queue a re-plan (a command from outside the graph, e.g. over the bus); it applies
+    /// at the first firing at or after `r.at_s`, in time order with the scheduled ones.
+    pub fn schedule_replan(&mut self, r: ScheduledReplan) {
+        let pos = self.replans[self.next_replan..]
+            .iter()
+            .position(|q| q.at_s > r.at_s)
+            .map(|p| p + self.next_replan)
+            .unwrap_or(self.replans.len());
+        self.replans.insert(pos, r);
+    }
+
+    pub(crate) fn forward_events(&mut self, ctx: &mut StepContext<'_>) {
+        for ev in self.planner.drain_events() {
+            ctx.emit(EventKind::Task, planner_event_text(&ev));
+        }
+    }
+}
+
+/// One line for a planner event: `kind task=<id> <detail>`.
+pub(crate) fn planner_event_text(ev: &PlannerEvent) -> String {
+    let id = ev.task_id.map(|i| i.to_string()).unwrap_or_else(|| "-".into());
+    format!("{:?} task={} {}", ev.kind, id, ev.detail)
+}
+
+impl Component for HighLevel {
+    fn kind(&self) -> &'static str {
+        "HighLevel"
+    }
+    fn inputs(&self) -> &[PortSpec] {
+        &HL_IN
+    }
+    fn outputs(&self) -> &[PortSpec] {
+        &HL_OUT
+    }
+    fn period_ticks(&self) -> u32 {
+        self.period_ticks
+    }
+
+    fn step(&mut self, ctx: &mut StepContext<'_>, inputs: &Inputs<'_>, outputs: &mut Outputs<'_>) -> ComponentStatus {
+        let Some(x) = inputs.vector::<NX>(0) else { return ComponentStatus::Fault(1) };
+        let t = ctx.time_s;
+        // Scheduled re-plans whose time has come (SPEC §4 run-time changes).
+        while self.next_replan < self.replans.len() && self.replans[self.next_replan].at_s <= t + 1e-9 {
+            let r = &self.replans[self.next_replan];
+            match self.planner.replan(r.how, &r.sections, &x, t) {
+                Ok(effect) => {
+                    if effect.abort_current {
+                        self.abort_pending = true;
+                    }
+                }
+                Err(e) => ctx.emit(EventKind::Warning, format!("replan rejected, queue unchanged: {e}")),
+            }
+            self.next_replan += 1;
+        }
+        if let Some((seq, status)) = StatusMsg::decode(inputs.get(1)) {
+            if seq != self.last_status_seq {
+                self.last_status_seq = seq;
+                self.planner.on_status(status, &x, t);
+            }
+        }
+        if let Some(task) = self.planner.next_task(t) {
+            self.task_seq += 1;
+            TaskMsg::encode(&task, self.task_seq, self.abort_pending, outputs.get_mut(0));
+            self.abort_pending = false;
+        } else if self.abort_pending {
+            // "replace now" with nothing to fly: tell the mid level to drop the task.
+            let out = outputs.get_mut(0);
+            self.task_seq += 1;
+            out[0] = self.task_seq as f64;
+            out[3] = 3.0;
+            out[20] = 1.0;
+            self.abort_pending = false;
+        }
+        self.forward_events(ctx);
+        ComponentStatus::Ok
+    }
+
+    fn snapshot(&self) -> Box<dyn Any + Send> {
+        snapshot_clone(self)
+    }
+    fn restore(&mut self, s: &dyn Any) -> Result<()> {
+        restore_clone(self, s)
+    }
+}
+

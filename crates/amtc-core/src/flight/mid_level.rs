@@ -1,0 +1,175 @@
+//! MidLevel: the trajectory generator (SPEC §5) as a runtime component.
+
+use super::*;
+
+/// The trajectory generator box (SPEC §5). Inputs: `state` (13), `task` ([`TaskMsg`]).
+/// Outputs: `setpoint` (13), `task_status` ([`StatusMsg`]), `task_id` (1, −1 when idle),
+/// `preview` (`(N+1)·13`: the set points `x_d(k), x_d(k+1), …, x_d(k+N)` one control
+/// period apart, flattened row by row — the adaptation mechanism's horizon, SPEC §5, §7).
+#[derive(Clone)]
+pub struct MidLevel {
+    pub(crate) generator: TrajectoryGenerator,
+    pub(crate) x0: State,
+    pub(crate) period_ticks: u32,
+    pub(crate) outputs: Vec<PortSpec>,
+    pub(crate) preview: Vec<State>,
+    /// Whether anything reads the preview (the adaptation mechanism): computing it costs
+    /// N + 1 set-point evaluations per step, so it is skipped when nothing does.
+    pub(crate) publish_preview: bool,
+    pub(crate) last_task_seq: u64,
+    pub(crate) status_seq: u64,
+    /// The last task ended in success (so the next one may chain from the set point).
+    pub(crate) last_succeeded: bool,
+}
+
+pub(crate) static ML_IN: [PortSpec; 2] = [PortSpec::new("state", NX), PortSpec::new("task", TaskMsg::SIZE)];
+/// Default preview horizon N of the mid level and the adaptation mechanism (SPEC §7).
+pub const DEFAULT_HORIZON: usize = 20;
+
+impl MidLevel {
+    /// A trajectory generator box hovering at `x0` until its first task, with a preview
+    /// port of `horizon` steps (N; the port holds N + 1 set points), filled each step when
+    /// `publish_preview` (a flight with an adaptation mechanism) and left at zeros otherwise.
+    pub fn new(
+        generator: TrajectoryGenerator,
+        x0: State,
+        period_ticks: u32,
+        horizon: usize,
+        publish_preview: bool,
+    ) -> Self {
+        let outputs = vec![
+            PortSpec::new("setpoint", NX),
+            PortSpec::new("task_status", StatusMsg::SIZE),
+            PortSpec::new("task_id", 1),
+            PortSpec::new("preview", (horizon + 1) * NX),
+        ];
+        MidLevel {
+            generator,
+            x0,
+            period_ticks,
+            outputs,
+            preview: vec![State::zeros(); horizon + 1],
+            publish_preview,
+            last_task_seq: 0,
+            status_seq: 0,
+            last_succeeded: true,
+        }
+    }
+
+    pub(crate) fn publish_preview(&mut self, t_s: f64, dt_s: f64, outputs: &mut Outputs<'_>) {
+        if !self.publish_preview {
+            return;
+        }
+        self.generator.preview(t_s, dt_s, &mut self.preview);
+        let out = outputs.get_mut(3);
+        for (chunk, x) in out.chunks_exact_mut(NX).zip(&self.preview) {
+            chunk.copy_from_slice(x.as_slice());
+        }
+    }
+
+    /// Where a new task's path starts. SPEC §5 builds it from the actual state; after a
+    /// task that succeeded, with the vehicle within the position tolerance of its set
+    /// point, it starts from the set point instead (position, velocity, heading): the
+    /// reference stays continuous across task boundaries, so the controller sees no step
+    /// (bumpless task chaining) and the tracking error left at the boundary is removed by
+    /// feedback, not by a jump. After a failure, a "replace now" or a larger error the
+    /// path starts from the actual state, as SPEC §5 says.
+    pub(crate) fn path_start(&self, x: &State, abort: bool, t_s: f64) -> State {
+        let tol = self.generator.config().pos_tol_ft;
+        // The set point the generator would give now (idle extrapolation since the last
+        // task ended), not the one of the previous step: a stale one would stall the
+        // reference for a step.
+        let mut now = [State::zeros()];
+        self.generator.preview(t_s, 0.0, &mut now);
+        let xd_now = now[0];
+        let dp = ((x[ix::X] - xd_now[ix::X]).powi(2)
+            + (x[ix::Y] - xd_now[ix::Y]).powi(2)
+            + (x[ix::Z] - xd_now[ix::Z]).powi(2))
+        .sqrt();
+        if !abort && self.last_succeeded && dp <= tol && all_finite(&xd_now) {
+            let mut s = *x;
+            for i in [ix::X, ix::Y, ix::Z, ix::PSI, ix::VX, ix::VY, ix::VZ, ix::PSI_DOT] {
+                s[i] = xd_now[i];
+            }
+            s
+        } else {
+            *x
+        }
+    }
+
+    /// The generator inside.
+    pub fn generator(&self) -> &TrajectoryGenerator {
+        &self.generator
+    }
+}
+
+impl Component for MidLevel {
+    fn kind(&self) -> &'static str {
+        "MidLevel"
+    }
+    fn inputs(&self) -> &[PortSpec] {
+        &ML_IN
+    }
+    fn outputs(&self) -> &[PortSpec] {
+        &self.outputs
+    }
+    fn period_ticks(&self) -> u32 {
+        self.period_ticks
+    }
+
+    fn init(&mut self, ctx: &InitContext<'_>, outputs: &mut Outputs<'_>) -> Result<()> {
+        self.generator.reset(&self.x0, 0.0)?;
+        let mut xd = State::zeros();
+        self.generator.step(0.0, &self.x0, &mut xd);
+        let _ = outputs.set_vector(0, &xd);
+        let _ = outputs.set_scalar(2, -1.0);
+        self.publish_preview(0.0, ctx.period_s, outputs);
+        Ok(())
+    }
+
+    fn step(&mut self, ctx: &mut StepContext<'_>, inputs: &Inputs<'_>, outputs: &mut Outputs<'_>) -> ComponentStatus {
+        let Some(x) = inputs.vector::<NX>(0) else { return ComponentStatus::Fault(1) };
+        let t = ctx.time_s;
+        let msg = inputs.get(1);
+        if msg.len() >= TaskMsg::SIZE && msg[0] >= 1.0 && msg[0].is_finite() && msg[0] as u64 != self.last_task_seq {
+            self.last_task_seq = msg[0] as u64;
+            if msg[3] == 3.0 {
+                // "Replace now" with nothing to fly: drop the task, hover where the vehicle is.
+                let _ = self.generator.reset(&x, t);
+            } else {
+                match TaskMsg::decode(msg) {
+                    Some((_, task, abort)) => {
+                        let start = self.path_start(&x, abort, t);
+                        if let Err(e) = self.generator.start_task(&task, &start, t) {
+                            ctx.emit(EventKind::Warning, format!("task {} cannot be flown: {e}", task.id));
+                        }
+                    }
+                    None => ctx.emit(EventKind::Warning, "malformed task message dropped"),
+                }
+            }
+        }
+        let mut xd = State::zeros();
+        if let Some(status) = self.generator.step(t, &x, &mut xd) {
+            self.last_succeeded = matches!(status, TaskStatus::Success { .. });
+            self.status_seq += 1;
+            StatusMsg::encode(&status, self.status_seq, outputs.get_mut(1));
+        }
+        let _ = outputs.set_vector(0, &xd);
+        let id = self.generator.current_task_id().map(|i| i as f64).unwrap_or(-1.0);
+        let _ = outputs.set_scalar(2, id);
+        self.publish_preview(t, ctx.period_s, outputs);
+        if all_finite(&xd) {
+            ComponentStatus::Ok
+        } else {
+            ComponentStatus::Fault(2)
+        }
+    }
+
+    fn snapshot(&self) -> Box<dyn Any + Send> {
+        snapshot_clone(self)
+    }
+    fn restore(&mut self, s: &dyn Any) -> Result<()> {
+        restore_clone(self, s)
+    }
+}
+

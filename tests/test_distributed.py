@@ -124,7 +124,7 @@ def test_five_hosts_in_lock_step_reproduce_the_flight_with_adaptation(adapt_cfg:
         flight.sim_config(load_scenario("hover-short"), short_design, controller="switched", seed=None)),
         "controller").has_adaptation()
     assert [p for p, _ in ad.input_ports()] == ["state", "applied_u", "preview", "mode"]
-    assert dict(ad.output_ports()) == {"acm_update": wire.ACM_UPDATE_SIZE, "status": 8}
+    assert dict(ad.output_ports()) == {"acm_update": wire.BODY_SIZE[wire.Kind.ACM_UPDATE], "status": 8}
     xs, apm = [], []
     for _ in range(len(ref.log)):
         x, ua = veh.output("state"), veh.output("applied_u")

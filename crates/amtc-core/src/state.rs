@@ -40,6 +40,22 @@ pub mod ix {
     pub const THETA_DOT: usize = 10;
     pub const PSI_DOT: usize = 11;
     pub const RPM: usize = 12;
+    /// Every index by name (exported to Python as `amtc._core.STATE_INDEX`).
+    pub const ALL: [(&str, usize); 13] = [
+        ("X", X),
+        ("Y", Y),
+        ("Z", Z),
+        ("PHI", PHI),
+        ("THETA", THETA),
+        ("PSI", PSI),
+        ("VX", VX),
+        ("VY", VY),
+        ("VZ", VZ),
+        ("PHI_DOT", PHI_DOT),
+        ("THETA_DOT", THETA_DOT),
+        ("PSI_DOT", PSI_DOT),
+        ("RPM", RPM),
+    ];
 }
 
 /// Indices into [`Input`].

@@ -1,7 +1,7 @@
 //! `amtc._core.ComponentHost`: one flight component run on its own (see
 //! `amtc_core::flight::host`). Converts types and delegates; the middleware lives in Python.
 
-use numpy::{PyArray1, PyReadonlyArray1};
+use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
@@ -124,7 +124,39 @@ impl ComponentHost {
         self.output(py, "true_state")
     }
 
-    /// Vehicle: actuators at a position limit during the last `step()` (5 bools).
+    /// Vehicle: one control period with its log row (the flight monitor's, as in process):
+    /// the set point (13 or 14 values), its task id, the controller's mode `[code, α]`
+    /// and the adaptation's APM error. False once the vehicle has faulted.
+    fn vehicle_step(&mut self, setpoint: Vec<f64>, task_id: f64, mode: Vec<f64>, apm_error: f64) -> PyResult<bool> {
+        self.inner.vehicle_step(&setpoint, task_id, &mode, apm_error).map_err(to_py_err)
+    }
+
+    /// Vehicle: the log rows so far as an (n, LOG_WIDTH) array.
+    fn log<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, numpy::PyArray2<f64>>> {
+        let flat = self.inner.log();
+        let n = flat.len() / amtc_core::flight::LOG_WIDTH;
+        let a = PyArray1::from_slice(py, flat);
+        Ok(a.reshape([n, amtc_core::flight::LOG_WIDTH])?)
+    }
+
+    /// Controller: the set point input is stale (hover hold at the present position) or
+    /// fresh again.
+    fn setpoint_stale(&mut self, stale: bool) -> PyResult<()> {
+        self.inner.setpoint_stale(stale).map_err(to_py_err)
+    }
+
+    /// Controller: swap to `controller` at the next task boundary (a bus command).
+    fn request_controller_swap(&mut self, controller: &str) -> PyResult<()> {
+        self.inner.request_controller_swap(controller).map_err(to_py_err)
+    }
+
+    /// Controller: the task id that came with the set point (a change carries out a
+    /// pending swap).
+    fn note_task_id(&mut self, task_id: f64) {
+        self.inner.note_task_id(task_id)
+    }
+
+    /// Vehicle: actuators at a position limit since the last log row (5 bools).
     fn saturated(&self) -> Vec<bool> {
         self.inner.saturated().to_vec()
     }

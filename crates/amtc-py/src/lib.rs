@@ -171,6 +171,40 @@ impl Helicopter {
 
 /// Check a mode set at load (SPEC §6): the regions μ ≥ 0.5 must not overlap. Takes JSON
 /// `[{"name", "x_trim" (13), "sigma" (13)}, …]`; raises `ConfigError` naming the two modes.
+/// The flight graph of a `SimConfig` as data: `{"boxes": [{"name", "kind", "period_s",
+/// "phase"}, …] (firing order), "links": [{"from_box", "from_port", "to_box", "to_port",
+/// "wire_kind"}, …]}`.
+#[pyfunction]
+fn flight_graph<'py>(py: Python<'py>, config_json: &str) -> PyResult<Bound<'py, PyDict>> {
+    let cfg: SimConfig =
+        serde_json::from_str(config_json).map_err(|e| ConfigError::new_err(format!("simulation config: {e}")))?;
+    let parts = flight::FlightParts::new(&cfg).map_err(to_py_err)?;
+    let g = parts.graph_description().map_err(to_py_err)?;
+    let out = PyDict::new(py);
+    let boxes = pyo3::types::PyList::empty(py);
+    for (b, period) in &g.boxes {
+        let d = PyDict::new(py);
+        d.set_item("name", b.name)?;
+        d.set_item("kind", b.kind)?;
+        d.set_item("period_s", *period)?;
+        d.set_item("phase", b.phase)?;
+        boxes.append(d)?;
+    }
+    let links = pyo3::types::PyList::empty(py);
+    for l in &g.links {
+        let d = PyDict::new(py);
+        d.set_item("from_box", &l.from_box)?;
+        d.set_item("from_port", &l.from_port)?;
+        d.set_item("to_box", &l.to_box)?;
+        d.set_item("to_port", &l.to_port)?;
+        d.set_item("wire_kind", l.wire_kind)?;
+        links.append(d)?;
+    }
+    out.set_item("boxes", boxes)?;
+    out.set_item("links", links)?;
+    Ok(out)
+}
+
 #[pyfunction]
 fn check_modes_disjoint(modes_json: &str) -> PyResult<()> {
     #[derive(serde::Deserialize)]
@@ -465,6 +499,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(wrap_pi, m)?)?;
     m.add_function(wrap_pyfunction!(fly_hold, m)?)?;
     m.add_function(wrap_pyfunction!(check_modes_disjoint, m)?)?;
+    m.add_function(wrap_pyfunction!(flight_graph, m)?)?;
+    m.add("FLIGHT_BOXES", flight::BOXES.iter().map(|b| b.name).collect::<Vec<_>>())?;
     m.add_function(wrap_pyfunction!(train_acm, m)?)?;
     m.add_function(wrap_pyfunction!(acm_alpha, m)?)?;
     m.add_function(wrap_pyfunction!(pretrain_apm, m)?)?;
@@ -472,6 +508,31 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("STATE_NAMES", CORE_STATE_NAMES.to_vec())?;
     m.add("INPUT_NAMES", CORE_INPUT_NAMES.to_vec())?;
     m.add("LOG_WIDTH", flight::LOG_WIDTH)?;
+    m.add("LOG_COLUMNS", flight::LOG_COLUMNS.to_vec())?;
+    let kinds = pyo3::types::PyList::empty(m.py());
+    for k in flight::wire::WIRE_KINDS {
+        let d = PyDict::new(m.py());
+        d.set_item("name", k.name)?;
+        d.set_item("code", k.code)?;
+        d.set_item("topic", k.topic)?;
+        d.set_item("size", if k.text || k.variable { None } else { Some(k.size) })?;
+        d.set_item("variable", k.variable)?;
+        d.set_item("text", k.text)?;
+        let fields = PyDict::new(m.py());
+        for fl in k.fields {
+            fields.set_item(fl.name, (fl.offset, fl.len))?;
+        }
+        d.set_item("fields", fields)?;
+        kinds.append(d)?;
+    }
+    m.add("WIRE_KINDS", kinds)?;
+    m.add("WIRE_VERSION", flight::wire::WIRE_VERSION)?;
+    m.add("WIRE_MAGIC", pyo3::types::PyBytes::new(m.py(), flight::wire::WIRE_MAGIC))?;
+    let ix = PyDict::new(m.py());
+    for (name, i) in amtc_core::state::ix::ALL {
+        ix.set_item(name, i)?;
+    }
+    m.add("STATE_INDEX", ix)?;
     m.add("CONTROLLERS", flight::CONTROLLERS.to_vec())?;
     Ok(())
 }

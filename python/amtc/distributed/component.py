@@ -39,27 +39,15 @@ from typing import Any
 
 import numpy as np
 
+from amtc import _core
 from amtc.distributed import wire
 from amtc.distributed.bus import Bus, Security
 from amtc.distributed.wire import Kind, Message
 
-#: The components of a flight without adaptation, in firing order.
-BASE_COMPONENTS = ("high_level", "mid_level", "controller", "vehicle")
-#: Every component a process can host (a flight with adaptation has all five).
-COMPONENT_NAMES = ("high_level", "mid_level", "controller", "adaptation", "vehicle")
-#: Firing phase within a host period, in periods (see the module docs); the adaptation's
-#: is in control periods (its own period may be longer).
-PHASE = {"vehicle": 0.5, "mid_level": -0.25, "high_level": -0.25, "controller": 0.0, "adaptation": 0.25}
-#: Inputs: port → (kind, source component). The controller's ``acm_update`` exists only
-#: in a flight with adaptation (:func:`inputs_of`).
-INPUTS: dict[str, dict[str, tuple[Kind, str]]] = {
-    "high_level": {"state": (Kind.STATE, "vehicle"), "task_status": (Kind.TASK_STATUS, "mid_level")},
-    "mid_level": {"state": (Kind.STATE, "vehicle"), "task": (Kind.TASK, "high_level")},
-    "controller": {"state": (Kind.STATE, "vehicle"), "setpoint": (Kind.SETPOINT, "mid_level")},
-    "adaptation": {"state": (Kind.STATE, "vehicle"), "applied_u": (Kind.APPLIED_U, "vehicle"),
-                   "preview": (Kind.PREVIEW, "mid_level"), "mode": (Kind.MODE, "controller")},
-    "vehicle": {"u": (Kind.U, "controller")},
-}
+#: Every box a process can host, in firing order (the flight graph of the native core).
+COMPONENT_NAMES: tuple[str, ...] = tuple(_core.FLIGHT_BOXES)
+#: The boxes of a flight without adaptation.
+BASE_COMPONENTS: tuple[str, ...] = tuple(n for n in COMPONENT_NAMES if n != "adaptation")
 #: How long the adaptation waits past its firing instant for this step's inputs, in
 #: control periods (its output is needed at the controller's next firing; later, it is
 #: applied one control step late, which the learning does not mind).
@@ -68,12 +56,16 @@ ADAPT_WAIT_PERIODS = 1.5
 ADAPT_HISTORY = 32
 
 
-def inputs_of(name: str, adaptation: bool) -> dict[str, tuple[Kind, str]]:
-    """The bus inputs of component ``name`` in a flight with or without adaptation."""
-    ins = dict(INPUTS[name])
-    if name == "controller" and adaptation:
-        ins["acm_update"] = (Kind.ACM_UPDATE, "adaptation")
-    return ins
+def flight_graph(sim_config: dict[str, Any]) -> dict[str, Any]:
+    """The flight graph of a ``SimConfig`` as the native core describes it (boxes in firing
+    order with period and phase, and every connection with its wire kind)."""
+    graph: dict[str, Any] = _core.flight_graph(json.dumps(sim_config, allow_nan=False))
+    return graph
+
+
+def inputs_of(name: str, graph: dict[str, Any]) -> dict[str, tuple[Kind, str]]:
+    """The bus inputs of box ``name``: input port → (wire kind, source box)."""
+    return {ln["to_port"]: (Kind[ln["wire_kind"]], ln["from_box"]) for ln in graph["links"] if ln["to_box"] == name}
 
 
 def flight_components(run: dict[str, Any]) -> tuple[str, ...]:
@@ -85,8 +77,6 @@ INCARNATION_SEQ_STRIDE = 1_000_000
 HEARTBEAT_WALL_S = 0.1
 #: Period of a component's checkpoint record, wall s.
 RECORD_WALL_S = 1.0
-NX = 13
-IX_X, IX_Y, IX_Z, IX_PHI, IX_THETA, IX_PSI, IX_VX, IX_RPM = 0, 1, 2, 3, 4, 5, 6, 12
 
 
 def load_run_config(path: str | Path) -> dict[str, Any]:
@@ -134,7 +124,9 @@ class ComponentProcess:
         self.has_adaptation = bool(self.host.has_adaptation())
         if name == "adaptation" and not self.has_adaptation:
             raise ValueError("component 'adaptation': this flight has no adaptation mechanism")
-        self.inputs = inputs_of(name, self.has_adaptation)
+        self.graph = flight_graph(host_cfg)
+        self.inputs = inputs_of(name, self.graph)
+        self.phase = next(float(b["phase"]) for b in self.graph["boxes"] if b["name"] == name)
         sizes = dict(self.host.input_ports()) | dict(self.host.output_ports())
         self.preview_size = int(sizes.get("preview", wire.DEFAULT_PREVIEW_SIZE))
         self.P = float(self.host.step_period_s)
@@ -178,14 +170,10 @@ class ComponentProcess:
         self.apm_errors: OrderedDict[float, float] = OrderedDict()
         self._history: dict[str, OrderedDict[float, Any]] = {}
         self._hist_lock = threading.Lock()
-        # Controller: hover hold and pending swap.
-        hover = min(cfg["modes"], key=lambda m: abs(float(m["speed_ft_s"])))
-        self.hover_trim = np.asarray(hover["x_trim"], dtype=float)
-        self.hold_setpoint: np.ndarray | None = None
+        # Controller: a swap commanded on the bus, and the task id of the last set point.
         self.pending_controller: str | None = None
-        self.last_task_id: float | None = None
-        # Vehicle: log, latency.
-        self.log_rows: list[np.ndarray] = []
+        self.last_task_id_rx: float | None = None
+        # Vehicle: latency.
         self.state_pub_wall: OrderedDict[int, float] = OrderedDict()
         self.latency_s: list[float] = []
         self._seen_u_for: set[int] = set()
@@ -207,7 +195,7 @@ class ComponentProcess:
 
     def _phase_s(self) -> float:
         """Offset of the firing instant from the step time, simulated s."""
-        return PHASE[self.name] * (self.control_P if self.name == "adaptation" else self.P)
+        return self.phase * (self.control_P if self.name == "adaptation" else self.P)
 
     def _wire_subscriptions(self) -> None:
         b = self.bus
@@ -375,7 +363,7 @@ class ComponentProcess:
             want = str(c.get("name", ""))
             if want not in _core.CONTROLLERS:
                 return False, f"unknown controller {want!r}; one of {', '.join(_core.CONTROLLERS)}"
-            self.pending_controller = want
+            self.pending_controller = want  # handed to the host by the main loop (not thread-safe)
             return True, f"swap to {want} at the next task boundary"
         if self.name == "controller" and cmd in ("adapt", "plant_adapt"):
             what = "control" if cmd == "adapt" else "plant"
@@ -390,7 +378,7 @@ class ComponentProcess:
 
     def _on_u(self, _key: str, msg: Message) -> None:
         assert msg.values is not None
-        seq = int(msg.values[-1])
+        seq = int(wire.get(Kind.U, msg.values, "state_seq"))
         t_pub = self.state_pub_wall.get(seq)
         if t_pub is not None and seq not in self._seen_u_for:
             self._seen_u_for.add(seq)
@@ -407,7 +395,8 @@ class ComponentProcess:
             self.modes.popitem(last=False)
 
     def _on_adapt_status_log(self, _key: str, msg: Message) -> None:
-        self.apm_errors[round(msg.t_s, 6)] = wire.adapt_status_from_wire(msg.values)[0]
+        self.apm_errors[round(msg.t_s, 6)] = wire.get(Kind.ADAPT_STATUS, msg.values, "apm_error") \
+            if wire.get(Kind.ADAPT_STATUS, msg.values, "has_apm_error") > 0.5 else math.nan
         while len(self.apm_errors) > 64:
             self.apm_errors.popitem(last=False)
 
@@ -429,12 +418,13 @@ class ComponentProcess:
                 vals = r.msg.values
                 assert vals is not None
                 if kind is Kind.SETPOINT:
-                    self.last_task_id_rx = float(vals[NX])
-                    vals = vals[:NX]
+                    self.last_task_id_rx = wire.get(kind, vals, "task_id")
+                    vals = vals[wire.span(kind, "x_d")]
                 elif kind is Kind.U:
-                    vals = vals[:-1]
-                elif kind is Kind.ACM_UPDATE and vals[0] >= 1.0 and vals[0] != self._last_acm_seq:
-                    self._last_acm_seq = float(vals[0])
+                    vals = vals[wire.span(kind, "u")]
+                elif kind is Kind.ACM_UPDATE and wire.get(kind, vals, "seq") >= 1.0 \
+                        and wire.get(kind, vals, "seq") != self._last_acm_seq:
+                    self._last_acm_seq = wire.get(kind, vals, "seq")
                     self.acm_received += 1
                 if fresh or self.name != "controller" or port != "setpoint":
                     self.host.set_input(port, np.ascontiguousarray(vals, dtype=float))
@@ -469,70 +459,57 @@ class ComponentProcess:
         return "keeping the last value"
 
     def _controller_fallback(self, t: float) -> None:
-        if not self.stale["setpoint"]:
-            self.hold_setpoint = None
-            return
-        if self.hold_setpoint is None:
-            x = np.asarray(self.host.input("state"), dtype=float)
-            xd = self.hover_trim.copy()
-            xd[IX_X:IX_Z + 1] = x[IX_X:IX_Z + 1]
-            xd[IX_PSI] = x[IX_PSI]
-            self.hold_setpoint = xd
-            self.event("reconfig", f"hover hold at ({x[0]:.1f}, {x[1]:.1f}, {x[2]:.1f}) ft", t_s=t)
-        self.host.set_input("setpoint", self.hold_setpoint)
+        # The hover hold is the core's (ComponentHost.setpoint_stale); its start is an event.
+        self.host.setpoint_stale(bool(self.stale["setpoint"]))
+        self._collect_host_events()
 
     # ---------------------------------------------------------------- outputs
-    def _seq_offset(self, body: np.ndarray) -> np.ndarray:
-        if self.incarnation and body[0] >= 1.0:
+    def _seq_offset(self, kind: Kind, body: np.ndarray) -> np.ndarray:
+        seq = wire.span(kind, "seq").start
+        if self.incarnation and body[seq] >= 1.0:
             body = body.copy()
-            body[0] += self.incarnation * INCARNATION_SEQ_STRIDE
+            body[seq] += self.incarnation * INCARNATION_SEQ_STRIDE
         return body
 
     def _publish_outputs(self, t: float) -> None:
         h, b = self.host, self.bus
         if self.name == "high_level":
-            b.publish(Kind.TASK, t, self._seq_offset(np.asarray(h.output("task"))))
+            b.publish(Kind.TASK, t, self._seq_offset(Kind.TASK, np.asarray(h.output("task"))))
             if h.mission_done() and self.done_t is None:
                 self.done_t = t
                 self.event("info", "mission done: no task left", t_s=t)
         elif self.name == "mid_level":
-            sp = np.concatenate([np.asarray(h.output("setpoint")), np.asarray(h.output("task_id"))])
-            if self.k0 > 0 and not self._resumed and sp[NX] >= 0:
+            task_id = float(h.output("task_id")[0])
+            sp = wire.build(Kind.SETPOINT, x_d=np.asarray(h.output("setpoint")), task_id=task_id)
+            if self.k0 > 0 and not self._resumed and task_id >= 0:
                 self._resumed = True
-                self.event("reconfig", f"resumed task={int(sp[NX])} from the actual state; the progress "
+                self.event("reconfig", f"resumed task={int(task_id)} from the actual state; the progress "
                            "along its path before the restart is lost", t_s=t)
             b.publish(Kind.SETPOINT, t, sp)
-            b.publish(Kind.TASK_STATUS, t, self._seq_offset(np.asarray(h.output("task_status"))))
+            b.publish(Kind.TASK_STATUS, t, self._seq_offset(Kind.TASK_STATUS, np.asarray(h.output("task_status"))))
             if self.has_adaptation:
                 b.publish(Kind.PREVIEW, t, np.asarray(h.output("preview")), size=self.preview_size)
         elif self.name == "controller":
             r = self.bus.get(Kind.STATE)
             state_seq = float(r.msg.seq) if r is not None else 0.0
-            b.publish(Kind.U, t, np.concatenate([np.asarray(h.output("u")), [state_seq]]))
-            code, alpha = (float(v) for v in h.output("mode"))
-            has = math.isfinite(alpha)
-            b.publish(Kind.MODE, t, [code, 1.0 if has else 0.0, alpha if has else 0.0])
+            b.publish(Kind.U, t, wire.build(Kind.U, u=np.asarray(h.output("u")), state_seq=state_seq))
+            b.publish(Kind.MODE, t, wire.mode_to_wire(h.output("mode")))
 
     def _vehicle_step(self, t: float) -> bool:
+        # One control period with its log row: the flight monitor of the core, as in process.
         h = self.host
-        x_true = np.asarray(h.true_state(), dtype=float)
-        ok = h.step_ticks(1)
-        u_applied = np.asarray(h.output("applied_u"), dtype=float)
-        n_rest = int(round(self.P / (self.run["sim_config"]["substep_s"]))) - 1
-        ok = ok and h.step_ticks(n_rest)
         key = round(t, 6)
         sp = self.setpoints.get(key)
         if sp is None:
             r = self.bus.get(Kind.SETPOINT)
-            sp = r.msg.values if r is not None else np.concatenate([x_true, [-1.0]])
+            sp = r.msg.values if r is not None else wire.build(Kind.SETPOINT, x_d=np.asarray(h.true_state()), task_id=-1.0)
         md = self.modes.get(key)
         if md is None:
             r = self.bus.get(Kind.MODE)
-            md = r.msg.values if r is not None else np.array([0.0, 0.0, 0.0])
-        md = np.array([md[0], md[2] if md[1] > 0.5 else math.nan])
-        sat = np.asarray(h.saturated(), dtype=float)
+            md = r.msg.values if r is not None else wire.build(Kind.MODE)
         apm_error = self.apm_errors.get(key, math.nan)
-        self.log_rows.append(np.concatenate([[t], x_true, sp[:NX], u_applied, md[:2], [sp[NX]], sat, [apm_error]]))
+        ok = bool(h.vehicle_step(list(sp[wire.span(Kind.SETPOINT, "x_d")]), wire.get(Kind.SETPOINT, sp, "task_id"),
+                                 wire.mode_from_wire(md), apm_error))
         if self.has_adaptation:
             # x((k+1)P) and the input applied over the last plant step (u(k) after any
             # rate limit), stamped with the step they are the adaptation's inputs of.
@@ -550,8 +527,10 @@ class ComponentProcess:
         faulted = 1.0 if self.host.fault() is not None else 0.0
         t = self.t_global() if self.epoch is not None else 0.0
         ht = self.done_t if self.done_t is not None else t
-        body = [float(self.incarnation), t, done, faulted, float(self.bus.drops.total), *map(float, counts),
-                float(self.bus.peers())]
+        total, succeeded, failed, preempted = map(float, counts)
+        body = wire.build(Kind.HEARTBEAT, incarnation=float(self.incarnation), t_s=t, done=done, faulted=faulted,
+                          dropped=float(self.bus.drops.total), total=total, succeeded=succeeded, failed=failed,
+                          preempted=preempted, peers=float(self.bus.peers()))
         self.bus.publish(Kind.HEARTBEAT, ht, body, component=self.name)
 
     def loop(self, *, wall_limit_s: float) -> None:
@@ -632,7 +611,7 @@ class ComponentProcess:
                 self._late_port = port
                 continue
             if kind is Kind.MODE:
-                v = np.array([v[0], v[2] if v[1] > 0.5 else math.nan])
+                v = np.array(wire.mode_from_wire(v))
             vals[port] = np.ascontiguousarray(v, dtype=float)
         return worst, vals
 
@@ -694,9 +673,10 @@ class ComponentProcess:
         if not ok:
             self.event("fault", f"component stopped: {self.host.fault()}", t_s=t)
             return False
-        acm = self._seq_offset(np.asarray(self.host.output("acm_update"), dtype=float))
-        if acm[0] >= 1.0 and acm[0] != self._last_acm_seq:
-            self._last_acm_seq = float(acm[0])
+        acm = self._seq_offset(Kind.ACM_UPDATE, np.asarray(self.host.output("acm_update"), dtype=float))
+        seq = wire.get(Kind.ACM_UPDATE, acm, "seq")
+        if seq >= 1.0 and seq != self._last_acm_seq:
+            self._last_acm_seq = seq
             self.acm_update_t.append(t)
         self.bus.publish(Kind.ACM_UPDATE, t, acm)
         self.bus.publish(Kind.ADAPT_STATUS, t, wire.adapt_status_to_wire(self.host.output("status")))
@@ -719,21 +699,15 @@ class ComponentProcess:
                 self._record_if_due(now)
 
     def _maybe_swap_controller(self, t: float) -> None:
+        # A pending swap happens at the task boundary (the core's flight monitor).
         if self.name != "controller":
             return
-        tid = getattr(self, "last_task_id_rx", None)
-        if self.pending_controller is not None and tid is not None and self.last_task_id is not None \
-                and tid != self.last_task_id:
-            want, self.pending_controller = self.pending_controller, None
-            try:
-                self.host.replace_controller(want)
-                new = "idle" if tid < 0 else f"task {int(tid)}"
-                old = "idle" if self.last_task_id < 0 else f"task {int(self.last_task_id)}"
-                self.event("reconfig", f"controller swapped to {want} at the task boundary ({old} -> {new})", t_s=t)
-            except Exception as exc:  # noqa: BLE001 — a refused swap keeps the old controller
-                self.event("warning", f"controller swap to {want} refused: {exc}", t_s=t)
-        if tid is not None:
-            self.last_task_id = tid
+        want, self.pending_controller = self.pending_controller, None
+        if want is not None:
+            self.host.request_controller_swap(want)
+        if self.last_task_id_rx is not None:
+            self.host.note_task_id(self.last_task_id_rx)
+            self._collect_host_events()
 
     def _collect_host_events(self) -> None:
         for t_local, source, kind, msg in self.host.events():
@@ -784,7 +758,7 @@ class ComponentProcess:
         if self.name == "vehicle":
             rec["geofence_violated"] = bool(self.host.geofence_violated())
             rec["latency_s"] = self.latency_s
-            rows = np.vstack(self.log_rows) if self.log_rows else np.zeros((0, 41))
+            rows = np.asarray(self.host.log())
             if final:
                 np.save(self.out_dir / f"{stem}-log.npy", rows)
         rec["final"] = final

@@ -233,7 +233,7 @@ class Supervisor:
         need = len(self.components)  # the other components and the supervisor
         while True:
             ready = [n for n in self.components
-                     if n in self.heartbeats and self.heartbeats[n][0].values[9] >= need]  # type: ignore[index]
+                     if n in self.heartbeats and wire.get(Kind.HEARTBEAT, self.heartbeats[n][0].values, "peers") >= need]
             if len(ready) == len(self.components):
                 break
             for p in self.procs.values():
@@ -514,10 +514,10 @@ def _fly(sc: Any, dsg: flight.Design, cfg: dict[str, Any], ctrl: str, *, work: P
                 fault, reason = f"component lost: {', '.join(lost)}", "component lost"
                 break
             hl = sup.heartbeats.get("high_level")
-            if hl is not None and hl[0].values[2] > 0.5:  # type: ignore[index]
+            if hl is not None and wire.get(Kind.HEARTBEAT, hl[0].values, "done") > 0.5:
                 done_t, reason = float(hl[0].t_s), "mission done"
                 break
-            faulted = [n for n, (m, _) in sup.heartbeats.items() if m.values[3] > 0.5]  # type: ignore[index]
+            faulted = [n for n, (m, _) in sup.heartbeats.items() if wire.get(Kind.HEARTBEAT, m.values, "faulted") > 0.5]
             if faulted:
                 fault, reason = f"{', '.join(faulted)} faulted", "component fault"
                 break
@@ -548,16 +548,7 @@ def _fly(sc: Any, dsg: flight.Design, cfg: dict[str, Any], ctrl: str, *, work: P
     raw = np.load(work / "vehicle-0-log.npy")
     if done_t is not None:
         raw = raw[raw[:, 0] <= done_t + 1e-9]
-    labels = sup.labels
-    codes = raw[:, 32].astype(int)
-    lim = flight.vehicle_for(sc).limits()
-    log = FlightLog(
-        t_s=raw[:, 0].copy(), x=raw[:, 1:14].copy(), x_d=raw[:, 14:27].copy(), u=raw[:, 27:32].copy(),
-        mode=np.array([labels[c] if 0 <= c < len(labels) else "none" for c in codes], dtype=object),
-        task_id=raw[:, 34].astype(np.int64), alpha=raw[:, 33].copy(), saturated=raw[:, 35:40] > 0.5,
-        u_min=np.asarray(lim["min"]), u_max=np.asarray(lim["max"]),
-        apm_error=raw[:, 40].copy() if raw.shape[1] > 40 else None,
-    )
+    log = flight.log_from_rows(raw, list(sup.labels), flight.vehicle_for(sc).limits())
     events = []
     for r in records:
         events += r["events"]

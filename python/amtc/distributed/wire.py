@@ -34,88 +34,78 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-MAGIC = b"AMTC"
-WIRE_VERSION = 1
+from amtc import _core
+
+#: The layout of every kind, from the native core (``flight/wire.rs``): the one definition.
+_LAYOUT: dict[str, dict[str, Any]] = {k["name"]: k for k in _core.WIRE_KINDS}
+MAGIC: bytes = _core.WIRE_MAGIC
+WIRE_VERSION: int = _core.WIRE_VERSION
 HEADER = struct.Struct("<4sBBQdH")
 HEADER_SIZE = HEADER.size  # 24
 #: Longest JSON body of a command or acknowledgement, bytes.
 MAX_TEXT_BYTES = 65535
 
-NX, NU = 13, 5
-TASK_MSG_SIZE = 21
-STATUS_MSG_SIZE = 4
-MODE_MSG_SIZE = 3
-#: The adaptation's ACM update message (``AcmUpdateMsg::SIZE`` in ``sim.rs``).
-ACM_UPDATE_SIZE = 256
-#: The adaptation's status on the wire: ``[has_apm_error, apm_error, control_on, plant_on,
-#: frozen, acm_updates, apm_updates, frozen_events, has_alpha_target, alpha_target]`` (the
-#: port's two NaN "outside a transition" fields travel as a flag and 0).
-ADAPT_STATUS_WIRE_SIZE = 10
-#: The mid level's preview of a flight with the default horizon N = 20 (13·(N+1)).
-DEFAULT_PREVIEW_SIZE = NX * 21
+NX, NU = len(_core.STATE_NAMES), len(_core.INPUT_NAMES)
+
+
+def _code(name: str) -> int:
+    return int(_LAYOUT[name]["code"])
 
 
 class Kind(enum.IntEnum):
-    """Message kinds (the header's ``kind`` byte)."""
+    """Message kinds (the header's ``kind`` byte), codes from the native core."""
 
-    STATE = 1
-    SETPOINT = 2
-    TASK = 3
-    TASK_STATUS = 4
-    U = 5
-    MODE = 6
-    COMMAND = 7
-    ACK = 8
-    HEARTBEAT = 9
-    APPLIED_U = 10
-    PREVIEW = 11
-    ACM_UPDATE = 12
-    ADAPT_STATUS = 13
+    STATE = _code("STATE")
+    SETPOINT = _code("SETPOINT")
+    TASK = _code("TASK")
+    TASK_STATUS = _code("TASK_STATUS")
+    U = _code("U")
+    MODE = _code("MODE")
+    COMMAND = _code("COMMAND")
+    ACK = _code("ACK")
+    HEARTBEAT = _code("HEARTBEAT")
+    APPLIED_U = _code("APPLIED_U")
+    PREVIEW = _code("PREVIEW")
+    ACM_UPDATE = _code("ACM_UPDATE")
+    ADAPT_STATUS = _code("ADAPT_STATUS")
 
 
-#: Body length (f64 elements) each port kind must carry; None = text (JSON) body.
-#: ``setpoint`` = x_d (13) + the running task id; ``u`` = u (5) + the seq of the state
-#: message it was computed from (for latency measurement); ``mode`` = [code, has_alpha,
-#: alpha] (the port's NaN "no blending" becomes has_alpha 0, alpha 0); ``heartbeat`` =
-#: [incarnation, t_s, done, faulted, dropped, total, succeeded, failed, preempted, peers].
+#: The mid level's preview of a flight with the default horizon N = 20 (13·(N+1)).
+DEFAULT_PREVIEW_SIZE = NX * 21
+#: Body length (f64 elements) each port kind must carry; None = text (JSON) body. The
+#: preview's is the flight's (:data:`VARIABLE_SIZE`; :data:`DEFAULT_PREVIEW_SIZE` here).
 BODY_SIZE: dict[Kind, int | None] = {
-    Kind.STATE: NX,
-    Kind.SETPOINT: NX + 1,
-    Kind.TASK: TASK_MSG_SIZE,
-    Kind.TASK_STATUS: STATUS_MSG_SIZE,
-    Kind.U: NU + 1,
-    Kind.MODE: MODE_MSG_SIZE,
-    Kind.COMMAND: None,
-    Kind.ACK: None,
-    Kind.HEARTBEAT: 10,
-    Kind.APPLIED_U: NU,
-    Kind.PREVIEW: DEFAULT_PREVIEW_SIZE,
-    Kind.ACM_UPDATE: ACM_UPDATE_SIZE,
-    Kind.ADAPT_STATUS: ADAPT_STATUS_WIRE_SIZE,
+    k: (DEFAULT_PREVIEW_SIZE if _LAYOUT[k.name]["variable"] else _LAYOUT[k.name]["size"]) for k in Kind
 }
 #: Kinds whose body length is the flight's (a multiple of NX), passed as ``size``.
-VARIABLE_SIZE = {Kind.PREVIEW}
-
+VARIABLE_SIZE = {k for k in Kind if _LAYOUT[k.name]["variable"]}
 #: Topic (last key segment) of each kind; heartbeats are ``heartbeat/<component>``.
-TOPIC: dict[Kind, str] = {
-    Kind.STATE: "state",
-    Kind.SETPOINT: "setpoint",
-    Kind.TASK: "task",
-    Kind.TASK_STATUS: "task_status",
-    Kind.U: "u",
-    Kind.MODE: "mode",
-    Kind.COMMAND: "command",
-    Kind.ACK: "ack",
-    Kind.HEARTBEAT: "heartbeat",
-    Kind.APPLIED_U: "applied_u",
-    Kind.PREVIEW: "preview",
-    Kind.ACM_UPDATE: "acm_update",
-    Kind.ADAPT_STATUS: "adaptation_status",
-}
+TOPIC: dict[Kind, str] = {k: str(_LAYOUT[k.name]["topic"]) for k in Kind}
 #: Kinds on the wire of every flight (heartbeats aside), and those added by an
 #: adaptation process.
 BASE_KINDS = (Kind.STATE, Kind.SETPOINT, Kind.TASK, Kind.TASK_STATUS, Kind.U, Kind.MODE, Kind.COMMAND, Kind.ACK)
 ADAPTATION_KINDS = (Kind.APPLIED_U, Kind.PREVIEW, Kind.ACM_UPDATE, Kind.ADAPT_STATUS)
+
+
+def span(kind: Kind, name: str) -> slice:
+    """The values of field ``name`` of a ``kind`` body (offsets from the native core)."""
+    off, n = _LAYOUT[kind.name]["fields"][name]
+    return slice(int(off), int(off) + int(n))
+
+
+def get(kind: Kind, body: Any, name: str) -> float:
+    """The one value of field ``name`` in a ``kind`` body."""
+    return float(body[span(kind, name).start])
+
+
+def build(kind: Kind, **fields: Any) -> NDArray[np.float64]:
+    """A ``kind`` body from its named fields (missing ones are 0)."""
+    size = BODY_SIZE[kind]
+    assert size is not None
+    out = np.zeros(size)
+    for name, v in fields.items():
+        out[span(kind, name)] = v
+    return out
 
 
 def flight_kinds(adaptation: bool) -> tuple[Kind, ...]:
@@ -123,18 +113,43 @@ def flight_kinds(adaptation: bool) -> tuple[Kind, ...]:
     return BASE_KINDS + (ADAPTATION_KINDS if adaptation else ())
 
 
-def adapt_status_to_wire(status: Any) -> list[float]:
-    """The adaptation's ``status`` port (8, NaN fields) as its wire body (10, finite)."""
-    s = [float(v) for v in status]
-    ae, at = s[0], s[7]
-    return [1.0 if math.isfinite(ae) else 0.0, ae if math.isfinite(ae) else 0.0, *s[1:7],
-            1.0 if math.isfinite(at) else 0.0, at if math.isfinite(at) else 0.0]
+#: The adaptation's ``status`` port, in order: the wire carries each NaN-able field as a
+#: ``has_<field>`` flag and a value.
+_ADAPT_PORT = ("apm_error", "control_on", "plant_on", "frozen", "acm_updates", "apm_updates", "frozen_events",
+               "alpha_target")
+_OPTIONAL = ("apm_error", "alpha_target")
+
+
+def adapt_status_to_wire(status: Any) -> NDArray[np.float64]:
+    """The adaptation's ``status`` port (NaN fields) as its wire body (finite)."""
+    fields: dict[str, float] = {}
+    for name, v in zip(_ADAPT_PORT, (float(x) for x in status)):
+        if name in _OPTIONAL:
+            fields["has_" + name] = 1.0 if math.isfinite(v) else 0.0
+            v = v if math.isfinite(v) else 0.0
+        fields[name] = v
+    return build(Kind.ADAPT_STATUS, **fields)
 
 
 def adapt_status_from_wire(body: Any) -> list[float]:
-    """Inverse of :func:`adapt_status_to_wire` (the port's 8 values, NaN restored)."""
-    b = [float(v) for v in body]
-    return [b[1] if b[0] > 0.5 else math.nan, *b[2:8], b[9] if b[8] > 0.5 else math.nan]
+    """Inverse of :func:`adapt_status_to_wire` (the port's values, NaN restored)."""
+    k = Kind.ADAPT_STATUS
+    return [get(k, body, n) if n not in _OPTIONAL or get(k, body, "has_" + n) > 0.5 else math.nan
+            for n in _ADAPT_PORT]
+
+
+def mode_to_wire(mode: Any) -> NDArray[np.float64]:
+    """The controller's ``mode`` port ``[code, α]`` (α NaN outside a transition) as its
+    wire body (a flag and α, finite)."""
+    code, alpha = float(mode[0]), float(mode[1])
+    finite = math.isfinite(alpha)
+    return build(Kind.MODE, code=code, has_alpha=1.0 if finite else 0.0, alpha=alpha if finite else 0.0)
+
+
+def mode_from_wire(body: Any) -> list[float]:
+    """Inverse of :func:`mode_to_wire`: ``[code, α]``."""
+    k = Kind.MODE
+    return [get(k, body, "code"), get(k, body, "alpha") if get(k, body, "has_alpha") > 0.5 else math.nan]
 KIND_OF_TOPIC: dict[str, Kind] = {v: k for k, v in TOPIC.items()}
 
 

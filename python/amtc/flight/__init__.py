@@ -27,10 +27,10 @@ from amtc.flight.metrics import (
     write_log_csv,
     write_summary_json,
 )
-from amtc.scenario import PLANT_STEP_S, STATE_NAMES, ModeSpec, Scenario, load_scenario
+from amtc.scenario import PLANT_STEP_S, ModeSpec, Scenario, load_scenario
+from amtc.schema import ACTUATOR_NAMES, IX, LOG_INDEX, POS, STATE_NAMES, log_columns
 
-NX, NU = 13, 5
-IX_VX = 6
+NX = len(STATE_NAMES)
 
 #: A mode's membership width on forward speed is chosen so that μ = 0.5 one third of the
 #: way to its nearest neighbour: regions μ ≥ 0.5 then never overlap, and the middle third
@@ -119,7 +119,7 @@ def default_sigma(modes: list[ModeSpec]) -> list[np.ndarray]:
         sigma = np.zeros(NX)
         others = np.abs(np.delete(speeds, i) - speeds[i])
         gap = float(np.min(others)) if others.size else 20.0
-        sigma[IX_VX] = np.sqrt(np.log(2.0)) / (MEMBERSHIP_FRACTION * gap)
+        sigma[IX["VX"]] = np.sqrt(np.log(2.0)) / (MEMBERSHIP_FRACTION * gap)
         if m.sigma:
             for key, value in m.sigma.items():
                 sigma[STATE_NAMES.index(key)] = value
@@ -339,7 +339,7 @@ def sim_config(
     start = scenario.start
     start_trim = design.trim(start.speed_ft_s, heading_deg=start.heading_deg, vehicle=heli)
     x0 = start_trim.x.copy()
-    x0[0:3] = start.position_ned_ft
+    x0[POS] = start.position_ned_ft
     turb = scenario.wind.turbulence
     turb_seed = int(seed) if seed is not None else int(turb.seed)
     replans = []
@@ -449,6 +449,26 @@ def _events(raw: list[tuple[float, str, str, str]]) -> list[dict[str, Any]]:
     return out
 
 
+def log_from_rows(raw: np.ndarray, labels: list[str], limits: dict[str, Any]) -> FlightLog:
+    """A :class:`FlightLog` from the flight monitor's rows (columns by name, ``LOG_COLUMNS``),
+    the flight's mode labels and the vehicle's actuator limits."""
+    ix = LOG_INDEX
+    codes = raw[:, ix["mode"]].astype(int)
+    return FlightLog(
+        t_s=raw[:, ix["t_s"]].copy(),
+        x=raw[:, log_columns("", STATE_NAMES)].copy(),
+        x_d=raw[:, log_columns("xd_", STATE_NAMES)].copy(),
+        u=raw[:, log_columns("u_", ACTUATOR_NAMES)].copy(),
+        mode=np.array([labels[c] if 0 <= c < len(labels) else "none" for c in codes], dtype=object),
+        task_id=raw[:, ix["task_id"]].astype(np.int64),
+        alpha=raw[:, ix["alpha"]].copy(),
+        saturated=raw[:, log_columns("sat_", tuple(str(i) for i in range(len(ACTUATOR_NAMES))))] > 0.5,
+        u_min=np.asarray(limits["min"]),
+        u_max=np.asarray(limits["max"]),
+        apm_error=raw[:, ix["apm_error"]].copy(),
+    )
+
+
 def _longest_run_s(flags: np.ndarray, dt: float) -> float:
     best = run = 0
     for f in flags:
@@ -521,24 +541,7 @@ def fly(
             progress(min(sim.time_s, total), total)
     wall = time.perf_counter() - wall0
 
-    raw = np.asarray(sim.log())
-    labels = sim.mode_labels()
-    codes = raw[:, 32].astype(int)
-    heli = vehicle_for(sc)
-    lim = heli.limits()
-    log = FlightLog(
-        t_s=raw[:, 0].copy(),
-        x=raw[:, 1:14].copy(),
-        x_d=raw[:, 14:27].copy(),
-        u=raw[:, 27:32].copy(),
-        mode=np.array([labels[c] if 0 <= c < len(labels) else "none" for c in codes], dtype=object),
-        task_id=raw[:, 34].astype(np.int64),
-        alpha=raw[:, 33].copy(),
-        saturated=raw[:, 35:40] > 0.5,
-        u_min=np.asarray(lim["min"]),
-        u_max=np.asarray(lim["max"]),
-        apm_error=raw[:, 40].copy(),
-    )
+    log = log_from_rows(np.asarray(sim.log()), list(sim.mode_labels()), vehicle_for(sc).limits())
     events = _events(sim.events())
     summary = flight_summary(
         sc,

@@ -16,13 +16,16 @@
 use std::any::Any;
 
 use crate::error::{AmtcError, Result};
-use crate::mission::{Geofence, Mission, ReplanHow};
+use crate::mission::{Mission, ReplanHow};
 use crate::runtime::{
     restore_clone, snapshot_clone, Component, ComponentStatus, Connection, EventKind, Graph, GraphBuilder,
     GraphConfig, Inputs, OutputId, Outputs, PortSpec, StepContext,
 };
-use crate::flight::{AdaptationCounts, AdaptationMechanism, AdaptationSwitch, ControllerBox, FlightParts, HighLevel, ScheduledReplan, SimConfig};
-use crate::state::{ix, Vec3, NU};
+use crate::flight::{
+    stale_setpoint_hover_hold, AdaptationCounts, AdaptationMechanism, AdaptationSwitch, ControllerBox, FlightMonitor,
+    FlightParts, HighLevel, ScheduledReplan, SimConfig, StepSignals, LOG_WIDTH,
+};
+use crate::state::{ix, State, NU, NX};
 
 /// Name of the bridge node inside a host graph.
 pub const BRIDGE_NAME: &str = "bridge";
@@ -87,12 +90,16 @@ pub struct ComponentHost {
     outputs: Vec<(PortInfo, OutputId)>,
     period_ticks: u32,
     step_ticks: u32,
-    /// Vehicle only: position-limit flags OR-ed over the last [`ComponentHost::step`].
-    saturated: [bool; NU],
+    /// The flight monitor (the same code as the in-process simulation's): the vehicle's
+    /// log rows, saturation and geofence, the controller's swaps at task boundaries.
+    monitor: FlightMonitor,
     id_status: Option<OutputId>,
     id_true_state: Option<OutputId>,
-    geofence: Option<(Geofence, Vec3)>,
-    geofence_violated: bool,
+    id_applied_u: Option<OutputId>,
+    /// Vehicle only: the log rows, [`LOG_WIDTH`] values each.
+    log: Vec<f64>,
+    /// Controller only: the hover-hold set point while the set point is stale.
+    hold_setpoint: Option<State>,
     fault: Option<String>,
     events: Vec<(f64, String, String, String)>,
 }
@@ -146,15 +153,16 @@ impl ComponentHost {
         }
         let is_vehicle = name == "vehicle";
         let step_ticks = if is_vehicle { parts.control_ticks } else { period_ticks };
-        let (id_status, id_true_state, geofence) = if is_vehicle {
+        let (id_status, id_true_state, id_applied_u) = if is_vehicle {
             (
                 Some(graph.output_id("vehicle.status")?),
                 Some(graph.output_id("vehicle.true_state")?),
-                Some((parts.mission.geofence, parts.start_pos)),
+                Some(graph.output_id("vehicle.applied_u")?),
             )
         } else {
             (None, None, None)
         };
+        let monitor = FlightMonitor::new(&parts)?;
         Ok(ComponentHost {
             name: name.to_string(),
             graph,
@@ -163,11 +171,12 @@ impl ComponentHost {
             outputs,
             period_ticks,
             step_ticks,
-            saturated: [false; NU],
+            monitor,
             id_status,
             id_true_state,
-            geofence,
-            geofence_violated: false,
+            id_applied_u,
+            log: Vec::new(),
+            hold_setpoint: None,
             fault: None,
             events: Vec::new(),
         })
@@ -250,16 +259,10 @@ impl ComponentHost {
         if self.fault.is_some() {
             return false;
         }
-        if n > 0 && self.graph.tick().is_multiple_of(u64::from(self.step_ticks)) {
-            self.saturated = [false; NU];
-        }
         for _ in 0..n {
             let report = self.graph.step_tick();
             if let Some(id) = self.id_status {
-                let st = self.graph.output_by_id(id);
-                for (i, s) in self.saturated.iter_mut().enumerate() {
-                    *s |= st.get(i).is_some_and(|v| *v > 0.5);
-                }
+                self.monitor.on_plant_step(self.graph.output_by_id(id));
             }
             if report.status.is_fault() {
                 self.fault = Some(format!("{} faulted ({:?}) at t = {:.3} s", self.name, report.status, self.graph.time_s()));
@@ -273,19 +276,116 @@ impl ComponentHost {
     }
 
     fn check_geofence(&mut self) {
-        let (Some((fence, center)), Some(id)) = (&self.geofence, self.id_true_state) else { return };
-        if self.geofence_violated {
-            return;
+        let Some(id) = self.id_true_state else { return };
+        if let Some(why) = self.monitor.check_geofence(self.graph.output_by_id(id)) {
+            self.graph.push_event("simulation", EventKind::Fault, why);
         }
-        let x = self.graph.output_by_id(id);
-        if x.len() <= ix::Z {
-            return;
+    }
+
+    /// Vehicle only: one control period as the in-process flight runs it — the first
+    /// plant step, the log row of the step (the state at its start, the set point and
+    /// mode the controller flew, the input the plant applied, the saturation since the
+    /// last row, the adaptation's APM error; [`FlightMonitor::log_row`]), then the rest of
+    /// the period. `setpoint` is the mid level's (13 values, or 14 with the task id last;
+    /// `task_id` wins when given), `mode` the controller's `[code, α]`.
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] when this host is not the vehicle or a slice is too short.
+    pub fn vehicle_step(&mut self, setpoint: &[f64], task_id: f64, mode: &[f64], apm_error: f64) -> Result<bool> {
+        let (Some(id_x), Some(id_u)) = (self.id_true_state, self.id_applied_u) else {
+            return Err(AmtcError::config("host", "vehicle_step", &self.name, "this host does not run the vehicle"));
+        };
+        if setpoint.len() < NX || mode.len() < 2 {
+            return Err(AmtcError::config("host", "vehicle_step", setpoint.len(), "set point of 13 and mode of 2 values"));
         }
-        let p = Vec3::new(x[ix::X], x[ix::Y], x[ix::Z]);
-        if let Some(why) = fence.violation(center, &p) {
-            self.geofence_violated = true;
-            self.graph.push_event("simulation", EventKind::Fault, format!("geofence: {why}"));
+        let mut x = State::zeros();
+        x.copy_from_slice(self.graph.output_by_id(id_x));
+        let t_s = self.graph.time_s();
+        let ok = self.step_ticks_n(1);
+        let mut row = [0.0; LOG_WIDTH];
+        let signals = StepSignals {
+            t_s,
+            x: x.as_slice(),
+            x_d: &setpoint[..NX],
+            applied_u: self.graph.output_by_id(id_u),
+            mode,
+            task_id,
+            apm_error,
+        };
+        self.monitor.log_row(&signals, &mut row);
+        self.log.extend_from_slice(&row);
+        let rest = self.step_ticks.saturating_sub(1);
+        Ok(ok && self.step_ticks_n(rest))
+    }
+
+    /// Vehicle only: the log rows so far, [`LOG_WIDTH`] values each, row-major.
+    pub fn log(&self) -> &[f64] {
+        &self.log
+    }
+
+    /// Controller only: the set point input has gone stale (`true`) or is fresh again.
+    /// While stale the controller flies a hover hold at the position and heading where it
+    /// went stale ([`stale_setpoint_hover_hold`]); the hold's start is an event.
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] when this host is not the controller.
+    pub fn setpoint_stale(&mut self, stale: bool) -> Result<()> {
+        if self.graph.component::<ControllerBox>(&self.name).is_none() {
+            return Err(AmtcError::config("host", "setpoint_stale", &self.name, "this host does not run the controller box"));
         }
+        if !stale {
+            self.hold_setpoint = None;
+            return Ok(());
+        }
+        let hold = match self.hold_setpoint {
+            Some(h) => h,
+            None => {
+                let x: Vec<f64> = self.input("state").map(<[f64]>::to_vec).unwrap_or_default();
+                if x.len() != NX {
+                    return Ok(());
+                }
+                let h = stale_setpoint_hover_hold(&self.parts.hover_trim(), &x);
+                self.hold_setpoint = Some(h);
+                self.graph.push_event(
+                    "host",
+                    EventKind::Reconfig,
+                    format!("hover hold at ({:.1}, {:.1}, {:.1}) ft", x[ix::X], x[ix::Y], x[ix::Z]),
+                );
+                h
+            }
+        };
+        self.set_input("setpoint", hold.as_slice())
+    }
+
+    /// Controller only: a swap to `controller` requested (a bus command); it happens at
+    /// the next task boundary ([`ComponentHost::note_task_id`]).
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] when this host is not the controller or the name is unknown.
+    pub fn request_controller_swap(&mut self, controller: &str) -> Result<()> {
+        if self.graph.component::<ControllerBox>(&self.name).is_none() {
+            return Err(AmtcError::config("host", "controller", &self.name, "this host does not run the controller box"));
+        }
+        self.parts.controller_impl(controller)?;
+        self.monitor.request_swap(controller);
+        Ok(())
+    }
+
+    /// Controller only: the task id that came with the set point; a change with a swap
+    /// pending carries the swap out (bumpless, [`ComponentHost::replace_controller`]).
+    pub fn note_task_id(&mut self, task_id: f64) {
+        let old = self.monitor.snapshot().last_task_id;
+        let Some(want) = self.monitor.task_boundary_swap(task_id) else { return };
+        let label = |t: f64| if t < 0.0 { "idle".to_string() } else { format!("task {}", t as i64) };
+        let (kind, msg) = match self.replace_controller(&want) {
+            Ok(()) => (
+                EventKind::Reconfig,
+                format!("controller swapped to {want} at the task boundary ({} -> {})", label(old), label(task_id)),
+            ),
+            Err(e) => (EventKind::Warning, format!("controller swap to {want} refused: {e}")),
+        };
+        self.graph.push_event("host", kind, msg);
+        self.collect_events();
     }
 
     fn collect_events(&mut self) {
@@ -307,12 +407,12 @@ impl ComponentHost {
 
     /// Vehicle: actuators at a position limit during the last [`ComponentHost::step`].
     pub fn saturated(&self) -> [bool; NU] {
-        self.saturated
+        self.monitor.saturated()
     }
 
     /// Vehicle: the true state left the geofence at some point.
     pub fn geofence_violated(&self) -> bool {
-        self.geofence_violated
+        self.monitor.geofence_violated()
     }
 
     /// High level: the planner has no task left.

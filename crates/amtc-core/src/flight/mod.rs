@@ -29,14 +29,15 @@ use crate::plant::vehicle::VehicleParams;
 use crate::plant::wind::{Dryden, WindModel};
 use crate::plant::{Helicopter, PlantConfig, SimulatedVehicle};
 use crate::runtime::{
-    restore_clone, snapshot_clone, Component, ComponentStatus, Connection, EventKind, Graph, GraphBuilder,
-    GraphConfig, GraphSnapshot, InitContext, Inputs, OutputId, Outputs, PortSpec, StepContext,
+    restore_clone, snapshot_clone, Component, ComponentStatus, Connection, EventKind, Graph,
+    FactoryContext, GraphConfig, GraphSnapshot, InitContext, Inputs, OutputId, Outputs, PortSpec, StepContext,
 };
 use crate::state::{all_finite, ix, Input, State, Vec3, NU, NX, STATE_NAMES};
 use crate::trajectory::{TrajectoryConfig, TrajectoryGenerator, TrimSchedule};
 
 mod config;
 mod controller_box;
+mod graph;
 mod high_level;
 pub mod hold;
 pub mod host;
@@ -45,9 +46,11 @@ mod mid_level;
 mod monitor;
 mod simulation;
 mod vehicle_link;
+pub mod wire;
 
 pub use config::*;
 pub use controller_box::*;
+pub use graph::*;
 pub use high_level::*;
 pub use hold::*;
 pub use messages::*;

@@ -203,20 +203,39 @@ impl FlightMonitor {
                 act.swaps_requested.push(name.clone());
                 st.pending_swap = Some(name);
             }
-            let boundary = s.task_id != st.last_task_id && !st.last_task_id.is_nan();
-            st.last_task_id = s.task_id;
-            if boundary {
-                act.swap_controller = st.pending_swap.take();
-            }
+            act.swap_controller = self.task_boundary_swap(s.task_id);
         }
-        if !self.state.geofence_violated {
-            let p = Vec3::new(s.x[ix::X], s.x[ix::Y], s.x[ix::Z]);
-            if let Some(why) = self.geofence.violation(&self.fence_center, &p) {
-                self.state.geofence_violated = true;
-                act.geofence_breach = Some(format!("geofence: {why}"));
-            }
-        }
+        act.geofence_breach = self.check_geofence(s.x);
         act
+    }
+
+    /// Request a controller swap from outside the schedule (a bus command): it waits for
+    /// the next task boundary, as a scheduled one does.
+    pub fn request_swap(&mut self, controller: &str) {
+        self.state.pending_swap = Some(controller.to_string());
+    }
+
+    /// The swap to carry out now, if `task_id` starts a new task and one is pending.
+    pub fn task_boundary_swap(&mut self, task_id: f64) -> Option<String> {
+        let st = &mut self.state;
+        let boundary = task_id != st.last_task_id && !st.last_task_id.is_nan();
+        st.last_task_id = task_id;
+        if boundary {
+            st.pending_swap.take()
+        } else {
+            None
+        }
+    }
+
+    /// The geofence breach of state `x`, the first time only.
+    pub fn check_geofence(&mut self, x: &[f64]) -> Option<String> {
+        if self.state.geofence_violated || x.len() <= ix::Z {
+            return None;
+        }
+        let p = Vec3::new(x[ix::X], x[ix::Y], x[ix::Z]);
+        let why = self.geofence.violation(&self.fence_center, &p)?;
+        self.state.geofence_violated = true;
+        Some(format!("geofence: {why}"))
     }
 
     /// The vehicle left the geofence at some point.

@@ -37,48 +37,7 @@ pub struct Simulation {
     pub(crate) labels: ModeLabels,
     pub(crate) finished: bool,
     /// The validated flight (to build a swapped-in controller).
-    pub(crate) parts: FlightParts,
-}
-
-/// Default connections of the flight graph.
-pub fn default_connections() -> Vec<Connection> {
-    [
-        ("vehicle.state", "high_level.state"),
-        ("mid_level.task_status", "high_level.task_status"),
-        ("vehicle.state", "mid_level.state"),
-        ("high_level.task", "mid_level.task"),
-        ("vehicle.state", "controller.state"),
-        ("mid_level.setpoint", "controller.setpoint"),
-        ("controller.u", "vehicle.u"),
-    ]
-    .into_iter()
-    .map(|(a, b)| Connection::new(a, b))
-    .collect()
-}
-
-/// Names of the flight graph's components, in firing order (the adaptation mechanism,
-/// [`ADAPTATION`], joins them between `controller` and `vehicle` when the flight has one:
-/// see [`FlightParts::components`]).
-pub const COMPONENTS: [&str; 4] = ["high_level", "mid_level", "controller", "vehicle"];
-
-/// Name of the adaptation mechanism component.
-pub const ADAPTATION: &str = "adaptation";
-
-/// Connections of the adaptation mechanism (added when the flight has one). State and
-/// applied actuators come from the vehicle (feedback: x(k) and u(k−1) at tick k), the
-/// preview and the mode from this tick's mid level and controller; `acm_update` goes back
-/// to the controller (feedback: applied at the next control step).
-pub fn adaptation_connections() -> Vec<Connection> {
-    [
-        ("vehicle.state", "adaptation.state"),
-        ("vehicle.applied_u", "adaptation.applied_u"),
-        ("mid_level.preview", "adaptation.preview"),
-        ("controller.mode", "adaptation.mode"),
-        ("adaptation.acm_update", "controller.acm_update"),
-    ]
-    .into_iter()
-    .map(|(a, b)| Connection::new(a, b))
-    .collect()
+    pub(crate) parts: std::sync::Arc<FlightParts>,
 }
 
 /// The validated pieces of a flight, from which each component can be built on its own
@@ -165,6 +124,13 @@ impl FlightParts {
             parts.component(name)?;
         }
         Ok(parts)
+    }
+
+    /// The trim state of the slowest mode (the hover), heading 0: what a controller
+    /// holds when its set point goes stale ([`stale_setpoint_hover_hold`]).
+    pub fn hover_trim(&self) -> State {
+        let hover = self.cfg.modes.iter().min_by(|a, b| a.speed_ft_s.abs().total_cmp(&b.speed_ft_s.abs()));
+        hover.map(|m| State::from_column_slice(&m.x_trim)).unwrap_or(self.x0)
     }
 
     /// True when the flight has an adaptation mechanism: the `amtc` controller with at
@@ -293,19 +259,10 @@ impl Simulation {
     /// # Errors
     /// [`AmtcError::Config`] for any invalid part (vehicle file, mission, design, rates).
     pub fn new(cfg: &SimConfig) -> Result<Simulation> {
-        let parts = FlightParts::new(cfg)?;
+        let parts = std::sync::Arc::new(FlightParts::new(cfg)?);
         let base = parts.base_dt_s;
         let control_ticks = parts.control_ticks;
-        let mut b = GraphBuilder::new();
-        b.source_name(cfg.name.clone());
-        let mut connections = default_connections();
-        for name in parts.components() {
-            b.add_boxed(name, parts.component(name)?);
-        }
-        if parts.has_adaptation() {
-            connections.extend(adaptation_connections());
-        }
-        let graph = b.build(&GraphConfig::new(base, connections))?;
+        let graph = flight_registry(&parts)?.build_graph(&parts.graph_config(), &cfg.name)?;
         let labels = parts.labels.clone();
         let monitor = FlightMonitor::new(&parts)?;
         let max_ticks = (cfg.duration_limit_s / base).ceil() as u64;

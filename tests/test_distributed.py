@@ -25,6 +25,7 @@ from amtc import _core, flight
 from amtc.distributed import Kill, command, fly_distributed, wire
 from amtc.distributed.wire import Kind, WireError
 from amtc.scenario import load_scenario, parse_scenario
+from amtc.schema import POS
 
 import zenoh  # noqa: F401 — a dependency of amtc: its absence is an error, not a skip
 
@@ -255,6 +256,23 @@ def test_distributed_hover_short_matches_in_process(tmp_path: Any, short_design:
     for f in ("log.csv", "events.csv", "summary.json"):
         assert (tmp_path / f).is_file()
     assert s["distributed"]["dropped_total"] == 0
+    # One flight monitor (the core's, in both): the same columns on the same time grid,
+    # and rows that agree wherever the messages were on time — to round-off over the
+    # first task (a state message late by a period changes a hover's state by ~1e-17
+    # only), within a few feet after the task hand-overs, whose timing the wall clock sets.
+    a, b = in_process.log, res.log
+    n = min(len(a), len(b))
+    assert n > 0.95 * len(a)
+    assert np.array_equal(a.t_s[:n], b.t_s[:n])
+    first = np.flatnonzero(a.task_id[:n] != a.task_id[0])[0]
+    assert first > 100
+    assert np.allclose(a.x[:first], b.x[:first], rtol=0, atol=1e-6)
+    assert np.allclose(a.x_d[:first], b.x_d[:first], rtol=0, atol=1e-6)
+    assert np.allclose(a.u[:first], b.u[:first], rtol=0, atol=1e-9)
+    assert (a.mode[:first] == b.mode[:first]).all() and (a.saturated[:n] == b.saturated[:n]).all()
+    assert list(np.unique(a.task_id)) == list(np.unique(b.task_id))
+    pos_gap = np.max(np.linalg.norm(a.x[:n, POS] - b.x[:n, POS], axis=1))
+    assert pos_gap < 5.0, pos_gap
 
 
 def test_bad_messages_on_every_key_are_dropped_and_counted(tmp_path: Any, short_design: flight.Design,

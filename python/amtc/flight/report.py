@@ -31,6 +31,7 @@ from matplotlib.patches import Patch  # noqa: E402
 from numpy.typing import ArrayLike  # noqa: E402
 
 from amtc.flight.metrics import ACTUATOR_NAMES, FlightLog, wrap_pi  # noqa: E402
+from amtc.schema import IX, POS  # noqa: E402
 
 __all__ = ["ADAPTATION_PLOT", "PLOTS", "write_report"]
 
@@ -64,8 +65,8 @@ def _plot_path3d(log: FlightLog, plan_ned_ft: np.ndarray | None, path: Path) -> 
     fig = plt.figure(figsize=(8, 6.5))
     ax = fig.add_subplot(projection="3d")
     # North, east, altitude (−z): the picture a pilot expects, not z-down.
-    n, e, h = log.x[:, 0], log.x[:, 1], -log.x[:, 2]
-    nd, ed, hd = log.x_d[:, 0], log.x_d[:, 1], -log.x_d[:, 2]
+    n, e, h = log.x[:, IX["X"]], log.x[:, IX["Y"]], -log.x[:, IX["Z"]]
+    nd, ed, hd = log.x_d[:, IX["X"]], log.x_d[:, IX["Y"]], -log.x_d[:, IX["Z"]]
     ax.plot(n, e, h, "-", color="tab:blue", lw=1.5, label="flown")
     ax.plot(nd, ed, hd, "--", color="tab:orange", lw=1.2, label="set point")
     if plan_ned_ft is not None and len(plan_ned_ft):
@@ -101,7 +102,7 @@ def _plot_path3d(log: FlightLog, plan_ned_ft: np.ndarray | None, path: Path) -> 
 
 
 def _plot_position_error(log: FlightLog, path: Path) -> None:
-    err = log.x_d[:, 0:3] - log.x[:, 0:3]
+    err = log.x_d[:, POS] - log.x[:, POS]
     fig, (ax0, ax1) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     ax0.plot(log.t_s, np.linalg.norm(err, axis=1), color="k", lw=1.2)
     ax0.set_ylabel("‖e‖ 3-D [ft]")
@@ -131,8 +132,8 @@ def _plot_speed(log: FlightLog, path: Path) -> None:
 def _plot_heading(log: FlightLog, path: Path) -> None:
     # Unwrap the command, then draw the actual heading as command − wrapped error, so the
     # two curves stay together across ±180° instead of jumping by 360°.
-    psi_d = np.unwrap(log.x_d[:, 5]) if len(log) else log.x_d[:, 5]
-    psi = psi_d - wrap_pi(log.x_d[:, 5] - log.x[:, 5])
+    psi_d = np.unwrap(log.x_d[:, IX["PSI"]]) if len(log) else log.x_d[:, IX["PSI"]]
+    psi = psi_d - wrap_pi(log.x_d[:, IX["PSI"]] - log.x[:, IX["PSI"]])
     fig, ax = plt.subplots(figsize=(9, 4))
     ax.plot(log.t_s, np.degrees(psi), color="tab:blue", label="actual ψ")
     ax.plot(log.t_s, np.degrees(psi_d), "--", color="tab:orange", label="commanded ψ_d")
@@ -209,8 +210,8 @@ def _plot_actuators(log: FlightLog, path: Path) -> None:
 
 def _plot_rotor(log: FlightLog, path: Path) -> None:
     fig, ax = plt.subplots(figsize=(9, 4))
-    ax.plot(log.t_s, log.x[:, 12], color="tab:blue", label="actual Ω")
-    ax.plot(log.t_s, log.x_d[:, 12], "--", color="tab:orange", label="set point Ω_d")
+    ax.plot(log.t_s, log.x[:, IX["RPM"]], color="tab:blue", label="actual Ω")
+    ax.plot(log.t_s, log.x_d[:, IX["RPM"]], "--", color="tab:orange", label="set point Ω_d")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("rotor speed [rpm]")
     ax.legend(loc="upper right")

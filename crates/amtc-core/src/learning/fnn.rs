@@ -13,8 +13,8 @@
 //! holding `a_r·j`: so [`Rls`] trains Θ (per sample, [`FnnRls`]) and least squares fits it
 //! in batch ([`Fnn::train_batch`]). Premises are fixed from data ([`Fnn::from_data`]).
 //!
-//! Evaluation needs no scratch: `eval`, `regressor` and `jacobian` take `&self`, recompute
-//! the log firing strengths in each pass instead of storing them, and allocate nothing.
+//! Evaluation needs no heap scratch: `eval`, `regressor` and `jacobian` take `&self` and
+//! allocate nothing (`jacobian` computes the firing strengths once per call, on the stack).
 
 use crate::error::{AmtcError, Result};
 use crate::learning::rls::{Rls, RlsStatus};
@@ -22,6 +22,12 @@ use nalgebra::{DMatrix, Dim, Matrix, StorageMut};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
+
+/// Largest number of rules, inputs and outputs for which [`Fnn::jacobian`] holds the
+/// firing strengths on the stack (larger nets take a slower path).
+pub const JAC_STACK: usize = 64;
+/// Largest rules × outputs for which [`Fnn::jacobian`] holds the consequents on the stack.
+pub const JAC_STACK_CONSEQUENTS: usize = 512;
 
 /// Scaled distances are clamped here before squaring so ℓ never overflows to −∞.
 const D_CLAMP: f64 = 1e150;
@@ -363,7 +369,11 @@ impl Fnn {
     /// shape, e.g. `SMatrix<f64, 13, 18>`), including the dependence of the normalized
     /// firing strengths on x:
     /// `J_kj = Σ_r w̄_r [a_rkj + (f_rk − y_k) ∂ℓ_r/∂x_j]`, `∂ℓ_r/∂x_j = −(x_j − c_rj)/σ_rj²`.
-    /// Allocation-free (recomputes w̄ per output instead of storing it).
+    /// Allocation-free: the firing strengths are computed once per call into a stack
+    /// buffer (nets of up to [`JAC_STACK`] rules, inputs and outputs and
+    /// [`JAC_STACK_CONSEQUENTS`] rules × outputs; larger ones take a slower path that
+    /// recomputes them per output). Both paths sum each element in the
+    /// same order and give the same bits.
     pub fn jacobian<R: Dim, C: Dim, S: StorageMut<f64, R, C>>(
         &self,
         x: &[f64],
@@ -377,10 +387,72 @@ impl Fnn {
         if jac.nrows() != m || jac.ncols() != n {
             return FnnStatus::DimensionMismatch;
         }
+        let nr = self.n_rules();
+        if nr > JAC_STACK || n > JAC_STACK || m > JAC_STACK || nr * m > JAC_STACK_CONSEQUENTS {
+            self.jacobian_unbuffered(x, jac);
+            return FnnStatus::Ok;
+        }
         let lmax = self.max_log_firing(x);
-        let sum: f64 = (0..self.n_rules())
-            .map(|r| (self.log_firing(r, x) - lmax).exp())
-            .sum();
+        let mut wbar = [0.0; JAC_STACK];
+        let wbar = &mut wbar[..nr];
+        let mut sum = 0.0;
+        for (r, w) in wbar.iter_mut().enumerate() {
+            *w = (self.log_firing(r, x) - lmax).exp();
+            sum += *w;
+        }
+        for w in wbar.iter_mut() {
+            *w /= sum;
+        }
+        // f_rk for all rules and outputs (column-major m × nr), y_k = Σ_r w̄_r f_rk
+        let mut f = [0.0; JAC_STACK_CONSEQUENTS];
+        let mut y = [0.0; JAC_STACK];
+        let y = &mut y[..m];
+        for (r, &w) in wbar.iter().enumerate() {
+            let fr = &mut f[r * m..(r + 1) * m];
+            for (k, (fk, yk)) in fr.iter_mut().zip(y.iter_mut()).enumerate() {
+                *fk = self.consequent(r, k, x);
+                *yk += w * *fk;
+            }
+        }
+        jac.fill(0.0);
+        let theta = self.consequents.as_slice();
+        let p = self.consequents.nrows();
+        let mut dl = [0.0; JAC_STACK];
+        let dl = &mut dl[..n];
+        for (r, &w) in wbar.iter().enumerate() {
+            if w == 0.0 {
+                continue;
+            }
+            for (j, d) in dl.iter_mut().enumerate() {
+                let iw = self.inv_width[(r, j)];
+                *d = -(x[j] - self.centres[(r, j)]) * iw * iw;
+            }
+            let base = r * (n + 1) + 1;
+            let fr = &f[r * m..(r + 1) * m];
+            for (k, (&fk, &yk)) in fr.iter().zip(y.iter()).enumerate() {
+                let dev = fk - yk;
+                let a = &theta[k * p + base..k * p + base + n];
+                for (j, (&akj, &dlj)) in a.iter().zip(dl.iter()).enumerate() {
+                    jac[(k, j)] += w * (akj + dev * dlj);
+                }
+            }
+        }
+        FnnStatus::Ok
+    }
+
+    /// The Jacobian with w̄ recomputed per output (no buffer; any size), for nets above
+    /// [`JAC_STACK`]. Same sums in the same order as the buffered path.
+    fn jacobian_unbuffered<R: Dim, C: Dim, S: StorageMut<f64, R, C>>(
+        &self,
+        x: &[f64],
+        jac: &mut Matrix<f64, R, C, S>,
+    ) {
+        let (n, m) = (self.n_in(), self.n_out());
+        let lmax = self.max_log_firing(x);
+        let mut sum = 0.0;
+        for r in 0..self.n_rules() {
+            sum += (self.log_firing(r, x) - lmax).exp();
+        }
         jac.fill(0.0);
         for k in 0..m {
             let mut yk = 0.0;
@@ -401,7 +473,6 @@ impl Fnn {
                 }
             }
         }
-        FnnStatus::Ok
     }
 
     /// Place premises from training inputs `x_data` (N × n_in, one sample per row) by

@@ -261,3 +261,157 @@ fn serde_round_trip_and_validation() {
     data.consequents = DMatrix::zeros(3, 2);
     assert!(serde_json::from_str::<Fnn>(&serde_json::to_string(&data).unwrap()).is_err());
 }
+
+/// The Jacobian as written before issue 14 (firing strengths recomputed for every output
+/// and rule, element-by-element indexing), verbatim: the reference of the faster one.
+fn jacobian_before_issue_14(f: &Fnn, x: &[f64], jac: &mut DMatrix<f64>) {
+    let (n, m) = (f.n_in(), f.n_out());
+    let lmax = f.max_log_firing(x);
+    let sum: f64 = (0..f.n_rules())
+        .map(|r| (f.log_firing(r, x) - lmax).exp())
+        .sum();
+    jac.fill(0.0);
+    for k in 0..m {
+        let mut yk = 0.0;
+        for r in 0..f.n_rules() {
+            yk += (f.log_firing(r, x) - lmax).exp() / sum * f.consequent(r, k, x);
+        }
+        for r in 0..f.n_rules() {
+            let wbar = (f.log_firing(r, x) - lmax).exp() / sum;
+            if wbar == 0.0 {
+                continue;
+            }
+            let dev = f.consequent(r, k, x) - yk;
+            let base = r * (n + 1);
+            for j in 0..n {
+                let iw = f.inv_width[(r, j)];
+                let dl = -(x[j] - f.centres[(r, j)]) * iw * iw;
+                jac[(k, j)] += wbar * (f.consequents[(base + 1 + j, k)] + dev * dl);
+            }
+        }
+    }
+}
+
+#[test]
+fn jacobian_is_the_previous_formula_bit_for_bit() {
+    // sizes on both sides of the stack-buffer limits, inputs near and far from the centres
+    // (far: some rules' w̄ underflow to 0 and are skipped)
+    for (seed, n_in, n_out, nr) in [
+        (11u64, 18usize, 13usize, 5usize),
+        (12, 18, 13, 12),
+        (13, 3, 2, 70),   // > JAC_STACK rules: unbuffered path
+        (14, 18, 13, 40), // > JAC_STACK_CONSEQUENTS rules × outputs
+        (15, 1, 1, 1),
+    ] {
+        let f = random_net(seed, n_in, n_out, nr);
+        let mut r = ChaCha8Rng::seed_from_u64(seed + 7);
+        let mut a = DMatrix::zeros(n_out, n_in);
+        let mut b = DMatrix::zeros(n_out, n_in);
+        for case in 0..50 {
+            let span = if case % 5 == 4 { 40.0 } else { 1.5 };
+            let x: Vec<f64> = (0..n_in).map(|_| uni(&mut r, -span, span)).collect();
+            assert_eq!(f.jacobian(&x, &mut a), FnnStatus::Ok);
+            jacobian_before_issue_14(&f, &x, &mut b);
+            assert!(
+                a.iter().zip(b.iter()).all(|(p, q)| p.to_bits() == q.to_bits()),
+                "seed {seed} case {case}: max diff {:e}",
+                (&a - &b).amax()
+            );
+        }
+    }
+}
+
+/// The RLS update as written before issue 14 (dynamic-matrix indexing element by element,
+/// P symmetrized on every update), verbatim on (θ, P): the reference of the faster one.
+fn rls_update_before_issue_14(
+    theta: &mut DMatrix<f64>,
+    p: &mut DMatrix<f64>,
+    lambda: f64,
+    b_max: f64,
+    phi: &[f64],
+    y: &[f64],
+) -> bool {
+    let (n, m) = theta.shape();
+    let mut p_phi = vec![0.0; n];
+    let mut err = vec![0.0; m];
+    let (mut s_phi, mut q, mut trace) = (0.0, 0.0, 0.0);
+    for i in 0..n {
+        let v: f64 = (0..n).map(|j| p[(i, j)] * phi[j]).sum();
+        p_phi[i] = v;
+        s_phi += phi[i] * v;
+        q += v * v;
+        trace += p[(i, i)];
+    }
+    for (k, yk) in y.iter().enumerate() {
+        let yhat: f64 = theta.column(k).iter().zip(phi).map(|(a, b)| a * b).sum();
+        err[k] = yk - yhat;
+    }
+    let mut lam = lambda;
+    if (trace - q / (lam + s_phi)) / lam > b_max {
+        let bq = b_max * s_phi - trace;
+        let cq = q - s_phi * trace;
+        let disc = (bq * bq - 4.0 * b_max * cq).max(0.0);
+        let root = (-bq + disc.sqrt()) / (2.0 * b_max);
+        lam = if root >= lambda && root <= 1.0 { root } else { 1.0 };
+    }
+    let inv_denom = 1.0 / (lam + s_phi);
+    let inv_lambda = 1.0 / lam;
+    let mut theta_new = theta.clone();
+    let mut p_new = p.clone();
+    for k in 0..m {
+        for i in 0..n {
+            theta_new[(i, k)] = theta[(i, k)] + p_phi[i] * inv_denom * err[k];
+        }
+    }
+    let mut trace_new = 0.0;
+    for j in 0..n {
+        for i in j..n {
+            let a = 0.5 * (p[(i, j)] + p[(j, i)]);
+            let v = (a - p_phi[i] * p_phi[j] * inv_denom) * inv_lambda;
+            p_new[(i, j)] = v;
+            p_new[(j, i)] = v;
+        }
+        trace_new += p_new[(j, j)];
+    }
+    *theta = theta_new;
+    *p = p_new;
+    if trace_new > b_max {
+        *p *= b_max / trace_new;
+    }
+    true
+}
+
+#[test]
+fn rls_update_is_the_previous_formula_bit_for_bit() {
+    // the APM's size (90 regressors, 13 outputs) and a small one; forgetting with and
+    // without the trace bound biting (poorly excited regressors make it bite)
+    for (seed, n, m, lambda, max_trace, excite) in [
+        (21u64, 90usize, 13usize, 0.995, 1e6, 1.0),
+        (22, 90, 13, 0.95, 2e3, 0.05),
+        (23, 7, 2, 1.0, 1e9, 1.0),
+    ] {
+        let mut r = ChaCha8Rng::seed_from_u64(seed);
+        let mut rls = Rls::new(n, m, lambda, 10.0, max_trace).unwrap();
+        let mut theta = rls.theta().clone();
+        let mut p = rls.covariance().clone();
+        let mut bounded = 0;
+        for step in 0..300 {
+            let phi: Vec<f64> = (0..n)
+                .map(|i| uni(&mut r, -1.0, 1.0) * if i % 3 == 0 { 1.0 } else { excite })
+                .collect();
+            let y: Vec<f64> = (0..m).map(|_| uni(&mut r, -2.0, 2.0)).collect();
+            let st = rls.update(&phi, &y);
+            assert!(st.applied(), "seed {seed} step {step}: {st:?}");
+            bounded += (st == RlsStatus::UpdatedTraceBounded) as u32;
+            assert!(rls_update_before_issue_14(&mut theta, &mut p, lambda, max_trace, &phi, &y));
+            let same = |a: &DMatrix<f64>, b: &DMatrix<f64>| {
+                a.iter().zip(b.iter()).all(|(x, y)| x.to_bits() == y.to_bits())
+            };
+            assert!(same(rls.theta(), &theta), "seed {seed} step {step}: θ differs");
+            assert!(same(rls.covariance(), &p), "seed {seed} step {step}: P differs");
+        }
+        if seed == 22 {
+            assert!(bounded > 10, "the trace bound never bit: {bounded}");
+        }
+    }
+}

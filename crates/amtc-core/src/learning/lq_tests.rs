@@ -55,6 +55,11 @@ fn problem(seed: u64, n: usize, with_df: bool) -> Problem {
 /// Direct solution: unknowns z = [Δx(1..=N), Δu(0..N)], KKT system with the dynamics as
 /// equality constraints, solved by LU.
 fn batch(p: &Problem, n: usize) -> Vec<Vu> {
+    batch_terminal(p, n, &Mx::zeros(), &Vx::zeros())
+}
+
+/// As [`batch`], with the terminal cost `½ Δx(N)ᵀ S_N Δx(N) + g_Nᵀ Δx(N)` on the last state.
+fn batch_terminal(p: &Problem, n: usize, s_n: &Mx, g_n: &Vx) -> Vec<Vu> {
     let nx_all = n * X;
     let nz = nx_all + n * U;
     let nc = n * X;
@@ -70,6 +75,12 @@ fn batch(p: &Problem, n: usize) -> Vec<Vu> {
     }
     for i in 0..n {
         kkt.view_mut((ui(i), ui(i)), (U, U)).copy_from(&p.r);
+    }
+    {
+        let mut blk = kkt.view_mut((xi(n), xi(n)), (X, X));
+        blk += s_n;
+        let mut rr = rhs.rows_mut(xi(n), X);
+        rr -= g_n;
     }
     // constraints Δx(i+1) − Φ Δx(i) − Γ Δu(i) = Δf*
     for i in 0..n {
@@ -160,6 +171,56 @@ fn sweep_equals_batch_kkt_solution() {
     }
 }
 
+/// A random symmetric positive semidefinite terminal weight of rank `rank` and a linear term.
+fn terminal(seed: u64, rank: usize) -> (Mx, Vx) {
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    let mut s = Mx::zeros();
+    for _ in 0..rank {
+        let v = Vx::from_fn(|_, _| uni(&mut r));
+        s += v * v.transpose();
+    }
+    (s, Vx::from_fn(|_, _| uni(&mut r)))
+}
+
+#[test]
+fn terminal_cost_sweep_equals_batch_kkt_solution() {
+    let mut lq = LqSweep::<X, U>::new(64);
+    for n in [1usize, 2, 5, 20, 50] {
+        for (seed, rank) in [(0u64, X), (1, 4), (2, X)] {
+            let p = problem(300 * n as u64 + seed, n, true);
+            let (s_n, g_n) = terminal(900 + 10 * n as u64 + seed, rank);
+            let uf0 = lq
+                .solve_terminal(&p.phi, &p.gamma, &p.df, &p.q, &p.r, &p.dx_d, n, &s_n, &g_n)
+                .unwrap();
+            let mut sw = vec![Vu::zeros(); n];
+            assert_eq!(lq.rollout(&mut sw, None), n);
+            assert_eq!(sw[0], uf0);
+            let bt = batch_terminal(&p, n, &s_n, &g_n);
+            let e = rel(&sw, &bt);
+            eprintln!("N = {n}, seed {seed}, rank {rank}: terminal sweep vs KKT rel {e:e}");
+            assert!(e < 1e-9, "N = {n}, seed {seed}: rel {e:e}");
+            // the terminal cost matters: without it the answer is another one
+            let free = batch(&p, n);
+            assert!(rel(&free, &bt) > 1e-3, "N = {n}: terminal cost changed nothing");
+        }
+    }
+    // zero terminal cost is `solve`, bit for bit
+    let p = problem(42, 20, true);
+    let a = lq
+        .solve_terminal(&p.phi, &p.gamma, &p.df, &p.q, &p.r, &p.dx_d, 20, &Mx::zeros(), &Vx::zeros())
+        .unwrap();
+    let b = lq.solve(&p.phi, &p.gamma, &p.df, &p.q, &p.r, &p.dx_d, 20).unwrap();
+    assert_eq!(a, b);
+    // a non-finite terminal cost is refused
+    let mut bad = Mx::zeros();
+    bad[(2, 2)] = f64::NAN;
+    assert_eq!(
+        lq.solve_terminal(&p.phi, &p.gamma, &p.df, &p.q, &p.r, &p.dx_d, 20, &bad, &Vx::zeros()),
+        Err(LqStatus::NonFiniteInput)
+    );
+    assert_eq!(lq.horizon(), 0);
+}
+
 #[test]
 fn misprinted_affine_term_disagrees_with_batch() {
     for n in [5usize, 20] {
@@ -241,4 +302,25 @@ fn bad_inputs_are_reported() {
     ));
     assert!(solve(&mut lq, &p.phi, &p.r, 8).is_ok());
     assert_eq!(lq.horizon(), 8);
+}
+
+#[test]
+fn every_compiled_clone_gives_the_same_bits() {
+    // The clone chosen for this CPU (AVX2 where present) against the baseline clone.
+    eprintln!("kernel on this CPU: {}", LqSweep::<X, U>::kernel());
+    let mut a = LqSweep::<X, U>::new(64);
+    let mut b = LqSweep::<X, U>::new(64);
+    for (seed, n) in [(1u64, 5usize), (2, 20), (3, 50)] {
+        let p = problem(seed, n, true);
+        let ua = a.solve(&p.phi, &p.gamma, &p.df, &p.q, &p.r, &p.dx_d, n).unwrap();
+        let ub = b
+            .solve_baseline_kernel(&p.phi, &p.gamma, &p.df, &p.q, &p.r, &p.dx_d, n)
+            .unwrap();
+        assert_eq!(ua.as_slice().iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                   ub.as_slice().iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+        for i in 0..n {
+            let (ka, kb) = (a.gain(i).unwrap(), b.gain(i).unwrap());
+            assert!(ka.iter().zip(kb.iter()).all(|(x, y)| x.to_bits() == y.to_bits()), "K({i})");
+        }
+    }
 }

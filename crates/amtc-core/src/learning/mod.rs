@@ -3,4 +3,5 @@
 
 pub mod fnn;
 pub mod lq;
+mod lq_kernels;
 pub mod rls;

@@ -49,6 +49,7 @@ impl RlsStatus {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Rls {
     theta: DMatrix<f64>,
+    #[serde(deserialize_with = "symmetric")]
     p: DMatrix<f64>,
     lambda: f64,
     p0: f64,
@@ -216,6 +217,12 @@ impl Rls {
     }
 
     /// One RLS step toward the sample `(φ, y)`. Allocation-free; never panics.
+    ///
+    /// The loops run over whole columns of the column-major θ and P (no per-element index
+    /// checks, vectorizable across independent elements) and sum every element in the same
+    /// order as the textbook element-by-element form, so the result is that form's, bit for
+    /// bit. P is kept exactly symmetric (every write is symmetric by construction, and a
+    /// loaded P is symmetrized), so the update reads each column once.
     pub fn update(&mut self, phi: &[f64], y: &[f64]) -> RlsStatus {
         let (n, m) = self.theta.shape();
         if phi.len() != n || y.len() != m {
@@ -226,30 +233,39 @@ impl Rls {
             self.rejected += 1;
             return RlsStatus::RejectedNonFinite;
         }
-        // P φ, s = φᵀ P φ, q = ‖P φ‖², trace(P)
+        // P φ (column by column: element i sums P(i,j) φ_j in j order), s = φᵀ P φ,
+        // q = ‖P φ‖², trace(P)
+        let p = self.p.as_slice();
+        let p_phi = self.p_phi.as_mut_slice();
+        p_phi.fill(-0.0);
+        for (col, &s) in p.chunks_exact(n).zip(phi) {
+            for (v, a) in p_phi.iter_mut().zip(col) {
+                *v += a * s;
+            }
+        }
         let mut s_phi = 0.0;
         let mut q = 0.0;
         let mut trace = 0.0;
-        for i in 0..n {
-            let v: f64 = (0..n).map(|j| self.p[(i, j)] * phi[j]).sum();
-            self.p_phi[i] = v;
-            s_phi += phi[i] * v;
+        for (i, (&v, &f)) in p_phi.iter().zip(phi).enumerate() {
+            s_phi += f * v;
             q += v * v;
-            trace += self.p[(i, i)];
+            trace += p[i * n + i];
         }
         if !(s_phi >= 0.0 && s_phi.is_finite() && q.is_finite()) {
             self.rejected += 1;
             return RlsStatus::RejectedNonFinite;
         }
-        for (k, yk) in y.iter().enumerate() {
-            let yhat: f64 = self
-                .theta
-                .column(k)
-                .iter()
-                .zip(phi)
-                .map(|(a, b)| a * b)
-                .sum();
-            self.err[k] = yk - yhat;
+        // a-priori errors e_k = y_k − θ_kᵀ φ: the m sums side by side (independent chains)
+        let theta = self.theta.as_slice();
+        let err = self.err.as_mut_slice();
+        err.fill(-0.0);
+        for (i, &f) in phi.iter().enumerate() {
+            for (k, e) in err.iter_mut().enumerate() {
+                *e += theta[k * n + i] * f;
+            }
+        }
+        for (e, yk) in err.iter_mut().zip(y) {
+            *e = yk - *e;
         }
         // Forgetting actually applied: λ, unless that would take trace(P) over the bound; then
         // the λ_eff ∈ (λ, 1] that puts trace(P_new) exactly on the bound. trace(P_new) =
@@ -272,28 +288,28 @@ impl Rls {
         }
         let denom = lam + s_phi;
         // θ_new = θ + (Pφ/denom) eᵀ ; P_new = (P − Pφ (Pφ)ᵀ/denom)/λ_eff, symmetric by
-        // construction (P symmetric ⇒ k φᵀ P = Pφ (Pφ)ᵀ / denom), symmetrized against rounding.
+        // construction (P symmetric ⇒ k φᵀ P = Pφ (Pφ)ᵀ / denom; Pφ_i Pφ_j = Pφ_j Pφ_i).
         let inv_denom = 1.0 / denom;
         let inv_lambda = 1.0 / lam;
         let mut finite = inv_denom.is_finite();
-        for k in 0..m {
-            for i in 0..n {
-                let v = self.theta[(i, k)] + self.p_phi[i] * inv_denom * self.err[k];
-                finite &= v.is_finite();
-                self.theta_new[(i, k)] = v;
+        let theta_new = self.theta_new.as_mut_slice();
+        for ((out, col), &e) in theta_new.chunks_exact_mut(n).zip(theta.chunks_exact(n)).zip(&*err) {
+            for ((o, &t), &v) in out.iter_mut().zip(col).zip(&*p_phi) {
+                *o = t + v * inv_denom * e;
             }
         }
+        finite &= all_finite(theta_new);
+        let p_new = self.p_new.as_mut_slice();
+        for ((out, col), &vj) in p_new.chunks_exact_mut(n).zip(p.chunks_exact(n)).zip(&*p_phi) {
+            for ((o, &a), &vi) in out.iter_mut().zip(col).zip(&*p_phi) {
+                *o = (a - vi * vj * inv_denom) * inv_lambda;
+            }
+        }
+        finite &= all_finite(p_new);
         let mut trace_new = 0.0;
         let mut pos_diag = true;
         for j in 0..n {
-            for i in j..n {
-                let a = 0.5 * (self.p[(i, j)] + self.p[(j, i)]);
-                let v = (a - self.p_phi[i] * self.p_phi[j] * inv_denom) * inv_lambda;
-                finite &= v.is_finite();
-                self.p_new[(i, j)] = v;
-                self.p_new[(j, i)] = v;
-            }
-            let d = self.p_new[(j, j)];
+            let d = p_new[j * n + j];
             pos_diag &= d > 0.0;
             trace_new += d;
         }
@@ -320,6 +336,34 @@ impl Rls {
         }
         RlsStatus::Updated
     }
+}
+
+/// `true` iff no element is NaN or ±∞ (x·0 is 0 for finite x, NaN otherwise; lanes of
+/// four, so it vectorizes).
+fn all_finite(v: &[f64]) -> bool {
+    let mut acc = [0.0f64; 4];
+    let mut chunks = v.chunks_exact(4);
+    for c in &mut chunks {
+        for i in 0..4 {
+            acc[i] += c[i] * 0.0;
+        }
+    }
+    let mut tail = 0.0;
+    for x in chunks.remainder() {
+        tail += x * 0.0;
+    }
+    (acc[0] + acc[1] + acc[2] + acc[3] + tail) == 0.0
+}
+
+/// Deserialize P symmetrized, `(P + Pᵀ)/2` (bit-identical for a symmetric P), so
+/// [`Rls::update`] may read it by columns only.
+fn symmetric<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Result<DMatrix<f64>, D::Error> {
+    let p = DMatrix::<f64>::deserialize(d)?;
+    if !p.is_square() {
+        return Ok(p);
+    }
+    let n = p.nrows();
+    Ok(DMatrix::from_fn(n, n, |i, j| 0.5 * (p[(i, j)] + p[(j, i)])))
 }
 
 #[cfg(test)]

@@ -11,7 +11,7 @@ OUT    ?= out
 # maturin (installed into the venv) must be on PATH for the build backend.
 export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)
 
-.PHONY: demo test build bench clean
+.PHONY: demo test build bench bench-quick clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -31,8 +31,20 @@ test: build
 	cargo build --release -q -p amtc-bench   # the benchmarks keep compiling
 	$(PY) -m pytest
 
-bench: build
+# The bench extra (JSBSim, the plant baseline) once, into the same venv.
+BENCH_STAMP := $(VENV)/.amtc-bench-deps
+$(BENCH_STAMP): $(STAMP) pyproject.toml
+	$(PY) -m pip install --quiet --no-build-isolation -e '.[test,bench]'
+	touch $(BENCH_STAMP)
+
+bench: build $(BENCH_STAMP)
+	cargo build --release -q -p amtc-bench
 	$(PY) bench/run.py
+
+# Everything but the hour-long mission and the distributed flight.
+bench-quick: build $(BENCH_STAMP)
+	cargo build --release -q -p amtc-bench
+	$(PY) bench/run.py --quick
 
 clean:
 	rm -rf $(VENV) target $(OUT)

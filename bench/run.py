@@ -1,13 +1,18 @@
 """Run the amtc benchmarks and print their figures as one JSON object (``make bench``).
 
-Builds the native ``SimConfig`` of the built-in ``paper`` scenario (switched controller,
-the scenario's own turbulence seed) with the same Python design step as ``amtc fly``,
-writes it to a temporary file, runs the two release-built benchmark binaries of the
-``amtc-bench`` crate and prints ``{"plant": {...}, "flight": {...}}`` on stdout. What
-each figure means: ``bench/README.md``.
+Builds the native ``SimConfig`` of the built-in ``paper`` scenario with the same Python
+design step as ``amtc fly``, runs the release-built benchmark binaries of the
+``amtc-bench`` crate, times the baselines next to them (the numpy twin of the LQ sweep,
+JSBSim's ah1s helicopter at the same time step, the previous sweep inside the ``lq``
+binary), flies ``amtc fly paper`` end to end, and — unless ``--quick`` (``make
+bench-quick``) — a one-hour mission for the CLI's peak memory and a distributed flight for
+the state → command latency. Prints one JSON object on stdout: the headline figures at the
+top level (``lq``, ``adaptive_step_us``, ``plant_adaptation_step_us``, ``plant``, ``sil``,
+``cli``, ``memory``, ``distributed``, ``machine``) and every detail under ``details``.
+What each figure means: ``bench/README.md``.
 
-Run with ``.venv/bin/python bench/run.py`` from anywhere (cargo runs in the repository
-root). Exits non-zero, with the failing command's stderr, if a benchmark fails.
+Run with ``.venv/bin/python bench/run.py [--quick]`` from anywhere (cargo runs in the
+repository root). Exits non-zero, with the failing command's stderr, if a benchmark fails.
 """
 
 from __future__ import annotations
@@ -91,33 +96,94 @@ def numpy_sweep(p: dict[str, Any]) -> Any:
     return u_f
 
 
-def lq_bench(n: int = 20) -> dict[str, Any]:
-    """Rust sweep against the numpy recursion on the same problem, in the same run."""
+def numpy_ns_per_solve(p: dict[str, Any]) -> float:
+    """Median ns per call of :func:`numpy_sweep` over 7 batches of ≈ 60 ms."""
     import time
 
     import numpy as np
 
-    p = lq_problem(n)
-    with tempfile.TemporaryDirectory(prefix="amtc-bench-") as tmp:
-        path = Path(tmp) / "lq.json"
-        path.write_text(json.dumps(p), encoding="utf-8")
-        rust = run_bench("lq", str(path))
-    u_np = numpy_sweep(p)
-    reps, batches = 200, []
+    reps = max(4, 3000 // p["n"])
+    batches = []
     for _ in range(7):
         t0 = time.perf_counter()
         for _ in range(reps):
             numpy_sweep(p)
         batches.append((time.perf_counter() - t0) / reps * 1e9)
-    ns_np = float(np.median(batches))
-    diff = float(np.max(np.abs(np.asarray(rust["u_f"]) - u_np)) / max(np.max(np.abs(u_np)), 1e-300))
-    return {
-        "horizon": n,
-        "rust_ns_per_solve": rust["ns_per_solve"],
-        "numpy_ns_per_solve": ns_np,
-        "speedup_vs_numpy": ns_np / rust["ns_per_solve"],
-        "max_relative_difference": diff,
-    }
+    return float(np.median(batches))
+
+
+def lq_bench(horizons: tuple[int, ...] = (5, 20, 100)) -> dict[str, Any]:
+    """The library's sweep against the previous sweep (both in the ``lq`` binary) and the
+    numpy recursion, on the same problems, in the same run."""
+    import numpy as np
+
+    problems = {n: lq_problem(n) for n in horizons}
+    with tempfile.TemporaryDirectory(prefix="amtc-bench-") as tmp:
+        paths = []
+        for n, p in problems.items():
+            path = Path(tmp) / f"lq{n}.json"
+            path.write_text(json.dumps(p), encoding="utf-8")
+            paths.append(str(path))
+        rust = run_bench("lq", *paths)
+    out: dict[str, Any] = {"kernel": rust["kernel"], "horizons": {}}
+    for r in rust["problems"]:
+        p = problems[r["n"]]
+        u_np = numpy_sweep(p)
+        ns_np = numpy_ns_per_solve(p)
+        diff = float(np.max(np.abs(np.asarray(r["u_f"]) - u_np)) / max(np.max(np.abs(u_np)), 1e-300))
+        out["horizons"][str(r["n"])] = {
+            "rust_ns_per_solve": r["ns_per_solve"],
+            "previous_ns_per_solve": r["previous_ns_per_solve"],
+            "numpy_ns_per_solve": ns_np,
+            "best_ns_per_solve": r["best_ns_per_solve"],
+            "previous_best_ns_per_solve": r["previous_best_ns_per_solve"],
+            "speedup_vs_numpy": ns_np / r["ns_per_solve"],
+            "speedup_vs_previous": r["speedup_vs_previous"],
+            "max_relative_difference_vs_numpy": diff,
+            "max_relative_difference_vs_previous": r["previous_max_relative_difference"],
+        }
+    return out
+
+
+JSBSIM_SCRIPT = r"""
+import json, sys, time
+import jsbsim
+dt, reps, chunk = float(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
+fdm = jsbsim.FGFDMExec(None)
+fdm.set_debug_level(0)
+if not fdm.load_model("ah1s"):
+    raise SystemExit("jsbsim: cannot load ah1s")
+fdm.set_dt(dt)
+fdm["ic/h-sl-ft"] = 3000.0
+fdm["ic/u-fps"] = 0.0
+fdm.run_ic()
+batches = []
+for _ in range(reps):
+    fdm.reset_to_initial_conditions(0)
+    t0 = time.perf_counter()
+    for _ in range(chunk):
+        fdm.run()
+    batches.append((time.perf_counter() - t0) / chunk * 1e6)
+batches.sort()
+sys.stderr.write("JSBSIM " + json.dumps({"us_per_step": batches[len(batches) // 2], "version": jsbsim.__version__,
+                 "steps_per_rep": chunk, "repetitions": reps,
+                 "rel_spread": (batches[-1] - batches[0]) / batches[len(batches) // 2]}) + "\n")
+"""
+
+
+def jsbsim_bench(dt_s: float) -> dict[str, Any]:
+    """JSBSim's ah1s helicopter (the ``jsbsim`` package, a bench-only dependency) stepped at
+    ``dt_s``: µs per ``FGFDMExec.run()`` (one time step of its whole model), median over 9
+    batches of 1000 steps (2 s simulated, restarted from the initial condition each batch
+    so the untrimmed helicopter stays in the air). In a child process: JSBSim writes its
+    banner to the C stdout."""
+    cmd = [sys.executable, "-c", JSBSIM_SCRIPT, str(dt_s), "9", "1000"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    line = [ln for ln in proc.stderr.splitlines() if ln.startswith("JSBSIM ")]
+    if proc.returncode != 0 or not line:
+        sys.stderr.write(proc.stderr)
+        raise SystemExit("bench/run.py: the JSBSim benchmark failed (is the `bench` extra installed?)")
+    return json.loads(line[-1][len("JSBSIM "):])
 
 
 def adapt_bench() -> dict[str, Any]:
@@ -132,16 +198,141 @@ def adapt_bench() -> dict[str, Any]:
         return run_bench("adapt", str(path))
 
 
-def main() -> int:
-    cfg = paper_sim_config()
+def sil_configs() -> dict[str, dict[str, Any]]:
+    """Native flight configurations of the paper mission: the amtc controller with
+    adaptation (the scenario's switches), the same with control and plant adaptation off,
+    and the switched controller."""
+    sc = load_scenario(SCENARIO)
+    dsg = flight.design_for(sc)
+    adapt = flight.sim_config(sc, dsg, controller="amtc", seed=None)
+    no_adapt = json.loads(json.dumps(adapt))
+    no_adapt["adaptation"]["control"] = False
+    no_adapt["adaptation"]["plant"] = False
+    switched = flight.sim_config(sc, dsg, controller="switched", seed=None)
+    return {"adapt": adapt, "no_adapt": no_adapt, "switched": switched}
+
+
+def amtc_cli() -> list[str]:
+    exe = Path(sys.executable).with_name("amtc")
+    return [str(exe)] if exe.exists() else [sys.executable, "-m", "amtc.cli"]
+
+
+def run_cli_flight(scenario: str, out: Path) -> dict[str, Any]:
+    """``amtc fly SCENARIO --out OUT --quiet`` in a child process: wall time, the flight's
+    simulated time (from its summary.json) and the child's peak resident set (``wait4``)."""
+    import os
+    import time
+
+    cmd = [*amtc_cli(), "fly", scenario, "--out", str(out), "--quiet"]
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t0
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    stdout, stderr = proc.stdout.read().decode(), proc.stderr.read().decode()  # type: ignore[union-attr]
+    if proc.returncode not in (0, 1):
+        sys.stderr.write(stderr)
+        raise SystemExit(f"bench/run.py: `{' '.join(cmd)}` exited {proc.returncode}")
+    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    t_flight = float(summary.get("flight_time_s") or summary.get("duration_s") or 0.0)
+    return {
+        "scenario": scenario,
+        "wall_s": wall,
+        "flight_time_s": t_flight,
+        "real_time_factor": t_flight / wall if wall > 0 else float("nan"),
+        "peak_rss_mb": usage.ru_maxrss / 1024.0,  # KiB on Linux
+        "completed": proc.returncode == 0,
+        "summary_line": stdout.strip().splitlines()[0] if stdout.strip() else "",
+    }
+
+
+def distributed_bench(scenario: str = "hover-short", speed_up: float = 5.0) -> dict[str, Any]:
+    """A distributed flight (one process per component over Zenoh on loopback) of
+    ``scenario`` at ``speed_up``: the vehicle's state → command latency."""
+    from amtc.distributed import fly_distributed
+
+    sc = load_scenario(scenario)
     with tempfile.TemporaryDirectory(prefix="amtc-bench-") as tmp:
-        path = Path(tmp) / f"{SCENARIO}.simconfig.json"
-        path.write_text(json.dumps(cfg, allow_nan=False), encoding="utf-8")
-        plant = run_bench("plant")
-        fl = run_bench("flight", str(path))
+        res = fly_distributed(sc, out_dir=Path(tmp) / "out", speed_up=speed_up, report=False)
+    d = res.summary["distributed"]
+    return {"scenario": scenario, "speed_up": speed_up, "completed": res.completed, "end": d["end"],
+            "latency_state_to_command_ms": d["latency_state_to_command_ms"]}
+
+
+def machine() -> dict[str, Any]:
+    import os
+    import platform
+
+    model = ""
+    try:
+        for ln in Path("/proc/cpuinfo").read_text().splitlines():
+            if ln.startswith("model name"):
+                model = ln.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpus": os.cpu_count(), "cpu": model, "platform": platform.platform(),
+            "load_avg_1_5_15": [round(v, 2) for v in os.getloadavg()]}
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="skip the hour-long mission and the distributed flight")
+    args = ap.parse_args(argv)
+    m_start = machine()
+    details: dict[str, Any] = {}
+    plant = run_bench("plant")
+    details["plant"] = plant
+    sub_s = float(plant["substep_s"])
+    jsb = jsbsim_bench(sub_s)
+    details["jsbsim"] = jsb
+    plant_us = plant["rk4_500hz"]["hover"]["ns_per_substep"] / 1e3
+    sil: dict[str, float] = {}
+    with tempfile.TemporaryDirectory(prefix="amtc-bench-") as tmp:
+        for name, cfg in sil_configs().items():
+            path = Path(tmp) / f"{SCENARIO}.{name}.simconfig.json"
+            path.write_text(json.dumps(cfg, allow_nan=False), encoding="utf-8")
+            fl = run_bench("flight", str(path))
+            details[f"flight_{name}"] = fl
+            sil[name] = fl["unprofiled"]["real_time_factor"] if "unprofiled" in fl else fl["real_time_factor"]
     lq = lq_bench()
+    details["lq_sweep"] = lq
     adapt = adapt_bench()
-    json.dump({"plant": plant, "flight": fl, "lq_sweep": lq, "adaptive_step": adapt}, sys.stdout, indent=2)
+    details["adaptive_step"] = adapt
+    with tempfile.TemporaryDirectory(prefix="amtc-bench-") as tmp:
+        cli = run_cli_flight(SCENARIO, Path(tmp) / "out")
+    details["cli"] = cli
+    result: dict[str, Any] = {
+        "lq": {
+            "kernel": lq["kernel"],
+            "speedup_vs_numpy": {n: h["speedup_vs_numpy"] for n, h in lq["horizons"].items()},
+            "speedup_vs_previous": {n: h["speedup_vs_previous"] for n, h in lq["horizons"].items()},
+            "us_per_solve": {n: h["rust_ns_per_solve"] / 1e3 for n, h in lq["horizons"].items()},
+        },
+        "adaptive_step_us": {k: adapt["control_step_us"][k] for k in ("p50", "p99")},
+        "plant_adaptation_step_us": {k: adapt["plant_step_us"][k] for k in ("p50", "p99")},
+        "plant": {"step_us": plant_us, "speedup_vs_jsbsim": jsb["us_per_step"] / plant_us,
+                  "jsbsim_step_us": jsb["us_per_step"], "dt_s": sub_s},
+        "sil": {"real_time_factor": sil},
+        "cli": {"real_time_factor": cli["real_time_factor"], "wall_s": cli["wall_s"],
+                "flight_time_s": cli["flight_time_s"]},
+    }
+    if not args.quick:
+        with tempfile.TemporaryDirectory(prefix="amtc-bench-") as tmp:
+            hour = run_cli_flight(str(ROOT / "bench" / "scenarios" / "hour.yaml"), Path(tmp) / "out")
+        details["hour_mission"] = hour
+        result["memory"] = {"hour_mission_peak_mb": hour["peak_rss_mb"], "flight_time_s": hour["flight_time_s"],
+                            "paper_peak_mb": cli["peak_rss_mb"]}
+        dist = distributed_bench()
+        details["distributed"] = dist
+        lat = dist["latency_state_to_command_ms"]
+        result["distributed"] = {"latency_ms": {"p50": lat["p50"], "p99": lat["p99"]}, "speed_up": dist["speed_up"],
+                                 "scenario": dist["scenario"]}
+    result["machine"] = {**m_start, "load_avg_at_end": machine()["load_avg_1_5_15"]}
+    result["details"] = details
+    json.dump(result, sys.stdout, indent=2)
     sys.stdout.write("\n")
     return 0
 

@@ -5,7 +5,7 @@ name: hour
 description: "One hour: ten out-and-back legs at 50 ft/s, then hover"
 vehicle: rmax
 dt_s: 0.02
-duration_limit_s: 3800
+duration_limit_s: 4000
 controller: amtc
 seed: 1
 start: {position_ned_ft: [0, 0, -50], heading_deg: 0, speed_ft_s: 0}
@@ -27,4 +27,4 @@ sections:
       - goto_hover: {position_ned_ft: [0, 0, -50], speed_ft_s: 50, hover_s: 5}
       - goto_hover: {position_ned_ft: [2000, 0, -50], speed_ft_s: 50, hover_s: 5}
       - goto_hover: {position_ned_ft: [0, 0, -50], speed_ft_s: 50, hover_s: 5}
-      - hover: {duration_s: 2700}
+      - hover: {duration_s: 3040}

@@ -222,8 +222,28 @@ impl Rls {
     /// checks, vectorizable across independent elements) and sum every element in the same
     /// order as the textbook element-by-element form, so the result is that form's, bit for
     /// bit. P is kept exactly symmetric (every write is symmetric by construction, and a
-    /// loaded P is symmetrized), so the update reads each column once.
+    /// loaded P is symmetrized), so the update reads each column once. Compiled twice and
+    /// chosen at run time: an AVX2 clone on x86-64 CPUs that have it, the baseline
+    /// elsewhere; both give the same bits.
     pub fn update(&mut self, phi: &[f64], y: &[f64]) -> RlsStatus {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { self.update_avx2(phi, y) };
+        }
+        self.update_body(phi, y)
+    }
+
+    /// [`Self::update`] compiled for AVX2 (4-wide vectors): the same operations in the same
+    /// order (no FMA, nothing re-associated), so the same bits as the baseline clone.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn update_avx2(&mut self, phi: &[f64], y: &[f64]) -> RlsStatus {
+        self.update_body(phi, y)
+    }
+
+    #[inline(always)]
+    fn update_body(&mut self, phi: &[f64], y: &[f64]) -> RlsStatus {
         let (n, m) = self.theta.shape();
         if phi.len() != n || y.len() != m {
             self.rejected += 1;
@@ -340,6 +360,7 @@ impl Rls {
 
 /// `true` iff no element is NaN or ±∞ (x·0 is 0 for finite x, NaN otherwise; lanes of
 /// four, so it vectorizes).
+#[inline(always)]
 fn all_finite(v: &[f64]) -> bool {
     let mut acc = [0.0f64; 4];
     let mut chunks = v.chunks_exact(4);
@@ -513,6 +534,21 @@ mod tests {
             (plain.theta()[(0, 0)] - 3.0).abs(),
         );
         assert!(e < e_plain && e < 0.5, "{e} vs {e_plain}");
+    }
+
+    #[test]
+    fn every_compiled_clone_gives_the_same_bits() {
+        // `update` (the AVX2 clone where the CPU has it) against the baseline clone.
+        let (phi, y, _) = data(31, 200, 90, 13);
+        let mut a = Rls::new(90, 13, 0.98, 10.0, 5e3).unwrap();
+        let mut b = a.clone();
+        for i in 0..200 {
+            let (p, t) = (row(&phi, i), row(&y, i));
+            assert_eq!(a.update(&p, &t), b.update_body(&p, &t));
+        }
+        assert_eq!(a, b);
+        assert!(a.theta().iter().zip(b.theta().iter()).all(|(x, y)| x.to_bits() == y.to_bits()));
+        assert!(a.covariance().iter().zip(b.covariance().iter()).all(|(x, y)| x.to_bits() == y.to_bits()));
     }
 
     #[test]

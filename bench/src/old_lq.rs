@@ -14,7 +14,10 @@ pub struct OldLqSweep<const NX: usize, const NU: usize> {
 impl<const NX: usize, const NU: usize> OldLqSweep<NX, NU> {
     pub fn new(max_horizon: usize) -> Self {
         let h = max_horizon.max(1);
-        OldLqSweep { k: vec![SMatrix::zeros(); h], uf: vec![SVector::zeros(); h] }
+        OldLqSweep {
+            k: vec![SMatrix::zeros(); h],
+            uf: vec![SVector::zeros(); h],
+        }
     }
 
     /// `u_f(k)`, or `None` where the old code returned an error.

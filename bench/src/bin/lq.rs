@@ -29,7 +29,8 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 fn one(path: &str) -> serde_json::Value {
-    let p: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path).expect("read")).expect("json");
+    let p: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(path).expect("read")).expect("json");
     let phi = mat::<13, 13>(&p["phi"]);
     let gamma = mat::<13, 5>(&p["gamma"]);
     let q = mat::<13, 13>(&p["q"]);
@@ -41,8 +42,12 @@ fn one(path: &str) -> serde_json::Value {
         .collect();
     let mut sweep = LqSweep13x5::new(n.max(1));
     let mut old = old_lq::OldLqSweep::<13, 5>::new(n.max(1));
-    let mut u_f = sweep.solve(&phi, &gamma, &df, &q, &r, &dx_d, n).expect("solve");
-    let mut u_old = old.solve(&phi, &gamma, &df, &q, &r, &dx_d, n).expect("old solve");
+    let mut u_f = sweep
+        .solve(&phi, &gamma, &df, &q, &r, &dx_d, n)
+        .expect("solve");
+    let mut u_old = old
+        .solve(&phi, &gamma, &df, &q, &r, &dx_d, n)
+        .expect("old solve");
     let diff = (u_f - u_old).amax() / u_old.amax().max(1e-300);
     // ≈ 10 ms per batch for the new sweep whatever N
     let reps = (400_000 / (n * 1000).max(1)).clamp(4, 1000);
@@ -51,14 +56,30 @@ fn one(path: &str) -> serde_json::Value {
         let t0 = Instant::now();
         for _ in 0..reps {
             u_f = sweep
-                .solve(std::hint::black_box(&phi), &gamma, std::hint::black_box(&df), &q, &r, &dx_d, n)
+                .solve(
+                    std::hint::black_box(&phi),
+                    &gamma,
+                    std::hint::black_box(&df),
+                    &q,
+                    &r,
+                    &dx_d,
+                    n,
+                )
                 .expect("solve");
         }
         t_new.push(t0.elapsed().as_nanos() as f64 / reps as f64);
         let t0 = Instant::now();
         for _ in 0..reps {
             u_old = old
-                .solve(std::hint::black_box(&phi), &gamma, std::hint::black_box(&df), &q, &r, &dx_d, n)
+                .solve(
+                    std::hint::black_box(&phi),
+                    &gamma,
+                    std::hint::black_box(&df),
+                    &q,
+                    &r,
+                    &dx_d,
+                    n,
+                )
                 .expect("old solve");
         }
         t_old.push(t0.elapsed().as_nanos() as f64 / reps as f64);

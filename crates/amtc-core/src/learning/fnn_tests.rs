@@ -313,7 +313,9 @@ fn jacobian_is_the_previous_formula_bit_for_bit() {
             assert_eq!(f.jacobian(&x, &mut a), FnnStatus::Ok);
             jacobian_before_issue_14(&f, &x, &mut b);
             assert!(
-                a.iter().zip(b.iter()).all(|(p, q)| p.to_bits() == q.to_bits()),
+                a.iter()
+                    .zip(b.iter())
+                    .all(|(p, q)| p.to_bits() == q.to_bits()),
                 "seed {seed} case {case}: max diff {:e}",
                 (&a - &b).amax()
             );
@@ -352,7 +354,11 @@ fn rls_update_before_issue_14(
         let cq = q - s_phi * trace;
         let disc = (bq * bq - 4.0 * b_max * cq).max(0.0);
         let root = (-bq + disc.sqrt()) / (2.0 * b_max);
-        lam = if root >= lambda && root <= 1.0 { root } else { 1.0 };
+        lam = if root >= lambda && root <= 1.0 {
+            root
+        } else {
+            1.0
+        };
     }
     let inv_denom = 1.0 / (lam + s_phi);
     let inv_lambda = 1.0 / lam;
@@ -403,12 +409,22 @@ fn rls_update_is_the_previous_formula_bit_for_bit() {
             let st = rls.update(&phi, &y);
             assert!(st.applied(), "seed {seed} step {step}: {st:?}");
             bounded += (st == RlsStatus::UpdatedTraceBounded) as u32;
-            assert!(rls_update_before_issue_14(&mut theta, &mut p, lambda, max_trace, &phi, &y));
+            assert!(rls_update_before_issue_14(
+                &mut theta, &mut p, lambda, max_trace, &phi, &y
+            ));
             let same = |a: &DMatrix<f64>, b: &DMatrix<f64>| {
-                a.iter().zip(b.iter()).all(|(x, y)| x.to_bits() == y.to_bits())
+                a.iter()
+                    .zip(b.iter())
+                    .all(|(x, y)| x.to_bits() == y.to_bits())
             };
-            assert!(same(rls.theta(), &theta), "seed {seed} step {step}: θ differs");
-            assert!(same(rls.covariance(), &p), "seed {seed} step {step}: P differs");
+            assert!(
+                same(rls.theta(), &theta),
+                "seed {seed} step {step}: θ differs"
+            );
+            assert!(
+                same(rls.covariance(), &p),
+                "seed {seed} step {step}: P differs"
+            );
         }
         if seed == 22 {
             assert!(bounded > 10, "the trace bound never bit: {bounded}");

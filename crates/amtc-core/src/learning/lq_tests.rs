@@ -201,21 +201,46 @@ fn terminal_cost_sweep_equals_batch_kkt_solution() {
             assert!(e < 1e-9, "N = {n}, seed {seed}: rel {e:e}");
             // the terminal cost matters: without it the answer is another one
             let free = batch(&p, n);
-            assert!(rel(&free, &bt) > 1e-3, "N = {n}: terminal cost changed nothing");
+            assert!(
+                rel(&free, &bt) > 1e-3,
+                "N = {n}: terminal cost changed nothing"
+            );
         }
     }
     // zero terminal cost is `solve`, bit for bit
     let p = problem(42, 20, true);
     let a = lq
-        .solve_terminal(&p.phi, &p.gamma, &p.df, &p.q, &p.r, &p.dx_d, 20, &Mx::zeros(), &Vx::zeros())
+        .solve_terminal(
+            &p.phi,
+            &p.gamma,
+            &p.df,
+            &p.q,
+            &p.r,
+            &p.dx_d,
+            20,
+            &Mx::zeros(),
+            &Vx::zeros(),
+        )
         .unwrap();
-    let b = lq.solve(&p.phi, &p.gamma, &p.df, &p.q, &p.r, &p.dx_d, 20).unwrap();
+    let b = lq
+        .solve(&p.phi, &p.gamma, &p.df, &p.q, &p.r, &p.dx_d, 20)
+        .unwrap();
     assert_eq!(a, b);
     // a non-finite terminal cost is refused
     let mut bad = Mx::zeros();
     bad[(2, 2)] = f64::NAN;
     assert_eq!(
-        lq.solve_terminal(&p.phi, &p.gamma, &p.df, &p.q, &p.r, &p.dx_d, 20, &bad, &Vx::zeros()),
+        lq.solve_terminal(
+            &p.phi,
+            &p.gamma,
+            &p.df,
+            &p.q,
+            &p.r,
+            &p.dx_d,
+            20,
+            &bad,
+            &Vx::zeros()
+        ),
         Err(LqStatus::NonFiniteInput)
     );
     assert_eq!(lq.horizon(), 0);
@@ -312,15 +337,30 @@ fn every_compiled_clone_gives_the_same_bits() {
     let mut b = LqSweep::<X, U>::new(64);
     for (seed, n) in [(1u64, 5usize), (2, 20), (3, 50)] {
         let p = problem(seed, n, true);
-        let ua = a.solve(&p.phi, &p.gamma, &p.df, &p.q, &p.r, &p.dx_d, n).unwrap();
+        let ua = a
+            .solve(&p.phi, &p.gamma, &p.df, &p.q, &p.r, &p.dx_d, n)
+            .unwrap();
         let ub = b
             .solve_baseline_kernel(&p.phi, &p.gamma, &p.df, &p.q, &p.r, &p.dx_d, n)
             .unwrap();
-        assert_eq!(ua.as_slice().iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
-                   ub.as_slice().iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+        assert_eq!(
+            ua.as_slice()
+                .iter()
+                .map(|v| v.to_bits())
+                .collect::<Vec<_>>(),
+            ub.as_slice()
+                .iter()
+                .map(|v| v.to_bits())
+                .collect::<Vec<_>>()
+        );
         for i in 0..n {
             let (ka, kb) = (a.gain(i).unwrap(), b.gain(i).unwrap());
-            assert!(ka.iter().zip(kb.iter()).all(|(x, y)| x.to_bits() == y.to_bits()), "K({i})");
+            assert!(
+                ka.iter()
+                    .zip(kb.iter())
+                    .all(|(x, y)| x.to_bits() == y.to_bits()),
+                "K({i})"
+            );
         }
     }
 }

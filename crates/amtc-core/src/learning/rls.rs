@@ -313,14 +313,22 @@ impl Rls {
         let inv_lambda = 1.0 / lam;
         let mut finite = inv_denom.is_finite();
         let theta_new = self.theta_new.as_mut_slice();
-        for ((out, col), &e) in theta_new.chunks_exact_mut(n).zip(theta.chunks_exact(n)).zip(&*err) {
+        for ((out, col), &e) in theta_new
+            .chunks_exact_mut(n)
+            .zip(theta.chunks_exact(n))
+            .zip(&*err)
+        {
             for ((o, &t), &v) in out.iter_mut().zip(col).zip(&*p_phi) {
                 *o = t + v * inv_denom * e;
             }
         }
         finite &= all_finite(theta_new);
         let p_new = self.p_new.as_mut_slice();
-        for ((out, col), &vj) in p_new.chunks_exact_mut(n).zip(p.chunks_exact(n)).zip(&*p_phi) {
+        for ((out, col), &vj) in p_new
+            .chunks_exact_mut(n)
+            .zip(p.chunks_exact(n))
+            .zip(&*p_phi)
+        {
             for ((o, &a), &vi) in out.iter_mut().zip(col).zip(&*p_phi) {
                 *o = (a - vi * vj * inv_denom) * inv_lambda;
             }
@@ -378,7 +386,9 @@ fn all_finite(v: &[f64]) -> bool {
 
 /// Deserialize P symmetrized, `(P + Pᵀ)/2` (bit-identical for a symmetric P), so
 /// [`Rls::update`] may read it by columns only.
-fn symmetric<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Result<DMatrix<f64>, D::Error> {
+fn symmetric<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> std::result::Result<DMatrix<f64>, D::Error> {
     let p = DMatrix::<f64>::deserialize(d)?;
     if !p.is_square() {
         return Ok(p);
@@ -547,8 +557,16 @@ mod tests {
             assert_eq!(a.update(&p, &t), b.update_body(&p, &t));
         }
         assert_eq!(a, b);
-        assert!(a.theta().iter().zip(b.theta().iter()).all(|(x, y)| x.to_bits() == y.to_bits()));
-        assert!(a.covariance().iter().zip(b.covariance().iter()).all(|(x, y)| x.to_bits() == y.to_bits()));
+        assert!(a
+            .theta()
+            .iter()
+            .zip(b.theta().iter())
+            .all(|(x, y)| x.to_bits() == y.to_bits()));
+        assert!(a
+            .covariance()
+            .iter()
+            .zip(b.covariance().iter())
+            .all(|(x, y)| x.to_bits() == y.to_bits()));
     }
 
     #[test]

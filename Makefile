@@ -37,14 +37,17 @@ $(BENCH_STAMP): $(STAMP) pyproject.toml
 	$(PY) -m pip install --quiet --no-build-isolation -e '.[test,bench]'
 	touch $(BENCH_STAMP)
 
-bench: build $(BENCH_STAMP)
-	cargo build --release -q -p amtc-bench
-	$(PY) bench/run.py
+# stdout is the JSON object alone (the build's output goes to stderr).
+bench: $(BENCH_STAMP)
+	@$(MAKE) --no-print-directory -s build >&2
+	@cargo build --release -q -p amtc-bench >&2
+	@$(PY) bench/run.py
 
 # Everything but the hour-long mission and the distributed flight.
-bench-quick: build $(BENCH_STAMP)
-	cargo build --release -q -p amtc-bench
-	$(PY) bench/run.py --quick
+bench-quick: $(BENCH_STAMP)
+	@$(MAKE) --no-print-directory -s build >&2
+	@cargo build --release -q -p amtc-bench >&2
+	@$(PY) bench/run.py --quick
 
 clean:
 	rm -rf $(VENV) target $(OUT)

@@ -680,6 +680,87 @@ impl HoverLqr {
     }
 }
 
+// ---------------------------------------------------------------------------------------
+// Mutable state, for snapshots (see `control/controller.rs`): what changes while flying,
+// none of the design (gains, trims, memberships, names).
+
+/// The mutable state of a [`ModeTransitionManager`] (its names and memberships are design).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ManagerState {
+    mu: Vec<f64>,
+    exponent: Vec<f64>,
+    active: Active,
+    changed: bool,
+    rejected_samples: u64,
+    unconfigured_events: u64,
+}
+
+impl ModeTransitionManager {
+    /// Its mutable state (selection, last μ and exponents, counters).
+    pub fn state(&self) -> ManagerState {
+        ManagerState {
+            mu: self.mu.clone(),
+            exponent: self.exponent.clone(),
+            active: self.active,
+            changed: self.changed,
+            rejected_samples: self.rejected_samples,
+            unconfigured_events: self.unconfigured_events,
+        }
+    }
+
+    /// Put back a state from [`Self::state`] of a manager with as many modes.
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] when the state has another number of modes or selects a mode
+    /// this manager does not have (the manager unchanged).
+    pub fn set_state(&mut self, s: &ManagerState) -> Result<()> {
+        let n = self.mu.len();
+        let in_range = match s.active {
+            Active::Mode(l) => l < n,
+            Active::Transition { i, j, dominant, .. } => i < n && j < n && dominant < n,
+        };
+        if s.mu.len() != n || s.exponent.len() != n || !in_range {
+            return Err(AmtcError::config(
+                "snapshot",
+                "controller.manager",
+                s.mu.len(),
+                format!("state of a manager with another number of modes (this one has {n})"),
+            ));
+        }
+        self.mu.copy_from_slice(&s.mu);
+        self.exponent.copy_from_slice(&s.exponent);
+        self.active = s.active;
+        self.changed = s.changed;
+        self.rejected_samples = s.rejected_samples;
+        self.unconfigured_events = s.unconfigured_events;
+        Ok(())
+    }
+}
+
+impl SwitchedController {
+    /// The mode flown at the last step (its only mutable state).
+    pub fn last_mode(&self) -> usize {
+        self.last_mode
+    }
+
+    /// Put back the mode flown at the last step.
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] for a mode this controller does not have (unchanged).
+    pub fn set_last_mode(&mut self, l: usize) -> Result<()> {
+        if l >= self.controllers.len() {
+            return Err(AmtcError::config(
+                "snapshot",
+                "controller.last_mode",
+                l,
+                format!("no such mode (this controller has {})", self.controllers.len()),
+            ));
+        }
+        self.last_mode = l;
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 #[path = "local_tests.rs"]
 mod tests;

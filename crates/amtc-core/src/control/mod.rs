@@ -1,9 +1,11 @@
 //! Low level (SPEC §6): the heading transform, local LQR controllers, mode membership,
 //! the mode transition manager, active control models, and the controllers that fill the
-//! controller box (amtc, switched, gain-scheduled, hover-lqr).
+//! controller box (amtc, switched, gain-scheduled, hover-lqr) behind the [`Controller`] trait.
 
+mod controller;
 mod local;
 mod transition;
 
+pub use controller::*;
 pub use local::*;
 pub use transition::*;

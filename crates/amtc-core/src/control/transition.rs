@@ -1055,6 +1055,79 @@ impl GainScheduledController {
     }
 }
 
+// ---------------------------------------------------------------------------------------
+// Mutable state, for snapshots (see `control/controller.rs`): what changes while flying,
+// none of the design (gains, trims, memberships, ACM premises).
+
+/// The mutable state of a [`ModeTransitionController`]: the manager's, the last mode and
+/// code, the counters, and each ACM's consequents (the only part of an ACM that an ACM
+/// update changes while flying; the controller runs no RLS step of its own).
+#[derive(Debug, Clone, PartialEq)]
+pub struct MtcState {
+    manager: crate::control::ManagerState,
+    /// One slot per pair ([`pair_index`] order): the ACM's consequents, column-major.
+    consequents: Vec<Option<Vec<f64>>>,
+    last_mode: usize,
+    last_code: usize,
+    counters: MtcCounters,
+}
+
+impl ModeTransitionController {
+    /// Its mutable state (see [`MtcState`]).
+    pub fn state(&self) -> MtcState {
+        MtcState {
+            manager: self.manager.state(),
+            consequents: self
+                .acms
+                .iter()
+                .map(|a| a.as_ref().map(|a| a.consequents().to_vec()))
+                .collect(),
+            last_mode: self.last_mode,
+            last_code: self.last_code,
+            counters: self.counters,
+        }
+    }
+
+    /// Put back a state from [`Self::state`] of a controller with the same modes and
+    /// transitions (its gains may differ: they are not part of the state).
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] when the state does not fit this controller (other modes,
+    /// other transitions with an ACM, other consequent shapes); the controller unchanged.
+    pub fn set_state(&mut self, s: &MtcState) -> Result<()> {
+        let n = self.n_modes();
+        let fits = s.consequents.len() == self.acms.len()
+            && s.consequents.iter().zip(&self.acms).all(|(t, a)| match (t, a) {
+                (Some(t), Some(a)) => t.len() == a.consequents().len() && t.iter().all(|v| v.is_finite()),
+                (None, None) => true,
+                _ => false,
+            })
+            && s.last_mode < n
+            && s.last_code < n + n_pairs(n);
+        if !fits {
+            return Err(AmtcError::config(
+                "snapshot",
+                "controller",
+                "amtc",
+                "state of a mode transition controller with other modes or transitions",
+            ));
+        }
+        // Checked above: from here on nothing can fail half-way.
+        let mut manager = self.manager.clone();
+        manager.set_state(&s.manager)?;
+        for (t, a) in s.consequents.iter().zip(self.acms.iter_mut()) {
+            if let (Some(t), Some(a)) = (t, a) {
+                a.set_consequents(t)?;
+            }
+        }
+        self.manager = manager;
+        self.last_mode = s.last_mode;
+        self.last_code = s.last_code;
+        self.counters = s.counters;
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 #[path = "transition_tests.rs"]
 mod tests;

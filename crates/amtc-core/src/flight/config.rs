@@ -157,9 +157,6 @@ pub struct TrimScheduleConfig {
     pub rpm: Vec<f64>,
 }
 
-/// Names of the controller implementations this build offers.
-pub const CONTROLLERS: [&str; 4] = ["amtc", "switched", "gain-scheduled", "hover-lqr"];
-
 /// Labels of the `mode` codes: modes `0..n`, then the transitions `a~b`.
 #[derive(Debug, Clone)]
 pub struct ModeLabels {
@@ -179,49 +176,109 @@ pub(crate) fn membership(m: &ModeDesign) -> Result<ModeMembership> {
     ModeMembership::new(State::from_column_slice(&m.x_trim), State::from_column_slice(&m.sigma))
 }
 
-/// Build the controller box named `name` from the mode designs.
+/// Builds one controller implementation from the flight's mode and transition designs.
+pub type ControllerConstructor = fn(&[ModeDesign], &[TransitionDesign]) -> Result<Box<dyn Controller>>;
+
+/// The controller implementations this build offers, by name, with their constructors.
+///
+/// **Registering a new controller**: write its type and `impl Controller` in one file of
+/// `control/`, then add one line here (a name and a constructor from the designs).
+/// [`CONTROLLERS`], [`build_controller`], swaps and snapshots all go through this table.
+pub const CONTROLLER_TABLE: [(&str, ControllerConstructor); 4] = [
+    ("amtc", |modes, transitions| {
+        let mut set = Vec::with_capacity(modes.len());
+        for m in modes {
+            set.push((local_controller(m)?, membership(m)?));
+        }
+        let mut acms = Vec::with_capacity(transitions.len());
+        for t in transitions {
+            if let Some(acm) = &t.acm {
+                acms.push((t.modes[0].clone(), t.modes[1].clone(), acm.clone()));
+            }
+        }
+        Ok(Box::new(ModeTransitionController::new(set, acms)?))
+    }),
+    ("switched", |modes, _| {
+        let mut set = Vec::with_capacity(modes.len());
+        for m in modes {
+            set.push((local_controller(m)?, membership(m)?));
+        }
+        Ok(Box::new(SwitchedController::new(set)?))
+    }),
+    ("gain-scheduled", |modes, _| {
+        let mut set = Vec::with_capacity(modes.len());
+        for m in modes {
+            set.push(local_controller(m)?);
+        }
+        Ok(Box::new(GainScheduledController::new(set)?))
+    }),
+    ("hover-lqr", |modes, _| match modes.first() {
+        Some(hover) => Ok(Box::new(HoverLqr::new(local_controller(hover)?)?)),
+        None => Err(AmtcError::config("design", "modes", "[]", "at least one mode is needed")),
+    }),
+];
+
+/// Names of the controller implementations this build offers (the names of [`CONTROLLER_TABLE`]).
+pub const CONTROLLERS: [&str; CONTROLLER_TABLE.len()] = {
+    let mut names = [""; CONTROLLER_TABLE.len()];
+    let mut i = 0;
+    while i < names.len() {
+        names[i] = CONTROLLER_TABLE[i].0;
+        i += 1;
+    }
+    names
+};
+
+/// Build the controller named `name` (one of [`CONTROLLERS`]) from the mode designs;
+/// returns the table's name for it and the controller.
 ///
 /// # Errors
 /// [`AmtcError::Config`] for an unknown name, a bad gain or an overlapping mode set.
-pub fn build_controller(name: &str, modes: &[ModeDesign], transitions: &[TransitionDesign]) -> Result<ControllerImpl> {
+pub fn build_controller(
+    name: &str,
+    modes: &[ModeDesign],
+    transitions: &[TransitionDesign],
+) -> Result<(&'static str, Box<dyn Controller>)> {
     if modes.is_empty() {
         return Err(AmtcError::config("design", "modes", "[]", "at least one mode is needed"));
     }
-    match name {
-        "hover-lqr" => Ok(ControllerImpl::HoverLqr(HoverLqr::new(local_controller(&modes[0])?)?)),
-        "switched" => {
-            let mut set = Vec::with_capacity(modes.len());
-            for m in modes {
-                set.push((local_controller(m)?, membership(m)?));
-            }
-            Ok(ControllerImpl::Switched(SwitchedController::new(set)?))
-        }
-        "gain-scheduled" => {
-            let mut set = Vec::with_capacity(modes.len());
-            for m in modes {
-                set.push(local_controller(m)?);
-            }
-            Ok(ControllerImpl::GainScheduled(GainScheduledController::new(set)?))
-        }
-        "amtc" => {
-            let mut set = Vec::with_capacity(modes.len());
-            for m in modes {
-                set.push((local_controller(m)?, membership(m)?));
-            }
-            let mut acms = Vec::with_capacity(transitions.len());
-            for t in transitions {
-                if let Some(acm) = &t.acm {
-                    acms.push((t.modes[0].clone(), t.modes[1].clone(), acm.clone()));
-                }
-            }
-            Ok(ControllerImpl::Amtc(Box::new(ModeTransitionController::new(set, acms)?)))
-        }
-        other => Err(AmtcError::config(
+    match CONTROLLER_TABLE.iter().find(|(n, _)| *n == name) {
+        Some((n, build)) => Ok((*n, build(modes, transitions)?)),
+        None => Err(AmtcError::config(
             "scenario",
             "controller",
-            other,
+            name,
             format!("unknown controller; one of {}", CONTROLLERS.join(", ")),
         )),
     }
 }
 
+/// The flight's controller designs, shared and immutable: what the controller box needs to
+/// build any implementation by name (at a swap, or when a snapshot restores one that is
+/// not flying). Held in an `Arc`, so neither a box nor its snapshots copy the gains.
+#[derive(Debug)]
+pub struct ControllerCatalog {
+    modes: Vec<ModeDesign>,
+    transitions: Vec<TransitionDesign>,
+    labels: Vec<String>,
+}
+
+impl ControllerCatalog {
+    /// From the mode and transition designs and the mode-code labels.
+    pub fn new(modes: Vec<ModeDesign>, transitions: Vec<TransitionDesign>, labels: Vec<String>) -> Self {
+        ControllerCatalog { modes, transitions, labels }
+    }
+
+    /// Build the implementation `name` (see [`build_controller`]).
+    ///
+    /// # Errors
+    /// As [`build_controller`].
+    pub fn build(&self, name: &str) -> Result<(&'static str, Box<dyn Controller>)> {
+        build_controller(name, &self.modes, &self.transitions)
+    }
+
+    /// Labels of the mode codes (modes, then the `a~b` pairs).
+    pub fn labels(&self) -> &[String] {
+        &self.labels
+    }
+}

@@ -3,33 +3,41 @@
 
 use super::*;
 
-/// Which implementation fills the controller box (plug-and-play, chosen by name).
-#[derive(Clone)]
-pub enum ControllerImpl {
-    /// One LQR designed at hover (`hover-lqr`).
-    HoverLqr(HoverLqr),
-    /// The local LQR of the highest-membership mode, switched hard (`switched`).
-    Switched(SwitchedController),
-    /// The mode transition controller: local LQRs in the modes, blended by the active
-    /// control models in the transitions (`amtc`).
-    Amtc(Box<ModeTransitionController>),
-    /// K, u_trim and x_trim interpolated in forward speed between the local designs
-    /// (`gain-scheduled`, the classical peer).
-    GainScheduled(GainScheduledController),
-}
+pub use crate::control::pair_of_index;
 
 /// The controller box (SPEC §6). Inputs: `state` (13), `setpoint` (13), optional
 /// `acm_update` ([`AcmUpdateMsg`], default zeros = "no update": a graph without the
 /// adaptation mechanism still builds). Outputs: `u` (5), `mode` (`[code, alpha]`).
-/// An `amtc` box applies each new ACM update to its ACM (other implementations ignore it).
-#[derive(Clone)]
+///
+/// It only delegates to the [`Controller`] flying (`amtc`, `switched`, `gain-scheduled`,
+/// `hover-lqr`: see [`CONTROLLER_TABLE`]); each new ACM update goes to the controller's
+/// [`Controller::apply_acm_update`] (a no-op for controllers without ACMs).
+///
+/// Its snapshot ([`ControllerBoxState`]) holds the name of the implementation flying and the
+/// mutable state only; the gains stay in the shared [`ControllerCatalog`]. Restoring a
+/// snapshot taken while another implementation flew (before a controller swap) rebuilds that
+/// one from the catalogue. Its kind is `"controller"` whichever implementation flies.
 pub struct ControllerBox {
-    pub(crate) imp: ControllerImpl,
+    pub(crate) catalog: Arc<ControllerCatalog>,
+    pub(crate) name: &'static str,
+    pub(crate) imp: Box<dyn Controller>,
     pub(crate) u0: Input,
     pub(crate) period_ticks: u32,
     pub(crate) last_code: f64,
-    pub(crate) labels: Vec<String>,
     pub(crate) last_acm_seq: u64,
+}
+
+/// The snapshot of a [`ControllerBox`]: which implementation flies and the mutable state
+/// (no gains, trims or memberships: those are rebuilt from the flight's configuration).
+pub struct ControllerBoxState {
+    /// Name of the implementation flying (one of [`CONTROLLERS`]).
+    pub implementation: &'static str,
+    /// Mode code of the last step (−1 before the first).
+    pub last_code: f64,
+    /// Sequence number of the last ACM update applied (0: none).
+    pub last_acm_seq: u64,
+    /// The implementation's own state ([`Controller::save_state`]).
+    pub controller: Box<dyn Any + Send>,
 }
 
 pub(crate) static ACM_UPDATE_ZERO: [f64; AcmUpdateMsg::SIZE] = [0.0; AcmUpdateMsg::SIZE];
@@ -38,54 +46,42 @@ pub(crate) static CT_IN: [PortSpec; 3] =
 pub(crate) static CT_OUT: [PortSpec; 2] = [PortSpec::new("u", NU), PortSpec::new("mode", MODE_MSG_SIZE)];
 
 impl ControllerBox {
-    /// A controller box; `u0` is the output before the first firing; `labels` name the
-    /// mode codes (for events).
-    pub fn new(imp: ControllerImpl, u0: Input, period_ticks: u32, labels: Vec<String>) -> Self {
-        ControllerBox { imp, u0, period_ticks, last_code: -1.0, labels, last_acm_seq: 0 }
+    /// A controller box flying the implementation `name` of `catalog`; `u0` is the output
+    /// before the first firing.
+    ///
+    /// # Errors
+    /// As [`build_controller`] (unknown name, bad design).
+    pub fn new(catalog: Arc<ControllerCatalog>, name: &str, u0: Input, period_ticks: u32) -> Result<Self> {
+        let (name, imp) = catalog.build(name)?;
+        Ok(ControllerBox { catalog, name, imp, u0, period_ticks, last_code: -1.0, last_acm_seq: 0 })
     }
 
-    /// The implementation inside.
-    pub fn implementation(&self) -> &ControllerImpl {
-        &self.imp
+    /// Name of the implementation flying (one of [`CONTROLLERS`]).
+    pub fn implementation_name(&self) -> &'static str {
+        self.name
     }
 
-    /// Apply a new ACM update message to the `amtc` implementation's ACM.
+    /// The implementation flying (downcast with `as &dyn Any` to read its own state).
+    pub fn controller(&self) -> &dyn Controller {
+        &*self.imp
+    }
+
+    /// Offer a new ACM update message to the controller flying.
     pub(crate) fn apply_acm_update(&mut self, ctx: &mut StepContext<'_>, msg: &[f64]) {
         let Some((seq, pair, theta)) = AcmUpdateMsg::decode(msg) else { return };
         if seq == self.last_acm_seq {
             return;
         }
         self.last_acm_seq = seq;
-        let ControllerImpl::Amtc(c) = &mut self.imp else { return };
-        let n = c.n_modes();
-        let Some((i, j)) = pair_of_index(n, pair) else {
-            ctx.emit(EventKind::Warning, "ACM update for an unknown transition dropped");
-            return;
-        };
-        match c.acm_mut(i, j) {
-            Some(acm) => {
-                if let Err(e) = acm.set_consequents(theta) {
-                    ctx.emit(EventKind::Warning, format!("ACM update refused: {e}"));
-                }
+        match self.imp.apply_acm_update(pair, theta) {
+            AcmUpdateOutcome::Applied | AcmUpdateOutcome::Ignored => {}
+            AcmUpdateOutcome::UnknownTransition => {
+                ctx.emit(EventKind::Warning, "ACM update for an unknown transition dropped")
             }
-            None => ctx.emit(EventKind::Warning, "ACM update for a transition without ACM dropped"),
+            AcmUpdateOutcome::NoAcm => ctx.emit(EventKind::Warning, "ACM update for a transition without ACM dropped"),
+            AcmUpdateOutcome::Refused(e) => ctx.emit(EventKind::Warning, format!("ACM update refused: {e}")),
         }
     }
-}
-
-/// The transition `(i, j)`, `i < j`, of pair index `p` among `n` modes (inverse of
-/// [`crate::control::pair_index`]).
-pub fn pair_of_index(n: usize, p: usize) -> Option<(usize, usize)> {
-    let mut k = 0;
-    for i in 0..n {
-        for j in (i + 1)..n {
-            if k == p {
-                return Some((i, j));
-            }
-            k += 1;
-        }
-    }
-    None
 }
 
 /// An ACM update on the adaptation's `acm_update` port (SPEC §1, "ACM updates"):
@@ -128,12 +124,10 @@ impl AcmUpdateMsg {
 
 impl Component for ControllerBox {
     fn kind(&self) -> &'static str {
-        match self.imp {
-            ControllerImpl::HoverLqr(_) => "HoverLqr",
-            ControllerImpl::Switched(_) => "SwitchedController",
-            ControllerImpl::Amtc(_) => "ModeTransitionController",
-            ControllerImpl::GainScheduled(_) => "GainScheduledController",
-        }
+        "controller"
+    }
+    fn implementation(&self) -> &str {
+        self.name
     }
     fn inputs(&self) -> &[PortSpec] {
         &CT_IN
@@ -156,40 +150,52 @@ impl Component for ControllerBox {
             return ComponentStatus::Fault(1);
         };
         self.apply_acm_update(ctx, inputs.get(2));
-        let mut u = Input::zeros();
-        let mut alpha = f64::NAN;
-        let (code, status) = match &mut self.imp {
-            ControllerImpl::HoverLqr(c) => (0usize, c.compute(&x, &xd, &mut u)),
-            ControllerImpl::Switched(c) => c.compute(&x, &xd, &mut u),
-            ControllerImpl::GainScheduled(c) => c.compute(&x, &xd, &mut u),
-            ControllerImpl::Amtc(c) => {
-                let out = c.compute(&x, &xd, &mut u);
-                alpha = out.alpha;
-                let st = match out.status {
-                    crate::control::MtcStatus::NonFinite => crate::control::ControlStatus::NonFinite,
-                    _ => crate::control::ControlStatus::Ok,
-                };
-                (out.code, st)
-            }
-        };
-        let _ = outputs.set_vector(0, &u);
-        let _ = outputs.set(1, &[code as f64, alpha]);
+        let out = self.imp.compute(&x, &xd);
+        let code = out.code;
+        let _ = outputs.set_vector(0, &out.u);
+        let _ = outputs.set(1, &[code as f64, out.alpha]);
         if code as f64 != self.last_code {
             self.last_code = code as f64;
-            let name = self.labels.get(code).map(String::as_str).unwrap_or("?");
+            let name = self.catalog.labels().get(code).map(String::as_str).unwrap_or("?");
             ctx.emit(EventKind::Mode, format!("active {name}"));
         }
-        match status {
-            crate::control::ControlStatus::Ok => ComponentStatus::Ok,
-            crate::control::ControlStatus::NonFinite => ComponentStatus::Warning(1),
+        match out.status {
+            ControlStatus::Ok => ComponentStatus::Ok,
+            ControlStatus::NonFinite => ComponentStatus::Warning(1),
         }
     }
 
+    /// The implementation's name and mutable state only ([`ControllerBoxState`]).
     fn snapshot(&self) -> Box<dyn Any + Send> {
-        snapshot_clone(self)
+        Box::new(ControllerBoxState {
+            implementation: self.name,
+            last_code: self.last_code,
+            last_acm_seq: self.last_acm_seq,
+            controller: self.imp.save_state(),
+        })
     }
+
+    /// Puts the state back; when the snapshot was taken while another implementation flew,
+    /// that one is rebuilt from the catalogue first. On error the box is unchanged.
     fn restore(&mut self, s: &dyn Any) -> Result<()> {
-        restore_clone(self, s)
+        let Some(s) = s.downcast_ref::<ControllerBoxState>() else {
+            return Err(AmtcError::config(
+                "snapshot",
+                "controller",
+                "?",
+                "snapshot was taken from a component of another type",
+            ));
+        };
+        if s.implementation == self.name {
+            self.imp.load_state(&*s.controller)?;
+        } else {
+            let (name, mut imp) = self.catalog.build(s.implementation)?;
+            imp.load_state(&*s.controller)?;
+            self.name = name;
+            self.imp = imp;
+        }
+        self.last_code = s.last_code;
+        self.last_acm_seq = s.last_acm_seq;
+        Ok(())
     }
 }
-

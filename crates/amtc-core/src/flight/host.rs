@@ -443,8 +443,7 @@ impl ComponentHost {
         if self.graph.component::<ControllerBox>(&self.name).is_none() {
             return Err(AmtcError::config("host", "controller", &self.name, "this host does not run the controller box"));
         }
-        let imp = self.parts.controller_impl(controller)?;
-        let new = ControllerBox::new(imp, self.parts.u0, self.parts.control_ticks, self.parts.labels.clone());
+        let new = self.parts.controller_box(controller, self.parts.u0)?;
         // Bumpless: the box's init writes u0; restore the command it last gave.
         let last_u: Vec<f64> = self.output("u").map(<[f64]>::to_vec).unwrap_or_default();
         let name = self.name.clone();

@@ -14,6 +14,7 @@
 //! unchanged when a middleware carries the ports.
 
 use std::any::Any;
+use std::sync::Arc;
 
 use nalgebra::SMatrix;
 use serde::Deserialize;
@@ -22,12 +23,14 @@ use crate::adaptation::ActivePlantModel;
 use crate::adaptation::{AdaptationConfig, AdaptationCounts, AdaptationMechanism, AdaptationSwitch};
 use crate::control::{ActiveControlModel, GainScheduledController, ModeTransitionController};
 use crate::control::{HoverLqr, LocalController, ModeMembership, SwitchedController};
+use crate::control::{AcmUpdateOutcome, ControlStatus, Controller};
 use crate::error::{AmtcError, Result};
 use crate::mission::task::{FailureReason, HeadingMode, Task, TaskKind, TaskStatus};
 use crate::mission::{FailurePolicy, Geofence, Mission, MissionPlanner, PlannerEvent, ReplanHow, Section};
 use crate::plant::vehicle::VehicleParams;
 use crate::plant::wind::{Dryden, WindModel};
 use crate::plant::{Helicopter, PlantConfig, SimulatedVehicle};
+use crate::plant::PlantState;
 use crate::runtime::{
     restore_clone, snapshot_clone, Component, ComponentStatus, Connection, EventKind, Graph,
     FactoryContext, GraphConfig, GraphSnapshot, InitContext, Inputs, OutputId, Outputs, PortSpec, StepContext,
@@ -62,3 +65,7 @@ pub use vehicle_link::*;
 #[cfg(test)]
 #[path = "simulation_tests.rs"]
 mod tests;
+
+#[cfg(test)]
+#[path = "snapshot_tests.rs"]
+mod snapshot_tests;

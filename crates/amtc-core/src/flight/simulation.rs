@@ -62,6 +62,8 @@ pub struct FlightParts {
     pub labels: Vec<String>,
     /// Period of the adaptation mechanism in base ticks.
     pub adaptation_ticks: u32,
+    /// The controller designs, shared by every controller box of the flight.
+    pub catalog: Arc<ControllerCatalog>,
 }
 
 impl FlightParts {
@@ -116,6 +118,7 @@ impl FlightParts {
             u0,
             start_pos: Vec3::new(x0[ix::X], x0[ix::Y], x0[ix::Z]),
             mission,
+            catalog: Arc::new(ControllerCatalog::new(cfg.modes.clone(), cfg.transitions.clone(), labels.clone())),
             labels,
             adaptation_ticks,
         };
@@ -154,8 +157,16 @@ impl FlightParts {
     ///
     /// # Errors
     /// [`AmtcError::Config`] for an unknown name or an invalid design.
-    pub fn controller_impl(&self, name: &str) -> Result<ControllerImpl> {
-        build_controller(name, &self.cfg.modes, &self.cfg.transitions)
+    pub fn controller_impl(&self, name: &str) -> Result<Box<dyn Controller>> {
+        self.catalog.build(name).map(|(_, c)| c)
+    }
+
+    /// A controller box flying `name` (one of [`CONTROLLERS`]) whose first output is `u0`.
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] for an unknown name or an invalid design.
+    pub fn controller_box(&self, name: &str, u0: Input) -> Result<ControllerBox> {
+        ControllerBox::new(Arc::clone(&self.catalog), name, u0, self.control_ticks)
     }
 
     /// Build one component of the flight graph by name (see [`COMPONENTS`]).
@@ -189,10 +200,7 @@ impl FlightParts {
                     self.has_adaptation(),
                 )))
             }
-            "controller" => {
-                let controller = build_controller(&cfg.controller, &cfg.modes, &cfg.transitions)?;
-                Ok(Box::new(ControllerBox::new(controller, self.u0, self.control_ticks, self.labels.clone())))
-            }
+            "controller" => Ok(Box::new(self.controller_box(&cfg.controller, self.u0)?)),
             ADAPTATION => {
                 let params = VehicleParams::from_toml_str(&cfg.vehicle_toml, &cfg.vehicle_source)?;
                 let lim = Helicopter::new(params).limits().clone();
@@ -296,8 +304,7 @@ impl Simulation {
     pub(crate) fn swap_controller(&mut self, name: &str) {
         let mut u_last = Input::zeros();
         u_last.copy_from_slice(self.graph.output_by_id(self.id_ctrl_u));
-        let result = self.parts.controller_impl(name).and_then(|imp| {
-            let b = ControllerBox::new(imp, u_last, self.parts.control_ticks, self.parts.labels.clone());
+        let result = self.parts.controller_box(name, u_last).and_then(|b| {
             self.graph.replace_component("controller", Box::new(b))?;
             self.graph.set_output(self.id_ctrl_u, u_last.as_slice())
         });
@@ -469,8 +476,8 @@ impl Simulation {
     /// Go back to a snapshot taken by [`Simulation::snapshot`] of this flight.
     ///
     /// # Errors
-    /// As [`Graph::restore`] (e.g. a snapshot taken before a controller swap); nothing
-    /// changes then.
+    /// As [`Graph::restore`]; nothing changes then. A snapshot taken before a controller
+    /// swap restores: the controller box rebuilds the implementation that flew then.
     pub fn restore(&mut self, snap: &SimSnapshot) -> Result<()> {
         if snap.log_len > self.log.len() || snap.events_len > self.events.len() {
             return Err(AmtcError::config("simulation", "snapshot", "newer", "the snapshot is not from this flight's past"));

@@ -12,7 +12,7 @@ use super::*;
 use crate::adaptation::ActivePlantModel;
 use crate::runtime::tests::count_allocs;
 
-fn config() -> SimConfig {
+pub(super) fn config() -> SimConfig {
     let text = include_str!("../../tests/data/hover-short-amtc.simconfig.json");
     let mut cfg: SimConfig = serde_json::from_str(text).expect("fixture parses");
     let params = VehicleParams::from_toml_str(&cfg.vehicle_toml, "fixture").expect("vehicle");

@@ -12,6 +12,14 @@ pub struct VehicleLink {
     pub(crate) next_payload: usize,
 }
 
+/// The snapshot of a [`VehicleLink`]: the plant's mutable state, the gross weight (payload
+/// changes alter it) and how many payload changes are done; no vehicle parameters.
+pub struct VehicleLinkState {
+    pub(crate) plant: PlantState,
+    pub(crate) weight_lb: f64,
+    pub(crate) next_payload: usize,
+}
+
 pub(crate) static VL_IN: [PortSpec; 1] = [PortSpec::new("u", NU)];
 pub(crate) static VL_OUT: [PortSpec; 4] = [
     PortSpec::new("state", NX),
@@ -99,11 +107,43 @@ impl Component for VehicleLink {
         }
     }
 
+    /// The plant's mutable state, its gross weight and the payload changes done
+    /// ([`VehicleLinkState`]); not the vehicle's parameters.
     fn snapshot(&self) -> Box<dyn Any + Send> {
-        snapshot_clone(self)
+        Box::new(VehicleLinkState {
+            plant: self.vehicle.plant_state(),
+            weight_lb: self.vehicle.helicopter().params().weight_lb(),
+            next_payload: self.next_payload,
+        })
     }
+
+    /// Puts the state back; a gross weight that differs (a payload change since) rebuilds
+    /// the helicopter at the snapshot's weight. On error the vehicle is unchanged.
     fn restore(&mut self, s: &dyn Any) -> Result<()> {
-        restore_clone(self, s)
+        let Some(s) = s.downcast_ref::<VehicleLinkState>() else {
+            return Err(AmtcError::config(
+                "snapshot",
+                "vehicle",
+                "?",
+                "snapshot was taken from a component of another type",
+            ));
+        };
+        if s.next_payload > self.payload.len() {
+            return Err(AmtcError::config(
+                "snapshot",
+                "vehicle.payload",
+                s.next_payload,
+                "snapshot of a flight with more payload changes",
+            ));
+        }
+        let params = self.vehicle.helicopter().params();
+        if params.weight_lb().to_bits() != s.weight_lb.to_bits() {
+            let heli = Helicopter::new(params.with_weight_lb(s.weight_lb)?);
+            self.vehicle.set_helicopter(heli);
+        }
+        self.vehicle.set_plant_state(&s.plant);
+        self.next_payload = s.next_payload;
+        Ok(())
     }
 }
 

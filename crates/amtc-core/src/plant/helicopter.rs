@@ -794,6 +794,45 @@ impl SimulatedVehicle {
     }
 }
 
+/// The mutable state of a [`SimulatedVehicle`] (for snapshots): state, applied input,
+/// turbulence generator (filter states and random generator), last wind sample, time and
+/// sensor-noise generator. The helicopter (its parameters), the steady wind and the plant
+/// configuration are not in it.
+#[derive(Debug, Clone)]
+pub struct PlantState {
+    x: State,
+    u_applied: Input,
+    turbulence: Option<crate::plant::wind::Dryden>,
+    wind_now_ned_ft_s: Vec3,
+    time_s: f64,
+    noise_rng: ChaCha8Rng,
+}
+
+impl SimulatedVehicle {
+    /// Its mutable state (see [`PlantState`]).
+    pub fn plant_state(&self) -> PlantState {
+        PlantState {
+            x: self.x,
+            u_applied: self.u_applied,
+            turbulence: self.wind.turbulence.clone(),
+            wind_now_ned_ft_s: self.wind_now_ned_ft_s,
+            time_s: self.time_s,
+            noise_rng: self.noise_rng.clone(),
+        }
+    }
+
+    /// Put back a state from [`Self::plant_state`]; the helicopter and the configuration
+    /// stay this vehicle's.
+    pub fn set_plant_state(&mut self, s: &PlantState) {
+        self.x = s.x;
+        self.u_applied = s.u_applied;
+        self.wind.turbulence.clone_from(&s.turbulence);
+        self.wind_now_ned_ft_s = s.wind_now_ned_ft_s;
+        self.time_s = s.time_s;
+        self.noise_rng.clone_from(&s.noise_rng);
+    }
+}
+
 #[cfg(test)]
 #[path = "helicopter_tests.rs"]
 mod tests;

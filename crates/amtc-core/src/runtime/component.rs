@@ -13,6 +13,12 @@ pub trait Component: Any + Send {
         std::any::type_name::<Self>()
     }
 
+    /// What fills the component, for logs (e.g. the controller flying in a box whose
+    /// [`Component::kind`] stays the same across swaps). Default: the kind.
+    fn implementation(&self) -> &str {
+        self.kind()
+    }
+
     /// Input ports, in index order. Read once, at build time.
     fn inputs(&self) -> &[PortSpec];
 
@@ -46,7 +52,10 @@ pub trait Component: Any + Send {
         outputs: &mut Outputs<'_>,
     ) -> ComponentStatus;
 
-    /// A copy of all mutable state (for a `Clone` component: [`snapshot_clone`]).
+    /// A copy of all mutable state (for a `Clone` component: [`snapshot_clone`]). Parameters
+    /// that do not change while running need not be in it (the restoring component keeps
+    /// its own), so a snapshot can restore into a component built anew from the same
+    /// configuration.
     fn snapshot(&self) -> Box<dyn Any + Send>;
 
     /// Puts back a state taken by [`Component::snapshot`] (for a `Clone` component:

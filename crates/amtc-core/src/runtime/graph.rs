@@ -342,8 +342,9 @@ impl Graph {
     /// Swaps the implementation of a box between ticks (e.g. the controller between tasks).
     /// The new component must declare the same ports, period and offset; its
     /// [`Component::init`] sees the current outputs (for a bumpless start) and may overwrite
-    /// them. A [`EventKind::Reconfig`] event is logged. Snapshots taken before the swap no
-    /// longer restore (the implementation differs).
+    /// them. A [`EventKind::Reconfig`] event is logged. Snapshots taken before the swap
+    /// restore only if the new component has the same [`Component::kind`] and accepts the
+    /// old one's state (as the flight's controller box does).
     ///
     /// # Errors
     /// [`AmtcError::Config`] for an unknown name or a different interface; the new
@@ -408,7 +409,11 @@ impl Graph {
             outs.data.copy_from_slice(&saved);
             return Err(e);
         }
-        let message = format!("{} replaced by {}", node.component.kind(), component.kind());
+        let message = format!(
+            "{} replaced by {}",
+            node.component.implementation(),
+            component.implementation()
+        );
         node.component = component;
         node.status = ComponentStatus::Ok;
         let event = Event {

@@ -1,0 +1,223 @@
+//! The [`Controller`] trait: what fills the controller box (SPEC §6), whichever
+//! implementation the flight names — `amtc` ([`ModeTransitionController`]), `switched`
+//! ([`SwitchedController`]), `gain-scheduled` ([`GainScheduledController`]) and
+//! `hover-lqr` ([`HoverLqr`]).
+//!
+//! One output ([`ControllerOutput`]) for all of them; the controller box
+//! (`flight::ControllerBox`) only delegates through this trait.
+//!
+//! **State, not parameters.** A controller separates its design (gains, trims, memberships,
+//! ACM premises: fixed for the flight) from its mutable state (the last mode flown, the
+//! manager's selection, counters, the adapted ACM consequents). [`Controller::save_state`]
+//! captures only the latter, as a small implementation-defined value; the design is rebuilt
+//! from the flight's configuration by name (`flight::ControllerCatalog`). So a snapshot of the
+//! controller box restores across a controller swap and never carries the gains.
+//!
+//! **A new controller** is one file here (the type and its `impl Controller`) and one line
+//! in the name → constructor table `CONTROLLER_TABLE` in `flight/config.rs`.
+
+use std::any::Any;
+
+use crate::control::{
+    ControlStatus, GainScheduledController, HoverLqr, ModeTransitionController, MtcState,
+    MtcStatus, SwitchedController,
+};
+use crate::error::{AmtcError, Result};
+use crate::state::{Input, State};
+
+/// What one control step produced.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControllerOutput {
+    /// The actuator command.
+    pub u: Input,
+    /// Mode code (modes `0..n`, then the transitions, see `control::transition`): the mode
+    /// whose controller ran, or the transition being blended.
+    pub code: usize,
+    /// Blending gain of the transition's later mode; NaN when nothing is blended.
+    pub alpha: f64,
+    /// `NonFinite` when the state, set point or result was not finite (`u` is then a trim).
+    pub status: ControlStatus,
+}
+
+/// What became of an ACM update offered to a controller ([`Controller::apply_acm_update`]).
+#[derive(Debug)]
+pub enum AcmUpdateOutcome {
+    /// The consequents were replaced.
+    Applied,
+    /// This controller has no ACMs: the update does not concern it.
+    Ignored,
+    /// No transition has this pair index.
+    UnknownTransition,
+    /// The transition has no ACM.
+    NoAcm,
+    /// The ACM refused the consequents (wrong length, non-finite); it is unchanged.
+    Refused(AmtcError),
+}
+
+/// A controller that can fly in the controller box.
+///
+/// Every method called while flying (`compute`, `apply_acm_update`) must not allocate or
+/// panic: problems are returned in the status. `save_state`/`load_state` run between ticks.
+pub trait Controller: Any + Send {
+    /// One control step: the command for state `x` and set point `x_d` (NED).
+    fn compute(&mut self, x: &State, x_d: &State) -> ControllerOutput;
+
+    /// Offer new consequents `theta` for the ACM of transition `pair` (pair index, see
+    /// [`crate::control::pair_index`]). Default: [`AcmUpdateOutcome::Ignored`].
+    fn apply_acm_update(&mut self, pair: usize, theta: &[f64]) -> AcmUpdateOutcome {
+        let _ = (pair, theta);
+        AcmUpdateOutcome::Ignored
+    }
+
+    /// A copy of the mutable state only (none of the design).
+    fn save_state(&self) -> Box<dyn Any + Send>;
+
+    /// Put back a state from [`Controller::save_state`] of an implementation of the same type
+    /// built from the same modes and transitions (its gains may differ).
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] when the state is of another type or does not fit; the
+    /// controller is then unchanged.
+    fn load_state(&mut self, state: &dyn Any) -> Result<()>;
+}
+
+fn wrong_state(which: &str) -> AmtcError {
+    AmtcError::config(
+        "snapshot",
+        "controller",
+        which,
+        "state was taken from another controller type",
+    )
+}
+
+impl Controller for HoverLqr {
+    fn compute(&mut self, x: &State, x_d: &State) -> ControllerOutput {
+        let mut u = Input::zeros();
+        let status = HoverLqr::compute(self, x, x_d, &mut u);
+        ControllerOutput {
+            u,
+            code: 0,
+            alpha: f64::NAN,
+            status,
+        }
+    }
+    /// Stateless: the state is `()`.
+    fn save_state(&self) -> Box<dyn Any + Send> {
+        Box::new(())
+    }
+    fn load_state(&mut self, state: &dyn Any) -> Result<()> {
+        state
+            .downcast_ref::<()>()
+            .map(|_| ())
+            .ok_or_else(|| wrong_state("hover-lqr"))
+    }
+}
+
+/// State of a [`SwitchedController`]: the mode flown at the last step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SwitchedState {
+    /// Mode index.
+    pub last_mode: usize,
+}
+
+impl Controller for SwitchedController {
+    fn compute(&mut self, x: &State, x_d: &State) -> ControllerOutput {
+        let mut u = Input::zeros();
+        let (code, status) = SwitchedController::compute(self, x, x_d, &mut u);
+        ControllerOutput {
+            u,
+            code,
+            alpha: f64::NAN,
+            status,
+        }
+    }
+    fn save_state(&self) -> Box<dyn Any + Send> {
+        Box::new(SwitchedState {
+            last_mode: self.last_mode(),
+        })
+    }
+    fn load_state(&mut self, state: &dyn Any) -> Result<()> {
+        let s = state
+            .downcast_ref::<SwitchedState>()
+            .ok_or_else(|| wrong_state("switched"))?;
+        self.set_last_mode(s.last_mode)
+    }
+}
+
+impl Controller for GainScheduledController {
+    fn compute(&mut self, x: &State, x_d: &State) -> ControllerOutput {
+        let mut u = Input::zeros();
+        let (code, status) = GainScheduledController::compute(self, x, x_d, &mut u);
+        ControllerOutput {
+            u,
+            code,
+            alpha: f64::NAN,
+            status,
+        }
+    }
+    /// Stateless (the schedule is a function of the state): the state is `()`.
+    fn save_state(&self) -> Box<dyn Any + Send> {
+        Box::new(())
+    }
+    fn load_state(&mut self, state: &dyn Any) -> Result<()> {
+        state
+            .downcast_ref::<()>()
+            .map(|_| ())
+            .ok_or_else(|| wrong_state("gain-scheduled"))
+    }
+}
+
+impl Controller for ModeTransitionController {
+    fn compute(&mut self, x: &State, x_d: &State) -> ControllerOutput {
+        let mut u = Input::zeros();
+        let out = ModeTransitionController::compute(self, x, x_d, &mut u);
+        let status = match out.status {
+            MtcStatus::NonFinite => ControlStatus::NonFinite,
+            _ => ControlStatus::Ok,
+        };
+        ControllerOutput {
+            u,
+            code: out.code,
+            alpha: out.alpha,
+            status,
+        }
+    }
+
+    fn apply_acm_update(&mut self, pair: usize, theta: &[f64]) -> AcmUpdateOutcome {
+        let Some((i, j)) = pair_of_index(self.n_modes(), pair) else {
+            return AcmUpdateOutcome::UnknownTransition;
+        };
+        match self.acm_mut(i, j) {
+            Some(acm) => match acm.set_consequents(theta) {
+                Ok(()) => AcmUpdateOutcome::Applied,
+                Err(e) => AcmUpdateOutcome::Refused(e),
+            },
+            None => AcmUpdateOutcome::NoAcm,
+        }
+    }
+
+    fn save_state(&self) -> Box<dyn Any + Send> {
+        Box::new(self.state())
+    }
+    fn load_state(&mut self, state: &dyn Any) -> Result<()> {
+        let s = state
+            .downcast_ref::<MtcState>()
+            .ok_or_else(|| wrong_state("amtc"))?;
+        self.set_state(s)
+    }
+}
+
+/// The transition `(i, j)`, `i < j`, of pair index `p` among `n` modes (inverse of
+/// [`crate::control::pair_index`]).
+pub fn pair_of_index(n: usize, p: usize) -> Option<(usize, usize)> {
+    let mut k = 0;
+    for i in 0..n {
+        for j in (i + 1)..n {
+            if k == p {
+                return Some((i, j));
+            }
+            k += 1;
+        }
+    }
+    None
+}

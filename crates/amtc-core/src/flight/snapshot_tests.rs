@@ -234,3 +234,51 @@ fn a_vehicle_snapshot_before_a_payload_change_restores_the_weight_and_the_flight
         "the restored flight repeats the reference bit for bit"
     );
 }
+
+#[test]
+fn a_controller_state_that_does_not_fit_is_refused_and_changes_nothing() {
+    let cfg = swap_config();
+    let mut a = Simulation::new(&cfg).expect("flight builds");
+    a.advance_to(10.0);
+    let snap = a.snapshot();
+    let ci = a.graph().component_index("controller").expect("controller");
+    let state = &*snap.graph.states[ci];
+    // A box of a flight with two of the three modes (and their transition only).
+    let modes = cfg.modes[..2].to_vec();
+    let names: Vec<&str> = modes.iter().map(|m| m.name.as_str()).collect();
+    let transitions: Vec<TransitionDesign> = cfg
+        .transitions
+        .iter()
+        .filter(|t| t.modes.iter().all(|m| names.contains(&m.as_str())))
+        .cloned()
+        .collect();
+    let catalog = Arc::new(ControllerCatalog::new(modes, transitions, vec![]));
+    for flying in ["amtc", "switched"] {
+        let mut small =
+            ControllerBox::new(Arc::clone(&catalog), flying, Input::zeros(), 10).expect("box");
+        let before = small.snapshot();
+        let err = small
+            .restore(state)
+            .expect_err("a three-mode amtc state into a two-mode flight");
+        assert!(err.to_string().contains("snapshot"), "{err}");
+        assert_eq!(
+            small.implementation_name(),
+            flying,
+            "unchanged after the refusal"
+        );
+        let after = small.snapshot();
+        let (b, f) = (
+            before.downcast_ref::<ControllerBoxState>().expect("state"),
+            after.downcast_ref::<ControllerBoxState>().expect("state"),
+        );
+        assert_eq!(
+            (b.implementation, b.last_code.to_bits(), b.last_acm_seq),
+            (f.implementation, f.last_code.to_bits(), f.last_acm_seq)
+        );
+    }
+    // A state of another component type is refused too.
+    let vi = a.graph().component_index("vehicle").expect("vehicle");
+    let mut fresh =
+        ControllerBox::new(Arc::clone(&catalog), "switched", Input::zeros(), 10).expect("box");
+    assert!(fresh.restore(&*snap.graph.states[vi]).is_err());
+}

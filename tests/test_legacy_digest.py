@@ -6,6 +6,10 @@ produced (fa1c5d4, the last commit before the layout of issue 9).
 (vehicle file text, design, mission); each variant overrides only the controller and the
 adaptation switches. New configuration fields must default to today's behaviour, and new
 log columns may be added: the stored columns are found by name.
+
+A variant whose numerics were changed on purpose carries ``recorded_at`` (the commit that
+recorded its digest again), ``reason`` and the ``history`` of its earlier figures; its
+flight must still agree with the fa1c5d4 figure to round-off (the last test).
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ import numpy as np
 import pytest
 
 from amtc import _core
-from amtc.flight.metrics import LOG_COLUMNS
+from amtc.schema import LOG_COLUMNS, LOG_INDEX
 
 DATA = Path(__file__).parent / "data" / "legacy"
 DIGESTS = json.loads((DATA / "paper.digests.json").read_text())
@@ -49,7 +53,19 @@ def test_paper_flight_is_bit_for_bit_the_recorded_one(variant: str) -> None:
         for name, digest in ref["columns"].items()
         if hashlib.sha256(np.ascontiguousarray(raw[:, index[name]]).tobytes()).hexdigest() != digest
     ]
-    assert differing == [], f"{variant}: columns differ from commit {DIGESTS['commit'][:7]}: {differing}"
+    since = ref.get("recorded_at", DIGESTS["commit"][:7])
+    assert differing == [], f"{variant}: columns differ from the flight recorded at {since}: {differing}"
+
+
+@pytest.mark.parametrize("variant", sorted(v for v, d in DIGESTS["digests"].items() if d.get("history")))
+def test_a_recorded_again_flight_differs_from_the_original_by_round_off_only(variant: str) -> None:
+    ref = DIGESTS["digests"][variant]
+    raw = _fly(ref["overrides"])
+    x = raw[:, [LOG_INDEX[n] for n in ("x_ft", "y_ft", "z_ft")]]
+    xd = raw[:, [LOG_INDEX[n] for n in ("xd_x_ft", "xd_y_ft", "xd_z_ft")]]
+    rms = float(np.sqrt(np.mean(np.sum((xd - x) ** 2, axis=1))))
+    original = ref["history"][0]["rms_x_ft"]
+    assert abs(rms - original) <= 1e-9 * original, (rms, original)
 
 
 def test_the_digest_can_fail() -> None:

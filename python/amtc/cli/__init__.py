@@ -8,8 +8,10 @@ from __future__ import annotations
 
 import json
 import sys
+import time
+import warnings
 from pathlib import Path
-from typing import Optional
+from typing import Optional, Sequence
 
 import numpy as np
 import typer
@@ -17,6 +19,11 @@ import typer
 from amtc.errors import AmtcError, ConfigError, InfeasibleError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False, help="amtc: adaptive mode transition control for rotary-wing UAVs.")
+
+from amtc.cli.support import show_flags_as_flags, show_warnings_as_lines  # noqa: E402
+
+show_flags_as_flags()  # `--json`, not `--json <bool>`
+show_warnings_as_lines()  # `amtc: warning: …` on standard error
 
 
 def _fail(exc: Exception, code: int) -> None:
@@ -99,9 +106,28 @@ def linearize(
     if as_json:
         _print_json(out)
         return
+    _print_matrix(f"A at {speed:g} ft/s (continuous)", A, design.STATE_NAMES, design.STATE_NAMES)
+    _print_matrix(f"B at {speed:g} ft/s (continuous)", B, design.STATE_NAMES, design.INPUT_NAMES)
+    if dt is not None:
+        _print_matrix(f"Phi at dt = {dt:g} s", np.asarray(out["Phi"]), design.STATE_NAMES, design.STATE_NAMES)
+        _print_matrix(f"Gamma at dt = {dt:g} s", np.asarray(out["Gamma"]), design.STATE_NAMES, design.INPUT_NAMES)
     typer.echo(f"eigenvalues of A at {speed:g} ft/s:")
     for re, im in out["eigenvalues"]:
         typer.echo(f"  {re:+.4f} {im:+.4f}j")
+
+
+def _print_matrix(title: str, M: np.ndarray, rows: Sequence[str], cols: Sequence[str]) -> None:
+    """A matrix as a rich table with its row and column names (wide: rich folds it to the terminal)."""
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title=title, box=None, pad_edge=False)
+    t.add_column("")
+    for c in cols:
+        t.add_column(c, justify="right")
+    for name, row in zip(rows, M):
+        t.add_row(name, *[f"{v:.4g}" for v in row])
+    Console(width=max(200, 12 * (len(cols) + 2))).print(t)
 
 
 @app.command()
@@ -134,10 +160,22 @@ def hold(
         _fail(exc, 1)
     except AmtcError as exc:
         _fail(exc, 2)
+    d = res.to_dict()
     if as_json:
-        _print_json(res.to_dict())
+        _print_json(d)
         return
-    typer.echo(json.dumps(res.to_dict(), indent=2))
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title=f"Hold of the {speed:g} ft/s trim under its local LQR, {d['seconds']:g} s "
+                    f"(start {offset_ft:g} ft, {heading_error_deg:g}°, {speed_error_ft_s:g} ft/s off)")
+    t.add_column("error")
+    t.add_column("final", justify="right")
+    t.add_column("max", justify="right")
+    for key, label in (("position_ft", "position (ft)"), ("speed_ft_s", "speed (ft/s)"), ("heading_deg", "heading (°)")):
+        t.add_row(label, f"{d['final'][key]:.4g}", f"{d['max'][key]:.4g}")
+    t.add_row("saturated fraction", f"{d['saturated_fraction']:.3f}", "")
+    Console().print(t)
 
 
 @app.command()
@@ -145,50 +183,61 @@ def scenarios() -> None:
     """List the built-in scenarios."""
     from amtc.scenario import builtin_scenarios, load_scenario
 
-    for name in builtin_scenarios():
+    names = builtin_scenarios()
+    width = max((len(n) for n in names), default=0)
+    for name in names:
         sc = load_scenario(name)
-        typer.echo(f"{name:14s} {sc.description or ''}")
+        typer.echo(f"{name:<{width}}  {sc.description or ''}".rstrip())
+
+
+def _design_with_progress(sc, *, design: Optional[Path], quiet: bool):
+    """The scenario's design (file, cache or designed now), with a bar while it is designed."""
+    from amtc.cli import progress as prog
+    from amtc.flight import get_design
+
+    with prog.bar(f"designing {sc.name}", None, quiet=quiet) as bar:
+        return get_design(sc, design_path=design, progress=lambda done, total: bar.update(done, total=total))
 
 
 def _fly_with_progress(
     scenario: str, *, out: Path, controller: Optional[str], seed: Optional[int], quiet: bool, design: Optional[Path] = None,
     adapt: Optional[bool] = None, plant_adapt: Optional[bool] = None,
 ):
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+    """Fly with a bar that follows the mission's expected duration (not the duration limit),
+    removed before the outputs and the report are written (a spinner meanwhile)."""
+    import dataclasses
 
+    from amtc.cli import progress as prog
     from amtc.flight import fly as fly_fn
+    from amtc.flight import write_outputs
     from amtc.scenario import load_scenario
 
     sc = load_scenario(scenario)
-    if quiet:
-        return fly_fn(sc, controller=controller, seed=seed, out_dir=out, design_path=design, adapt=adapt, plant_adapt=plant_adapt)
-    with Progress(
-        TextColumn("[bold]flying[/] {task.description}"),
-        BarColumn(),
-        TextColumn("{task.completed:.0f}/{task.total:.0f} s simulated"),
-        TimeElapsedColumn(),
-        transient=True,
-    ) as bar:
-        from amtc.flight import duration_limit_s
-
-        task = bar.add_task(sc.name, total=duration_limit_s(sc))
+    dsg = _design_with_progress(sc, design=design, quiet=quiet)
+    expected = prog.expected_flight_s(sc)
+    with prog.bar(f"flying {sc.name}", expected, unit="seconds", quiet=quiet) as bar:
 
         def cb(t: float, total: float) -> None:
-            bar.update(task, completed=t)
+            # A flight that runs past the estimate grows the total rather than sit at 100 %.
+            bar.update(t, total=min(max(expected, t + 2.0), total))
 
-        res = fly_fn(sc, controller=controller, seed=seed, out_dir=out, progress=cb, design_path=design,
+        res = fly_fn(sc, controller=controller, seed=seed, out_dir=None, report=False, progress=cb, design_result=dsg,
                      adapt=adapt, plant_adapt=plant_adapt)
-        bar.update(task, completed=duration_limit_s(sc))
-    return res
+        bar.update(res.summary["flight_time_s"], total=res.summary["flight_time_s"])
+    with prog.status(f"writing {out / 'report.html'}", quiet=quiet):
+        write_outputs(out, sc, dsg, res.log, res.summary, res.events, report=True)
+    return dataclasses.replace(res, out_dir=out)
 
 
-def _summary_line(s: dict) -> str:
+def _summary_line(s: dict, wall_s: Optional[float] = None) -> str:
+    """The one-line summary; ``wall_s`` is the whole command's wall time (design, flight,
+    outputs), the flight's own is in summary.json."""
     pe = s["position_error_ft"]
     return (
         f"{s['scenario']} with {s['controller']}: {'completed' if s['completed'] else 'NOT completed'}; "
         f"tasks {s['tasks']['succeeded']}/{s['tasks']['total']} succeeded; "
         f"position error rms {pe['rms']:.2f} ft, max {pe['max']:.2f} ft; "
-        f"flight {s['flight_time_s']:.1f} s in {s['wall_time_s']:.1f} s wall"
+        f"flight {s['flight_time_s']:.1f} s in {s['wall_time_s'] if wall_s is None else wall_s:.1f} s wall"
     )
 
 
@@ -212,6 +261,7 @@ def fly(
     Exit status 0 when the flight completed, 1 when it failed (outputs still written),
     2 for a bad scenario or option.
     """
+    t0 = time.perf_counter()
     try:
         if distributed:
             if not (speed_up > 0 and speed_up <= 100):
@@ -232,7 +282,7 @@ def fly(
                                      adapt=adapt, plant_adapt=plant_adapt)
     except AmtcError as exc:
         _fail(exc, 2)
-    typer.echo(_summary_line(res.summary))
+    typer.echo(_summary_line(res.summary, time.perf_counter() - t0))
     typer.echo(f"report: {out / 'report.html'}")
     if not res.completed:
         raise typer.Exit(1)
@@ -259,14 +309,18 @@ def component(
 def design_cmd(
     scenario: str = typer.Argument(..., help="Built-in scenario name or scenario YAML file."),
     output: Path = typer.Option(..., "-o", "--output", help="Design file to write (JSON)."),
+    quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
 ) -> None:
     """Design a scenario off line (trims, LQR gains, memberships, ACMs) and write the design file."""
+    from amtc.cli import progress as prog
     from amtc.design import file as designfile
     from amtc.flight import design_for
     from amtc.scenario import load_scenario
 
     try:
-        dsg = design_for(load_scenario(scenario))
+        sc = load_scenario(scenario)
+        with prog.bar(f"designing {sc.name}", None, quiet=quiet) as bar:
+            dsg = design_for(sc, progress=lambda done, total: bar.update(done, total=total))
         designfile.save(output, dsg.to_dict())
     except InfeasibleError as exc:
         _fail(exc, 1)
@@ -285,8 +339,10 @@ def compare(
     design: Optional[Path] = typer.Option(None, "--design", help="Design file from `amtc design`."),
     adapt: Optional[bool] = typer.Option(None, "--adapt/--no-adapt", help="Control adaptation on/off at the start for every amtc run without a suffix."),
     plant_adapt: Optional[bool] = typer.Option(None, "--plant-adapt/--no-plant-adapt", help="Plant adaptation on/off at the start for every amtc run without a suffix."),
+    quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
 ) -> None:
     """Fly a scenario with several controllers, same design and seeds; print and write the figures side by side."""
+    from amtc.cli import progress as prog
     from amtc import _core
     from amtc.flight.compare import compare as compare_fn, print_table
     from amtc.flight import parse_controller
@@ -300,7 +356,13 @@ def compare(
         except ConfigError as exc:
             _fail(exc, 2)
     try:
-        result = compare_fn(scenario, names, seeds=seeds, out_dir=out, design_path=design, adapt=adapt, plant_adapt=plant_adapt)
+        from amtc.scenario import load_scenario
+
+        sc = load_scenario(scenario)
+        dsg = _design_with_progress(sc, design=design, quiet=quiet)
+        with prog.bar(f"comparing on {sc.name}", len(names) * seeds, quiet=quiet) as bar:
+            result = compare_fn(sc, names, seeds=seeds, out_dir=out, design_path=design, adapt=adapt, plant_adapt=plant_adapt,
+                                progress=lambda done, total: bar.update(done, total=total), design_result=dsg)
     except AmtcError as exc:
         _fail(exc, 2)
     print_table(result)
@@ -344,6 +406,10 @@ def demo(out: Path = typer.Option(Path("out"), "--out", help="Output directory."
 from amtc.cli.bus import register as _register_bus  # noqa: E402
 
 _register_bus(app)
+# `amtc campaign`: Monte-Carlo campaigns on a Dask cluster.
+from amtc.cli.campaign import register as _register_campaign  # noqa: E402
+
+_register_campaign(app)
 
 
 def main() -> None:  # pragma: no cover - console entry point

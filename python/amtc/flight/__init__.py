@@ -150,8 +150,9 @@ def scenario_fingerprint(scenario: Scenario, heli: Any) -> str:
     )
 
 
-def design_for(scenario: Scenario, *, vehicle: Any = None) -> Design:
-    """Design the scenario's local controllers, memberships, trim schedule and ACMs.
+def design_for(scenario: Scenario, *, vehicle: Any = None, progress: Callable[[int, int], None] | None = None) -> Design:
+    """Design the scenario's local controllers, memberships, trim schedule and ACMs
+    (``progress(done, total)`` after each mode and each transition, if given).
 
     Raises
     ------
@@ -168,6 +169,7 @@ def design_for(scenario: Scenario, *, vehicle: Any = None) -> Design:
     modes = sorted(scenario.modes, key=lambda m: m.speed_ft_s)
     sigmas = default_sigma(modes)
     results = []
+    steps = len(modes) + len(transition_pairs(modes)) + 1
     for m, sigma in zip(modes, sigmas):
         Q = None if m.q is None else np.diag(m.q)
         R = None if m.r is None else np.diag(m.r)
@@ -188,6 +190,8 @@ def design_for(scenario: Scenario, *, vehicle: Any = None) -> Design:
                 "closed_loop_eigenvalues": [[float(e.real), float(e.imag)] for e in local.E],
             }
         )
+        if progress is not None:
+            progress(len(results), steps)
     _core.check_modes_disjoint(json.dumps([{k: r[k] for k in ("name", "x_trim", "sigma")} for r in results]))
     top = max(s.limits.max_speed_ft_s for s in scenario.sections) if scenario.sections else modes[-1].speed_ft_s
     top = min(max(top, modes[-1].speed_ft_s), heli.top_speed_ft_s)
@@ -206,6 +210,8 @@ def design_for(scenario: Scenario, *, vehicle: Any = None) -> Design:
         "pitch_rad": [r[2] for r in rows],
         "rpm": [r[3] for r in rows],
     }
+    if progress is not None:
+        progress(len(results) + 1, steps)
     by_name = {r["name"]: r for r in results}
     transitions = []
     for a, b in transition_pairs(modes):
@@ -216,6 +222,8 @@ def design_for(scenario: Scenario, *, vehicle: Any = None) -> Design:
                 "apm": _pretrain_apm(heli, by_name[a], by_name[b], scenario.dt_s),
             }
         )
+        if progress is not None:
+            progress(len(results) + 1 + len(transitions), steps)
     return Design(
         modes=results,
         schedule=schedule,
@@ -236,7 +244,10 @@ def _code_fingerprint() -> str:
     return h.hexdigest()[:16]
 
 
-def get_design(scenario: Scenario, *, design_path: str | Path | None = None, use_cache: bool = True) -> Design:
+def get_design(
+    scenario: Scenario, *, design_path: str | Path | None = None, use_cache: bool = True,
+    progress: Callable[[int, int], None] | None = None,
+) -> Design:
     """The design to fly ``scenario`` with: read from ``design_path`` (checked to fit the
     scenario), else from the cache, else designed now (and cached).
 
@@ -262,7 +273,7 @@ def get_design(scenario: Scenario, *, design_path: str | Path | None = None, use
             return Design.from_dict(body, source=str(cached))
         except ConfigError:
             pass  # a damaged cache entry is simply designed again
-    dsg = design_for(scenario, vehicle=heli)
+    dsg = design_for(scenario, vehicle=heli, progress=progress)
     if use_cache:
         try:
             designfile.save(cached, dsg.to_dict())
@@ -610,6 +621,10 @@ def flight_summary(
     summary["longest_saturation_s"] = sustained
     summary["transition_position_error_ft"] = transition_position_error(log)
     summary["adaptation"] = adaptation
+    from amtc.flight.provenance import scenario_hash, version
+
+    summary["amtc_version"] = version()
+    summary["scenario_hash"] = scenario_hash(sc)
     return summary
 
 

@@ -13,7 +13,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from amtc.flight import FlightResult, fly, get_design
+from amtc.flight import Design, FlightResult, fly, get_design
 from amtc.scenario import Scenario, load_scenario
 
 #: The rows of the comparison table: (label, function of a summary).
@@ -51,23 +51,30 @@ def compare(
     design_path: str | Path | None = None,
     adapt: bool | None = None,
     plant_adapt: bool | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    design_result: Design | None = None,
 ) -> dict[str, Any]:
     """Fly ``scenario`` with each controller over ``seeds`` seeds; return the comparison.
 
     The seeds are the scenario's turbulence seed and the ``seeds − 1`` that follow it. A
     controller may carry a suffix (``amtc:no-adapt``, ``amtc:no-plant-adapt``) to fly the
     same controller with its adaptation switched off; ``adapt`` / ``plant_adapt`` set the
-    start switches of the runs without a suffix.
+    start switches of the runs without a suffix. ``progress(done, total)`` is called after
+    each flight (``total`` = controllers × seeds).
     """
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-    dsg = get_design(sc, design_path=design_path)
+    dsg = design_result or get_design(sc, design_path=design_path)
     base = int(sc.wind.turbulence.seed)
     runs: dict[str, list[FlightResult]] = {}
+    total = len(controllers) * seeds
     for ctrl in controllers:
-        runs[ctrl] = [
-            fly(sc, controller=ctrl, seed=base + k, design_result=dsg, report=False, adapt=adapt, plant_adapt=plant_adapt)
-            for k in range(seeds)
-        ]
+        runs[ctrl] = []
+        for k in range(seeds):
+            runs[ctrl].append(
+                fly(sc, controller=ctrl, seed=base + k, design_result=dsg, report=False, adapt=adapt, plant_adapt=plant_adapt)
+            )
+            if progress is not None:
+                progress(sum(len(r) for r in runs.values()), total)
     table = {
         label: {ctrl: _mean_or_none([f(r.summary) for r in runs[ctrl]]) for ctrl in controllers} for label, f in ROWS
     }

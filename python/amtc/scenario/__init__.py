@@ -721,11 +721,15 @@ def scenario_from_dict(
     if not isinstance(data, dict):
         raise ScenarioError(source_name, "", _fmt(data), "a scenario is a mapping of keys")
     try:
-        return Scenario.model_validate(
+        sc = Scenario.model_validate(
             data, context={"source_name": source_name, "base_dir": base_dir}
         )
     except ValidationError as exc:
         raise _to_scenario_error(exc, source_name) from None
+    from amtc.scenario.envelope import warn_speed_envelope  # a speed no mode covers: a warning, not an error
+
+    warn_speed_envelope(sc)
+    return sc
 
 
 def parse_scenario(text: str, *, source_name: str = "<string>", base_dir: Path | None = None) -> Scenario:

@@ -106,12 +106,13 @@ def _print_table(result: dict) -> None:
     stats = result["stats"]
     t = Table(title=f"{result['scenario']}: {result['runs']} runs")
     for col in ("figure", "controller", "n", "mean", "std", "p95", "worst"):
-        t.add_column(col, justify="left" if col in ("figure", "controller") else "right")
+        text = col in ("figure", "controller")
+        t.add_column(col, justify="left" if text else "right", no_wrap=text)
     for name in FIGURES:
         for i, c in enumerate(stats):
             s = stats[c].get(name)
             if not s or s["n"] == 0:
-                t.add_row(name if i == 0 else "", c, "0", "-", "-", "-", "-")
+                t.add_row(name if i == 0 else "", c, "0", "-", "-", "-", "-", end_section=i == len(stats) - 1)
                 continue
             t.add_row(name if i == 0 else "", c, str(s["n"]),
                       *(f"{s[k]:.4g}" for k in ("mean", "std", "p95", "worst")), end_section=i == len(stats) - 1)

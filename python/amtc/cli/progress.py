@@ -25,6 +25,10 @@ __all__ = ["Bar", "bar", "enabled", "status"]
 Unit = Literal["count", "seconds"]
 
 
+def _forced() -> bool:
+    return os.environ.get("AMTC_PROGRESS", "").strip().lower() == "always"
+
+
 def enabled(quiet: bool = False) -> bool:
     """Whether a progress bar is shown: not ``quiet``, and standard error is a terminal
     (or ``AMTC_PROGRESS=always``; ``AMTC_PROGRESS=never`` turns bars off everywhere)."""
@@ -110,7 +114,7 @@ def bar(description: str, total: float | None, *, unit: Unit = "count", quiet: b
         TimeElapsedColumn(),
         TextColumn("ETA"),
         TimeRemainingColumn(),
-        console=Console(stderr=True),
+        console=Console(stderr=True, force_terminal=True if _forced() else None),
         transient=True,
     )
     with progress:
@@ -127,20 +131,36 @@ def status(message: str, *, quiet: bool = False) -> Iterator[None]:
         return
     from rich.console import Console
 
-    with Console(stderr=True).status(message):
+    with Console(stderr=True, force_terminal=True if _forced() else None).status(message):
         yield
+
+
+def _leg_s(dist_ft: float, v0: float, v1: float, v_cap: float, a: float) -> float:
+    """Time of a straight leg under a trapezoidal speed profile: from ``v0`` up (at ``a``) to
+    at most ``v_cap``, down to ``v1`` at the end, as late as the deceleration allows."""
+    import math
+
+    v_cap = max(v_cap, v0, v1, 1e-3)
+    d_up, d_down = (v_cap**2 - v0**2) / (2 * a), (v_cap**2 - v1**2) / (2 * a)
+    if d_up + d_down <= dist_ft:
+        return (v_cap - v0) / a + (v_cap - v1) / a + (dist_ft - d_up - d_down) / v_cap
+    peak = math.sqrt(max((2 * a * dist_ft + v0**2 + v1**2) / 2, 0.0))
+    if peak >= max(v0, v1):
+        return (peak - v0) / a + (peak - v1) / a
+    return 2 * dist_ft / max(v0 + v1, 1e-3)  # too short to reach the end speed: a ramp
 
 
 def expected_flight_s(scenario: object) -> float:
     """How long the scenario's mission should take, s (what ``amtc fly``'s bar follows).
 
-    A kinematic estimate from the commands alone: hovers and holds last their duration;
-    a ``goto`` accelerates (or decelerates) at the section's ``max_accel_ft_s2`` to its
-    speed and covers the rest of the straight-line distance at that speed; a
-    ``goto_hover`` also stops at the waypoint and hovers ``hover_s`` (default 5 s).
-    Curved paths, re-plans and settling make the real flight somewhat longer, so the bar
-    grows its total when the flight runs past the estimate; the result is capped at the
-    scenario's duration limit.
+    A kinematic estimate from the commands alone, with the trajectory generator's speed
+    profile on straight legs (SPEC §5): hovers and holds last their duration; a ``goto``
+    flies from the speed it starts with to its ``speed_ft_s``, never faster than the larger
+    of the two nor the section's ``max_speed_ft_s``, accelerating and decelerating at the
+    section's ``max_accel_ft_s2``; a ``goto_hover`` cruises at its ``speed_ft_s`` (or the speed
+    it starts with), stops at the waypoint and hovers ``hover_s`` (default 5 s). Curved
+    paths, jerk limits, re-plans and settling make the real flight somewhat longer (the bar
+    then grows its total); the result is capped at the scenario's duration limit.
     """
     import math
 
@@ -164,16 +184,13 @@ def expected_flight_s(scenario: object) -> float:
             target = list(body.position_ned_ft)
             dist = math.dist(pos, target)
             pos = target
-            cruise = min(float(body.speed_ft_s) if body.speed_ft_s is not None else (v or vmax), vmax)
-            cruise = max(cruise, 1e-3)
-            t_acc = abs(cruise - v) / a
-            d_acc = 0.5 * (cruise + v) * t_acc
             if cmd.kind == "goto_hover":
-                t_dec, d_dec = cruise / a, 0.5 * cruise * cruise / a
-                hover_s = float(body.hover_s) if body.hover_s is not None else 5.0
-                t += t_acc + t_dec + max(dist - d_acc - d_dec, 0.0) / cruise + hover_s
+                cruise = float(body.speed_ft_s) if body.speed_ft_s is not None else (v or vmax)
+                t += _leg_s(dist, v, 0.0, min(cruise, vmax), a)
+                t += float(body.hover_s) if body.hover_s is not None else 5.0
                 v = 0.0
             else:
-                t += t_acc + max(dist - d_acc, 0.0) / cruise
-                v = cruise
+                v1 = min(float(body.speed_ft_s), vmax)
+                t += _leg_s(dist, v, v1, min(max(v, v1), vmax), a)
+                v = v1
     return min(t, duration_limit_s(sc))  # type: ignore[arg-type]

@@ -478,7 +478,9 @@ def plan_runs(loaded: LoadedCampaign) -> list[RunSpec]:
             if key not in checked:
                 where = f"{loaded.source}: case {c} sample {k} ({', '.join(f'{n}={v:g}' for n, v in values.items())})"
                 try:
-                    scenario_from_dict(scen, source_name=sc.source, base_dir=Path(base_dir) if base_dir else None)
+                    with warnings.catch_warnings():
+                        warnings.simplefilter("ignore")  # the base scenario's warnings were shown at its load
+                        scenario_from_dict(scen, source_name=sc.source, base_dir=Path(base_dir) if base_dir else None)
                 except ScenarioError as exc:
                     raise CampaignError(where, exc.key_path, exc.value, exc.reason) from None
                 checked[key] = None
@@ -583,6 +585,11 @@ class _Cluster:
                     self.client = Client(self.address, timeout="10s")
                 except (OSError, TimeoutError, ValueError) as exc:
                     raise ConfigError(f"--address = {self.address}: cannot join a Dask scheduler there ({exc})") from None
+                try:
+                    self.client.wait_for_workers(1, timeout=30)
+                except (OSError, TimeoutError) as exc:
+                    self.client.close()
+                    raise ConfigError(f"--address = {self.address}: the scheduler has no worker after 30 s ({exc})") from None
             else:
                 n = self.workers or os.cpu_count() or 1
                 self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,

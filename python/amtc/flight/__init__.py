@@ -568,6 +568,9 @@ def fly(
         wall_time_s=wall,
         adaptation=_adaptation_summary(sim, log, events),
     )
+    # Drop the native Simulation here, on this thread: it is not Send, and a frame kept
+    # alive elsewhere (a Dask worker's profiler samples frames) would drop it on another.
+    del sim
     out = write_outputs(out_dir, sc, dsg, log, summary, events, report=report)
     return FlightResult(summary=summary, log=log, events=events, out_dir=out)
 

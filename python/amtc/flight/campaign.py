@@ -591,7 +591,12 @@ class _Cluster:
                     self.client.close()
                     raise ConfigError(f"--address = {self.address}: the scheduler has no worker after 30 s ({exc})") from None
             else:
+                import dask
+
                 n = self.workers or os.cpu_count() or 1
+                # No statistical profiler on the workers: it costs CPU on a small machine and
+                # holds frames past their return.
+                dask.config.set({"distributed.worker.profile.enabled": False})
                 self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                             dashboard_address=None, silence_logs=logging.ERROR)
                 self.client = Client(self.cluster)
@@ -608,6 +613,14 @@ class _Cluster:
                 self.client.close()
             if self.cluster is not None:
                 self.cluster.close()
+
+
+def _warm_up() -> str:
+    """Import what a run needs (on a worker), so the first run is not also the import."""
+    import amtc._core  # noqa: F401
+    from amtc import flight  # noqa: F401
+
+    return "ok"
 
 
 def _map(cluster: _Cluster, fn: Callable[..., Any], specs: list[RunSpec], dsg_future: Any,
@@ -875,6 +888,10 @@ def run_campaign(
             progress(done, total)
 
     with _Cluster(workers=workers, address=address) as cluster:
+        try:
+            cluster.client.run(_warm_up)  # imports on every worker count as start-up, not as runs
+        except Exception as exc:  # noqa: BLE001 - a worker that cannot import amtc
+            raise CampaignRunError(f"campaign: a Dask worker cannot load amtc ({type(exc).__name__}: {exc})") from None
         t_start = time.perf_counter()
         n_workers = cluster.n_workers
         try:

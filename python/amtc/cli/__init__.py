@@ -9,7 +9,6 @@ from __future__ import annotations
 import json
 import sys
 import time
-import warnings
 from pathlib import Path
 from typing import Optional, Sequence
 
@@ -209,10 +208,11 @@ def _fly_with_progress(
 
     from amtc.cli import progress as prog
     from amtc.flight import fly as fly_fn
-    from amtc.flight import write_outputs
+    from amtc.flight import parse_controller, write_outputs
     from amtc.scenario import load_scenario
 
     sc = load_scenario(scenario)
+    parse_controller(controller or sc.controller)  # a bad --controller fails before the design
     dsg = _design_with_progress(sc, design=design, quiet=quiet)
     expected = prog.expected_flight_s(sc)
     with prog.bar(f"flying {sc.name}", expected, unit="seconds", quiet=quiet) as bar:

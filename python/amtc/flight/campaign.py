@@ -593,7 +593,7 @@ class _Cluster:
             else:
                 import dask
 
-                n = self.workers or os.cpu_count() or 1
+                n = self.workers or len(os.sched_getaffinity(0)) or 1
                 # No statistical profiler on the workers: it costs CPU on a small machine and
                 # holds frames past their return.
                 dask.config.set({"distributed.worker.profile.enabled": False})
@@ -876,7 +876,6 @@ def run_campaign(
     specs = plan_runs(loaded)
     dsg = get_design(sc, design_path=design_path)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     worst_n = camp.keep_worst * len(camp.controllers)
     total = len(specs) + min(worst_n, len(specs))
     done = 0
@@ -906,6 +905,7 @@ def run_campaign(
         except Exception as exc:  # the cluster, not a flight: a lost worker, a cancelled task
             raise CampaignRunError(f"campaign: the Dask cluster failed ({type(exc).__name__}: {exc}); nothing written") from None
 
+    out.mkdir(parents=True, exist_ok=True)  # only now: a campaign that failed leaves nothing
     write_rows(rows, out)
     stats = controller_statistics(rows, camp.controllers)
     (out / "stats.json").write_text(json.dumps(stats, indent=1, allow_nan=False))

@@ -351,7 +351,6 @@ def parse_vary(option: str) -> tuple[str, Any]:
     ``NAME=choice:A,B,…`` or ``NAME=grid:A,B,…``; returns (name, the file form)."""
     name, sep, spec = option.partition("=")
     name = name.strip()
-    where = f"--vary {option}"
     if not sep or name not in PARAMETERS:
         raise CampaignError("options", "--vary", option, f"NAME=SPEC with NAME one of {', '.join(PARAMETERS)}")
     kind, _, rest = spec.partition(":")
@@ -368,7 +367,7 @@ def parse_vary(option: str) -> tuple[str, Any]:
     if kind in ("choice", "grid") and nums:
         return name, {kind: nums}
     raise CampaignError("options", "--vary", option,
-                        f"{where}: SPEC is X, uniform:LO:HI, normal:MEAN:STD:MIN:MAX, choice:A,B,… or grid:A,B,…")
+                        "SPEC is X, uniform:LO:HI, normal:MEAN:STD:MIN:MAX, choice:A,B,… or grid:A,B,…")
 
 
 def campaign_from_options(

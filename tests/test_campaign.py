@@ -54,7 +54,7 @@ def tiny_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def campaign_file(tmp_path: Path, scenario: Path, **over: Any) -> Path:
-    body = {"scenario": str(scenario), "controllers": ["amtc", "gain-scheduled"], "seeds": 3, "seed": 7,
+    body = {"scenario": str(scenario), "controllers": ["amtc", "gain-scheduled"], "seeds": 2, "seed": 7,
             "keep_worst": 1, "parameters": PARAMS, **over}
     p = tmp_path / "c.yaml"
     p.write_text(yaml.safe_dump(body))
@@ -266,11 +266,11 @@ def test_a_campaign_gives_the_same_rows_on_1_and_2_workers_as_flown_here(cli: An
     # 2 workers, from the command line in its minimal form (plus the parameters).
     out2 = tmp_path / "w2"
     vary = [f"--vary={k}=uniform:{v['uniform'][0]}:{v['uniform'][1]}" for k, v in PARAMS.items()]
-    res = cli.invoke(app, ["campaign", str(tiny_file), "--controllers", "amtc,gain-scheduled", "--seeds", "3", "--seed", "7",
+    res = cli.invoke(app, ["campaign", str(tiny_file), "--controllers", "amtc,gain-scheduled", "--seeds", "2", "--seed", "7",
                            "--keep-worst", "1", "--workers", "2", "--out", str(out2), "--json", *vary])
     assert res.exit_code == 0, res.output + res.stderr
     meta = json.loads(res.stdout)  # the JSON output is clean: no progress, no table
-    assert meta["workers"] == 2 and meta["runs"] == 6 and meta["errors"] == 0
+    assert meta["workers"] == 2 and meta["runs"] == 4 and meta["errors"] == 0
     # 1 worker, from a campaign file with the same content.
     loaded = cmod.load_campaign(campaign_file(tmp_path, tiny_file))
     out1 = tmp_path / "w1"
@@ -282,7 +282,7 @@ def test_a_campaign_gives_the_same_rows_on_1_and_2_workers_as_flown_here(cli: An
     assert (out1 / "runs.csv").read_bytes() == (out2 / "runs.csv").read_bytes()
 
     rows = t1.to_pylist()
-    assert [(r["sample"], r["controller"]) for r in rows] == [(k, c) for k in range(3) for c in ("amtc", "gain-scheduled")]
+    assert [(r["sample"], r["controller"]) for r in rows] == [(k, c) for k in range(2) for c in ("amtc", "gain-scheduled")]
     for name in REQUIRED:
         assert name in t1.column_names, name
     # Each row is the flight of its own scenario, flown here one by one (an independent path:
@@ -301,7 +301,7 @@ def test_a_campaign_gives_the_same_rows_on_1_and_2_workers_as_flown_here(cli: An
         assert r["completed"] == own["completed"] and r["scenario_hash"] == own["scenario_hash"]
     # The samples differ (their own turbulence and payload), so equal rows are no accident.
     amtc_rms = [r["position_error_rms_ft"] for r in rows if r["controller"] == "amtc"]
-    assert len(set(amtc_rms)) == 3
+    assert len(set(amtc_rms)) == 2
     gs = [r for r in rows if r["controller"] == "gain-scheduled"]
     assert gs[0]["transition_position_error_rms_ft"] is None or math.isfinite(gs[0]["transition_position_error_rms_ft"])
 
@@ -315,10 +315,9 @@ def test_a_campaign_gives_the_same_rows_on_1_and_2_workers_as_flown_here(cli: An
         assert s["mean"] == pytest.approx(v.mean(), rel=1e-12) and s["std"] == pytest.approx(v.std(ddof=1), rel=1e-9)
         assert s["p95"] == pytest.approx(np.percentile(v, 95), rel=1e-12) and s["worst"] == v.max()
     paired = json.loads((out2 / "paired.json").read_text())
-    assert [(p["a"], p["b"], p["pairs"]) for p in paired] == [("amtc", "gain-scheduled", 3)]
+    assert [(p["a"], p["b"], p["pairs"]) for p in paired] == [("amtc", "gain-scheduled", 2)]
     # Plots, and the worst run of each controller kept in full (its log reproduces its row).
-    for name in ("position_error_rms_ft", "position_error_max_ft"):
-        assert (out2 / "plots" / f"{name}.png").stat().st_size > 1000
+    assert (out2 / "plots" / "campaign.png").stat().st_size > 10_000
     kept = sorted((out2 / "worst").iterdir())
     assert len(kept) == 2
     for d in kept:

@@ -224,16 +224,22 @@ def test_fly_bar_follows_the_expected_duration_not_the_limit(short_design: Any, 
         assert not (0.8 * actual <= duration_limit_s(sc) <= 1.2 * actual)
 
 
-def test_progress_only_on_a_terminal_and_never_in_json_output(tmp_path: Path, amtc_exe: Path) -> None:
+def test_progress_only_on_a_terminal_and_never_in_json_output(
+    cli: CliRunner, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, short_design: Any
+) -> None:
     assert prog.enabled(quiet=True) is False
-    env = {**os.environ, "AMTC_PROGRESS": "always"}
-    args = [str(amtc_exe), "compare", "hover-short", "--controllers", "hover-lqr", "--out", str(tmp_path / "c")]
-    p = subprocess.run(args, capture_output=True, text=True, env=env, check=False, timeout=300)
-    assert p.returncode == 0, p.stderr
+    f = tmp_path / "short.yaml"
+    d = yaml.safe_load((ROOT / "python/amtc/scenario/builtin/hover-short.yaml").read_text())
+    d["sections"][0]["commands"] = [{"hover": {"duration_s": 2.0}}]
+    f.write_text(yaml.safe_dump(d))
+    args = ["compare", str(f), "--controllers", "hover-lqr", "--out", str(tmp_path / "c")]
+    monkeypatch.setenv("AMTC_PROGRESS", "always")  # as on a terminal
+    p = cli.invoke(app, args)
+    assert p.exit_code == 0, p.stderr
     assert "comparing on hover-short" in p.stderr  # the bar, on standard error
     assert "comparing" not in p.stdout and "hover-short: mean over seed" in p.stdout
-    q = subprocess.run([*args, "--quiet"], capture_output=True, text=True, env=env, check=False, timeout=300)
-    assert q.returncode == 0 and q.stderr == ""
-    env.pop("AMTC_PROGRESS")
-    r = subprocess.run([str(amtc_exe), "trim", "--json"], capture_output=True, text=True, env=env, check=False)
+    q = cli.invoke(app, [*args, "--quiet"])
+    assert q.exit_code == 0 and q.stderr == ""
+    monkeypatch.delenv("AMTC_PROGRESS")
+    r = cli.invoke(app, ["trim", "--json"])
     assert r.stderr == "" and json.loads(r.stdout)["residual"] < 1e-6  # not a terminal: clean

@@ -41,7 +41,7 @@ def campaign(
 
     Writes runs.parquet and runs.csv (one row per run), stats.json (per controller: mean,
     std, p95, worst), paired.json (ratios and Wilcoxon tests per pair of controllers),
-    plots/ (box and violin per figure), worst/ (full logs of the worst runs) and campaign.json.
+    plots/campaign.png (box and violin per figure), worst/ (full logs of the worst runs) and campaign.json.
     """
     t0 = time.perf_counter()
     from amtc.flight import campaign as cmod

@@ -14,8 +14,8 @@ Each run is one in-process flight (:func:`amtc.flight.fly`) of the design comput
 the client and shipped to the workers. Results (see :func:`run_campaign`):
 ``runs.parquet`` / ``runs.csv`` (one row per run), ``stats.json`` (per controller and
 figure: n, mean, std, p95, worst), ``paired.json`` (per pair of controllers and figure:
-the ratio distribution and Wilcoxon signed-rank tests), ``plots/*.png`` (box and violin
-per figure and controller), ``worst/`` (the full log, events, summary and report of each
+the ratio distribution and Wilcoxon signed-rank tests), ``plots/campaign.png`` (box and
+violin per figure and controller), ``worst/`` (the full log, events, summary and report of each
 controller's worst runs, flown again: a flight is deterministic) and ``campaign.json``.
 Why Dask and not Ray: ``docs/campaign.md``.
 """
@@ -776,40 +776,51 @@ def write_rows(rows: list[dict[str, Any]], out: Path) -> None:
 
 
 def write_plots(rows: list[dict[str, Any]], controllers: Sequence[str], out: Path, title: str) -> list[Path]:
-    """One PNG per figure of :data:`FIGURES`: a violin (the distribution) with a box (the
-    quartiles, whiskers at 1.5 IQR, outliers as points) per controller."""
+    """``plots/campaign.png``: one panel per figure of :data:`FIGURES` (those with a finite
+    value), in each a violin (the distribution) and a box (quartiles, whiskers at 1.5 IQR,
+    outliers as points) per controller. One figure, one file: a PNG per figure would cost
+    a second each on a small machine."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    out.mkdir(parents=True, exist_ok=True)
-    paths = []
+    panels = []
     for name in FIGURES:
         data = []
         for c in controllers:
             v = _column([r for r in rows if r["controller"] == c], name)
             data.append(v[np.isfinite(v)])
-        if not any(d.size for d in data):
-            continue
-        fig, ax = plt.subplots(figsize=(max(4.0, 1.6 * len(controllers) + 2), 4))
-        pos = np.arange(1, len(controllers) + 1)
-        for p, d in zip(pos, data):
+        if any(d.size for d in data):
+            panels.append((name, data))
+    if not panels:
+        return []
+    out.mkdir(parents=True, exist_ok=True)
+    ncol = 3 if len(panels) > 4 else len(panels)
+    nrow = -(-len(panels) // ncol)
+    width = max(3.2, 1.1 * len(controllers) + 1.5)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(width * ncol, 3.0 * nrow), squeeze=False)
+    pos = np.arange(1, len(controllers) + 1)
+    for ax, (name, data) in zip(axes.flat, panels):
+        for i, (p, d) in enumerate(zip(pos, data)):
             if d.size > 1 and np.ptp(d) > 0:
                 parts = ax.violinplot([d], positions=[p], showextrema=False, widths=0.8)
                 for body in parts["bodies"]:
+                    body.set_facecolor(f"C{i}")  # one colour per controller in every panel
                     body.set_alpha(0.3)
         ax.boxplot([d if d.size else np.array([np.nan]) for d in data], positions=pos, widths=0.25)
-        ax.set_xticks(pos, controllers)
-        ax.set_ylabel(name)
-        ax.set_title(f"{title}: {name} ({', '.join(str(d.size) for d in data)} runs)", fontsize=9)
+        ax.set_xticks(pos, controllers, fontsize=8, rotation=15 if len(controllers) > 2 else 0)
+        ax.set_title(f"{name} (n = {', '.join(str(d.size) for d in data)})", fontsize=8)
+        ax.tick_params(axis="y", labelsize=8)
         ax.grid(alpha=0.3, axis="y")
-        fig.tight_layout()
-        path = out / f"{name}.png"
-        fig.savefig(path, dpi=90)
-        plt.close(fig)
-        paths.append(path)
-    return paths
+    for ax in list(axes.flat)[len(panels):]:
+        ax.set_visible(False)
+    fig.suptitle(f"{title}: {len(rows)} runs", fontsize=10)
+    fig.tight_layout()
+    path = out / "campaign.png"
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return [path]
 
 
 def _worst_runs(rows: list[dict[str, Any]], controllers: Sequence[str], k: int) -> list[int]:

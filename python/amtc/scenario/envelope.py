@@ -26,13 +26,14 @@ class ScenarioWarning(UserWarning):
 def speed_envelope(scenario: Any) -> tuple[float, float]:
     """(lowest, highest) forward speed, ft/s, inside some mode's μ ≥ 0.5 region or a
     transition between two of them; ±inf where a mode does not depend on speed."""
-    from amtc.flight import IX_VX, default_sigma
+    from amtc.flight import default_sigma
+    from amtc.schema import IX
 
     modes = sorted(scenario.modes, key=lambda m: m.speed_ft_s)
     sigmas = default_sigma(modes)
     lo, hi = math.inf, -math.inf
     for m, sigma in zip(modes, sigmas):
-        s = float(sigma[IX_VX])
+        s = float(sigma[IX["VX"]])
         half = math.inf if s <= 0.0 else math.sqrt(math.log(2.0)) / s
         lo, hi = min(lo, m.speed_ft_s - half), max(hi, m.speed_ft_s + half)
     return lo, hi

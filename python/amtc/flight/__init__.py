@@ -18,6 +18,7 @@ from typing import Any, Callable
 import numpy as np
 
 from amtc import _core, design
+from amtc.design import lqi
 from amtc.errors import ConfigError
 from amtc.flight.metrics import (
     FlightLog,
@@ -186,6 +187,7 @@ def design_for(scenario: Scenario, *, vehicle: Any = None) -> Design:
                 "q": np.diag(local.Q).tolist(),
                 "r": np.diag(local.R).tolist(),
                 "closed_loop_eigenvalues": [[float(e.real), float(e.imag)] for e in local.E],
+                "lqi": lqi.design_dict(local),
             }
         )
     _core.check_modes_disjoint(json.dumps([{k: r[k] for k in ("name", "x_trim", "sigma")} for r in results]))
@@ -231,7 +233,7 @@ def _code_fingerprint() -> str:
     import hashlib
 
     h = hashlib.sha256()
-    for f in (Path(_core.__file__), Path(design.__file__), Path(__file__)):
+    for f in (Path(_core.__file__), Path(design.__file__), Path(lqi.__file__), Path(__file__)):
         h.update(f.read_bytes())
     return h.hexdigest()[:16]
 
@@ -378,9 +380,16 @@ def sim_config(
         "mission_json": scenario.mission_json(),
         "failure_policy": policy,
         "trim_schedule": dsg.schedule,
+        "trajectory": {
+            "jerk_window_s": float(scenario.tracking.jerk_window_s),
+            "attitude_feedforward": bool(scenario.tracking.attitude_feedforward),
+        },
         "controller": controller,
-        "modes": dsg.core_modes(),
-        "transitions": [{"modes": t["modes"], "acm": t["acm"], "apm": t.get("apm")} for t in dsg.transitions],
+        "modes": _modes_for(scenario, dsg, heli),
+        "transitions": [
+            {"modes": t["modes"], "acm": _acm_with_band(t["acm"], scenario.tracking.blend_edge_band), "apm": t.get("apm")}
+            for t in dsg.transitions
+        ],
         "adaptation": {
             "control": bool(ad.control if adapt is None else adapt),
             "plant": bool(ad.plant if plant_adapt is None else plant_adapt),
@@ -393,6 +402,29 @@ def sim_config(
         "controller_events": swaps,
         "duration_limit_s": duration_limit_s(scenario),
     }
+
+
+def _modes_for(scenario: Scenario, dsg: Design, heli: Any) -> list[dict[str, Any]]:
+    """The native mode designs: with integral action (scenario ``tracking.integral_action``)
+    each mode flies its LQI gains ``K``, ``K_I`` (:mod:`amtc.lqi`)."""
+    modes = dsg.core_modes()
+    if not scenario.tracking.integral_action:
+        return modes
+    lim = heli.limits()
+    out = []
+    for core, full in zip(modes, dsg.modes):
+        d = full.get("lqi")
+        if d is None:
+            raise ConfigError(f"design of mode {core['name']}: no LQI gains (a design made before integral action); redesign")
+        out.append({**core, "k": d["k"], "integral": lqi.integral_config_from(d, dt_s=dsg.dt_s, u_min=lim["min"], u_max=lim["max"])})
+    return out
+
+
+def _acm_with_band(acm: Any, band: float) -> Any:
+    """The design's ACM with the scenario's blend edge band (SPEC §6), None kept."""
+    if acm is None:
+        return None
+    return {**acm, "edge_band": float(band)}
 
 
 def plan_waypoints(scenario: Scenario) -> np.ndarray:
@@ -466,6 +498,7 @@ def log_from_rows(raw: np.ndarray, labels: list[str], limits: dict[str, Any]) ->
         u_min=np.asarray(limits["min"]),
         u_max=np.asarray(limits["max"]),
         apm_error=raw[:, ix["apm_error"]].copy(),
+        u_cmd=raw[:, log_columns("ucmd_", ACTUATOR_NAMES)].copy() if "ucmd_throttle" in ix else None,
     )
 
 

@@ -20,6 +20,11 @@ Metric definitions (all over the whole log, errors are ``x_d − x``):
 - control smoothness per actuator: ``max_k |u(k) − u(k−1)|`` and ``Σ_k |u(k) − u(k−1)|``;
   ``max_step_change_normalized`` is the largest per-actuator maximum divided by that
   actuator's range ``u_max − u_min``;
+- ``control.applied`` / ``control.commanded``: the same per actuator, normalized by its
+  range, on the applied positions (after the actuators' rate and position limits) and on
+  the controller's commands (before them): a rate limit caps the applied step, so only
+  the commanded one tells a stepping controller from a smooth one;
+- ``transitions``: RMS and max position error per passage through a transition;
 - ``saturated_fraction``: fraction of steps in which the plant reported any actuator
   clipped at a position limit.
 
@@ -56,8 +61,10 @@ __all__ = [
     "write_summary_json",
 ]
 
+#: The columns of logs written before the commanded actuators were logged: still read.
+_LOG_COLUMNS_V2: tuple[str, ...] = LOG_COLUMNS[:-5]
 #: The columns of logs written before the adaptation mechanism (no ``apm_error``): still read.
-_LOG_COLUMNS_V1: tuple[str, ...] = LOG_COLUMNS[:-1]
+_LOG_COLUMNS_V1: tuple[str, ...] = _LOG_COLUMNS_V2[:-1]
 
 #: Columns of the events CSV, in order.
 EVENT_COLUMNS: tuple[str, ...] = ("t_s", "source", "kind", "task_id", "detail")
@@ -95,6 +102,9 @@ class FlightLog:
         CSV) for a run without adaptation.
     u_min, u_max : ndarray, shape (5,), optional
         Actuator position limits (not stored in the CSV).
+    u_cmd : ndarray, shape (n, 5), optional
+        The controller's commanded actuators (before the actuators' rate and position
+        limits); ``u`` holds the applied ones. None for logs that lack it.
     """
 
     t_s: NDArray[np.float64]
@@ -108,6 +118,7 @@ class FlightLog:
     u_min: NDArray[np.float64] | None = None
     u_max: NDArray[np.float64] | None = None
     apm_error: NDArray[np.float64] | None = None
+    u_cmd: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
         conv = {
@@ -141,6 +152,11 @@ class FlightLog:
             if arr.shape != (n,):
                 raise ConfigError(f"FlightLog: apm_error has shape {arr.shape}, expected {(n,)}")
             object.__setattr__(self, "apm_error", arr)
+        if self.u_cmd is not None:
+            arr = np.asarray(self.u_cmd, dtype=np.float64)
+            if arr.shape != (n, 5):
+                raise ConfigError(f"FlightLog: u_cmd has shape {arr.shape}, expected {(n, 5)}")
+            object.__setattr__(self, "u_cmd", arr)
 
     def in_transition(self) -> NDArray[np.bool_]:
         """Samples whose mode label is a transition (contains ``~``)."""
@@ -201,6 +217,44 @@ def _rms_max(e: NDArray[np.float64]) -> dict[str, float | None]:
     if e.size == 0:
         return {"rms": None, "max": None}
     return {"rms": _finite_or_none(float(np.sqrt(np.mean(e * e)))), "max": _finite_or_none(float(np.max(np.abs(e))))}
+
+
+def smoothness(u: NDArray[np.float64] | None, u_range: NDArray[np.float64] | None) -> dict[str, Any]:
+    """Per-actuator smoothness of an actuator history, normalized by each actuator's range:
+    ``max_step`` = max_k |Δu(k)| / range, ``total_variation`` = Σ_k |Δu(k)| / range, and
+    ``max_step_any`` the largest of the per-actuator maxima (None without the data)."""
+    if u is None or u_range is None or u.shape[0] < 2:
+        return {"max_step": None, "total_variation": None, "max_step_any": None}
+    du = np.abs(np.diff(u, axis=0)) / u_range
+    ms = du.max(axis=0)
+    return {
+        "max_step": [_finite_or_none(v) for v in ms.tolist()],
+        "total_variation": [_finite_or_none(v) for v in du.sum(axis=0).tolist()],
+        "max_step_any": _finite_or_none(float(ms.max())),
+    }
+
+
+def transitions(log: FlightLog) -> list[dict[str, Any]]:
+    """One entry per passage through a transition (a maximal run of samples with the same
+    ``~`` label): ``label``, ``start_s``, ``end_s`` and the RMS / max 3-D position error
+    over it, ft."""
+    out: list[dict[str, Any]] = []
+    m = log.in_transition()
+    n = len(log)
+    i = 0
+    pos_err = np.linalg.norm(log.x_d[:, 0:3] - log.x[:, 0:3], axis=1)
+    while i < n:
+        if not m[i]:
+            i += 1
+            continue
+        j = i
+        while j + 1 < n and m[j + 1] and log.mode[j + 1] == log.mode[i]:
+            j += 1
+        e = _rms_max(pos_err[i : j + 1])
+        out.append({"label": str(log.mode[i]), "start_s": float(log.t_s[i]), "end_s": float(log.t_s[j]),
+                    "position_error_rms_ft": e["rms"], "position_error_max_ft": e["max"]})
+        i = j + 1
+    return out
 
 
 def summarize(
@@ -273,6 +327,7 @@ def summarize(
     else:
         normalized = math.nan
     sat_fraction = float(np.mean(np.any(log.saturated, axis=1))) if len(log) else math.nan
+    u_range = None if log.u_min is None or log.u_max is None else log.u_max - log.u_min
 
     rtf = flight_time_s / wall_time_s if wall_time_s > 0.0 else math.nan
     return {
@@ -290,7 +345,10 @@ def summarize(
             "total_variation": [_finite_or_none(v) for v in total_var.tolist()],
             "saturated_fraction": _finite_or_none(sat_fraction),
             "max_step_change_normalized": _finite_or_none(normalized),
+            "applied": smoothness(log.u, u_range),
+            "commanded": smoothness(log.u_cmd, u_range),
         },
+        "transitions": transitions(log),
         "wall_time_s": float(wall_time_s),
         "real_time_factor": _finite_or_none(rtf),
     }
@@ -351,6 +409,7 @@ def write_log_csv(log: FlightLog, path: str | Path) -> None:
         task = log.task_id.tolist()
         sat = log.saturated.astype(np.int8).tolist()
         apm = (log.apm_error if log.apm_error is not None else np.full(len(log), np.nan)).tolist()
+        ucmd = (log.u_cmd if log.u_cmd is not None else np.full((len(log), 5), np.nan)).tolist()
         for k in range(len(log)):
             writer.writerow(
                 [_f(t[k])]
@@ -360,6 +419,7 @@ def write_log_csv(log: FlightLog, path: str | Path) -> None:
                 + [mode[k], _f(alpha[k]), str(task[k])]
                 + [str(s) for s in sat[k]]
                 + [_f(apm[k])]
+                + [_f(v) for v in ucmd[k]]
             )
 
 
@@ -389,7 +449,7 @@ def read_log_csv(
     """
     with open(path, encoding="utf-8", newline="") as fh:
         rows = list(csv.reader(fh))
-    if not rows or tuple(rows[0]) not in (LOG_COLUMNS, _LOG_COLUMNS_V1):
+    if not rows or tuple(rows[0]) not in (LOG_COLUMNS, _LOG_COLUMNS_V2, _LOG_COLUMNS_V1):
         got = rows[0] if rows else []
         raise ConfigError(f"{path}: header = {','.join(got)[:80]}: not the amtc flight-log columns")
     columns = tuple(rows[0])
@@ -422,6 +482,7 @@ def read_log_csv(
         alpha=num[:, col("alpha")],
         saturated=num[:, sats] != 0.0,
         apm_error=num[:, col("apm_error")] if "apm_error" in idx else None,
+        u_cmd=num[:, [col(f"ucmd_{nm}") for nm in ACTUATOR_NAMES]] if "ucmd_throttle" in idx else None,
         u_min=None if u_min is None else np.asarray(u_min, dtype=np.float64),
         u_max=None if u_max is None else np.asarray(u_max, dtype=np.float64),
     )

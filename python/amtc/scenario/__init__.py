@@ -378,6 +378,21 @@ class Adaptation(_Model):
     max_prediction_error: Annotated[float, Strict(), Field(gt=0.0, le=1e6)] | None = None
 
 
+class Tracking(_Model):
+    """Feed-forward from the trajectory (SPEC §5; see docs/tracking.md): the half-width
+    of the jerk-limiting average of the speed profile (0: off), whether the attitude
+    set points carry the tilt the set point's acceleration needs, and the blend shaping at
+    the transition edges."""
+
+    jerk_window_s: Annotated[float, Strict(), Field(ge=0.0, le=10.0)] = 0.6
+    attitude_feedforward: Annotated[bool, Strict()] = True
+    #: Band, in membership, next to each transition edge where α is shaped to exactly 0 / 1
+    #: (SPEC §6 blend continuity; 0: the paper's unshaped blend).
+    blend_edge_band: Annotated[float, Strict(), Field(ge=0.0, lt=0.5)] = 0.15
+    #: Integral action (LQI) in every local controller, SPEC §6 (false: ``u = K e + u_trim``).
+    integral_action: Annotated[bool, Strict()] = True
+
+
 class Payload(_Model):
     """A weight change during the flight (a disturbance, SPEC §3): positive is heavier."""
 
@@ -448,6 +463,7 @@ class Scenario(_Model):
     wind: Wind = Wind()
     vehicle_mismatch: VehicleMismatch | None = None
     adaptation: Adaptation = Adaptation()
+    tracking: Tracking = Tracking()
     modes: list[ModeSpec] = Field(default_factory=lambda: _default_modes())
     failure_policy: FailurePolicy = FailurePolicy(kind="continue")
     sections: Annotated[list[Section], Field(min_length=1)]

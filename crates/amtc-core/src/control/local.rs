@@ -15,7 +15,8 @@
 
 use crate::angles::wrap_pi;
 use crate::error::{AmtcError, Result};
-use crate::state::{all_finite, ix, Input, MatK, State, NX};
+use crate::state::{all_finite, ix, Input, MatK, State, NU, NX};
+use nalgebra::{SMatrix, SVector};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -67,6 +68,169 @@ pub enum ControlStatus {
     NonFinite,
 }
 
+/// Number of integrated error components (SPEC §6 integral action).
+pub const NI: usize = 4;
+/// Rows of the tracking error that are integrated: x, y, z (heading frame: along-track,
+/// cross-track, down) and ψ.
+pub const XI_ROWS: [usize; NI] = [ix::X, ix::Y, ix::Z, ix::PSI];
+/// Integral gain `K_I` (5×4).
+pub type MatKi = SMatrix<f64, NU, NI>;
+/// Integrator state ξ (4).
+pub type VecXi = SVector<f64, NI>;
+
+fn zero_ki() -> MatKi {
+    MatKi::zeros()
+}
+
+/// Run-time settings of the integral action shared by a controller's modes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IntegratorConfig {
+    /// Integration step (the control period the LQI was designed for), s.
+    pub dt_s: f64,
+    /// Bound on |ξ| per component (ft·s, ft·s, ft·s, rad·s).
+    pub xi_limit: [f64; NI],
+    /// Actuator position limits: while a command is outside them, ξ is held (anti-windup).
+    pub u_min: [f64; NU],
+    /// Upper position limits.
+    pub u_max: [f64; NU],
+}
+
+/// A mode's LQI design as the flight configuration carries it: `K_I` (5 rows of 4) and the
+/// integrator's settings (the same in every mode of a flight; the first mode's are used).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IntegralDesign {
+    /// `K_I`, 5 rows of 4.
+    pub k_i: Vec<Vec<f64>>,
+    /// Integration step, s.
+    pub dt_s: f64,
+    /// Bound on |ξ| per component.
+    pub xi_limit: [f64; NI],
+    /// Actuator lower limits.
+    pub u_min: [f64; NU],
+    /// Actuator upper limits.
+    pub u_max: [f64; NU],
+}
+
+impl IntegralDesign {
+    /// `K_I` as a matrix.
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] for a wrong shape or a non-finite element.
+    pub fn gain(&self, mode: &str) -> Result<MatKi> {
+        if self.k_i.len() != NU || self.k_i.iter().any(|r| r.len() != NI) {
+            return Err(AmtcError::config(
+                "design",
+                format!("modes.{mode}.integral.k_i"),
+                "shape",
+                "K_I must be 5×4",
+            ));
+        }
+        let k = MatKi::from_fn(|r, c| self.k_i[r][c]);
+        if !k.iter().all(|v| v.is_finite()) {
+            return Err(AmtcError::config(
+                "design",
+                format!("modes.{mode}.integral.k_i"),
+                "non-finite",
+                "K_I must be finite",
+            ));
+        }
+        Ok(k)
+    }
+
+    /// The integrator settings.
+    pub fn config(&self) -> IntegratorConfig {
+        IntegratorConfig {
+            dt_s: self.dt_s,
+            xi_limit: self.xi_limit,
+            u_min: self.u_min,
+            u_max: self.u_max,
+        }
+    }
+}
+
+/// The integrator state ξ of SPEC §6, one per controller, shared by every mode and blend
+/// (so switching and blending stay bumpless): `ξ(k+1) = ξ(k) + dt · e(k)[XI_ROWS]`, clamped to
+/// `±xi_limit`, and held (conditional integration, the anti-windup) in a step whose command
+/// lies outside the actuator position limits or whose error is not finite.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Integrator {
+    config: IntegratorConfig,
+    xi: VecXi,
+    held_steps: u64,
+}
+
+impl Integrator {
+    /// An integrator at ξ = 0.
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] (source `integrator`): `dt_s` not > 0, a limit not ≥ 0, or
+    /// `u_min > u_max` (NaN fails).
+    #[allow(clippy::neg_cmp_op_on_partial_ord)]
+    pub fn new(config: IntegratorConfig) -> Result<Self> {
+        if !(config.dt_s > 0.0 && config.dt_s.is_finite()) {
+            return Err(AmtcError::config("integrator", "dt_s", config.dt_s, "must be finite and > 0"));
+        }
+        if !config.xi_limit.iter().all(|v| *v >= 0.0 && v.is_finite()) {
+            return Err(AmtcError::config(
+                "integrator",
+                "xi_limit",
+                format!("{:?}", config.xi_limit),
+                "must be finite and ≥ 0",
+            ));
+        }
+        if !(0..NU).all(|c| config.u_min[c] <= config.u_max[c]) {
+            return Err(AmtcError::config(
+                "integrator",
+                "u_min",
+                format!("{:?}", config.u_min),
+                "must be ≤ u_max",
+            ));
+        }
+        Ok(Integrator { config, xi: VecXi::zeros(), held_steps: 0 })
+    }
+
+    /// ξ.
+    pub fn xi(&self) -> &VecXi {
+        &self.xi
+    }
+
+    /// Steps in which ξ was held by the anti-windup.
+    pub fn held_steps(&self) -> u64 {
+        self.held_steps
+    }
+
+    /// Back to ξ = 0.
+    pub fn reset(&mut self) {
+        self.xi = VecXi::zeros();
+    }
+
+    /// Set ξ (a controller swap carries it over). Non-finite values are refused.
+    pub fn set_xi(&mut self, xi: &VecXi) {
+        if xi.iter().all(|v| v.is_finite()) {
+            self.xi = *xi;
+        }
+    }
+
+    /// Advance ξ with the step's error `e` and the command `u` it produced.
+    /// Allocation-free; never panics.
+    #[inline]
+    pub fn update(&mut self, e: &State, u: &Input) {
+        let c = &self.config;
+        let saturated = (0..NU).any(|i| !(u[i] >= c.u_min[i] && u[i] <= c.u_max[i]));
+        let finite = XI_ROWS.iter().all(|&r| e[r].is_finite());
+        if saturated || !finite {
+            self.held_steps += 1;
+            return;
+        }
+        for (k, &r) in XI_ROWS.iter().enumerate() {
+            let lim = c.xi_limit[k];
+            self.xi[k] = (self.xi[k] + c.dt_s * e[r]).max(-lim).min(lim);
+        }
+    }
+}
+
 /// Local controller of one mode (SPEC §6): `u = K e + u_trim`, `e` from [`tracking_error`].
 ///
 /// The gain is the discrete LQR gain designed for the state deviation `δx = x − x_trim`
@@ -83,6 +247,9 @@ pub struct LocalController {
     pub x_trim: State,
     /// Trim actuator vector of the mode.
     pub u_trim: Input,
+    /// Integral gain `K_I` (5×4) of the LQI design, `u = K e + K_I ξ + u_trim` (zero: none).
+    #[serde(default = "zero_ki")]
+    pub k_i: MatKi,
 }
 
 impl LocalController {
@@ -96,6 +263,7 @@ impl LocalController {
             k,
             x_trim,
             u_trim,
+            k_i: MatKi::zeros(),
         };
         c.validate()?;
         Ok(c)
@@ -113,6 +281,14 @@ impl LocalController {
                 "k",
                 "non-finite",
                 "gain must be finite",
+            ));
+        }
+        if !self.k_i.iter().all(|v| v.is_finite()) {
+            return Err(AmtcError::config(
+                src.clone(),
+                "k_i",
+                "non-finite",
+                "integral gain must be finite",
             ));
         }
         if !all_finite(&self.x_trim) {
@@ -145,6 +321,19 @@ impl LocalController {
     #[inline]
     pub fn compute_from_error(&self, e: &State, u: &mut Input) -> ControlStatus {
         let v = self.k * e + self.u_trim;
+        if all_finite(&v) {
+            *u = v;
+            ControlStatus::Ok
+        } else {
+            *u = self.u_trim;
+            ControlStatus::NonFinite
+        }
+    }
+
+    /// `u = K e + K_I ξ + u_trim` (LQI, SPEC §6). A non-finite result is replaced by `u_trim`.
+    #[inline]
+    pub fn compute_with_integral(&self, e: &State, xi: &VecXi, u: &mut Input) -> ControlStatus {
+        let v = self.k * e + self.k_i * xi + self.u_trim;
         if all_finite(&v) {
             *u = v;
             ControlStatus::Ok
@@ -603,6 +792,8 @@ pub struct SwitchedController {
     controllers: Vec<LocalController>,
     memberships: Vec<ModeMembership>,
     last_mode: usize,
+    #[serde(default)]
+    integrator: Option<Integrator>,
 }
 
 impl SwitchedController {
@@ -632,7 +823,18 @@ impl SwitchedController {
             controllers,
             memberships,
             last_mode: 0,
+            integrator: None,
         })
+    }
+
+    /// Switch integral action on (ξ = 0), shared by every mode.
+    pub fn set_integrator(&mut self, integrator: Integrator) {
+        self.integrator = Some(integrator);
+    }
+
+    /// The integrator, when integral action is on.
+    pub fn integrator(&self) -> Option<&Integrator> {
+        self.integrator.as_ref()
     }
 
     /// Compute `u` with the highest-μ mode's controller; returns that mode's index and the
@@ -644,9 +846,15 @@ impl SwitchedController {
             }
         }
         let l = self.last_mode;
-        match self.controllers.get(l) {
-            Some(c) => (l, c.compute(x, x_d, u)),
-            None => (l, ControlStatus::NonFinite),
+        match (self.controllers.get(l), self.integrator.as_mut()) {
+            (Some(c), None) => (l, c.compute(x, x_d, u)),
+            (Some(c), Some(int)) => {
+                let e = tracking_error(x, x_d);
+                let st = c.compute_with_integral(&e, int.xi(), u);
+                int.update(&e, u);
+                (l, st)
+            }
+            (None, _) => (l, ControlStatus::NonFinite),
         }
     }
 
@@ -661,6 +869,9 @@ impl SwitchedController {
 pub struct HoverLqr {
     /// The hover controller.
     pub controller: LocalController,
+    /// Integral action (None: off).
+    #[serde(default)]
+    pub integrator: Option<Integrator>,
 }
 
 impl HoverLqr {
@@ -670,13 +881,21 @@ impl HoverLqr {
     /// As [`LocalController::validate`].
     pub fn new(controller: LocalController) -> Result<Self> {
         controller.validate()?;
-        Ok(HoverLqr { controller })
+        Ok(HoverLqr { controller, integrator: None })
     }
 
-    /// `u = K e + u_trim` of the hover controller.
+    /// `u = K e + u_trim` of the hover controller (`+ K_I ξ` with integral action).
     #[inline]
-    pub fn compute(&self, x: &State, x_d: &State, u: &mut Input) -> ControlStatus {
-        self.controller.compute(x, x_d, u)
+    pub fn compute(&mut self, x: &State, x_d: &State, u: &mut Input) -> ControlStatus {
+        match self.integrator.as_mut() {
+            None => self.controller.compute(x, x_d, u),
+            Some(int) => {
+                let e = tracking_error(x, x_d);
+                let st = self.controller.compute_with_integral(&e, int.xi(), u);
+                int.update(&e, u);
+                st
+            }
+        }
     }
 }
 

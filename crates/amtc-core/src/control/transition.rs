@@ -34,8 +34,8 @@
 //! with `p` the lexicographic index over `i < j` ([`pair_index`]), labels from [`code_labels`].
 
 use crate::control::{
-    membership_vector, tracking_error, Active, ControlStatus, LocalController, ModeMembership,
-    ModeTransitionManager,
+    membership_vector, tracking_error, Active, ControlStatus, Integrator, LocalController,
+    MatKi, ModeMembership, ModeTransitionManager, VecXi,
 };
 use crate::error::{AmtcError, Result};
 use crate::learning::fnn::{Fnn, FnnRls, FnnStatus, PremiseConfig};
@@ -224,6 +224,11 @@ pub struct AcmData {
     pub rls: FnnRls,
     /// RMS of `α − μ_j/(μ_i+μ_j)` over the training samples after training.
     pub training_rms: f64,
+    /// Width, in membership, of the band inside the transition region next to each edge
+    /// where α is shaped to 0 (edge with mode i) and 1 (edge with mode j), SPEC §6 blend
+    /// continuity; 0 (the default): α unshaped (the paper's blend).
+    #[serde(default)]
+    pub edge_band: f64,
 }
 
 /// Active control model of a transition (i, j) (see the module docs).
@@ -238,6 +243,7 @@ pub struct ActiveControlModel {
     fnn: Fnn,
     rls: FnnRls,
     training_rms: f64,
+    edge_band: f64,
 }
 
 impl TryFrom<AcmData> for ActiveControlModel {
@@ -252,6 +258,7 @@ impl TryFrom<AcmData> for ActiveControlModel {
             fnn: d.fnn,
             rls: d.rls,
             training_rms: d.training_rms,
+            edge_band: d.edge_band,
         };
         acm.validate()?;
         Ok(acm)
@@ -269,6 +276,7 @@ impl From<ActiveControlModel> for AcmData {
             fnn: a.fnn,
             rls: a.rls,
             training_rms: a.training_rms,
+            edge_band: a.edge_band,
         }
     }
 }
@@ -375,6 +383,7 @@ impl ActiveControlModel {
             fnn,
             rls,
             training_rms: 0.0,
+            edge_band: 0.0,
         };
         let mut sq = 0.0;
         for k in 0..ns {
@@ -453,6 +462,14 @@ impl ActiveControlModel {
                 ),
             ));
         }
+        if !(self.edge_band >= 0.0 && self.edge_band < 0.5) {
+            return Err(AmtcError::config(
+                "acm",
+                "edge_band",
+                self.edge_band,
+                "must be in [0, 0.5)",
+            ));
+        }
         if r.theta() != self.fnn.consequents() {
             return Err(AmtcError::config(
                 "acm",
@@ -462,6 +479,44 @@ impl ActiveControlModel {
             ));
         }
         Ok(())
+    }
+
+    /// The edge band (see [`AcmData::edge_band`]).
+    pub fn edge_band(&self) -> f64 {
+        self.edge_band
+    }
+
+    /// Set the edge band (see [`AcmData::edge_band`]).
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] unless `band` is in [0, 0.5) (NaN fails); the model unchanged.
+    pub fn set_edge_band(&mut self, band: f64) -> Result<()> {
+        if !(band >= 0.0 && band < 0.5) {
+            return Err(AmtcError::config("acm", "edge_band", band, "must be in [0, 0.5)"));
+        }
+        self.edge_band = band;
+        Ok(())
+    }
+
+    /// α shaped toward the transition region's edges (SPEC §6): with `w(μ)` a smoothstep
+    /// from 0 at `μ = 0.5 − band` to 1 at `μ = 0.5` (the edge of the mode's region),
+    /// `α' = w(μ_j) + (1 − w(μ_i) − w(μ_j)) α`: exactly 0 where the region meets mode i,
+    /// 1 where it meets mode j, α itself away from the edges, always in [0, 1]. With a zero
+    /// band `alpha` is returned unchanged. Non-finite μ leaves α unshaped.
+    #[inline]
+    pub fn shape_alpha(&self, alpha: f64, mu_i: f64, mu_j: f64) -> f64 {
+        let b = self.edge_band;
+        if !(b > 0.0) || !(mu_i.is_finite() && mu_j.is_finite()) {
+            return alpha;
+        }
+        let w = |mu: f64| {
+            let s = ((mu - (0.5 - b)) / b).clamp(0.0, 1.0);
+            s * s * (3.0 - 2.0 * s)
+        };
+        let (wi, wj) = (w(mu_i), w(mu_j));
+        let tot = wi + wj;
+        let (wi, wj) = if tot > 1.0 { (wi / tot, wj / tot) } else { (wi, wj) };
+        (wj + (1.0 - wi - wj) * alpha).clamp(0.0, 1.0)
     }
 
     /// Membership of mode i (α = 0).
@@ -645,6 +700,17 @@ pub struct ModeTransitionController {
     last_mode: usize,
     last_code: usize,
     counters: MtcCounters,
+    /// Integral action, one ξ shared by every mode and blend (None: off).
+    integrator: Option<Integrator>,
+}
+
+/// `u = K e + u_trim`, or `K e + K_I ξ + u_trim` when `xi` is given.
+#[inline]
+fn local_u(c: &LocalController, e: &State, xi: Option<&VecXi>, u: &mut Input) -> ControlStatus {
+    match xi {
+        None => c.compute_from_error(e, u),
+        Some(xi) => c.compute_with_integral(e, xi, u),
+    }
 }
 
 impl ModeTransitionController {
@@ -724,7 +790,18 @@ impl ModeTransitionController {
             last_mode: 0,
             last_code: 0,
             counters: MtcCounters::default(),
+            integrator: None,
         })
+    }
+
+    /// Switch integral action on (ξ = 0), shared by every mode and blend.
+    pub fn set_integrator(&mut self, integrator: Integrator) {
+        self.integrator = Some(integrator);
+    }
+
+    /// The integrator, when integral action is on.
+    pub fn integrator(&self) -> Option<&Integrator> {
+        self.integrator.as_ref()
     }
 
     /// Train an ACM for each listed transition (names in either order; trained as (i, j) in
@@ -771,6 +848,8 @@ impl ModeTransitionController {
         let n = self.controllers.len();
         let code = active_code(n, &active);
         let e = tracking_error(x, x_d);
+        let xi_now = self.integrator.as_ref().map(|i| *i.xi());
+        let xi = xi_now.as_ref();
         let (alpha, status, mode) = match active {
             Active::Mode(l) => {
                 let Some(c) = self.controllers.get(l) else {
@@ -778,7 +857,7 @@ impl ModeTransitionController {
                 };
                 (
                     f64::NAN,
-                    map_status(c.compute_from_error(&e, u), MtcStatus::Ok),
+                    map_status(local_u(c, &e, xi, u), MtcStatus::Ok),
                     l,
                 )
             }
@@ -794,6 +873,12 @@ impl ModeTransitionController {
                     Some(acm) => {
                         self.counters.blended_steps += 1;
                         let (alpha, src) = acm.alpha_of_vector(&membership_vector(x));
+                        let mu = self.manager.mu();
+                        let alpha = acm.shape_alpha(
+                            alpha,
+                            mu.get(i).copied().unwrap_or(f64::NAN),
+                            mu.get(j).copied().unwrap_or(f64::NAN),
+                        );
                         let ok = if src == AlphaSource::Fnn {
                             MtcStatus::Ok
                         } else {
@@ -801,8 +886,8 @@ impl ModeTransitionController {
                             MtcStatus::AlphaFallback
                         };
                         let (mut ui, mut uj) = (Input::zeros(), Input::zeros());
-                        let si = ci.compute_from_error(&e, &mut ui);
-                        let sj = cj.compute_from_error(&e, &mut uj);
+                        let si = local_u(ci, &e, xi, &mut ui);
+                        let sj = local_u(cj, &e, xi, &mut uj);
                         *u = ui * (1.0 - alpha) + uj * alpha;
                         let st = if si == ControlStatus::Ok
                             && sj == ControlStatus::Ok
@@ -820,7 +905,7 @@ impl ModeTransitionController {
                         let alpha = if dominant == j { 1.0 } else { 0.0 };
                         (
                             alpha,
-                            map_status(c.compute_from_error(&e, u), MtcStatus::Unconfigured),
+                            map_status(local_u(c, &e, xi, u), MtcStatus::Unconfigured),
                             dominant,
                         )
                     }
@@ -831,6 +916,9 @@ impl ModeTransitionController {
         self.last_code = code;
         if status == MtcStatus::NonFinite {
             return self.non_finite(u);
+        }
+        if let Some(int) = self.integrator.as_mut() {
+            int.update(&e, u);
         }
         MtcOutput {
             active,
@@ -907,6 +995,8 @@ pub struct Schedule {
     pub k: MatK,
     /// `u_trim(v)`.
     pub u_trim: Input,
+    /// `K_I(v)`.
+    pub k_i: MatKi,
     /// `x_trim(v)`.
     pub x_trim: State,
     /// Design index (constructor order) of the lower neighbour.
@@ -930,6 +1020,9 @@ pub struct GainScheduledController {
     designs: Vec<LocalController>,
     /// Constructor index of each sorted design (the code reported).
     index: Vec<usize>,
+    /// Integral action (None: off).
+    #[serde(default)]
+    integrator: Option<Integrator>,
 }
 
 impl GainScheduledController {
@@ -967,7 +1060,18 @@ impl GainScheduledController {
         Ok(GainScheduledController {
             designs: sorted,
             index: order,
+            integrator: None,
         })
+    }
+
+    /// Switch integral action on (ξ = 0), `K_I` scheduled like `K`.
+    pub fn set_integrator(&mut self, integrator: Integrator) {
+        self.integrator = Some(integrator);
+    }
+
+    /// The integrator, when integral action is on.
+    pub fn integrator(&self) -> Option<&Integrator> {
+        self.integrator.as_ref()
     }
 
     /// The designs, ascending trim speed.
@@ -1006,6 +1110,7 @@ impl GainScheduledController {
             // unreachable: the constructor refuses an empty design list
             return Schedule {
                 k: MatK::zeros(),
+                k_i: MatKi::zeros(),
                 u_trim: Input::zeros(),
                 x_trim: State::zeros(),
                 lower: 0,
@@ -1014,17 +1119,19 @@ impl GainScheduledController {
                 nearest: 0,
             };
         };
-        let (k, u_trim, x_trim) = if w == 0.0 {
-            (a.k, a.u_trim, a.x_trim)
+        let (k, u_trim, x_trim, k_i) = if w == 0.0 {
+            (a.k, a.u_trim, a.x_trim, a.k_i)
         } else {
             (
                 a.k * (1.0 - w) + b.k * w,
                 a.u_trim * (1.0 - w) + b.u_trim * w,
                 a.x_trim * (1.0 - w) + b.x_trim * w,
+                a.k_i * (1.0 - w) + b.k_i * w,
             )
         };
         Schedule {
             k,
+            k_i,
             u_trim,
             x_trim,
             lower: orig(lo),
@@ -1037,10 +1144,21 @@ impl GainScheduledController {
     /// `u = K(v) e + u_trim(v)`; returns the nearest design's index (constructor order) and
     /// the status. A non-finite state, set point or result gives `u = u_trim(v)` (the slowest
     /// design's if `v` itself is not finite) and [`ControlStatus::NonFinite`]. Allocation-free.
-    pub fn compute(&self, x: &State, x_d: &State, u: &mut Input) -> (usize, ControlStatus) {
+    pub fn compute(&mut self, x: &State, x_d: &State, u: &mut Input) -> (usize, ControlStatus) {
         let v = membership_vector(x)[ix::VX];
         let s = self.schedule(v);
         if !(all_finite(x) && all_finite(x_d)) {
+            *u = s.u_trim;
+            return (s.nearest, ControlStatus::NonFinite);
+        }
+        if let Some(int) = self.integrator.as_mut() {
+            let e = tracking_error(x, x_d);
+            let out = s.k * e + s.k_i * int.xi() + s.u_trim;
+            if all_finite(&out) {
+                *u = out;
+                int.update(&e, u);
+                return (s.nearest, ControlStatus::Ok);
+            }
             *u = s.u_trim;
             return (s.nearest, ControlStatus::NonFinite);
         }

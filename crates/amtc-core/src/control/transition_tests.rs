@@ -613,7 +613,7 @@ fn gain_schedule_equals_designs_and_interpolates_between() {
     let cs = local_controllers(77);
     // constructor order fwd50, hover, fwd20: codes refer to it
     let given = vec![cs[2].clone(), cs[0].clone(), cs[1].clone()];
-    let gs = GainScheduledController::new(given.clone()).unwrap();
+    let mut gs = GainScheduledController::new(given.clone()).unwrap();
     let speeds: Vec<f64> = gs.designs().iter().map(|d| d.x_trim[ix::VX]).collect();
     assert_eq!(speeds, vec![0.0, 20.0, 50.0]);
     let code_of = |sorted: usize| [1usize, 2, 0][sorted];

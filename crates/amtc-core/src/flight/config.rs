@@ -25,6 +25,10 @@ pub struct ModeDesign {
     /// LQR input weight diagonal (5).
     #[serde(default)]
     pub r: Option<Vec<f64>>,
+    /// Integral action (LQI, SPEC §6): `K_I` and the integrator settings (None: `u = K e +
+    /// u_trim`, the controllers as before).
+    #[serde(default)]
+    pub integral: Option<crate::control::IntegralDesign>,
 }
 
 /// A transition's design: the two mode names (slower first) and its trained ACM.
@@ -172,7 +176,21 @@ pub(crate) fn local_controller(m: &ModeDesign) -> Result<LocalController> {
         return Err(AmtcError::config("design", format!("modes.{}.k", m.name), "shape", "K must be 5×13"));
     }
     let k = SMatrix::<f64, NU, NX>::from_fn(|r, c| m.k[r][c]);
-    LocalController::new(m.name.clone(), k, State::from_column_slice(&m.x_trim), Input::from_column_slice(&m.u_trim))
+    let mut c =
+        LocalController::new(m.name.clone(), k, State::from_column_slice(&m.x_trim), Input::from_column_slice(&m.u_trim))?;
+    if let Some(i) = &m.integral {
+        c.k_i = i.gain(&m.name)?;
+    }
+    Ok(c)
+}
+
+/// The shared integrator of a controller built from `modes` (the first mode's settings), if
+/// the design has integral action.
+fn integrator_of(modes: &[ModeDesign]) -> Result<Option<crate::control::Integrator>> {
+    match modes.first().and_then(|m| m.integral.as_ref()) {
+        Some(i) => Ok(Some(crate::control::Integrator::new(i.config())?)),
+        None => Ok(None),
+    }
 }
 
 pub(crate) fn membership(m: &ModeDesign) -> Result<ModeMembership> {
@@ -187,21 +205,34 @@ pub fn build_controller(name: &str, modes: &[ModeDesign], transitions: &[Transit
     if modes.is_empty() {
         return Err(AmtcError::config("design", "modes", "[]", "at least one mode is needed"));
     }
+    let integrator = integrator_of(modes)?;
     match name {
-        "hover-lqr" => Ok(ControllerImpl::HoverLqr(HoverLqr::new(local_controller(&modes[0])?)?)),
+        "hover-lqr" => {
+            let mut c = HoverLqr::new(local_controller(&modes[0])?)?;
+            c.integrator = integrator;
+            Ok(ControllerImpl::HoverLqr(c))
+        }
         "switched" => {
             let mut set = Vec::with_capacity(modes.len());
             for m in modes {
                 set.push((local_controller(m)?, membership(m)?));
             }
-            Ok(ControllerImpl::Switched(SwitchedController::new(set)?))
+            let mut c = SwitchedController::new(set)?;
+            if let Some(i) = integrator {
+                c.set_integrator(i);
+            }
+            Ok(ControllerImpl::Switched(c))
         }
         "gain-scheduled" => {
             let mut set = Vec::with_capacity(modes.len());
             for m in modes {
                 set.push(local_controller(m)?);
             }
-            Ok(ControllerImpl::GainScheduled(GainScheduledController::new(set)?))
+            let mut c = GainScheduledController::new(set)?;
+            if let Some(i) = integrator {
+                c.set_integrator(i);
+            }
+            Ok(ControllerImpl::GainScheduled(c))
         }
         "amtc" => {
             let mut set = Vec::with_capacity(modes.len());
@@ -214,7 +245,11 @@ pub fn build_controller(name: &str, modes: &[ModeDesign], transitions: &[Transit
                     acms.push((t.modes[0].clone(), t.modes[1].clone(), acm.clone()));
                 }
             }
-            Ok(ControllerImpl::Amtc(Box::new(ModeTransitionController::new(set, acms)?)))
+            let mut c = ModeTransitionController::new(set, acms)?;
+            if let Some(i) = integrator {
+                c.set_integrator(i);
+            }
+            Ok(ControllerImpl::Amtc(Box::new(c)))
         }
         other => Err(AmtcError::config(
             "scenario",

@@ -311,6 +311,9 @@ impl ComponentHost {
             mode,
             task_id,
             apm_error,
+            // The vehicle process does not see the controller's command before the
+            // actuators; a distributed log carries NaN there.
+            commanded_u: &[f64::NAN; NU],
         };
         self.monitor.log_row(&signals, &mut row);
         self.log.extend_from_slice(&row);

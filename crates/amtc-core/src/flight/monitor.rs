@@ -12,8 +12,9 @@ use super::*;
 
 /// Columns of one log row: `t_s`, `x` (13), `x_d` (13), `u` (5, applied), `mode` code,
 /// `alpha`, `task_id`, saturation flags (5), `apm_error` (the adaptation's running APM
-/// prediction error, NaN outside an adapted transition or without adaptation).
-pub const LOG_WIDTH: usize = 1 + NX + NX + NU + 3 + NU + 1;
+/// prediction error, NaN outside an adapted transition or without adaptation), then the
+/// controller's commanded `u` (5, before the actuators' rate and position limits).
+pub const LOG_WIDTH: usize = 1 + NX + NX + NU + 3 + NU + 1 + NU;
 
 /// Offsets of the column groups of a log row.
 pub mod col {
@@ -36,6 +37,8 @@ pub mod col {
     pub const SAT: usize = TASK + 1;
     /// The adaptation's APM prediction error.
     pub const APM_ERROR: usize = SAT + NU;
+    /// First of the 5 commanded-actuator columns (the controller's `u`).
+    pub const U_CMD: usize = APM_ERROR + 1;
 }
 
 const fn log_columns() -> [&'static str; LOG_WIDTH] {
@@ -56,6 +59,8 @@ const fn log_columns() -> [&'static str; LOG_WIDTH] {
     ];
     const U: [&str; NU] = ["u_throttle", "u_collective_rad", "u_lon_cyclic_rad", "u_lat_cyclic_rad", "u_pedal_rad"];
     const SAT: [&str; NU] = ["sat_0", "sat_1", "sat_2", "sat_3", "sat_4"];
+    const U_CMD: [&str; NU] =
+        ["ucmd_throttle", "ucmd_collective_rad", "ucmd_lon_cyclic_rad", "ucmd_lat_cyclic_rad", "ucmd_pedal_rad"];
     let mut out = [""; LOG_WIDTH];
     out[col::T] = "t_s";
     let mut i = 0;
@@ -68,6 +73,7 @@ const fn log_columns() -> [&'static str; LOG_WIDTH] {
     while j < NU {
         out[col::U + j] = U[j];
         out[col::SAT + j] = SAT[j];
+        out[col::U_CMD + j] = U_CMD[j];
         j += 1;
     }
     out[col::MODE] = "mode";
@@ -96,6 +102,8 @@ pub struct StepSignals<'a> {
     pub task_id: f64,
     /// The adaptation's APM prediction error (NaN without one).
     pub apm_error: f64,
+    /// The controller's commanded actuators (5; the `u` port).
+    pub commanded_u: &'a [f64],
 }
 
 /// What the monitor asks of the flight after a control step.
@@ -187,6 +195,7 @@ impl FlightMonitor {
             row[col::SAT + i] = if *sat { 1.0 } else { 0.0 };
         }
         row[col::APM_ERROR] = s.apm_error;
+        row[col::U_CMD..col::U_CMD + NU].copy_from_slice(&s.commanded_u[..NU]);
         self.state.sat_accum = [false; NU];
     }
 

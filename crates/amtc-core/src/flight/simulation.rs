@@ -348,6 +348,7 @@ impl Simulation {
                 mode: g.output_by_id(self.id_mode),
                 task_id: g.output_by_id(self.id_task)[0],
                 apm_error,
+                commanded_u: g.output_by_id(self.id_ctrl_u),
             };
             let mut row = [0.0; LOG_WIDTH];
             self.monitor.log_row(&signals, &mut row);

@@ -364,3 +364,84 @@ fn every_compiled_clone_gives_the_same_bits() {
         }
     }
 }
+/// Random symmetric positive semi-definite terminal weight.
+fn terminal_weight(seed: u64) -> Mx {
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    let a = Mx::from_fn(|_, _| uni(&mut r));
+    a.transpose() * a
+}
+
+#[test]
+fn sweep_with_terminal_cost_equals_batch_kkt_solution() {
+    for n in [1usize, 2, 5, 20, 50] {
+        for seed in 0..3u64 {
+            let p = problem(9100 + 100 * n as u64 + seed, n, true);
+            let s_n = terminal_weight(seed + 17);
+            let g_n = -s_n * p.dx_d[n]; // the caller's choice in the flight
+            let mut lq = LqSweep::<X, U>::new(64);
+            let uf0 = lq
+                .solve_terminal(&p.phi, &p.gamma, &p.df, &p.q, &p.r, &p.dx_d, n, &s_n, &g_n)
+                .unwrap();
+            let mut sw = vec![Vu::zeros(); n];
+            assert_eq!(lq.rollout(&mut sw, None), n);
+            assert_eq!(sw[0], uf0);
+            let bt = batch_terminal(&p, n, &s_n, &g_n);
+            let e = rel(&sw, &bt);
+            eprintln!("terminal N = {n}, seed {seed}: sweep vs KKT rel {e:e}");
+            assert!(e < 1e-9, "terminal N = {n}, seed {seed}: rel {e:e}");
+            // the terminal cost changes the answer (the test could fail by ignoring it),
+            // even at N = 1 where without it the optimum is 0
+            let free = batch(&p, n);
+            assert!(rel(&free, &bt) > 1e-3, "terminal cost had no effect at N = {n}");
+        }
+    }
+}
+
+#[test]
+fn solve_is_solve_terminal_with_zeros() {
+    let n = 12;
+    let p = problem(4242, n, true);
+    let mut a = LqSweep::<X, U>::new(n);
+    let mut b = LqSweep::<X, U>::new(n);
+    let ua = a.solve(&p.phi, &p.gamma, &p.df, &p.q, &p.r, &p.dx_d, n).unwrap();
+    let ub = b
+        .solve_terminal(&p.phi, &p.gamma, &p.df, &p.q, &p.r, &p.dx_d, n, &Mx::zeros(), &Vx::zeros())
+        .unwrap();
+    assert_eq!(ua, ub);
+    for i in 0..n {
+        assert_eq!(a.gain(i), b.gain(i));
+    }
+    let mut bad = Mx::zeros();
+    bad[(0, 0)] = f64::NAN;
+    assert_eq!(
+        b.solve_terminal(&p.phi, &p.gamma, &p.df, &p.q, &p.r, &p.dx_d, n, &bad, &Vx::zeros()),
+        Err(LqStatus::NonFiniteInput)
+    );
+}
+
+#[test]
+fn dare_terminal_cost_makes_a_short_horizon_exact() {
+    // With S(k+N) = the DARE solution, every horizon's first gain is the infinite-horizon
+    // gain (what a terminal cost is for); without it, a short horizon is far from it.
+    let p = problem(777, 1, false);
+    let (a, b, q, r) = (p.phi, p.gamma, p.q, p.r);
+    let mut pm = q;
+    for _ in 0..20000 {
+        let w = (r + b.transpose() * pm * b).try_inverse().unwrap();
+        let next = q + a.transpose() * pm * a - a.transpose() * pm * b * w * b.transpose() * pm * a;
+        let d = (next - pm).norm();
+        pm = (next + next.transpose()) * 0.5;
+        if d < 1e-14 * pm.norm() {
+            break;
+        }
+    }
+    let k_inf = (r + b.transpose() * pm * b).try_inverse().unwrap() * b.transpose() * pm * a;
+    let zeros = vec![Vx::zeros(); 4];
+    let mut lq = LqSweep::<X, U>::new(4);
+    lq.solve_terminal(&a, &b, &Vx::zeros(), &q, &r, &zeros, 3, &pm, &Vx::zeros())
+        .unwrap();
+    let e = (lq.gain(0).unwrap() - k_inf).norm() / k_inf.norm();
+    assert!(e < 1e-9, "{e:e}");
+    lq.solve(&a, &b, &Vx::zeros(), &q, &r, &zeros, 3).unwrap();
+    assert!((lq.gain(0).unwrap() - k_inf).norm() / k_inf.norm() > 1e-3);
+}

@@ -25,7 +25,7 @@ use crate::angles::{angle_diff, wrap_pi};
 use crate::error::{in_range, positive, AmtcError, Result};
 use crate::state::{all_finite, ix, State, Vec3};
 use crate::mission::task::{FailureReason, HeadingMode, Task, TaskKind, TaskStatus};
-use crate::units::RAD_PER_DEG;
+use crate::units::{G_FT_S2, RAD_PER_DEG};
 use serde::{Deserialize, Serialize};
 
 /// Number of uniform spline-parameter segments of the arc-length table.
@@ -59,6 +59,8 @@ const CUSP_SPEED_FRACTION: f64 = 1e-5;
 const CUSP_SLIVER_FT: f64 = 1e-6;
 /// The course is defined where the horizontal part of the unit tangent is at least this.
 const MIN_HORIZONTAL_TANGENT: f64 = 0.05;
+/// Half-step of the central difference that gives the attitude-rate feed-forward, s.
+const FF_DIFF_S: f64 = 1e-3;
 
 // ---------------------------------------------------------------------------------------
 // Trim schedule
@@ -259,6 +261,16 @@ pub struct TrajectoryConfig {
     /// A goto whose target is closer than this to the start is a zero-length path: the
     /// set point jumps to the target and the completion check starts at once, ft.
     pub min_path_length_ft: f64,
+    /// Jerk limit of the speed profile (SPEC §5): the forward–backward profile is averaged
+    /// in time by a triangular kernel of this half-width, s (0: off, the raw profile with
+    /// piecewise-constant acceleration). With it the set point's acceleration is
+    /// continuous, jerk ≤ 2·a_max/T, and a new path starts from the actual velocity and the
+    /// previous set point's acceleration (see docs/tracking.md).
+    pub jerk_window_s: f64,
+    /// Add the tilt the set point's acceleration needs to the trim roll and pitch
+    /// (`Δθ = −atan(a_fwd/g)`, `Δφ = atan(a_right/g)` in the heading frame), with roll and
+    /// pitch rates differentiated along the profile (false: trim attitude, zero rates).
+    pub attitude_feedforward: bool,
 }
 
 impl Default for TrajectoryConfig {
@@ -273,6 +285,8 @@ impl Default for TrajectoryConfig {
             grid_spacing_ft: 0.5,
             max_grid_points: 8192,
             min_path_length_ft: 0.01,
+            jerk_window_s: 0.0,
+            attitude_feedforward: false,
         }
     }
 }
@@ -319,6 +333,14 @@ impl TrajectoryConfig {
                 "heading_tol_deg",
                 self.heading_tol_deg,
                 "must be ≤ 180",
+            ));
+        }
+        if !in_range(self.jerk_window_s, 0.0, 10.0) {
+            return Err(AmtcError::config(
+                SRC,
+                "jerk_window_s",
+                self.jerk_window_s,
+                "must be in [0, 10]",
             ));
         }
         if !(64..=1 << 20).contains(&self.max_grid_points) {
@@ -566,6 +588,15 @@ struct PathProfile {
     /// Curvature and |t_z| upper bounds per segment (node i to i+1).
     kappa_seg: Vec<f64>,
     tz_seg: Vec<f64>,
+    /// ∫ s dt and ∫∫ s dt² from the grid's start to each node (the jerk-limiting average).
+    ig: Vec<f64>,
+    i2g: Vec<f64>,
+    /// Half-width T of the triangular average, s (0: the raw profile is flown).
+    smooth_t: f64,
+    /// Motion before the grid (raw time σ ≤ T): `s = v0 σ + ½ a0 σ² − c`.
+    pre_v0: f64,
+    pre_a0: f64,
+    pre_c: f64,
 }
 
 /// One sample of the path at a time.
@@ -573,7 +604,20 @@ struct PathProfile {
 struct PathSample {
     pos: Vec3,
     vel: Vec3,
+    /// Acceleration, NED ft/s² (along-track plus centripetal).
+    acc: Vec3,
     course: Option<(f64, f64)>,
+}
+
+/// Curvature vector `d²r/ds²` of the cubic from `r'` and `r''` (zero where r' = 0).
+#[inline]
+fn curvature_vector(d1: &Vec3, d2: &Vec3) -> Vec3 {
+    let sp2 = d1.norm_squared();
+    if sp2 > 1e-24 {
+        (d2 - d1 * (d1.dot(d2) / sp2)) / sp2
+    } else {
+        Vec3::zeros()
+    }
 }
 
 impl PathProfile {
@@ -594,6 +638,12 @@ impl PathProfile {
             cap: Vec::with_capacity(n),
             kappa_seg: Vec::with_capacity(n),
             tz_seg: Vec::with_capacity(n),
+            ig: Vec::with_capacity(n),
+            i2g: Vec::with_capacity(n),
+            smooth_t: 0.0,
+            pre_v0: 0.0,
+            pre_a0: 0.0,
+            pre_c: 0.0,
         }
     }
 
@@ -606,6 +656,9 @@ impl PathProfile {
         self.cap.clear();
         self.kappa_seg.clear();
         self.tz_seg.clear();
+        self.ig.clear();
+        self.i2g.clear();
+        self.smooth_t = 0.0;
         self.length_ft = 0.0;
     }
 
@@ -700,6 +753,7 @@ impl PathProfile {
     #[allow(clippy::too_many_arguments)]
     fn build_profile(
         &mut self,
+        s_start: f64,
         spacing_ft: f64,
         max_points: usize,
         v_start: f64,
@@ -710,15 +764,18 @@ impl PathProfile {
     ) -> Result<f64> {
         let length = self.length_ft;
         let max_base = (max_points / 2).max(16);
-        let n_base = ((length / spacing_ft).ceil() as usize).clamp(16, max_base);
-        self.s.push(0.0);
-        self.u.push(0.0);
-        let (mut ua, mut sa) = (0.0, 0.0);
+        // With s_start = 0 this is the grid of the raw profile, bit for bit.
+        let span = length - s_start;
+        let n_base = ((span / spacing_ft).ceil() as usize).clamp(16, max_base);
+        let u_start = self.u_of_s(s_start);
+        self.s.push(s_start);
+        self.u.push(u_start);
+        let (mut ua, mut sa) = (u_start, s_start);
         for i in 1..=n_base {
             let (sb, ub) = if i == n_base {
                 (length, 1.0)
             } else {
-                let sb = length * i as f64 / n_base as f64;
+                let sb = s_start + span * i as f64 / n_base as f64;
                 (sb, self.u_of_s(sb))
             };
             self.push_refined(ua, sa, ub, sb, n_base - i, max_points);
@@ -797,7 +854,125 @@ impl PathProfile {
                 "path duration {t} s is not finite and positive"
             )));
         }
+        // Prefix integrals of s(t) over the grid (constant acceleration per segment).
+        let (mut i1, mut i2) = (0.0, 0.0);
+        self.ig.push(0.0);
+        self.i2g.push(0.0);
+        for i in 0..nseg {
+            let d = self.t[i + 1] - self.t[i];
+            let (s0, v0) = (self.s[i], self.v[i]);
+            let a = self.seg_accel(i);
+            i2 += i1 * d + s0 * d * d / 2.0 + v0 * d * d * d / 6.0 + a * d * d * d * d / 24.0;
+            i1 += s0 * d + v0 * d * d / 2.0 + a * d * d * d / 6.0;
+            self.ig.push(i1);
+            self.i2g.push(i2);
+        }
         Ok(t)
+    }
+
+    /// Constant acceleration of grid segment i, ft/s².
+    #[inline]
+    fn seg_accel(&self, i: usize) -> f64 {
+        let ds = self.s[i + 1] - self.s[i];
+        if ds > 0.0 {
+            (self.v[i + 1] * self.v[i + 1] - self.v[i] * self.v[i]) / (2.0 * ds)
+        } else {
+            0.0
+        }
+    }
+
+    /// Grid segment holding grid time t (index of its first node), t within [0, D].
+    #[inline]
+    fn seg_at(&self, t: f64, n: usize) -> usize {
+        let (mut lo, mut hi) = (0, n - 1);
+        while hi - lo > 1 {
+            let mid = (lo + hi) / 2;
+            if self.t[mid] <= t {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        lo
+    }
+
+    /// Raw profile at raw time σ (the pre-motion for σ ≤ T, then the grid from σ = T, then
+    /// constant speed): `(s, v, ∫s, ∫∫s)`, the integrals from σ = 0 (polynomial pieces).
+    fn raw(&self, sigma: f64) -> (f64, f64, f64, f64) {
+        let tt = self.smooth_t;
+        let (v0, a0, c) = (self.pre_v0, self.pre_a0, self.pre_c);
+        let pre = |x: f64| {
+            (
+                v0 * x + 0.5 * a0 * x * x - c,
+                v0 + a0 * x,
+                v0 * x * x / 2.0 + a0 * x * x * x / 6.0 - c * x,
+                v0 * x * x * x / 6.0 + a0 * x * x * x * x / 24.0 - c * x * x / 2.0,
+            )
+        };
+        let n = self.t.len().min(self.s.len()).min(self.v.len()).min(self.ig.len()).min(self.i2g.len());
+        if !(sigma > tt) || n < 2 {
+            return pre(sigma);
+        }
+        let (s_t, _, i_t, i2_t) = pre(tt);
+        let t = sigma - tt;
+        let dur = self.t[n - 1];
+        let (s, v, ig, i2g) = if t >= dur {
+            let d = t - dur;
+            let (l, ve) = (self.s[n - 1], self.v[n - 1]);
+            let (g1, g2) = (self.ig[n - 1], self.i2g[n - 1]);
+            (l + ve * d, ve, g1 + l * d + ve * d * d / 2.0, g2 + g1 * d + l * d * d / 2.0 + ve * d * d * d / 6.0)
+        } else {
+            let i = self.seg_at(t, n);
+            let d = (t - self.t[i]).max(0.0);
+            let a = self.seg_accel(i);
+            let (s0, v0) = (self.s[i], self.v[i]);
+            let (g1, g2) = (self.ig[i], self.i2g[i]);
+            (
+                s0 + v0 * d + 0.5 * a * d * d,
+                v0 + a * d,
+                g1 + s0 * d + v0 * d * d / 2.0 + a * d * d * d / 6.0,
+                g2 + g1 * d + s0 * d * d / 2.0 + v0 * d * d * d / 6.0 + a * d * d * d * d / 24.0,
+            )
+        };
+        // The grid's s starts at s(T); its integrals restart at σ = T.
+        let _ = s_t;
+        (s, v, i_t + ig, i2_t + i_t * t + i2g)
+    }
+
+    /// The jerk-limited path at plan time τ: the raw profile averaged by the triangle of
+    /// half-width T, `s̃ = (I₂(τ+T) − 2I₂(τ) + I₂(τ−T))/T²`, `ṽ`, `ã` likewise from ∫s and s.
+    fn sample_smoothed(&self, tau: f64) -> PathSample {
+        let tt = self.smooth_t;
+        let inv = 1.0 / (tt * tt);
+        let (sp, vp, ip, i2p) = self.raw(tau + tt);
+        let (s0, _v0, i0, i20) = self.raw(tau);
+        let (sm, vm, im, i2m) = self.raw(tau - tt);
+        let _ = (vp, vm);
+        let s = (i2p - 2.0 * i20 + i2m) * inv;
+        let v = ((ip - 2.0 * i0 + im) * inv).max(0.0);
+        let a = (sp - 2.0 * s0 + sm) * inv;
+        let l = self.length_ft;
+        let (pos, tangent, kvec, course) = if s < 0.0 || s > l {
+            let (u, base) = if s < 0.0 { (0.0, s) } else { (1.0, s - l) };
+            let d1 = self.cubic.d1(u);
+            let t = d1 / d1.norm().max(1e-300);
+            let c = course_of(&d1, &Vec3::zeros());
+            (self.cubic.pos(u) + t * base, t, Vec3::zeros(), c)
+        } else {
+            let u = self.u_of_s(s);
+            let d1 = self.cubic.d1(u);
+            let d2 = self.cubic.d2(u);
+            let sp1 = d1.norm();
+            let t = if sp1 > 1e-12 { d1 / sp1 } else { Vec3::zeros() };
+            let c = course_of(&d1, &d2).map(|(c, rate_u)| (c, if sp1 > 0.0 { rate_u * v / sp1 } else { 0.0 }));
+            (self.cubic.pos(u), t, curvature_vector(&d1, &d2), c)
+        };
+        PathSample {
+            pos,
+            vel: tangent * v,
+            acc: tangent * a + kvec * (v * v),
+            course,
+        }
     }
 
     /// Duration of the path, s.
@@ -819,6 +994,7 @@ impl PathProfile {
             return PathSample {
                 pos: p,
                 vel: Vec3::zeros(),
+                acc: Vec3::zeros(),
                 course: None,
             };
         }
@@ -837,13 +1013,13 @@ impl PathProfile {
             .max(0.0)
             .min((self.t[hi] - self.t[lo]).max(0.0));
         let ds = s1 - s0;
-        let (s, v) = if ds > 0.0 {
+        let (s, v, acc_s) = if ds > 0.0 {
             let acc = (v1 * v1 - v0 * v0) / (2.0 * ds);
             let s = (s0 + v0 * dt + 0.5 * acc * dt * dt).max(s0).min(s1);
             let v = (v0 + acc * dt).max(v0.min(v1)).min(v0.max(v1));
-            (s, v)
+            (s, v, acc)
         } else {
-            (s0, v0)
+            (s0, v0, 0.0)
         };
         let u = invert_arc(&self.cubic, self.u[lo], s0, self.u[hi], s1, s, false);
         let d1 = self.cubic.d1(u);
@@ -865,6 +1041,7 @@ impl PathProfile {
         PathSample {
             pos: self.cubic.pos(u),
             vel: tangent * v,
+            acc: tangent * acc_s + curvature_vector(&d1, &d2) * (v * v),
             course,
         }
     }
@@ -916,6 +1093,10 @@ struct Plan {
     t0_s: f64,
     has_path: bool,
     path_duration_s: f64,
+    /// Half-width of the jerk-limiting average of this path, s (0: raw profile). The path
+    /// branch lasts `path_duration_s + smooth_s`; the extrapolation after it starts at
+    /// `path_duration_s` (they agree where the average window has left the grid).
+    smooth_s: f64,
     end_pos_ned_ft: Vec3,
     end_vel_ned_ft_s: Vec3,
     end_course_rad: f64,
@@ -929,6 +1110,7 @@ impl Plan {
             t0_s: t_s,
             has_path: false,
             path_duration_s: 0.0,
+            smooth_s: 0.0,
             end_pos_ned_ft: Vec3::new(x[ix::X], x[ix::Y], x[ix::Z]),
             end_vel_ned_ft_s: Vec3::new(x[ix::VX], x[ix::VY], x[ix::VZ]),
             end_course_rad: x[ix::PSI],
@@ -1036,13 +1218,18 @@ impl TrajectoryGenerator {
         } else {
             *x_actual
         };
+        let a_prev = if self.has_setpoint {
+            self.kinematics(t_s).2
+        } else {
+            Vec3::zeros()
+        };
         self.active = None;
         self.pending = None;
         let planned = if !t_s.is_finite() {
             Err(infeasible(task, "start time is not finite"))
         } else {
             match task.kind {
-                TaskKind::Goto => self.plan_goto(task, x_actual, t_s),
+                TaskKind::Goto => self.plan_goto(task, x_actual, &a_prev, t_s),
                 TaskKind::Hover => self.plan_hover(task, x_actual, t_s),
                 TaskKind::Hold => self.plan_hold(task, &x_prev, t_s),
             }
@@ -1076,7 +1263,7 @@ impl TrajectoryGenerator {
     }
 
     /// Plans a goto; returns the time from start at which the completion check begins.
-    fn plan_goto(&mut self, task: &Task, x: &State, t_s: f64) -> Result<f64> {
+    fn plan_goto(&mut self, task: &Task, x: &State, a_prev: &Vec3, t_s: f64) -> Result<f64> {
         let p0 = Vec3::new(x[ix::X], x[ix::Y], x[ix::Z]);
         let v0 = Vec3::new(x[ix::VX], x[ix::VY], x[ix::VZ]);
         let psi0 = x[ix::PSI];
@@ -1122,9 +1309,9 @@ impl TrajectoryGenerator {
 
         // The path's end speed is below the target when the path is too short to reach it;
         // the extrapolation after the path continues at the end speed actually reached.
-        let (has_path, path_duration_s, course0, v_path_end) =
+        let (has_path, path_duration_s, course0, v_path_end, smooth_s) =
             if chord_len < self.config.min_path_length_ft {
-                (false, 0.0, end_course, v_end)
+                (false, 0.0, end_course, v_end, 0.0)
             } else {
                 let dir0 = if start_speed > self.config.hover_speed_threshold_ft_s {
                     v0 / start_speed
@@ -1148,20 +1335,52 @@ impl TrajectoryGenerator {
                 let v_cap = task
                     .max_speed_ft_s
                     .min(task.cruise_speed_ft_s.max(start_speed).max(v_end));
+                // Jerk limiting: the raw profile first continues the previous set point's
+                // along-track acceleration for T (the average then starts at the actual
+                // speed with that acceleration), then runs the forward–backward profile.
+                let mut tt = self.config.jerk_window_s;
+                let (mut s_start, mut v_startp) = (0.0, start_speed);
+                let (mut pv0, mut pa0, mut pc) = (0.0, 0.0, 0.0);
+                if tt > 0.0 {
+                    let a_along = if start_speed > self.config.hover_speed_threshold_ft_s {
+                        a_prev.dot(&dir0)
+                    } else {
+                        0.0
+                    };
+                    // The pre-motion must not reverse within ±T or exceed the limit.
+                    let lim = (start_speed / tt).min(task.max_accel_ft_s2);
+                    let a0 = if a_along.is_finite() { a_along.max(-lim).min(lim) } else { 0.0 };
+                    let c = a0 * tt * tt / 12.0;
+                    let s1 = start_speed * tt + 0.5 * a0 * tt * tt - c;
+                    if s1 >= 0.0 && s1 < 0.5 * length {
+                        s_start = s1;
+                        v_startp = start_speed + a0 * tt;
+                        pv0 = start_speed;
+                        pa0 = a0;
+                        pc = c;
+                    } else {
+                        tt = 0.0;
+                    }
+                }
                 let dur = self
                     .path
                     .build_profile(
+                        s_start,
                         self.config.grid_spacing_ft,
                         self.config.max_grid_points,
-                        start_speed,
+                        v_startp,
                         v_end,
                         v_cap,
                         task.max_accel_ft_s2,
                         task.max_climb_ft_s,
                     )
                     .map_err(|e| infeasible(task, &e.to_string()))?;
+                self.path.smooth_t = tt;
+                self.path.pre_v0 = pv0;
+                self.path.pre_a0 = pa0;
+                self.path.pre_c = pc;
                 let c0 = course_of(&cubic.d1(0.0), &cubic.d2(0.0)).map_or(psi0, |(c, _)| c);
-                (true, dur, c0, self.path.v.last().copied().unwrap_or(v_end))
+                (true, dur + tt, c0, self.path.v.last().copied().unwrap_or(v_end), tt)
             };
 
         let (start, target) = match task.heading_mode {
@@ -1173,11 +1392,12 @@ impl TrajectoryGenerator {
         };
         let start = wrap_pi(start);
         let delta = angle_diff(target, start);
-        let heading_dur = path_duration_s.max(self.yaw_turn_time_s(delta));
+        let heading_dur = (path_duration_s + smooth_s).max(self.yaw_turn_time_s(delta));
         self.plan = Plan {
             t0_s: t_s,
             has_path,
             path_duration_s,
+            smooth_s,
             end_pos_ned_ft: p1,
             end_vel_ned_ft_s: d1 * v_path_end,
             end_course_rad: end_course,
@@ -1228,6 +1448,7 @@ impl TrajectoryGenerator {
             t0_s: t_s,
             has_path: false,
             path_duration_s: 0.0,
+            smooth_s: 0.0,
             end_pos_ned_ft: task.target_pos_ned_ft,
             end_vel_ned_ft_s: Vec3::zeros(),
             end_course_rad: start,
@@ -1256,30 +1477,85 @@ impl TrajectoryGenerator {
         Ok(task.duration_s)
     }
 
-    /// The set point at `t_s` (pure function of the generator's state).
-    fn sample(&self, t_s: f64) -> State {
+    /// Position, velocity, acceleration (NED), heading and heading rate of the set point at
+    /// `t_s` (pure function of the generator's state).
+    fn kinematics(&self, t_s: f64) -> (Vec3, Vec3, Vec3, f64, f64) {
         let plan = &self.plan;
         let tau = t_s - plan.t0_s;
-        let (pos, vel, course) = if plan.has_path && !(tau >= plan.path_duration_s) {
-            let ps = self.path.sample(tau.max(0.0));
-            (
-                ps.pos,
-                ps.vel,
-                ps.course.unwrap_or((plan.heading.course_fallback_rad, 0.0)),
-            )
-        } else {
-            let dt = tau - plan.path_duration_s;
-            (
-                plan.end_pos_ned_ft + plan.end_vel_ned_ft_s * dt,
-                plan.end_vel_ned_ft_s,
-                (plan.end_course_rad, 0.0),
-            )
-        };
+        let (pos, vel, acc, course) =
+            if plan.has_path && !(tau >= plan.path_duration_s + plan.smooth_s) {
+                let ps = if plan.smooth_s > 0.0 {
+                    self.path.sample_smoothed(tau.max(0.0))
+                } else {
+                    self.path.sample(tau.max(0.0))
+                };
+                (
+                    ps.pos,
+                    ps.vel,
+                    ps.acc,
+                    ps.course.unwrap_or((plan.heading.course_fallback_rad, 0.0)),
+                )
+            } else {
+                let dt = tau - plan.path_duration_s;
+                (
+                    plan.end_pos_ned_ft + plan.end_vel_ned_ft_s * dt,
+                    plan.end_vel_ned_ft_s,
+                    Vec3::zeros(),
+                    (plan.end_course_rad, 0.0),
+                )
+            };
         let (h, h_rate) = plan.heading.value_rate(tau);
         let (psi, psi_rate) = match plan.heading.mode {
             HeadingMode::Absolute => (wrap_pi(h), h_rate),
             HeadingMode::Coordinated => (wrap_pi(course.0 + h), course.1 + h_rate),
         };
+        (pos, vel, acc, psi, psi_rate)
+    }
+
+    /// Trim roll and pitch at the set point's speed plus the tilt its acceleration needs
+    /// (SPEC §5, first order in the heading frame), and the rotor speed.
+    fn attitude_ff(&self, vel: &Vec3, acc: &Vec3, psi: f64) -> (f64, f64, f64) {
+        let (roll, pitch, rpm) = self.schedule.at(vel.norm());
+        let (sn, cs) = psi.sin_cos();
+        let a_fwd = cs * acc.x + sn * acc.y;
+        let a_right = -sn * acc.x + cs * acc.y;
+        (
+            roll + (a_right / G_FT_S2).atan(),
+            pitch - (a_fwd / G_FT_S2).atan(),
+            rpm,
+        )
+    }
+
+    /// The set point at `t_s` (pure function of the generator's state).
+    fn sample(&self, t_s: f64) -> State {
+        let (pos, vel, acc, psi, psi_rate) = self.kinematics(t_s);
+        if self.config.attitude_feedforward {
+            let (roll, pitch, rpm) = self.attitude_ff(&vel, &acc, psi);
+            // Rates differentiated along the profile (central difference of the same
+            // function: continuous wherever the jerk-limited acceleration is).
+            let at = |t: f64| {
+                let (_, v, a, p, _) = self.kinematics(t);
+                let (r, th, _) = self.attitude_ff(&v, &a, p);
+                (r, th)
+            };
+            let (r_p, th_p) = at(t_s + FF_DIFF_S);
+            let (r_m, th_m) = at(t_s - FF_DIFF_S);
+            let mut x = State::zeros();
+            x[ix::X] = pos.x;
+            x[ix::Y] = pos.y;
+            x[ix::Z] = pos.z;
+            x[ix::PHI] = roll;
+            x[ix::THETA] = pitch;
+            x[ix::PSI] = psi;
+            x[ix::VX] = vel.x;
+            x[ix::VY] = vel.y;
+            x[ix::VZ] = vel.z;
+            x[ix::PHI_DOT] = (r_p - r_m) / (2.0 * FF_DIFF_S);
+            x[ix::THETA_DOT] = (th_p - th_m) / (2.0 * FF_DIFF_S);
+            x[ix::PSI_DOT] = psi_rate;
+            x[ix::RPM] = rpm;
+            return x;
+        }
         let speed = vel.norm();
         // Trim attitude and rotor speed at the commanded speed; their rates are set to zero
         // (the schedule's slope times the acceleration is small and would put the
@@ -1371,6 +1647,11 @@ impl TrajectoryGenerator {
         for (k, x) in out.iter_mut().enumerate() {
             *x = self.sample(t_s + k as f64 * dt_s);
         }
+    }
+
+    /// Acceleration of the set point at `t_s`, NED ft/s² (zero outside a path).
+    pub fn acceleration(&self, t_s: f64) -> Vec3 {
+        self.kinematics(t_s).2
     }
 
     /// Id of the task being executed, if any.

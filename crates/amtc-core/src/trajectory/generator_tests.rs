@@ -1076,3 +1076,209 @@ fn trim_schedule_interpolates_and_validates() {
         3.0
     );
 }
+
+// ---------------------------------------------------------------------------------------
+// Jerk-limited profile and attitude feed-forward (SPEC §5, issue 11)
+// ---------------------------------------------------------------------------------------
+
+fn ff_generator(window_s: f64) -> TrajectoryGenerator {
+    let cfg = TrajectoryConfig {
+        jerk_window_s: window_s,
+        attitude_feedforward: true,
+        ..TrajectoryConfig::default()
+    };
+    TrajectoryGenerator::new(cfg, schedule()).unwrap()
+}
+
+/// Largest per-step change of the set point's acceleration over a run of `steps`
+/// (perfect tracking, one task after another), and the accelerations.
+fn accel_steps(g: &mut TrajectoryGenerator, t0: f64, dt: f64, steps: usize) -> (f64, Vec<Vec3>) {
+    let mut a: Vec<Vec3> = Vec::with_capacity(steps);
+    let mut xd = State::zeros();
+    let mut pre = [State::zeros(); 1];
+    let mut worst: f64 = 0.0;
+    for k in 0..steps {
+        let t = t0 + k as f64 * dt;
+        g.preview(t, dt, &mut pre);
+        let _ = g.step(t, &pre[0], &mut xd);
+        let ak = g.acceleration(t);
+        if let Some(prev) = a.last() {
+            worst = worst.max((ak - prev).norm());
+        }
+        a.push(ak);
+    }
+    (worst, a)
+}
+
+#[test]
+fn smoothed_profile_has_continuous_acceleration_and_bounded_jerk() {
+    // Straight line from hover to 40 ft/s and back to a stop: the raw profile's acceleration
+    // steps by a_max at every switch; the averaged one changes by at most 2·a_max/T·dt.
+    let (amax, tw, dt) = (5.0, 0.6, 0.02);
+    let task = goto(1, Vec3::new(800.0, 0.0, -50.0), Vec3::x(), 0.0, 40.0, 40.0, amax, None);
+    let x0 = state(Vec3::new(0.0, 0.0, -50.0), Vec3::zeros(), 0.0);
+    let run = |mut g: TrajectoryGenerator| {
+        g.reset(&x0, 0.0).unwrap();
+        g.start_task(&task, &x0, 0.0).unwrap();
+        let n = ((g.path_end_time_s().unwrap() + 5.0) / dt) as usize;
+        accel_steps(&mut g, 0.0, dt, n)
+    };
+    let (raw_step, _) = run(ff_generator(0.0));
+    let (smooth_step, acc) = run(ff_generator(tw));
+    let bound = 2.0 * amax / tw * dt;
+    eprintln!("max |Δa| per step: raw {raw_step:.3}, smoothed {smooth_step:.4} (bound {bound:.4})");
+    assert!(raw_step > 0.9 * amax, "the raw profile should step: {raw_step}");
+    assert!(smooth_step <= bound * (1.0 + 1e-6), "{smooth_step} > {bound}");
+    // the limits still hold: |a| ≤ a_max along the line
+    let amax_seen = acc.iter().map(|a| a.norm()).fold(0.0, f64::max);
+    assert!(amax_seen <= amax * (1.0 + 1e-9), "{amax_seen}");
+    assert!(amax_seen > 0.95 * amax, "{amax_seen}");
+}
+
+#[test]
+fn smoothed_set_points_are_consistent_derivatives() {
+    // velocity = d(position)/dt and acceleration = d(velocity)/dt by central differences,
+    // over seeded random gotos (curved paths, climbs, reversals).
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let h = 1e-3;
+    for case_id in 0..40 {
+        let Case { task, x0, .. } = random_case(&mut rng, case_id);
+        let mut g = ff_generator(0.5);
+        g.reset(&x0, 1.0).unwrap();
+        if g.start_task(&task, &x0, 1.0).is_err() {
+            continue;
+        }
+        let end = g.path_end_time_s().unwrap();
+        for k in 0..200 {
+            let t = 1.0 + (end - 1.0) * (k as f64 + 0.37) / 200.0;
+            let (p_p, v_p, _, _, _) = g.kinematics(t + h);
+            let (p_m, v_m, _, _, _) = g.kinematics(t - h);
+            let (p, v, a, _, _) = g.kinematics(t);
+            // The lateral acceleration steps where the path's ends meet the straight
+            // extrapolation (Hermite end curvature, docs/tracking.md): skip samples whose
+            // difference straddles an end.
+            let near_end = |q: Vec3| (p - q).norm() <= 3.0 * h * v.norm() + 1e-6;
+            if near_end(task.target_pos_ned_ft) || near_end(pos_of(&x0)) {
+                continue;
+            }
+            let v_fd = (p_p - p_m) / (2.0 * h);
+            let a_fd = (v_p - v_m) / (2.0 * h);
+            let scale = 1.0 + v.norm();
+            assert!((v_fd - v).norm() < 2e-3 * scale, "case {case_id} t {t}: v {v:?} fd {v_fd:?}");
+            assert!(
+                (a_fd - a).norm() < 2e-2 * (1.0 + a.norm()),
+                "case {case_id} t {t} (end {end}): v {} a {a:?} fd {a_fd:?}, len {}, T {}",
+                v.norm(),
+                g.path.length_ft,
+                g.path.smooth_t
+            );
+        }
+    }
+}
+
+#[test]
+fn acceleration_is_continuous_across_task_boundaries() {
+    // goto at speed into a second goto that accelerates on a turn: the second path starts
+    // from the actual velocity and the current set-point acceleration.
+    let (dt, tw) = (0.02, 0.6);
+    let mut g = ff_generator(tw);
+    let x0 = state(Vec3::new(0.0, 0.0, -50.0), Vec3::new(20.0, 0.0, 0.0), 0.0);
+    g.reset(&x0, 0.0).unwrap();
+    // a short first leg that ends while still accelerating (too short to reach 50 ft/s)
+    let t1 = goto(1, Vec3::new(60.0, 0.0, -50.0), Vec3::x(), 50.0, 50.0, 55.0, 5.0, None);
+    let t2 = goto(2, Vec3::new(500.0, 200.0, -50.0), Vec3::new(1.0, 1.0, 0.0), 30.0, 30.0, 55.0, 5.0, None);
+    g.start_task(&t1, &x0, 0.0).unwrap();
+    let mut xd = State::zeros();
+    let mut t = 0.0;
+    let mut pre = [State::zeros(); 1];
+    let mut a_prev = g.acceleration(0.0);
+    let mut worst: f64 = 0.0;
+    let mut switched_at = None;
+    for k in 0..4000 {
+        t = k as f64 * dt;
+        g.preview(t, dt, &mut pre);
+        let st = g.step(t, &pre[0], &mut xd);
+        let a = g.acceleration(t);
+        worst = worst.max((a - a_prev).norm());
+        a_prev = a;
+        if st.is_some() && switched_at.is_none() {
+            // the next task starts from the set point (perfect tracking) at the next step
+            switched_at = Some(t);
+            let mut x = xd;
+            x[ix::PSI] = 0.0;
+            g.start_task(&t2, &x, t + dt).unwrap();
+        }
+        if switched_at.is_some() && g.current_task_id().is_none() {
+            break;
+        }
+    }
+    let ts = switched_at.expect("first task ended");
+    eprintln!("boundary at {ts:.2} s, t end {t:.2}; max |Δa| per step {worst:.4}");
+    // Curvature adds v²κ changes; the bound is the along-track jerk limit plus that margin.
+    assert!(worst < 2.0 * 5.0 / tw * dt * 2.5, "{worst}");
+}
+
+#[test]
+fn attitude_feedforward_is_the_tilt_and_its_rates_are_derivatives() {
+    let (amax, tw, dt) = (5.0, 0.6, 0.02);
+    let task = goto(1, Vec3::new(600.0, 150.0, -50.0), Vec3::x(), 0.0, 40.0, 40.0, amax, None);
+    let x0 = state(Vec3::new(0.0, 0.0, -50.0), Vec3::zeros(), 0.0);
+    let mut g = ff_generator(tw);
+    g.reset(&x0, 0.0).unwrap();
+    g.start_task(&task, &x0, 0.0).unwrap();
+    let n = ((g.path_end_time_s().unwrap() + 2.0) / dt) as usize;
+    let mut pv = vec![State::zeros(); n];
+    g.preview(0.0, dt, &mut pv);
+    let mut max_pitch_tilt: f64 = 0.0;
+    let mut max_step: f64 = 0.0;
+    for k in 1..n - 1 {
+        let t = k as f64 * dt;
+        let x = &pv[k];
+        let (_, v, a, psi, _) = g.kinematics(t);
+        let (r0, p0, _) = schedule().at(v.norm());
+        let a_fwd = psi.cos() * a.x + psi.sin() * a.y;
+        let a_right = -psi.sin() * a.x + psi.cos() * a.y;
+        let g0 = crate::units::G_FT_S2;
+        assert!((x[ix::THETA] - (p0 - (a_fwd / g0).atan())).abs() < 1e-12);
+        assert!((x[ix::PHI] - (r0 + (a_right / g0).atan())).abs() < 1e-12);
+        max_pitch_tilt = max_pitch_tilt.max((x[ix::THETA] - p0).abs());
+        // rates against the set points' own finite differences over a control step
+        let th_rate = (pv[k + 1][ix::THETA] - pv[k - 1][ix::THETA]) / (2.0 * dt);
+        let ph_rate = (pv[k + 1][ix::PHI] - pv[k - 1][ix::PHI]) / (2.0 * dt);
+        assert!((th_rate - x[ix::THETA_DOT]).abs() < 0.02, "t {t}: {th_rate} vs {}", x[ix::THETA_DOT]);
+        assert!((ph_rate - x[ix::PHI_DOT]).abs() < 0.02, "t {t}: {ph_rate} vs {}", x[ix::PHI_DOT]);
+        max_step = max_step.max((pv[k][ix::THETA] - pv[k - 1][ix::THETA]).abs());
+    }
+    // the tilt is there (≈ atan(5/32.2) = 8.8°) and it never steps
+    assert!(max_pitch_tilt > 0.14, "{max_pitch_tilt}");
+    assert!(max_step < 0.01, "{max_step}");
+    // without the jerk limit the same feed-forward steps by ~atan(a_max/g) at a switch
+    let mut raw = ff_generator(0.0);
+    raw.reset(&x0, 0.0).unwrap();
+    raw.start_task(&task, &x0, 0.0).unwrap();
+    let mut pr = vec![State::zeros(); n];
+    raw.preview(0.0, dt, &mut pr);
+    let raw_step = (1..n).map(|k| (pr[k][ix::THETA] - pr[k - 1][ix::THETA]).abs()).fold(0.0, f64::max);
+    assert!(raw_step > 0.1, "{raw_step}");
+}
+
+#[test]
+fn preview_equals_stepping_with_feedforward() {
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    for case_id in 0..10 {
+        let Case { task, x0, .. } = random_case(&mut rng, case_id);
+        let mut g = ff_generator(0.6);
+        g.reset(&x0, 1.0).unwrap();
+        if g.start_task(&task, &x0, 1.0).is_err() {
+            continue;
+        }
+        let dt = 0.02;
+        let horizon = ((g.path_end_time_s().unwrap() - 1.0) / dt) as usize + 50;
+        let mut pv = vec![State::zeros(); horizon];
+        g.preview(1.0, dt, &mut pv);
+        let (xs, _) = run_tracking(&mut g, 1.0, dt, horizon);
+        for k in 0..horizon {
+            assert_eq!(xs[k], pv[k], "case {case_id} step {k}");
+        }
+    }
+}

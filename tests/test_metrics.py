@@ -131,10 +131,10 @@ def test_summary_keys_and_strict_json(tmp_path: Path) -> None:
                     alpha=log.alpha, saturated=log.saturated)  # no limits
     s = summary_of(log, wall_time_s=0.0)
     assert list(s) == ["scenario", "controller", "completed", "tasks", "flight_time_s", "position_error_ft",
-                       "speed_error_ft_s", "heading_error_deg", "time_in_s", "control", "wall_time_s",
+                       "speed_error_ft_s", "heading_error_deg", "time_in_s", "control", "transitions", "wall_time_s",
                        "real_time_factor"]
     assert list(s["control"]) == ["max_step_change", "total_variation", "saturated_fraction",
-                                  "max_step_change_normalized"]
+                                  "max_step_change_normalized", "applied", "commanded"]
     assert s["tasks"] == TASKS and s["real_time_factor"] is None
     assert s["control"]["max_step_change_normalized"] is None
     write_summary_json(s, tmp_path / "summary.json")
@@ -178,7 +178,7 @@ def test_csv_round_trip_bit_exact(tmp_path: Path) -> None:
     write_log_csv(back, p2)
     assert p1.read_bytes() == p2.read_bytes()
     header = p1.read_text().splitlines()[0].split(",")
-    assert tuple(header) == LOG_COLUMNS and len(header) == 1 + 13 + 13 + 5 + 3 + 5 + 1  # + apm_error
+    assert tuple(header) == LOG_COLUMNS and len(header) == 1 + 13 + 13 + 5 + 3 + 5 + 1 + 5  # + apm_error, commanded u
     assert header[1:4] == ["x_ft", "y_ft", "z_ft"] and header[14] == "xd_x_ft" and header[27] == "u_throttle"
     (tmp_path / "bad.csv").write_text("t_s,x\n0,1\n")
     with pytest.raises(ConfigError, match="header"):

@@ -461,7 +461,8 @@ impl Simulation {
     }
 
     /// The adaptation mechanism's state: dict `control`, `plant` (switches now),
-    /// `acm_updates`, `apm_updates`, `frozen_events`; None without adaptation.
+    /// `acm_updates`, `apm_updates`, `frozen_events`, `residual` (`max_normalized`,
+    /// `rms_normalized`: |r|/range of SPEC §7 step 8); None without adaptation.
     fn adaptation_counts<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
         let Some(a) = self.inner.adaptation() else { return Ok(None) };
         let c = a.counts();
@@ -472,6 +473,11 @@ impl Simulation {
         d.set_item("acm_updates", c.acm_updates)?;
         d.set_item("apm_updates", c.apm_updates)?;
         d.set_item("frozen_events", c.frozen_events)?;
+        let (r_max, r_rms) = a.residual_stats();
+        let r = PyDict::new(py);
+        r.set_item("max_normalized", r_max)?;
+        r.set_item("rms_normalized", r_rms)?;
+        d.set_item("residual", r)?;
         Ok(Some(d))
     }
 

@@ -24,6 +24,7 @@ from amtc.flight.metrics import (
     FlightLog,
     summarize,
     transition_position_error,
+    transition_region_rms,
     write_events_csv,
     write_log_csv,
     write_summary_json,
@@ -385,7 +386,7 @@ def sim_config(
             "attitude_feedforward": bool(scenario.tracking.attitude_feedforward),
         },
         "controller": controller,
-        "modes": _modes_for(scenario, dsg, heli),
+        "modes": _with_riccati(_modes_for(scenario, dsg, heli), dsg) if scenario.adaptation.terminal_cost else _modes_for(scenario, dsg, heli),
         "transitions": [
             {"modes": t["modes"], "acm": _acm_with_band(t["acm"], scenario.tracking.blend_edge_band), "apm": t.get("apm")}
             for t in dsg.transitions
@@ -395,6 +396,9 @@ def sim_config(
             "plant": bool(ad.plant if plant_adapt is None else plant_adapt),
             "horizon": int(ad.horizon),
             "max_prediction_error": ad.max_prediction_error,
+            "terminal_cost": bool(ad.terminal_cost),
+            "residual_rho": float(ad.residual_rho),
+            "residual_beta": float(ad.residual_beta),
             "switches": switches,
         },
         "replans": replans,
@@ -417,6 +421,18 @@ def _modes_for(scenario: Scenario, dsg: Design, heli: Any) -> list[dict[str, Any
         if d is None:
             raise ConfigError(f"design of mode {core['name']}: no LQI gains (a design made before integral action); redesign")
         out.append({**core, "k": d["k"], "integral": lqi.integral_config_from(d, dt_s=dsg.dt_s, u_min=lim["min"], u_max=lim["max"])})
+    return out
+
+
+def _with_riccati(modes: list[dict[str, Any]], dsg: Design) -> list[dict[str, Any]]:
+    """The modes with their LQR Riccati matrix ``s`` (169, row-major) for the adaptation's
+    terminal cost (SPEC §7)."""
+    out = []
+    for core, full in zip(modes, dsg.modes):
+        d = full.get("lqi")
+        if d is None or "s" not in d:
+            raise ConfigError(f"design of mode {core['name']}: no Riccati matrix (a design made before the terminal cost); redesign")
+        out.append({**core, "s": [float(v) for row in d["s"] for v in row]})
     return out
 
 
@@ -642,6 +658,9 @@ def flight_summary(
     summary["fault"] = fault
     summary["longest_saturation_s"] = sustained
     summary["transition_position_error_ft"] = transition_position_error(log)
+    # The same transition regions for every controller (by the state, not by the mode
+    # labels only amtc emits): the figure controllers are compared on.
+    summary["transition_region_rms_ft"] = transition_region_rms(log, dsg.modes)
     summary["adaptation"] = adaptation
     return summary
 

@@ -290,7 +290,7 @@ def summarize(
     dict
         Keys in a fixed order: ``scenario, controller, completed, tasks, flight_time_s,
         position_error_ft, speed_error_ft_s, heading_error_deg, time_in_s, control,
-        wall_time_s, real_time_factor``; non-finite values are ``None``.
+        transitions, wall_time_s, real_time_factor``; non-finite values are ``None``.
 
     Raises
     ------
@@ -542,3 +542,35 @@ def read_events_csv(path: str | Path) -> list[dict[str, Any]]:
                 "detail": row["detail"],
             })
     return out
+
+
+def transition_region_mask(x: NDArray[np.float64], modes: Sequence[Mapping[str, Any]]) -> NDArray[np.bool_]:
+    """Samples whose state lies in a transition region (no mode with μ ≥ 0.5, SPEC §6),
+    from the modes' trim states and membership Σ (``x_trim``, ``sigma`` of a design): the
+    same region for every controller, whatever its own mode labels say."""
+    x = np.asarray(x, dtype=np.float64)
+    psi = x[:, 5]
+    c, s = np.cos(psi), np.sin(psi)
+    z = x.copy()
+    z[:, 0] = c * x[:, 0] + s * x[:, 1]
+    z[:, 1] = -s * x[:, 0] + c * x[:, 1]
+    z[:, 6] = c * x[:, 6] + s * x[:, 7]
+    z[:, 7] = -s * x[:, 6] + c * x[:, 7]
+    z[:, 5] = 0.0
+    in_mode = np.zeros(x.shape[0], dtype=bool)
+    for m in modes:
+        sig = np.asarray(m["sigma"], dtype=np.float64)
+        ctr = np.asarray(m["x_trim"], dtype=np.float64)
+        expo = np.sum((sig * (z - ctr)) ** 2, axis=1)
+        in_mode |= expo <= math.log(2.0)
+    return ~in_mode
+
+
+def transition_region_rms(log: FlightLog, modes: Sequence[Mapping[str, Any]]) -> float | None:
+    """RMS 3-D position error over the samples in a transition region
+    (:func:`transition_region_mask`); None when there are none."""
+    m = transition_region_mask(log.x, modes)
+    if not m.any():
+        return None
+    e = np.linalg.norm(log.x_d[m, 0:3] - log.x[m, 0:3], axis=1)
+    return _finite_or_none(float(np.sqrt(np.mean(e * e))))

@@ -375,7 +375,16 @@ class Adaptation(_Model):
     control: Annotated[bool, Strict()] = True
     plant: Annotated[bool, Strict()] = True
     horizon: Annotated[int, Strict(), Field(ge=1, le=200)] = 20
-    max_prediction_error: Annotated[float, Strict(), Field(gt=0.0, le=1e6)] | None = None
+    #: Freeze bound on the APM's running relative one-step prediction error, from data
+    #: (docs/tracking.md): turbulence alone (paper mission, design vehicle, σ = 3 and 4 ft/s,
+    #: 5 seeds each) drives it to at most 0.89, so 1.1 freezes on a model error, not on gusts.
+    max_prediction_error: Annotated[float, Strict(), Field(gt=0.0, le=1e6)] | None = 1.1
+    #: Terminal cost of the LQ problem from the local designs' Riccati matrices (SPEC §7).
+    terminal_cost: Annotated[bool, Strict()] = True
+    #: Bound ρ of the residual added to the blend, fraction of each actuator's range (0: the
+    #: paper's pure blend), and the per-step weight of its low-pass.
+    residual_rho: Annotated[float, Strict(), Field(ge=0.0, le=1.0)] = 0.1
+    residual_beta: Annotated[float, Strict(), Field(gt=0.0, le=1.0)] = 0.1
 
 
 class Tracking(_Model):

@@ -922,6 +922,11 @@ pub struct AdaptConfig {
     pub min_dd: f64,
     /// Freeze guards.
     pub guards: AdaptGuards,
+    /// Terminal cost (SPEC §7 step 5): the Riccati matrices `(S_i, S_j)` of the two local
+    /// designs (`dlqr`); the sweep starts from `S(k+N) = (1 − α) S_i + α S_j` (α the ACM's
+    /// at x(k)) and `g(k+N) = −S(k+N) Δx_d(k+N)`. None: the paper's `S(k+N) = 0`.
+    #[serde(default)]
+    pub terminal: Option<(MatA, MatA)>,
 }
 
 impl AdaptConfig {
@@ -934,6 +939,7 @@ impl AdaptConfig {
             inner_product: AlphaInnerProduct::Euclidean,
             min_dd: 1e-12,
             guards: AdaptGuards::new(u_range),
+            terminal: None,
         }
     }
 
@@ -1399,15 +1405,37 @@ impl ControlAdaptation {
         }
         let z = membership_vector(x);
         let df = f_star - z;
-        let uf = match self.sweep.solve(
-            phi,
-            gamma,
-            &df,
-            &self.config.q,
-            &self.config.r,
-            &self.dx_d,
-            n,
-        ) {
+        let solved = match &self.config.terminal {
+            None => self.sweep.solve(
+                phi,
+                gamma,
+                &df,
+                &self.config.q,
+                &self.config.r,
+                &self.dx_d,
+                n,
+            ),
+            Some((s_i, s_j)) => {
+                let a = acm.alpha(x);
+                let s_n = s_i * (1.0 - a) + s_j * a;
+                let g_n = match preview.get(n) {
+                    Some(xd) => -(s_n * tracking_error(x, xd)),
+                    None => State::zeros(),
+                };
+                self.sweep.solve_terminal(
+                    phi,
+                    gamma,
+                    &df,
+                    &self.config.q,
+                    &self.config.r,
+                    &self.dx_d,
+                    n,
+                    &s_n,
+                    &g_n,
+                )
+            }
+        };
+        let uf = match solved {
             Ok(uf) => uf,
             Err(e) => {
                 self.last_sweep_error = Some(e);

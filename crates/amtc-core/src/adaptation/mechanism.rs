@@ -65,6 +65,21 @@ pub struct AdaptationConfig {
     /// Switches at run time.
     #[serde(default)]
     pub switches: Vec<AdaptationSwitch>,
+    /// Terminal cost of the LQ problem from the modes' Riccati matrices (`ModeDesign.s`;
+    /// SPEC §7 step 5). False: the paper's `S(k+N) = 0`.
+    #[serde(default)]
+    pub terminal_cost: bool,
+    /// Bound ρ of the residual `r = sat(u*(k) − u_blend, ±ρ·range)` added to the blend
+    /// (SPEC §7 step 8); 0: the paper's pure blend.
+    #[serde(default)]
+    pub residual_rho: f64,
+    /// Per-step weight β of the residual's low-pass `r ← r + β (r_target − r)` (0, 1].
+    #[serde(default = "default_residual_beta")]
+    pub residual_beta: f64,
+}
+
+pub(crate) fn default_residual_beta() -> f64 {
+    0.1
 }
 
 impl Default for AdaptationConfig {
@@ -75,6 +90,9 @@ impl Default for AdaptationConfig {
             horizon: DEFAULT_HORIZON,
             max_prediction_error: None,
             switches: Vec::new(),
+            terminal_cost: false,
+            residual_rho: 0.0,
+            residual_beta: default_residual_beta(),
         }
     }
 }
@@ -89,6 +107,8 @@ pub(crate) struct AdaptSlot {
     pub(crate) acm: ActiveControlModel,
     pub(crate) apm: ActivePlantModel,
     pub(crate) ca: ControlAdaptation,
+    /// The low-passed residual sent with the ACM updates.
+    pub(crate) residual: Input,
 }
 
 /// Counters of the adaptation box.
@@ -133,6 +153,16 @@ pub struct AdaptationMechanism {
     pub(crate) next_switch: usize,
     pub(crate) seq: u64,
     pub(crate) counts: AdaptationCounts,
+    /// The controller's integrator, replayed from the same errors (integral action).
+    pub(crate) integrator: Option<crate::control::Integrator>,
+    pub(crate) u_range: Input,
+    pub(crate) residual_rho: f64,
+    pub(crate) residual_beta: f64,
+    /// Largest |r_c| / range_c so far and the sum of squares of that per step (for the
+    /// summary).
+    pub(crate) residual_max: f64,
+    pub(crate) residual_sq: f64,
+    pub(crate) residual_steps: u64,
 }
 
 pub(crate) static AD_OUT: [PortSpec; 2] =
@@ -178,6 +208,9 @@ impl AdaptationMechanism {
             let (qj, rj) = weights(&modes[j])?;
             let mut ac = AdaptConfig::blended(&qi, &ri, &qj, &rj, u_range);
             ac.horizon = cfg.horizon;
+            if cfg.terminal_cost {
+                ac.terminal = Some((riccati(&modes[i])?, riccati(&modes[j])?));
+            }
             if let Some(e) = cfg.max_prediction_error {
                 ac.guards.max_prediction_error = e;
             }
@@ -196,6 +229,7 @@ impl AdaptationMechanism {
                 acm: acm.clone(),
                 apm: apm.clone(),
                 ca,
+                residual: Input::zeros(),
             });
         }
         let mut switches = cfg.switches.clone();
@@ -205,6 +239,12 @@ impl AdaptationMechanism {
             }
         }
         switches.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
+        if !(cfg.residual_rho >= 0.0 && cfg.residual_rho <= 1.0) {
+            return Err(AmtcError::config("scenario", "adaptation.residual_rho", cfg.residual_rho, "must be in [0, 1]"));
+        }
+        if !(cfg.residual_beta > 0.0 && cfg.residual_beta <= 1.0) {
+            return Err(AmtcError::config("scenario", "adaptation.residual_beta", cfg.residual_beta, "must be in (0, 1]"));
+        }
         let h = cfg.horizon;
         let inputs = vec![
             PortSpec::new("state", NX),
@@ -229,7 +269,21 @@ impl AdaptationMechanism {
             next_switch: 0,
             seq: 0,
             counts: AdaptationCounts::default(),
+            integrator: integrator_of(modes)?,
+            u_range,
+            residual_rho: cfg.residual_rho,
+            residual_beta: cfg.residual_beta,
+            residual_max: 0.0,
+            residual_sq: 0.0,
+            residual_steps: 0,
         })
+    }
+
+    /// The residual's largest |r_c|/range_c over the flight and its RMS over the steps it
+    /// was applied (0, 0 without one).
+    pub fn residual_stats(&self) -> (f64, f64) {
+        let rms = if self.residual_steps > 0 { (self.residual_sq / self.residual_steps as f64).sqrt() } else { 0.0 };
+        (self.residual_max, rms)
     }
 
     /// Counters so far.
@@ -292,6 +346,17 @@ impl AdaptationMechanism {
     }
 }
 
+pub(crate) fn riccati(m: &ModeDesign) -> Result<crate::state::MatA> {
+    let Some(s) = &m.s else {
+        return Err(AmtcError::config("design", format!("modes.{}.s", m.name), "missing", "the terminal cost needs each mode's Riccati matrix S"));
+    };
+    if s.len() != NX * NX || !s.iter().all(|v| v.is_finite()) {
+        return Err(AmtcError::config("design", format!("modes.{}.s", m.name), "shape", "S needs 169 finite elements (row-major)"));
+    }
+    let m_ = crate::state::MatA::from_row_slice(s);
+    Ok((m_ + m_.transpose()) * 0.5)
+}
+
 pub(crate) fn weights(m: &ModeDesign) -> Result<(crate::state::MatA, SMatrix<f64, NU, NU>)> {
     let (Some(q), Some(r)) = (&m.q, &m.r) else {
         return Err(AmtcError::config("design", format!("modes.{}.q", m.name), "missing", "the adaptation needs each mode's Q and R diagonals"));
@@ -350,6 +415,7 @@ impl Component for AdaptationMechanism {
             if let Some(k) = slot {
                 // A new passage through the transition: a freeze of the last one is lifted.
                 let s = &mut self.slots[k];
+                s.residual = Input::zeros();
                 if s.ca.frozen().is_some() {
                     s.ca.unfreeze();
                     ctx.emit(EventKind::Reconfig, format!("adaptation of {} resumed", s.label));
@@ -372,15 +438,60 @@ impl Component for AdaptationMechanism {
             apm_error = s.apm.prediction_error();
             let (mut u_i, mut u_j) = (Input::zeros(), Input::zeros());
             let xd = self.preview[0];
-            let _ = self.locals[s.i].compute(&x, &xd, &mut u_i);
-            let _ = self.locals[s.j].compute(&x, &xd, &mut u_j);
+            match &self.integrator {
+                None => {
+                    let _ = self.locals[s.i].compute(&x, &xd, &mut u_i);
+                    let _ = self.locals[s.j].compute(&x, &xd, &mut u_j);
+                }
+                Some(int) => {
+                    let e = crate::control::tracking_error(&x, &xd);
+                    let _ = self.locals[s.i].compute_with_integral(&e, int.xi(), &mut u_i);
+                    let _ = self.locals[s.j].compute_with_integral(&e, int.xi(), &mut u_j);
+                }
+            }
             let was_frozen = s.ca.frozen().is_some();
-            match s.ca.step(&x, &u_prev, &self.preview, &u_i, &u_j, &mut s.acm, &s.apm) {
+            let status = s.ca.step(&x, &u_prev, &self.preview, &u_i, &u_j, &mut s.acm, &s.apm);
+            if self.residual_rho > 0.0 {
+                // SPEC §7 step 8: the part of u*(k) off the blend, bounded and low-passed;
+                // it decays while no new optimum is available.
+                let beta = self.residual_beta;
+                let alpha_c = mode.get(1).copied().unwrap_or(f64::NAN);
+                let target = if matches!(status, AdaptStatus::Updated(_)) && alpha_c.is_finite() {
+                    let u_blend = u_i * (1.0 - alpha_c) + u_j * alpha_c;
+                    let raw = s.ca.last().u_star_k - u_blend;
+                    let mut t = Input::zeros();
+                    for c in 0..NU {
+                        let b = self.residual_rho * self.u_range[c];
+                        t[c] = raw[c].max(-b).min(b);
+                    }
+                    t
+                } else {
+                    Input::zeros()
+                };
+                s.residual += (target - s.residual) * beta;
+                if !crate::state::all_finite(&s.residual) {
+                    s.residual = Input::zeros();
+                }
+                let mut worst: f64 = 0.0;
+                for c in 0..NU {
+                    worst = worst.max((s.residual[c] / self.u_range[c]).abs());
+                }
+                self.residual_max = self.residual_max.max(worst);
+                self.residual_sq += worst * worst;
+                self.residual_steps += 1;
+                self.seq += 1;
+                let out = outputs.get_mut(0);
+                let _ = AcmUpdateMsg::encode(self.seq, s.pair, s.acm.consequents(), out);
+                AcmUpdateMsg::set_residual(out, &s.residual);
+            }
+            match status {
                 AdaptStatus::Updated(_) => {
-                    self.seq += 1;
                     self.counts.acm_updates += 1;
                     alpha_target = s.ca.last().alpha;
-                    let _ = AcmUpdateMsg::encode(self.seq, s.pair, s.acm.consequents(), outputs.get_mut(0));
+                    if self.residual_rho <= 0.0 {
+                        self.seq += 1;
+                        let _ = AcmUpdateMsg::encode(self.seq, s.pair, s.acm.consequents(), outputs.get_mut(0));
+                    }
                 }
                 AdaptStatus::Frozen(r) if !was_frozen => {
                     self.counts.frozen_events += 1;
@@ -395,6 +506,12 @@ impl Component for AdaptationMechanism {
                 _ => {}
             }
             frozen = s.ca.frozen().is_some();
+        }
+        if let Some(int) = self.integrator.as_mut() {
+            // The controller's ξ, replayed: the same errors, held where the applied input
+            // sat at a limit (the controller holds on its command; they differ only there).
+            let e = crate::control::tracking_error(&x, &self.preview[0]);
+            int.update(&e, &u_prev);
         }
         self.x_prev = x;
         self.has_prev = true;

@@ -519,6 +519,21 @@ impl ActiveControlModel {
         (wj + (1.0 - wi - wj) * alpha).clamp(0.0, 1.0)
     }
 
+    /// `1 − w(μ_i) − w(μ_j)` of [`Self::shape_alpha`]: 0 at the transition's edges, 1 away
+    /// from them (1 with a zero band or non-finite μ).
+    #[inline]
+    pub fn edge_weight(&self, mu_i: f64, mu_j: f64) -> f64 {
+        let b = self.edge_band;
+        if !(b > 0.0) || !(mu_i.is_finite() && mu_j.is_finite()) {
+            return 1.0;
+        }
+        let w = |mu: f64| {
+            let s = ((mu - (0.5 - b)) / b).clamp(0.0, 1.0);
+            s * s * (3.0 - 2.0 * s)
+        };
+        (1.0 - w(mu_i) - w(mu_j)).clamp(0.0, 1.0)
+    }
+
     /// Membership of mode i (α = 0).
     pub fn mode_i(&self) -> &ModeMembership {
         &self.mode_i
@@ -702,6 +717,10 @@ pub struct ModeTransitionController {
     counters: MtcCounters,
     /// Integral action, one ξ shared by every mode and blend (None: off).
     integrator: Option<Integrator>,
+    /// The adaptation's bounded residual per pair (SPEC §7 step 8), added to the blend.
+    residual: Vec<Input>,
+    /// Pair of the last step's transition (a new passage starts with a zero residual).
+    last_pair: Option<usize>,
 }
 
 /// `u = K e + u_trim`, or `K e + K_I ξ + u_trim` when `xi` is given.
@@ -783,6 +802,7 @@ impl ModeTransitionController {
             slots[p] = Some(acm);
         }
         let (controllers, _): (Vec<_>, Vec<_>) = modes.into_iter().unzip();
+        let n_pairs_total = n_pairs(controllers.len());
         Ok(ModeTransitionController {
             controllers,
             manager,
@@ -791,7 +811,25 @@ impl ModeTransitionController {
             last_code: 0,
             counters: MtcCounters::default(),
             integrator: None,
+            residual: vec![Input::zeros(); n_pairs_total],
+            last_pair: None,
         })
+    }
+
+    /// Set the residual added to the blend of transition (i, j) (from the adaptation's ACM
+    /// update). Non-finite residuals are ignored. The residual is weighted by the ACM's
+    /// edge weight, so it is zero at the transition's edges.
+    pub fn set_residual(&mut self, i: usize, j: usize, r: &Input) {
+        if let Some(slot) = pair_index(self.controllers.len(), i, j).and_then(|p| self.residual.get_mut(p)) {
+            if all_finite(r) {
+                *slot = *r;
+            }
+        }
+    }
+
+    /// The residual of transition (i, j).
+    pub fn residual(&self, i: usize, j: usize) -> Option<&Input> {
+        pair_index(self.controllers.len(), i, j).and_then(|p| self.residual.get(p))
     }
 
     /// Switch integral action on (ξ = 0), shared by every mode and blend.
@@ -889,6 +927,21 @@ impl ModeTransitionController {
                         let si = local_u(ci, &e, xi, &mut ui);
                         let sj = local_u(cj, &e, xi, &mut uj);
                         *u = ui * (1.0 - alpha) + uj * alpha;
+                        let p = pair_index(n, i, j);
+                        if p != self.last_pair {
+                            if let Some(r) = p.and_then(|p| self.residual.get_mut(p)) {
+                                *r = Input::zeros();
+                            }
+                        }
+                        if let Some(r) = p.and_then(|p| self.residual.get(p)) {
+                            if r.iter().any(|v| *v != 0.0) {
+                                let w = acm.edge_weight(
+                                    mu.get(i).copied().unwrap_or(f64::NAN),
+                                    mu.get(j).copied().unwrap_or(f64::NAN),
+                                );
+                                *u += r * w;
+                            }
+                        }
                         let st = if si == ControlStatus::Ok
                             && sj == ControlStatus::Ok
                             && all_finite(u)
@@ -914,6 +967,10 @@ impl ModeTransitionController {
         };
         self.last_mode = mode;
         self.last_code = code;
+        self.last_pair = match active {
+            Active::Transition { i, j, .. } => pair_index(n, i, j),
+            Active::Mode(_) => None,
+        };
         if status == MtcStatus::NonFinite {
             return self.non_finite(u);
         }

@@ -704,3 +704,121 @@ fn gain_schedule_equals_designs_and_interpolates_between() {
     assert!(GainScheduledController::new(vec![cs[0].clone(), cs[0].clone()]).is_err());
     assert!(GainScheduledController::new(vec![]).is_err());
 }
+
+/// The same slow acceleration as above with the ACM's edge band: entering and leaving the
+/// transition steps no actuator (α is exactly 0 / 1 at the edges), with and without an
+/// adapted ACM and with a residual; without the band (above) the step is α = 1/9 of the gap.
+#[test]
+fn shaped_blend_is_continuous_at_the_transition_edges() {
+    for variant in 0..3 {
+        let (_, mut acm, cs) = mtc_with_one_acm();
+        acm.set_edge_band(0.15).unwrap();
+        if variant >= 1 {
+            // an "adapted" ACM far from its training targets
+            let mut z = memberships()[0].m;
+            for k in 0..200 {
+                z[ix::VX] = 6.0 + 8.0 * (k as f64 / 200.0);
+                let _ = acm.rls_update_vector(&z, 0.9);
+            }
+        }
+        let ms = memberships();
+        let modes: Vec<_> = cs.iter().cloned().zip(ms.clone()).collect();
+        let mut mtc =
+            ModeTransitionController::new(modes, vec![("hover".into(), "fwd20".into(), acm.clone())]).unwrap();
+        let xd = ms[1].m;
+        let n = 20000;
+        let mut prev: Option<Input> = None;
+        let mut worst: f64 = 0.0;
+        let mut entered = false;
+        for k in 0..=n {
+            let t = k as f64 / n as f64;
+            let x = ms[0].m + (ms[1].m - ms[0].m) * t;
+            if variant == 2 {
+                mtc.set_residual(0, 1, &Input::from_element(0.01));
+            }
+            let mut u = Input::zeros();
+            let out = mtc.compute(&x, &xd, &mut u);
+            if matches!(out.active, Active::Transition { .. }) {
+                entered = true;
+            }
+            if let Some(pu) = prev {
+                worst = worst.max((u - pu).amax());
+            }
+            prev = Some(u);
+        }
+        assert!(entered);
+        let x_mid = (ms[0].m + ms[1].m) * 0.5;
+        let (mut u0, mut u1) = (Input::zeros(), Input::zeros());
+        let _ = cs[0].compute(&x_mid, &xd, &mut u0);
+        let _ = cs[1].compute(&x_mid, &xd, &mut u1);
+        let gap = (u1 - u0).amax();
+        // steps of 1/20000 of the way: a continuous law moves by a tiny fraction of the gap
+        assert!(worst < 0.003 * gap + 1e-4, "variant {variant}: max step {worst} vs gap {gap}");
+    }
+    // shape_alpha itself: exactly 0 and 1 at the edges, α in the middle, zero band = identity
+    let (_, mut acm, _) = mtc_with_one_acm();
+    assert_eq!(acm.shape_alpha(0.37, 0.5, 0.1), 0.37);
+    acm.set_edge_band(0.2).unwrap();
+    assert_eq!(acm.shape_alpha(0.3, 0.5, 0.05), 0.0);
+    assert_eq!(acm.shape_alpha(0.7, 0.05, 0.5), 1.0);
+    assert_eq!(acm.shape_alpha(0.42, 0.2, 0.2), 0.42);
+    assert_eq!(acm.edge_weight(0.5, 0.1), 0.0);
+    assert!(acm.set_edge_band(f64::NAN).is_err() && acm.set_edge_band(0.5).is_err());
+}
+
+/// Integral action: one ξ shared across a mode switch (the integrator is not reset), the
+/// law `K e + K_I ξ + u_trim` against its definition, and conditional integration while a
+/// command is outside the actuator limits.
+#[test]
+fn integrator_is_shared_bumpless_and_holds_at_saturation() {
+    let ms = memberships();
+    let mut cs = local_controllers(42);
+    for (l, c) in cs.iter_mut().enumerate() {
+        c.k_i = MatKi::from_fn(|r, col| 0.01 * (1 + l + r + col) as f64);
+    }
+    let cfg = crate::control::IntegratorConfig {
+        dt_s: 0.02,
+        xi_limit: [50.0, 50.0, 50.0, 2.0],
+        u_min: [-10.0; 5],
+        u_max: [10.0; 5],
+    };
+    let modes: Vec<_> = cs.iter().cloned().zip(ms.clone()).collect();
+    let mut mtc = ModeTransitionController::new(modes, vec![]).unwrap();
+    mtc.set_integrator(Integrator::new(cfg.clone()).unwrap());
+    let mut xi = VecXi::zeros();
+    let mut xd = ms[0].m;
+    xd[ix::X] = 3.0;
+    xd[ix::PSI] = 0.1;
+    for k in 0..400 {
+        // from hover speed to fwd20 speed: the selection changes on the way
+        let mut x = ms[0].m + (ms[1].m - ms[0].m) * (k as f64 / 400.0);
+        x[ix::Z] = 0.5;
+        let mut u = Input::zeros();
+        let out = mtc.compute(&x, &xd, &mut u);
+        let e = tracking_error(&x, &xd);
+        let l = match out.active {
+            Active::Mode(l) => l,
+            Active::Transition { dominant, .. } => dominant,
+        };
+        let want = cs[l].k * e + cs[l].k_i * xi + cs[l].u_trim;
+        assert!((u - want).amax() < 1e-12, "step {k}");
+        for (c, &r) in crate::control::XI_ROWS.iter().enumerate() {
+            xi[c] += 0.02 * e[r];
+        }
+        assert!((mtc.integrator().unwrap().xi() - xi).amax() < 1e-12);
+    }
+    // anti-windup: a command outside the limits holds ξ
+    let mut int = Integrator::new(cfg).unwrap();
+    let mut e = State::zeros();
+    e[ix::X] = 1.0;
+    int.update(&e, &Input::from_element(11.0));
+    assert_eq!(int.xi()[0], 0.0);
+    assert_eq!(int.held_steps(), 1);
+    int.update(&e, &Input::zeros());
+    assert!((int.xi()[0] - 0.02).abs() < 1e-15);
+    // and the clamp
+    for _ in 0..10_000 {
+        int.update(&e, &Input::zeros());
+    }
+    assert_eq!(int.xi()[0], 50.0);
+}

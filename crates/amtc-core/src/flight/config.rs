@@ -29,6 +29,10 @@ pub struct ModeDesign {
     /// u_trim`, the controllers as before).
     #[serde(default)]
     pub integral: Option<crate::control::IntegralDesign>,
+    /// Riccati matrix S of the mode's LQR (`dlqr`; 169, row-major), for the adaptation's
+    /// terminal cost.
+    #[serde(default)]
+    pub s: Option<Vec<f64>>,
 }
 
 /// A transition's design: the two mode names (slower first) and its trained ACM.
@@ -186,7 +190,7 @@ pub(crate) fn local_controller(m: &ModeDesign) -> Result<LocalController> {
 
 /// The shared integrator of a controller built from `modes` (the first mode's settings), if
 /// the design has integral action.
-fn integrator_of(modes: &[ModeDesign]) -> Result<Option<crate::control::Integrator>> {
+pub(crate) fn integrator_of(modes: &[ModeDesign]) -> Result<Option<crate::control::Integrator>> {
     match modes.first().and_then(|m| m.integral.as_ref()) {
         Some(i) => Ok(Some(crate::control::Integrator::new(i.config())?)),
         None => Ok(None),

@@ -52,6 +52,7 @@ impl ControllerBox {
     /// Apply a new ACM update message to the `amtc` implementation's ACM.
     pub(crate) fn apply_acm_update(&mut self, ctx: &mut StepContext<'_>, msg: &[f64]) {
         let Some((seq, pair, theta)) = AcmUpdateMsg::decode(msg) else { return };
+        let residual = AcmUpdateMsg::residual(msg);
         if seq == self.last_acm_seq {
             return;
         }
@@ -67,6 +68,7 @@ impl ControllerBox {
                 if let Err(e) = acm.set_consequents(theta) {
                     ctx.emit(EventKind::Warning, format!("ACM update refused: {e}"));
                 }
+                c.set_residual(i, j, &residual);
             }
             None => ctx.emit(EventKind::Warning, "ACM update for a transition without ACM dropped"),
         }
@@ -92,14 +94,33 @@ pub fn pair_of_index(n: usize, p: usize) -> Option<(usize, usize)> {
 /// `[seq, pair, n, θ_1 … θ_n, 0 …]` — `seq` ≥ 1 increasing (0: none yet), `pair` the
 /// transition's pair index ([`crate::control::pair_index`], = mode code − number of modes),
 /// `n` the number of consequent parameters, θ the ACM's consequents column-major
-/// ([`ActiveControlModel::consequents`]); fixed size [`AcmUpdateMsg::SIZE`].
+/// ([`ActiveControlModel::consequents`]); fixed size [`AcmUpdateMsg::SIZE`]. The last
+/// [`NU`] elements carry the adaptation's bounded residual `r(k)` (SPEC §7 step 8; zeros
+/// without one).
 pub struct AcmUpdateMsg;
 
 impl AcmUpdateMsg {
     /// Size of the message, f64 elements (room for 253 consequents).
     pub const SIZE: usize = 256;
     /// Largest number of consequents a message carries.
-    pub const MAX_CONSEQUENTS: usize = Self::SIZE - 3;
+    pub const MAX_CONSEQUENTS: usize = Self::SIZE - 3 - NU;
+    /// Offset of the residual (the last [`NU`] elements).
+    pub const RESIDUAL: usize = Self::SIZE - NU;
+
+    /// Write the residual into an encoded message.
+    pub fn set_residual(out: &mut [f64], r: &Input) {
+        if out.len() >= Self::SIZE {
+            out[Self::RESIDUAL..Self::SIZE].copy_from_slice(r.as_slice());
+        }
+    }
+
+    /// The residual of a message (zeros for a short or non-finite one).
+    pub fn residual(m: &[f64]) -> Input {
+        match m.get(Self::RESIDUAL..Self::SIZE) {
+            Some(r) if r.iter().all(|v| v.is_finite()) => Input::from_column_slice(r),
+            _ => Input::zeros(),
+        }
+    }
 
     /// Encode; false (nothing written) when θ does not fit.
     pub fn encode(seq: u64, pair: usize, theta: &[f64], out: &mut [f64]) -> bool {

@@ -86,7 +86,8 @@ def test_switch_off_and_on_mid_flight_is_logged(paper_design: flight.Design) -> 
 def test_frozen_adaptation_flies_on_last_good_acm(paper_design: flight.Design) -> None:
     # A prediction-error bound no model meets: the guard freezes each transition's
     # adaptation once the APM has its minimum samples.
-    sc = _paper_with("adaptation: {max_prediction_error: 1.0e-9}\n")
+    # (no blend shaping at the edges: the logged α is then the frozen ACM's own)
+    sc = _paper_with("adaptation: {max_prediction_error: 1.0e-9}\ntracking: {blend_edge_band: 0.0}\n")
     cfg = flight.sim_config(sc, paper_design, controller="amtc", seed=None)
     sim = _core.Simulation(json.dumps(cfg, allow_nan=False))
     labels = sim.mode_labels()
@@ -125,7 +126,8 @@ def test_design_file_with_apms_round_trips(tmp_path: Path, paper_design: flight.
     cfg = flight.sim_config(load_scenario("paper"), back, controller="amtc", seed=None)
     sim = _core.Simulation(json.dumps(cfg, allow_nan=False))
     assert sim.adaptation_counts() == {"control": True, "plant": True, "acm_updates": 0, "apm_updates": 0,
-                                       "frozen_events": 0}
+                                       "frozen_events": 0,
+                                       "residual": {"max_normalized": 0.0, "rms_normalized": 0.0}}
     # Without the APM (a design made before issue 5) the flight has no adaptation box.
     old = [{k: v for k, v in t.items() if k != "apm"} for t in paper_design.transitions]
     d2 = flight.Design(modes=back.modes, schedule=back.schedule, transitions=old, dt_s=back.dt_s,

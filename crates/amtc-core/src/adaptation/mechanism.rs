@@ -451,7 +451,16 @@ impl Component for AdaptationMechanism {
             }
             let was_frozen = s.ca.frozen().is_some();
             let status = s.ca.step(&x, &u_prev, &self.preview, &u_i, &u_j, &mut s.acm, &s.apm);
-            if self.residual_rho > 0.0 {
+            if self.residual_rho > 0.0 && matches!(status, AdaptStatus::Disabled) {
+                // Control adaptation off: the residual goes with it (one last message).
+                if s.residual.iter().any(|v| *v != 0.0) {
+                    s.residual = Input::zeros();
+                    self.seq += 1;
+                    let out = outputs.get_mut(0);
+                    let _ = AcmUpdateMsg::encode(self.seq, s.pair, s.acm.consequents(), out);
+                    AcmUpdateMsg::set_residual(out, &s.residual);
+                }
+            } else if self.residual_rho > 0.0 {
                 // SPEC §7 step 8: the part of u*(k) off the blend, bounded and low-passed;
                 // it decays while no new optimum is available.
                 let beta = self.residual_beta;
@@ -468,10 +477,16 @@ impl Component for AdaptationMechanism {
                 } else {
                     Input::zeros()
                 };
+                let before = s.residual;
                 s.residual += (target - s.residual) * beta;
                 if !crate::state::all_finite(&s.residual) {
                     s.residual = Input::zeros();
                 }
+                // Once it has decayed below 1e-6 of the range, it is zero (no more messages).
+                if (0..NU).all(|c| (s.residual[c] / self.u_range[c]).abs() < 1e-6) && target == Input::zeros() {
+                    s.residual = Input::zeros();
+                }
+                let changed = s.residual != before || matches!(status, AdaptStatus::Updated(_));
                 let mut worst: f64 = 0.0;
                 for c in 0..NU {
                     worst = worst.max((s.residual[c] / self.u_range[c]).abs());
@@ -479,10 +494,12 @@ impl Component for AdaptationMechanism {
                 self.residual_max = self.residual_max.max(worst);
                 self.residual_sq += worst * worst;
                 self.residual_steps += 1;
-                self.seq += 1;
-                let out = outputs.get_mut(0);
-                let _ = AcmUpdateMsg::encode(self.seq, s.pair, s.acm.consequents(), out);
-                AcmUpdateMsg::set_residual(out, &s.residual);
+                if changed {
+                    self.seq += 1;
+                    let out = outputs.get_mut(0);
+                    let _ = AcmUpdateMsg::encode(self.seq, s.pair, s.acm.consequents(), out);
+                    AcmUpdateMsg::set_residual(out, &s.residual);
+                }
             }
             match status {
                 AdaptStatus::Updated(_) => {

@@ -333,9 +333,7 @@ def test_distributed_flight_with_adaptation(tmp_path: Any, short_design: flight.
     s, d, ad = res.summary, res.summary["distributed"], res.summary["adaptation"]
     assert s["completed"], s
     rms, ref_rms = s["position_error_ft"]["rms"], ref.summary["position_error_ft"]["rms"]
-    # 25 % of the in-process RMS, or 0.03 ft: with the feed-forward of issue 11 the RMS is
-    # ~0.06 ft, and the bad messages and wall-clock pacing add a few hundredths of a foot.
-    assert abs(rms - ref_rms) <= max(0.25 * ref_rms, 0.03), (rms, ref_rms)
+    assert abs(rms - ref_rms) <= 0.25 * ref_rms, (rms, ref_rms)
     # ACM updates were computed, sent and applied by the controller (first pass).
     assert ad["acm_updates"] > 50 and ad["apm_updates"] > 50 and ad["acm_updates_received"] > 50, ad
     assert ad["acm_update_t_s"][0] == pytest.approx(7.3, abs=0.5)

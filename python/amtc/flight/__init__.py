@@ -18,11 +18,13 @@ from typing import Any, Callable
 import numpy as np
 
 from amtc import _core, design
+from amtc.design import lqi
 from amtc.errors import ConfigError
 from amtc.flight.metrics import (
     FlightLog,
     summarize,
     transition_position_error,
+    transition_region_rms,
     write_events_csv,
     write_log_csv,
     write_summary_json,
@@ -188,6 +190,7 @@ def design_for(scenario: Scenario, *, vehicle: Any = None, progress: Callable[[i
                 "q": np.diag(local.Q).tolist(),
                 "r": np.diag(local.R).tolist(),
                 "closed_loop_eigenvalues": [[float(e.real), float(e.imag)] for e in local.E],
+                "lqi": lqi.design_dict(local),
             }
         )
         if progress is not None:
@@ -239,7 +242,7 @@ def _code_fingerprint() -> str:
     import hashlib
 
     h = hashlib.sha256()
-    for f in (Path(_core.__file__), Path(design.__file__), Path(__file__)):
+    for f in (Path(_core.__file__), Path(design.__file__), Path(lqi.__file__), Path(__file__)):
         h.update(f.read_bytes())
     return h.hexdigest()[:16]
 
@@ -389,14 +392,24 @@ def sim_config(
         "mission_json": scenario.mission_json(),
         "failure_policy": policy,
         "trim_schedule": dsg.schedule,
+        "trajectory": {
+            "jerk_window_s": float(scenario.tracking.jerk_window_s),
+            "attitude_feedforward": bool(scenario.tracking.attitude_feedforward),
+        },
         "controller": controller,
-        "modes": dsg.core_modes(),
-        "transitions": [{"modes": t["modes"], "acm": t["acm"], "apm": t.get("apm")} for t in dsg.transitions],
+        "modes": _with_riccati(_modes_for(scenario, dsg, heli), dsg) if scenario.adaptation.terminal_cost else _modes_for(scenario, dsg, heli),
+        "transitions": [
+            {"modes": t["modes"], "acm": _acm_with_band(t["acm"], scenario.tracking.blend_edge_band), "apm": t.get("apm")}
+            for t in dsg.transitions
+        ],
         "adaptation": {
             "control": bool(ad.control if adapt is None else adapt),
             "plant": bool(ad.plant if plant_adapt is None else plant_adapt),
             "horizon": int(ad.horizon),
             "max_prediction_error": ad.max_prediction_error,
+            "terminal_cost": bool(ad.terminal_cost),
+            "residual_rho": float(ad.residual_rho),
+            "residual_beta": float(ad.residual_beta),
             "switches": switches,
         },
         "replans": replans,
@@ -404,6 +417,41 @@ def sim_config(
         "controller_events": swaps,
         "duration_limit_s": duration_limit_s(scenario),
     }
+
+
+def _modes_for(scenario: Scenario, dsg: Design, heli: Any) -> list[dict[str, Any]]:
+    """The native mode designs: with integral action (scenario ``tracking.integral_action``)
+    each mode flies its LQI gains ``K``, ``K_I`` (:mod:`amtc.lqi`)."""
+    modes = dsg.core_modes()
+    if not scenario.tracking.integral_action:
+        return modes
+    lim = heli.limits()
+    out = []
+    for core, full in zip(modes, dsg.modes):
+        d = full.get("lqi")
+        if d is None:
+            raise ConfigError(f"design of mode {core['name']}: no LQI gains (a design made before integral action); redesign")
+        out.append({**core, "k": d["k"], "integral": lqi.integral_config_from(d, dt_s=dsg.dt_s, u_min=lim["min"], u_max=lim["max"])})
+    return out
+
+
+def _with_riccati(modes: list[dict[str, Any]], dsg: Design) -> list[dict[str, Any]]:
+    """The modes with their LQR Riccati matrix ``s`` (169, row-major) for the adaptation's
+    terminal cost (SPEC §7)."""
+    out = []
+    for core, full in zip(modes, dsg.modes):
+        d = full.get("lqi")
+        if d is None or "s" not in d:
+            raise ConfigError(f"design of mode {core['name']}: no Riccati matrix (a design made before the terminal cost); redesign")
+        out.append({**core, "s": [float(v) for row in d["s"] for v in row]})
+    return out
+
+
+def _acm_with_band(acm: Any, band: float) -> Any:
+    """The design's ACM with the scenario's blend edge band (SPEC §6), None kept."""
+    if acm is None:
+        return None
+    return {**acm, "edge_band": float(band)}
 
 
 def plan_waypoints(scenario: Scenario) -> np.ndarray:
@@ -477,6 +525,7 @@ def log_from_rows(raw: np.ndarray, labels: list[str], limits: dict[str, Any]) ->
         u_min=np.asarray(limits["min"]),
         u_max=np.asarray(limits["max"]),
         apm_error=raw[:, ix["apm_error"]].copy(),
+        u_cmd=raw[:, log_columns("ucmd_", ACTUATOR_NAMES)].copy() if "ucmd_throttle" in ix else None,
     )
 
 
@@ -623,6 +672,9 @@ def flight_summary(
     summary["fault"] = fault
     summary["longest_saturation_s"] = sustained
     summary["transition_position_error_ft"] = transition_position_error(log)
+    # The same transition regions for every controller (by the state, not by the mode
+    # labels only amtc emits): the figure controllers are compared on.
+    summary["transition_region_rms_ft"] = transition_region_rms(log, dsg.modes)
     summary["adaptation"] = adaptation
     from amtc.flight.provenance import scenario_hash, version
 

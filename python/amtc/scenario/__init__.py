@@ -375,7 +375,31 @@ class Adaptation(_Model):
     control: Annotated[bool, Strict()] = True
     plant: Annotated[bool, Strict()] = True
     horizon: Annotated[int, Strict(), Field(ge=1, le=200)] = 20
-    max_prediction_error: Annotated[float, Strict(), Field(gt=0.0, le=1e6)] | None = None
+    #: Freeze bound on the APM's running relative one-step prediction error, from data
+    #: (docs/tracking.md): turbulence alone (paper mission, design vehicle, σ = 3 and 4 ft/s,
+    #: 5 seeds each) drives it to at most 0.89, so 1.1 freezes on a model error, not on gusts.
+    max_prediction_error: Annotated[float, Strict(), Field(gt=0.0, le=1e6)] | None = 1.1
+    #: Terminal cost of the LQ problem from the local designs' Riccati matrices (SPEC §7).
+    terminal_cost: Annotated[bool, Strict()] = True
+    #: Bound ρ of the residual added to the blend, fraction of each actuator's range (0: the
+    #: paper's pure blend), and the per-step weight of its low-pass.
+    residual_rho: Annotated[float, Strict(), Field(ge=0.0, le=1.0)] = 0.1
+    residual_beta: Annotated[float, Strict(), Field(gt=0.0, le=1.0)] = 0.1
+
+
+class Tracking(_Model):
+    """Feed-forward from the trajectory (SPEC §5; see docs/tracking.md): the half-width
+    of the jerk-limiting average of the speed profile (0: off), whether the attitude
+    set points carry the tilt the set point's acceleration needs, and the blend shaping at
+    the transition edges."""
+
+    jerk_window_s: Annotated[float, Strict(), Field(ge=0.0, le=10.0)] = 0.6
+    attitude_feedforward: Annotated[bool, Strict()] = True
+    #: Band, in membership, next to each transition edge where α is shaped to exactly 0 / 1
+    #: (SPEC §6 blend continuity; 0: the paper's unshaped blend).
+    blend_edge_band: Annotated[float, Strict(), Field(ge=0.0, lt=0.5)] = 0.15
+    #: Integral action (LQI) in every local controller, SPEC §6 (false: ``u = K e + u_trim``).
+    integral_action: Annotated[bool, Strict()] = True
 
 
 class Payload(_Model):
@@ -448,6 +472,7 @@ class Scenario(_Model):
     wind: Wind = Wind()
     vehicle_mismatch: VehicleMismatch | None = None
     adaptation: Adaptation = Adaptation()
+    tracking: Tracking = Tracking()
     modes: list[ModeSpec] = Field(default_factory=lambda: _default_modes())
     failure_policy: FailurePolicy = FailurePolicy(kind="continue")
     sections: Annotated[list[Section], Field(min_length=1)]

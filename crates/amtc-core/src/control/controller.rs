@@ -64,8 +64,9 @@ pub trait Controller: Any + Send {
 
     /// Offer new consequents `theta` for the ACM of transition `pair` (pair index, see
     /// [`crate::control::pair_index`]). Default: [`AcmUpdateOutcome::Ignored`].
-    fn apply_acm_update(&mut self, pair: usize, theta: &[f64]) -> AcmUpdateOutcome {
-        let _ = (pair, theta);
+    /// `residual` is the adaptation's bounded residual for that transition (SPEC §7 step 8).
+    fn apply_acm_update(&mut self, pair: usize, theta: &[f64], residual: &Input) -> AcmUpdateOutcome {
+        let _ = (pair, theta, residual);
         AcmUpdateOutcome::Ignored
     }
 
@@ -183,17 +184,19 @@ impl Controller for ModeTransitionController {
         }
     }
 
-    fn apply_acm_update(&mut self, pair: usize, theta: &[f64]) -> AcmUpdateOutcome {
+    fn apply_acm_update(&mut self, pair: usize, theta: &[f64], residual: &Input) -> AcmUpdateOutcome {
         let Some((i, j)) = pair_of_index(self.n_modes(), pair) else {
             return AcmUpdateOutcome::UnknownTransition;
         };
-        match self.acm_mut(i, j) {
+        let outcome = match self.acm_mut(i, j) {
             Some(acm) => match acm.set_consequents(theta) {
                 Ok(()) => AcmUpdateOutcome::Applied,
                 Err(e) => AcmUpdateOutcome::Refused(e),
             },
-            None => AcmUpdateOutcome::NoAcm,
-        }
+            None => return AcmUpdateOutcome::NoAcm,
+        };
+        self.set_residual(i, j, residual);
+        outcome
     }
 
     fn save_state(&self) -> Box<dyn Any + Send> {

@@ -25,6 +25,14 @@ pub struct ModeDesign {
     /// LQR input weight diagonal (5).
     #[serde(default)]
     pub r: Option<Vec<f64>>,
+    /// Integral action (LQI, SPEC §6): `K_I` and the integrator settings (None: `u = K e +
+    /// u_trim`, the controllers as before).
+    #[serde(default)]
+    pub integral: Option<crate::control::IntegralDesign>,
+    /// Riccati matrix S of the mode's LQR (`dlqr`; 169, row-major), for the adaptation's
+    /// terminal cost.
+    #[serde(default)]
+    pub s: Option<Vec<f64>>,
 }
 
 /// A transition's design: the two mode names (slower first) and its trained ACM.
@@ -169,7 +177,21 @@ pub(crate) fn local_controller(m: &ModeDesign) -> Result<LocalController> {
         return Err(AmtcError::config("design", format!("modes.{}.k", m.name), "shape", "K must be 5×13"));
     }
     let k = SMatrix::<f64, NU, NX>::from_fn(|r, c| m.k[r][c]);
-    LocalController::new(m.name.clone(), k, State::from_column_slice(&m.x_trim), Input::from_column_slice(&m.u_trim))
+    let mut c =
+        LocalController::new(m.name.clone(), k, State::from_column_slice(&m.x_trim), Input::from_column_slice(&m.u_trim))?;
+    if let Some(i) = &m.integral {
+        c.k_i = i.gain(&m.name)?;
+    }
+    Ok(c)
+}
+
+/// The shared integrator of a controller built from `modes` (the first mode's settings), if
+/// the design has integral action.
+pub(crate) fn integrator_of(modes: &[ModeDesign]) -> Result<Option<crate::control::Integrator>> {
+    match modes.first().and_then(|m| m.integral.as_ref()) {
+        Some(i) => Ok(Some(crate::control::Integrator::new(i.config())?)),
+        None => Ok(None),
+    }
 }
 
 pub(crate) fn membership(m: &ModeDesign) -> Result<ModeMembership> {
@@ -196,24 +218,40 @@ pub const CONTROLLER_TABLE: [(&str, ControllerConstructor); 4] = [
                 acms.push((t.modes[0].clone(), t.modes[1].clone(), acm.clone()));
             }
         }
-        Ok(Box::new(ModeTransitionController::new(set, acms)?))
+        let mut c = ModeTransitionController::new(set, acms)?;
+        if let Some(i) = integrator_of(modes)? {
+            c.set_integrator(i);
+        }
+        Ok(Box::new(c))
     }),
     ("switched", |modes, _| {
         let mut set = Vec::with_capacity(modes.len());
         for m in modes {
             set.push((local_controller(m)?, membership(m)?));
         }
-        Ok(Box::new(SwitchedController::new(set)?))
+        let mut c = SwitchedController::new(set)?;
+        if let Some(i) = integrator_of(modes)? {
+            c.set_integrator(i);
+        }
+        Ok(Box::new(c))
     }),
     ("gain-scheduled", |modes, _| {
         let mut set = Vec::with_capacity(modes.len());
         for m in modes {
             set.push(local_controller(m)?);
         }
-        Ok(Box::new(GainScheduledController::new(set)?))
+        let mut c = GainScheduledController::new(set)?;
+        if let Some(i) = integrator_of(modes)? {
+            c.set_integrator(i);
+        }
+        Ok(Box::new(c))
     }),
     ("hover-lqr", |modes, _| match modes.first() {
-        Some(hover) => Ok(Box::new(HoverLqr::new(local_controller(hover)?)?)),
+        Some(hover) => {
+            let mut c = HoverLqr::new(local_controller(hover)?)?;
+            c.integrator = integrator_of(modes)?;
+            Ok(Box::new(c))
+        }
         None => Err(AmtcError::config("design", "modes", "[]", "at least one mode is needed")),
     }),
 ];

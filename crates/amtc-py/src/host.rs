@@ -49,6 +49,18 @@ impl ComponentHost {
         self.inner.set_input(port, s).map_err(to_py_err)
     }
 
+    /// Set input `port` from a bus message if plausible (the core's `Envelope`); an
+    /// implausible one is dropped, counted and logged. Returns whether it was taken.
+    fn offer_input(&mut self, port: &str, values: PyReadonlyArray1<'_, f64>) -> PyResult<bool> {
+        let s = values.as_slice().map_err(|_| PyValueError::new_err("values: array must be contiguous"))?;
+        self.inner.offer_input(port, s).map_err(to_py_err)
+    }
+
+    /// Implausible messages dropped so far: `{port: count}`.
+    fn implausible_counts(&self) -> std::collections::BTreeMap<String, u64> {
+        self.inner.implausible_counts().into_iter().collect()
+    }
+
     /// Current value of input `port`.
     fn input<'py>(&self, py: Python<'py>, port: &str) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let v = self.inner.input(port).ok_or_else(|| ConfigError::new_err(format!("no input port {port:?}")))?;

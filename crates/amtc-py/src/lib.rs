@@ -326,6 +326,28 @@ fn builtin_vehicles() -> Vec<&'static str> {
     VehicleParams::BUILTINS.to_vec()
 }
 
+/// The validated range of a vehicle (its file's `[validated_range]` table, or the
+/// defaults): `{max_steady_wind_ft_s, max_turbulence_ft_s, min_weight_lb, max_weight_lb}`.
+/// `toml_text` None: the built-in vehicle `name`.
+#[pyfunction]
+#[pyo3(signature = (name, toml_text=None))]
+fn validated_range(name: &str, toml_text: Option<&str>) -> PyResult<std::collections::BTreeMap<&'static str, f64>> {
+    use amtc_core::validated_range::ValidatedRange;
+    let r = match toml_text {
+        Some(t) => ValidatedRange::from_toml_str(t, name),
+        None => ValidatedRange::builtin(name),
+    }
+    .map_err(to_py_err)?;
+    Ok([
+        ("max_steady_wind_ft_s", r.max_steady_wind_ft_s),
+        ("max_turbulence_ft_s", r.max_turbulence_ft_s),
+        ("min_weight_lb", r.min_weight_lb),
+        ("max_weight_lb", r.max_weight_lb),
+    ]
+    .into_iter()
+    .collect())
+}
+
 /// Wrap an angle to (−π, π].
 #[pyfunction]
 fn wrap_pi(a: f64) -> f64 {
@@ -496,6 +518,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Simulation>()?;
     m.add_class::<SimSnapshot>()?;
     m.add_function(wrap_pyfunction!(builtin_vehicles, m)?)?;
+    m.add_function(wrap_pyfunction!(validated_range, m)?)?;
     m.add_function(wrap_pyfunction!(wrap_pi, m)?)?;
     m.add_function(wrap_pyfunction!(fly_hold, m)?)?;
     m.add_function(wrap_pyfunction!(check_modes_disjoint, m)?)?;

@@ -1,7 +1,9 @@
 """The ``amtc`` command line (typer): a thin layer over the Python API.
 
 Exit status: 0 success; 1 a flight that failed or a trim that does not exist; 2 a bad
-scenario, file or option (one-line error on standard error).
+scenario, file or option (one-line error on standard error); 3 an internal error (a bug:
+one line on standard error, never a traceback). Options are checked by type and range
+before any work (:mod:`amtc.cli.options`).
 """
 
 from __future__ import annotations
@@ -14,13 +16,15 @@ from typing import Optional
 import numpy as np
 import typer
 
+from amtc.cli import options as opt
 from amtc.errors import AmtcError, ConfigError, InfeasibleError
+from amtc.inputs import one_line
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False, help="amtc: adaptive mode transition control for rotary-wing UAVs.")
+app = opt.GuardedTyper(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False, help="amtc: adaptive mode transition control for rotary-wing UAVs.")
 
 
 def _fail(exc: Exception, code: int) -> None:
-    typer.echo(f"amtc: error: {exc}", err=True)
+    typer.echo(f"amtc: error: {one_line(str(exc), 600)}", err=True)
     raise typer.Exit(code)
 
 
@@ -38,6 +42,10 @@ def trim(
 ) -> None:
     """Trim the helicopter in steady flight and print the trim state and actuators."""
     from amtc import design
+
+    opt.number("--speed", speed, lo=0.0, hi=500.0)
+    opt.number("--heading", heading, lo=-360.0, hi=360.0)
+    opt.number("--climb", climb, lo=-50.0, hi=50.0)
 
     try:
         tr = design.trim(speed, heading_deg=heading, climb_ft_s=climb, vehicle=vehicle)
@@ -73,6 +81,10 @@ def linearize(
 ) -> None:
     """Linearize about the trim at a speed: continuous A, B and the eigenvalues of A."""
     from amtc import design
+
+    opt.number("--speed", speed, lo=0.0, hi=500.0)
+    opt.number("--heading", heading, lo=-360.0, hi=360.0)
+    opt.number("--dt", dt, lo=0.0, hi=1.0, lo_open=True)
 
     try:
         tr = design.trim(speed, heading_deg=heading, vehicle=vehicle)
@@ -119,6 +131,14 @@ def hold(
     """Fly the nonlinear plant under one speed's local LQR from a perturbed start."""
     from amtc.design import hold as hold_mod
 
+    opt.number("--speed", speed, lo=0.0, hi=500.0)
+    opt.number("--seconds", seconds, lo=0.0, hi=3600.0, lo_open=True)
+    opt.number("--heading", heading, lo=-360.0, hi=360.0)
+    opt.number("--offset-ft", offset_ft, lo=0.0, hi=1000.0)
+    opt.number("--heading-error-deg", heading_error_deg, lo=-180.0, hi=180.0)
+    opt.number("--speed-error-ft-s", speed_error_ft_s, lo=-100.0, hi=100.0)
+    opt.number("--dt", dt, lo=0.0, hi=0.1, lo_open=True)
+
     try:
         res = hold_mod.fly_hold(
             speed,
@@ -160,6 +180,10 @@ def _fly_with_progress(
     from amtc.scenario import load_scenario
 
     sc = load_scenario(scenario)
+    from amtc.scenario.plausibility import envelope_warnings
+
+    for warning in envelope_warnings(sc):
+        typer.echo(f"amtc: warning: {warning}", err=True)
     if quiet:
         return fly_fn(sc, controller=controller, seed=seed, out_dir=out, design_path=design, adapt=adapt, plant_adapt=plant_adapt)
     with Progress(
@@ -200,7 +224,7 @@ def fly(
     seed: Optional[int] = typer.Option(None, "--seed", help="Turbulence seed (overrides the scenario)."),
     design: Optional[Path] = typer.Option(None, "--design", help="Design file from `amtc design` (default: design and cache)."),
     distributed: bool = typer.Option(False, "--distributed", help="One process per component over Zenoh (loopback), paced by the wall clock."),
-    speed_up: float = typer.Option(1.0, "--speed-up", help="With --distributed: simulated seconds per wall second."),
+    speed_up: Optional[float] = typer.Option(None, "--speed-up", help="With --distributed: simulated seconds per wall second (default 1)."),
     auth: Optional[str] = typer.Option(None, "--auth", help="With --distributed: Zenoh user/password on every link ('1' = a fresh random password, or a password file)."),
     tls: Optional[str] = typer.Option(None, "--tls", help="With --distributed: mutual TLS on every link ('1' = locally generated certificates, or a certificate directory)."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
@@ -212,10 +236,16 @@ def fly(
     Exit status 0 when the flight completed, 1 when it failed (outputs still written),
     2 for a bad scenario or option.
     """
+    opt.output_dir("--out", out)
+    opt.input_file("--design", design, "design")
+    opt.number("--seed", seed, lo=0, hi=2**64, hi_open=True)
+    opt.number("--speed-up", speed_up, lo=0.0, hi=100.0, lo_open=True)
+    if not distributed:
+        opt.only_with("--distributed", {"--speed-up": speed_up is not None, "--auth": auth is not None,
+                                        "--tls": tls is not None})
+    speed_up = 1.0 if speed_up is None else speed_up
     try:
         if distributed:
-            if not (speed_up > 0 and speed_up <= 100):
-                raise ConfigError(f"--speed-up = {speed_up}: must be in (0, 100]")
             from amtc.distributed import fly_distributed
             from amtc.flight import get_design
             from amtc.scenario import load_scenario
@@ -231,7 +261,7 @@ def fly(
             res = _fly_with_progress(scenario, out=out, controller=controller, seed=seed, quiet=quiet, design=design,
                                      adapt=adapt, plant_adapt=plant_adapt)
     except AmtcError as exc:
-        _fail(exc, 2)
+        _fail(opt.named(scenario, exc), 2)
     typer.echo(_summary_line(res.summary))
     typer.echo(f"report: {out / 'report.html'}")
     if not res.completed:
@@ -247,6 +277,8 @@ def component(
 ) -> None:
     """Run one component of a distributed flight by itself (so components can sit on different machines)."""
     from amtc.distributed import run_component
+
+    opt.input_file("--config", config, "run")
 
     try:
         code = run_component(name, config, listen=listen, connect=connect)
@@ -265,8 +297,11 @@ def design_cmd(
     from amtc.flight import design_for
     from amtc.scenario import load_scenario
 
+    opt.output_file("-o/--output", output)
     try:
-        dsg = design_for(load_scenario(scenario))
+        sc = load_scenario(scenario)
+        with opt.naming(sc.source):
+            dsg = design_for(sc)
         designfile.save(output, dsg.to_dict())
     except InfeasibleError as exc:
         _fail(exc, 1)
@@ -291,7 +326,9 @@ def compare(
     from amtc.flight.compare import compare as compare_fn, print_table
     from amtc.flight import parse_controller
 
-    names = [c.strip() for c in controllers.split(",") if c.strip()]
+    names = opt.nonempty_list("--controllers", controllers)
+    opt.output_dir("--out", out)
+    opt.input_file("--design", design, "design")
     for c in names:
         if c.partition(":")[0] not in _core.CONTROLLERS:
             _fail(ConfigError(f"--controllers: {c!r} is not a controller; one of {', '.join(_core.CONTROLLERS)}"), 2)
@@ -302,7 +339,7 @@ def compare(
     try:
         result = compare_fn(scenario, names, seeds=seeds, out_dir=out, design_path=design, adapt=adapt, plant_adapt=plant_adapt)
     except AmtcError as exc:
-        _fail(exc, 2)
+        _fail(opt.named(scenario, exc), 2)
     print_table(result)
     typer.echo(f"written: {out / 'compare.json'}, {out / 'compare.png'}")
 
@@ -310,6 +347,7 @@ def compare(
 @app.command()
 def demo(out: Path = typer.Option(Path("out"), "--out", help="Output directory.")) -> None:
     """Hold each mode under its local LQR, fly the paper mission with amtc, compare the controllers."""
+    opt.output_dir("--out", out)
     from rich.console import Console
     from rich.table import Table
 
@@ -347,8 +385,9 @@ _register_bus(app)
 
 
 def main() -> None:  # pragma: no cover - console entry point
-    app()
+    """The ``amtc`` console script: one-line errors for bad options too (exit status 2)."""
+    sys.exit(opt.run(app))
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(app())
+    main()

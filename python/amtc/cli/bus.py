@@ -17,9 +17,11 @@ from typing import Any, Optional
 
 import typer
 
+from amtc.cli import options as opt
 from amtc.errors import AmtcError, ConfigError
+from amtc.inputs import one_line
 
-cmd_app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+cmd_app = opt.GuardedTyper(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                       help="Send a run-time command to a running distributed flight and wait for its acknowledgement.")
 
 _BUS = typer.Option(None, "--bus", help="Bus file of the flight (default: the one the supervisor writes for --vehicle).")
@@ -33,16 +35,19 @@ _JSON = typer.Option(False, "--json", help="Print the acknowledgement as one JSO
 
 
 def _err(msg: str, code: int) -> None:
-    typer.echo(f"amtc: error: {msg}", err=True)
+    typer.echo(f"amtc: error: {one_line(msg, 600)}", err=True)
     raise typer.Exit(code)
 
 
 def _target(bus: Optional[Path], connect: Optional[list[str]], vehicle: str, auth_file: Optional[Path],
             user: Optional[str], tls_dir: Optional[Path]) -> Any:
     from amtc.distributed.client import resolve_target
+    from amtc.inputs import read_text
 
-    if user is None and auth_file is not None and auth_file.is_file():
-        user = next((ln.split(":", 1)[0] for ln in auth_file.read_text(encoding="utf-8").splitlines() if ":" in ln), None)
+    opt.input_file("--bus", bus, "run")
+    opt.input_file("--auth-file", auth_file, "auth")
+    if user is None and auth_file is not None:
+        user = next((ln.split(":", 1)[0] for ln in read_text(auth_file, "auth").splitlines() if ":" in ln), None)
     return resolve_target(bus_file=bus, connect=connect or None, vehicle=vehicle,
                           auth_file=str(auth_file) if auth_file is not None else None, user=user,
                           tls_dir=str(tls_dir) if tls_dir is not None else None)
@@ -53,6 +58,7 @@ def _send(body: dict[str, Any], bus: Optional[Path], connect: Optional[list[str]
           as_json: bool) -> None:
     from amtc.distributed.client import BusClientError, send_command
 
+    opt.number("--timeout", timeout, lo=0.0, hi=3600.0, lo_open=True)
     try:
         target = _target(bus, connect, vehicle, auth_file, user, tls_dir)
         ack = send_command(target, body, timeout_s=timeout)
@@ -78,27 +84,9 @@ def _on_off(value: str) -> bool:
 def load_replan_file(path: Path) -> dict[str, Any]:
     """Read a re-plan file (YAML, like a scenario's ``events[].replan``: ``how`` and
     ``sections``) and check it with the scenario model; the command body."""
-    import yaml
-    from pydantic import ValidationError
+    from amtc.scenario import load_replan
 
-    from amtc.scenario import Replan, _UniqueKeyLoader
-
-    try:
-        doc = yaml.load(path.read_text(encoding="utf-8"), Loader=_UniqueKeyLoader)  # noqa: S506 — a SafeLoader
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: invalid YAML ({str(exc).splitlines()[0]})") from None
-    if isinstance(doc, dict) and set(doc) == {"replan"}:
-        doc = doc["replan"]
-    if not isinstance(doc, dict):
-        raise ConfigError(f"{path}: a mapping with how and sections expected")
-    try:
-        r = Replan.model_validate(doc)
-    except ValidationError as exc:
-        e = exc.errors()[0]
-        where = ".".join(str(p) for p in e.get("loc", ()))
-        raise ConfigError(f"{path}: {where + ': ' if where else ''}{e.get('msg')}") from None
+    r = load_replan(path)
     body: dict[str, Any] = {"cmd": "replan", "target": "high_level", "how": r.how}
     if r.sections is not None:
         body["sections"] = [s.model_dump(mode="json", exclude_unset=True, exclude_none=True) for s in r.sections]
@@ -193,6 +181,10 @@ def monitor(
     as_json: bool = typer.Option(False, "--json", help="With --once: print the snapshot as one JSON object."),
 ) -> None:
     """Live view of a running distributed flight: state, mode, task, components, acknowledgements."""
+    opt.number("--seconds", seconds, lo=0.0, hi=1e6, lo_open=True)
+    opt.number("--timeout", timeout, lo=0.0, hi=3600.0, lo_open=True)
+    if not once:
+        opt.only_with("--once", {"--json": as_json})
     from rich.console import Console
     from rich.live import Live
 

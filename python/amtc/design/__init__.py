@@ -72,7 +72,9 @@ def load_vehicle(vehicle: str | "_core.Helicopter" = "rmax", *, weight_lb: float
             raise ConfigError(
                 f"vehicle = {vehicle!r}: neither a built-in vehicle ({', '.join(_core.builtin_vehicles())}) nor a file"
             )
-        heli = _core.Helicopter.from_toml(path.read_text(), str(path))
+        from amtc.inputs import read_vehicle_toml
+
+        heli = _core.Helicopter.from_toml(read_vehicle_toml(path), str(path))
     if weight_lb is not None:
         heli = heli.with_weight_lb(float(weight_lb))
     return heli

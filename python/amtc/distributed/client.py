@@ -70,14 +70,16 @@ def remove_bus_file(path: Path) -> None:
 
 def read_bus_file(path: str | Path | None = None, *, vehicle: str = "rmax") -> dict[str, Any]:
     """Read a discovery file (default: :func:`default_bus_file` of ``vehicle``)."""
+    from amtc.inputs import InputError, parse_json, read_text
+
     p = Path(path) if path is not None else default_bus_file(vehicle)
-    try:
-        body = json.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
+    if not p.exists():
         raise BusClientError(f"{p}: no running distributed flight (no bus file; give --bus or --connect)") from None
-    except (OSError, ValueError) as exc:
-        raise BusClientError(f"{p}: cannot read the bus file ({exc})") from None
-    if body.get("format") != BUS_FILE_FORMAT or body.get("version") != 1:
+    try:
+        body = parse_json(read_text(p, "run"), name=str(p), kind="run")
+    except InputError as exc:
+        raise BusClientError(f"cannot read the bus file: {exc}") from None
+    if not isinstance(body, dict) or body.get("format") != BUS_FILE_FORMAT or body.get("version") != 1:
         raise BusClientError(f"{p}: not an amtc bus file of version 1")
     return body
 

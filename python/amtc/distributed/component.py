@@ -82,12 +82,10 @@ RECORD_WALL_S = 1.0
 def load_run_config(path: str | Path) -> dict[str, Any]:
     """Read a run file written by the supervisor (see :mod:`amtc.distributed.run`)."""
     from amtc.errors import ConfigError
+    from amtc.inputs import parse_json, read_text
 
-    try:
-        body = json.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise ConfigError(f"{path}: cannot read the run file ({exc})") from exc
-    if body.get("format") != "amtc-distributed-run" or body.get("version") != 1:
+    body = parse_json(read_text(path, "run"), name=str(path), kind="run")
+    if not isinstance(body, dict) or body.get("format") != "amtc-distributed-run" or body.get("version") != 1:
         raise ConfigError(f"{path}: not an amtc distributed run file of version 1")
     for k in ("vehicle", "sim_config", "speed_up", "endpoints", "out_dir"):
         if k not in body:
@@ -427,7 +425,8 @@ class ComponentProcess:
                     self._last_acm_seq = wire.get(kind, vals, "seq")
                     self.acm_received += 1
                 if fresh or self.name != "controller" or port != "setpoint":
-                    self.host.set_input(port, np.ascontiguousarray(vals, dtype=float))
+                    # Range-checked in the core; an implausible one is dropped, counted, logged.
+                    self.host.offer_input(port, np.ascontiguousarray(vals, dtype=float))
             if not fresh and not self.stale[port]:
                 self.stale[port] = True
                 age = "never received" if r is None else f"age {t - r.msg.t_s:.3f} s"
@@ -667,7 +666,7 @@ class ComponentProcess:
             self._adapt_acks = []
             return True
         for port, v in vals.items():
-            self.host.set_input(port, v)
+            self.host.offer_input(port, v)
         ok = self.host.step()
         self._collect_host_events()
         if not ok:
@@ -740,6 +739,7 @@ class ComponentProcess:
             "events": self.events,
             "dropped_by_key": self.bus.drops.by_key,
             "dropped_by_reason": self.bus.drops.by_reason,
+            "implausible_by_port": dict(self.host.implausible_counts()),
             "fault": self.host.fault(),
             "done_t_s": self.done_t,
         }

@@ -253,12 +253,14 @@ def get_design(scenario: Scenario, *, design_path: str | Path | None = None, use
     if design_path is not None:
         body = designfile.load(design_path)
         designfile.check_fits(body, expected_fingerprint=fp, source=str(design_path))
+        _check_design_physics(body, scenario, heli, str(design_path))
         return Design.from_dict(body, source=str(design_path))
     cached = designfile.cache_dir() / "designs" / f"{fp[:24]}-{_code_fingerprint()}.json"
     if use_cache and cached.is_file():
         try:
             body = designfile.load(cached)
             designfile.check_fits(body, expected_fingerprint=fp, source=str(cached))
+            _check_design_physics(body, scenario, heli, str(cached))
             return Design.from_dict(body, source=str(cached))
         except ConfigError:
             pass  # a damaged cache entry is simply designed again
@@ -269,6 +271,15 @@ def get_design(scenario: Scenario, *, design_path: str | Path | None = None, use
         except OSError:
             pass  # a read-only home directory only costs the cache
     return dsg
+
+
+def _check_design_physics(body: dict[str, Any], scenario: Scenario, heli: Any, source: str) -> None:
+    """A loaded design on physics, for this scenario (:func:`amtc.design.file.check_design`)."""
+    from amtc.design import file as designfile
+
+    modes = list(scenario.modes)
+    designfile.check_design(body, source=source, dt_s=scenario.dt_s, modes=[(m.name, m.speed_ft_s) for m in modes],
+                            transitions=transition_pairs(modes), heli=heli)
 
 
 def _train_acm(mode_i: dict[str, Any], mode_j: dict[str, Any]) -> Any:

@@ -34,6 +34,7 @@ from pydantic import (
     model_validator,
 )
 
+from amtc import inputs
 from amtc.errors import ConfigError
 from amtc.schema import STATE_NAMES
 
@@ -61,6 +62,7 @@ __all__ = [
     "Turbulence",
     "Wind",
     "builtin_scenarios",
+    "load_replan",
     "load_scenario",
     "parse_scenario",
     "scenario_from_dict",
@@ -640,22 +642,9 @@ _UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
 
 
 def _fmt(value: Any) -> str:
-    """A value as it would be written in the file (60, not 60.0), one line, bounded."""
-    if isinstance(value, bool):
-        text = "true" if value else "false"
-    elif isinstance(value, float):
-        text = str(int(value)) if value.is_integer() and abs(value) < 1e15 else repr(value)
-    elif isinstance(value, (list, tuple)):
-        text = "[" + ", ".join(_fmt(v) for v in value) + "]"
-    elif isinstance(value, dict):
-        text = "{" + ", ".join(f"{k}: {_fmt(v)}" for k, v in value.items()) + "}"
-    elif isinstance(value, str):
-        text = value if value and " " not in value and "\n" not in value else json.dumps(value)
-    elif value is None:
-        text = "null"
-    else:
-        text = str(value)
-    return text if len(text) <= 80 else text[:77] + "..."
+    """A value as it would be written in the file (60, not 60.0), one line, bounded
+    (built piece by piece and cut at the limit: never expanded first)."""
+    return inputs.short(value, 80)
 
 
 def _join(loc: tuple[Any, ...], rel: str = "") -> str:
@@ -721,11 +710,17 @@ def scenario_from_dict(
     if not isinstance(data, dict):
         raise ScenarioError(source_name, "", _fmt(data), "a scenario is a mapping of keys")
     try:
-        return Scenario.model_validate(
+        sc = Scenario.model_validate(
             data, context={"source_name": source_name, "base_dir": base_dir}
         )
     except ValidationError as exc:
         raise _to_scenario_error(exc, source_name) from None
+    except RecursionError:
+        raise ScenarioError(source_name, "", "", f"nested deeper than {inputs.MAX_DEPTH} levels") from None
+    from amtc.scenario.plausibility import check_scenario
+
+    check_scenario(sc)
+    return sc
 
 
 def parse_scenario(text: str, *, source_name: str = "<string>", base_dir: Path | None = None) -> Scenario:
@@ -749,16 +744,20 @@ def parse_scenario(text: str, *, source_name: str = "<string>", base_dir: Path |
     ScenarioError
         On a YAML syntax error (naming the line) or an invalid value.
     """
+    if len(text) > inputs.MAX_BYTES["scenario"]:
+        raise ScenarioError(source_name, "", "", f"larger than the scenario file limit of {inputs.MAX_BYTES['scenario']} bytes")
     try:
-        data = yaml.load(text, Loader=_UniqueKeyLoader)
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        line = mark.line + 1 if mark is not None else None
-        problem = exc.problem or exc.context or "YAML error"
-        raise ScenarioError(source_name, "", "", f"YAML syntax error: {problem}", line=line) from None
-    except yaml.YAMLError as exc:
-        raise ScenarioError(source_name, "", "", f"YAML error: {exc}") from None
+        data = inputs.parse_yaml(text, name=source_name, kind="scenario")
+    except inputs.InputError as exc:
+        raise _from_input_error(exc) from None
     return scenario_from_dict(data, source_name=source_name, base_dir=base_dir)
+
+
+def _from_input_error(exc: inputs.InputError) -> ScenarioError:
+    reason = exc.reason
+    if exc.line is not None and exc.key_path:
+        reason = f"{exc.key_path} = {exc.value}: {reason}" if exc.value else f"{exc.key_path}: {reason}"
+    return ScenarioError(exc.file, exc.key_path, exc.value, reason, line=exc.line)
 
 
 def _scenarios_dir() -> Any:
@@ -799,12 +798,55 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
         resource = _scenarios_dir().joinpath(f"{text_name}.yaml")
         with importlib.resources.as_file(resource) as real_path:
             return parse_scenario(
-                real_path.read_text(encoding="utf-8"),
+                inputs.read_text(real_path, "scenario", label=f"amtc/scenario/builtin/{text_name}.yaml"),
                 source_name=f"amtc/scenario/builtin/{text_name}.yaml",
                 base_dir=real_path.parent,
             )
     path = Path(path_or_name)
-    if not path.is_file():
+    if not path.exists():
         known = ", ".join(builtin_scenarios())
         raise ScenarioError(text_name, "", "", f"no such file, nor a built-in scenario ({known})")
-    return parse_scenario(path.read_text(encoding="utf-8"), source_name=text_name, base_dir=path.parent)
+    try:
+        text = inputs.read_text(path, "scenario", label=text_name)
+    except inputs.InputError as exc:
+        raise _from_input_error(exc) from None
+    return parse_scenario(text, source_name=text_name, base_dir=path.parent)
+
+
+def load_replan(path: str | Path) -> Replan:
+    """Read a re-plan file (``amtc cmd replan``): YAML holding ``how`` and ``sections``
+    (optionally under one ``replan`` key), as a scenario event's ``replan``; read and
+    checked as a scenario is.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the file, the key path and the value.
+    """
+    name = str(path)
+    try:
+        doc = inputs.parse_yaml(inputs.read_text(path, "replan"), name=name, kind="replan")
+    except inputs.InputError as exc:
+        raise _from_input_error(exc) from None
+    prefix: tuple[Any, ...] = ()
+    if isinstance(doc, dict) and set(doc) == {"replan"}:
+        doc = doc["replan"]
+        prefix = ("replan",)
+    if not isinstance(doc, dict):
+        raise ScenarioError(name, "", _fmt(doc), "a re-plan file is a mapping with how and sections")
+    try:
+        replan = Replan.model_validate(doc)
+    except ValidationError as exc:
+        err = _to_scenario_error(exc, name)
+        path_txt = _join(prefix, err.key_path) if prefix else err.key_path
+        raise ScenarioError(name, path_txt, err.value, err.reason) from None
+    except RecursionError:
+        raise ScenarioError(name, "", "", f"nested deeper than {inputs.MAX_DEPTH} levels") from None
+    for i, section in enumerate(replan.sections or []):
+        limit = section.limits.max_speed_ft_s
+        for j, command in enumerate(section.commands):
+            speed = getattr(command.body, "speed_ft_s", None)
+            if speed is not None and not speed <= limit:
+                raise ScenarioError(name, _join(prefix, f"sections[{i}].commands[{j}].{command.kind}.speed_ft_s"),
+                                    _fmt(speed), f"exceeds the section's max_speed_ft_s {_fmt(limit)}")
+    return replan

@@ -12,6 +12,12 @@
 //!
 //! The middleware (Zenoh, in `python/amtc/distributed`) stays outside this crate: the core
 //! only exposes ports as `f64` slices.
+//!
+//! Values that arrive from the bus are offered with [`ComponentHost::offer_input`], which
+//! range-checks them against the [`Envelope`] first (a well-formed message can still be
+//! absurd: a model update with ±1e6 parameters, a state far outside anything the vehicle
+//! can fly); an implausible one is dropped — the port keeps its last value — counted per
+//! port, and logged (the first per port as a warning event, the rest counted).
 
 use std::any::Any;
 
@@ -26,6 +32,7 @@ use crate::flight::{
     FlightParts, HighLevel, ScheduledReplan, SimConfig, StepSignals, LOG_WIDTH,
 };
 use crate::state::{ix, State, NU, NX};
+use crate::flight::AcmUpdateMsg;
 
 /// Name of the bridge node inside a host graph.
 pub const BRIDGE_NAME: &str = "bridge";
@@ -68,6 +75,126 @@ impl Component for Bridge {
     }
 }
 
+/// Plausibility bounds of the values a host accepts from the bus (see the module docs).
+///
+/// Far wider than any flight: they separate "a vehicle flying, however badly" from
+/// "a value nothing can produce", so a refusal is a broken or hostile sender, never a
+/// hard manoeuvre. Every check is written so that NaN fails it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Envelope {
+    /// Largest horizontal or vertical distance of a position from the start, ft.
+    pub max_position_ft: f64,
+    /// Largest |roll| and |pitch|, rad.
+    pub max_tilt_rad: f64,
+    /// Largest |heading|, rad (headings are wrapped; the margin admits an unwrapped one).
+    pub max_heading_rad: f64,
+    /// Largest |velocity component|, ft/s.
+    pub max_speed_ft_s: f64,
+    /// Largest |Euler-angle rate|, rad/s.
+    pub max_rate_rad_s: f64,
+    /// Rotor speed range, as a factor of the start state's rpm.
+    pub max_rpm_factor: f64,
+    /// Largest |actuator| other than throttle, rad; throttle within ±this around [0, 1].
+    pub max_actuator: f64,
+    /// Largest |consequent parameter| of an ACM update.
+    pub max_acm_parameter: f64,
+    /// Largest |value| of any other message.
+    pub max_other: f64,
+}
+
+impl Default for Envelope {
+    fn default() -> Self {
+        Envelope {
+            max_position_ft: 1.0e6,
+            max_tilt_rad: std::f64::consts::PI,
+            max_heading_rad: 4.0 * std::f64::consts::PI,
+            max_speed_ft_s: 500.0,
+            max_rate_rad_s: 50.0,
+            max_rpm_factor: 3.0,
+            max_actuator: 2.0,
+            max_acm_parameter: 1.0e3,
+            max_other: 1.0e9,
+        }
+    }
+}
+
+impl Envelope {
+    /// Why `values` for input `port` are implausible, or `None`. `x0` is the flight's
+    /// start state (the position reference and the nominal rpm); `pairs` the number of
+    /// transitions (the range of an ACM update's pair index).
+    pub fn check(&self, port: &str, values: &[f64], x0: &[f64], pairs: usize) -> Option<String> {
+        match port {
+            "state" | "setpoint" | "true_state" if values.len() == NX => self.check_state(values, x0),
+            "preview" if values.len() % NX == 0 => {
+                values.chunks(NX).enumerate().find_map(|(i, c)| self.check_state(c, x0).map(|w| format!("point {i}: {w}")))
+            }
+            "u" | "applied_u" if values.len() == NU => {
+                let t = values[0];
+                if !(t >= -self.max_actuator && t <= 1.0 + self.max_actuator) {
+                    return Some(format!("u[0] (throttle) = {t:e} outside [{}, {}]", -self.max_actuator, 1.0 + self.max_actuator));
+                }
+                (1..NU).find_map(|i| {
+                    let v = values[i];
+                    (!(v.abs() <= self.max_actuator)).then(|| format!("u[{i}] = {v:e} rad beyond ±{}", self.max_actuator))
+                })
+            }
+            "acm_update" if values.len() == AcmUpdateMsg::SIZE => self.check_acm(values, pairs),
+            _ => values
+                .iter()
+                .position(|v| !(v.abs() <= self.max_other))
+                .map(|i| format!("[{i}] = {:e} beyond ±{:e}", values[i], self.max_other)),
+        }
+    }
+
+    fn check_state(&self, x: &[f64], x0: &[f64]) -> Option<String> {
+        let bound = |i: usize, lo: f64, hi: f64, what: &str| -> Option<String> {
+            let v = x[i];
+            (!(v >= lo && v <= hi)).then(|| format!("x[{i}] ({what}) = {v:e} outside [{lo:e}, {hi:e}]"))
+        };
+        let rpm0 = x0.get(ix::RPM).copied().filter(|r| *r > 0.0).unwrap_or(1.0e3);
+        let c = |i: usize| x0.get(i).copied().unwrap_or(0.0);
+        let (p, a, h, v, r) =
+            (self.max_position_ft, self.max_tilt_rad, self.max_heading_rad, self.max_speed_ft_s, self.max_rate_rad_s);
+        let checks: [(usize, f64, f64, &str); NX] = [
+            (ix::X, c(ix::X) - p, c(ix::X) + p, "north"),
+            (ix::Y, c(ix::Y) - p, c(ix::Y) + p, "east"),
+            (ix::Z, c(ix::Z) - p, c(ix::Z) + p, "down"),
+            (ix::PHI, -a, a, "roll"),
+            (ix::THETA, -a, a, "pitch"),
+            (ix::PSI, -h, h, "heading"),
+            (6, -v, v, "north velocity"),
+            (7, -v, v, "east velocity"),
+            (8, -v, v, "down velocity"),
+            (9, -r, r, "roll rate"),
+            (10, -r, r, "pitch rate"),
+            (11, -r, r, "heading rate"),
+            (ix::RPM, 0.0, self.max_rpm_factor * rpm0, "rotor rpm"),
+        ];
+        checks.into_iter().find_map(|(i, lo, hi, what)| bound(i, lo, hi, what))
+    }
+
+    fn check_acm(&self, m: &[f64], pairs: usize) -> Option<String> {
+        // m = [seq, pair, n, θ…]; all zeros is "no update yet".
+        if m.iter().all(|v| *v == 0.0) {
+            return None;
+        }
+        let (seq, pair, n) = (m[0], m[1], m[2]);
+        if !(seq >= 1.0 && seq <= 9.0e15 && seq.fract() == 0.0) {
+            return Some(format!("acm_update seq = {seq:e}: not a positive integer"));
+        }
+        if !(pair >= 0.0 && pair < pairs as f64 && pair.fract() == 0.0) {
+            return Some(format!("acm_update pair = {pair:e}: not a transition index below {pairs}"));
+        }
+        if !(n >= 0.0 && n <= AcmUpdateMsg::MAX_CONSEQUENTS as f64 && n.fract() == 0.0) {
+            return Some(format!("acm_update n = {n:e}: not a count up to {}", AcmUpdateMsg::MAX_CONSEQUENTS));
+        }
+        m[3..3 + n as usize]
+            .iter()
+            .position(|v| !(v.abs() <= self.max_acm_parameter))
+            .map(|i| format!("acm_update θ[{i}] = {:e} beyond ±{:e}", m[3 + i], self.max_acm_parameter))
+    }
+}
+
 /// A port of a hosted component: name and size.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct PortInfo {
@@ -102,6 +229,9 @@ pub struct ComponentHost {
     hold_setpoint: Option<State>,
     fault: Option<String>,
     events: Vec<(f64, String, String, String)>,
+    envelope: Envelope,
+    /// Implausible messages dropped per input port (same order as `inputs`).
+    implausible: Vec<u64>,
 }
 
 impl ComponentHost {
@@ -151,6 +281,7 @@ impl ComponentHost {
             let id = graph.output_id(&format!("{name}.{}", p.name))?;
             outputs.push((p, id));
         }
+        let in_count = inputs.len();
         let is_vehicle = name == "vehicle";
         let step_ticks = if is_vehicle { parts.control_ticks } else { period_ticks };
         let (id_status, id_true_state, id_applied_u) = if is_vehicle {
@@ -179,6 +310,8 @@ impl ComponentHost {
             hold_setpoint: None,
             fault: None,
             events: Vec::new(),
+            envelope: Envelope::default(),
+            implausible: vec![0; in_count],
         })
     }
 
@@ -234,6 +367,48 @@ impl ComponentHost {
             ));
         }
         self.graph.set_output(*id, values)
+    }
+
+    /// Set input `port` from a bus message if its values are plausible ([`Envelope`]);
+    /// otherwise drop it (the port keeps its last value), count it and log it (the first
+    /// refusal on a port as a warning event, later ones only counted). Returns whether the
+    /// values were taken.
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] for an unknown port or a wrong length (as [`Self::set_input`]).
+    pub fn offer_input(&mut self, port: &str, values: &[f64]) -> Result<bool> {
+        let Some(k) = self.inputs.iter().position(|(p, _)| p.name == port) else {
+            return Err(AmtcError::config("host", format!("{}.inputs", self.name), port, "no such input port"));
+        };
+        if values.len() == self.inputs[k].0.size {
+            let pairs = self.parts.labels.iter().filter(|l| l.contains('~')).count();
+            if let Some(why) = self.envelope.check(port, values, self.parts.x0.as_slice(), pairs) {
+                self.implausible[k] += 1;
+                if self.implausible[k] == 1 {
+                    let msg = format!("implausible {port} message dropped: {why} (further ones counted)");
+                    self.graph.push_event("bridge", EventKind::Warning, msg);
+                    self.collect_events();
+                }
+                return Ok(false);
+            }
+        }
+        self.set_input(port, values)?;
+        Ok(true)
+    }
+
+    /// Implausible messages dropped so far, per input port (ports without drops omitted).
+    pub fn implausible_counts(&self) -> Vec<(String, u64)> {
+        self.inputs
+            .iter()
+            .zip(&self.implausible)
+            .filter(|(_, n)| **n > 0)
+            .map(|((p, _), n)| (p.name.clone(), *n))
+            .collect()
+    }
+
+    /// The plausibility bounds in use.
+    pub fn envelope(&self) -> &Envelope {
+        &self.envelope
     }
 
     /// Current value of input `port` (as last set).
@@ -541,5 +716,72 @@ impl ComponentHost {
     /// Log an event from outside the tick (a stale input, a command), stamped now.
     pub fn push_event(&mut self, source: &str, kind: EventKind, message: String) {
         self.graph.push_event(source, kind, message);
+    }
+}
+
+#[cfg(test)]
+mod plausibility_tests {
+    use super::*;
+
+    fn host(name: &str) -> ComponentHost {
+        let text = include_str!("../../tests/data/hover-short-amtc.simconfig.json");
+        let cfg: SimConfig = serde_json::from_str(text).expect("fixture parses");
+        ComponentHost::new(&cfg, name).expect("host")
+    }
+
+    #[test]
+    fn a_plausible_state_is_taken_and_an_absurd_one_dropped_counted_and_logged() {
+        let mut h = host("controller");
+        let x0 = h.input("state").unwrap().to_vec();
+        let mut x = x0.clone();
+        x[ix::X] += 100.0;
+        assert!(h.offer_input("state", &x).unwrap());
+        assert_eq!(h.input("state").unwrap(), x.as_slice());
+        let _ = h.drain_events();
+        for (i, bad) in [(ix::X, 1e7), (ix::PHI, 4.0), (6, 1e4), (ix::RPM, 1e5), (ix::RPM, -1.0), (ix::PSI, f64::NAN)] {
+            let mut y = x.clone();
+            y[i] = bad;
+            assert!(!h.offer_input("state", &y).unwrap(), "x[{i}] = {bad} taken");
+            assert_eq!(h.input("state").unwrap(), x.as_slice(), "the last plausible value stays");
+        }
+        assert_eq!(h.implausible_counts(), vec![("state".to_string(), 6)]);
+        let ev = h.drain_events();
+        let warnings: Vec<_> = ev.iter().filter(|e| e.3.contains("implausible state")).collect();
+        assert_eq!(warnings.len(), 1, "the first refusal is logged, the rest counted: {ev:?}");
+        assert!(warnings[0].3.contains("x[0]"), "{}", warnings[0].3);
+    }
+
+    #[test]
+    fn an_acm_update_with_huge_parameters_or_a_bad_pair_is_dropped() {
+        let mut h = host("controller");
+        let pairs = h.mode_labels().iter().filter(|l| l.contains('~')).count();
+        assert!(pairs >= 1);
+        let mut m = vec![0.0; AcmUpdateMsg::SIZE];
+        assert!(h.offer_input("acm_update", &m).unwrap(), "all zeros is 'no update'");
+        assert!(AcmUpdateMsg::encode(1, 0, &[0.5; 8], &mut m));
+        assert!(h.offer_input("acm_update", &m).unwrap());
+        let mut big = vec![0.0; AcmUpdateMsg::SIZE];
+        assert!(AcmUpdateMsg::encode(2, 0, &[1e6, -1e6, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1], &mut big));
+        assert!(!h.offer_input("acm_update", &big).unwrap());
+        let mut bad_pair = vec![0.0; AcmUpdateMsg::SIZE];
+        assert!(AcmUpdateMsg::encode(3, pairs, &[0.5; 8], &mut bad_pair));
+        assert!(!h.offer_input("acm_update", &bad_pair).unwrap());
+        assert_eq!(h.input("acm_update").unwrap(), m.as_slice());
+        assert_eq!(h.implausible_counts(), vec![("acm_update".to_string(), 2)]);
+    }
+
+    #[test]
+    fn actuator_commands_beyond_any_servo_are_dropped() {
+        let mut h = host("vehicle");
+        let u0 = h.input("u").unwrap().to_vec();
+        assert!(h.offer_input("u", &u0).unwrap());
+        let mut u = u0.clone();
+        u[1] = 50.0;
+        assert!(!h.offer_input("u", &u).unwrap());
+        let mut u = u0.clone();
+        u[0] = -7.0;
+        assert!(!h.offer_input("u", &u).unwrap());
+        assert_eq!(h.input("u").unwrap(), u0.as_slice());
+        assert!(h.offer_input("nope", &u0).is_err());
     }
 }

@@ -2,6 +2,7 @@
 //! Dryden turbulence.
 
 mod helicopter;
+pub mod validated_range;
 pub mod vehicle;
 pub mod wind;
 

@@ -240,7 +240,7 @@ impl VehicleParams {
             AmtcError::config(source_name, "<toml>", "", e.to_string().trim().to_string())
         })?;
         for key in table.keys() {
-            if !SECTIONS.contains(&key.as_str()) {
+            if !SECTIONS.contains(&key.as_str()) && key != super::validated_range::SECTION {
                 return Err(AmtcError::config(
                     source_name,
                     key.clone(),

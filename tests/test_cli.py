@@ -166,7 +166,7 @@ def test_bad_vehicle_file_exits_2(cli: CliRunner, tmp_path: Path, old: str, new:
 def test_bad_trim_option_exits_2(cli: CliRunner) -> None:
     res = cli.invoke(app, ["trim", "--speed", "nan"])
     assert res.exit_code == 2
-    assert "speed_ft_s" in one_line_error(res)
+    assert "--speed = nan" in one_line_error(res)  # the option as typed, checked before any work
 
 
 # ---------------------------------------------------------------- linearize

@@ -312,9 +312,11 @@ def test_fuzz_bus_command_timeouts(capsys: pytest.CaptureFixture[str], cmd: list
     assert rc == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err, (rc, err)
 
 
+# Paths whose refusal writes nothing even if a check regressed (the tests may run as root:
+# never offer a writable system file or directory to an output option here).
 @bounded
-@given(path=st.sampled_from(["/proc/x", "/proc/self/status", "/sys/kernel", "/dev/null", "/dev/zero", "/etc/hostname",
-                             "/", "/nonexistent/dir/x", ""]),
+@given(path=st.sampled_from(["/proc/x", "/proc/self/status", "/sys/kernel", "/dev/null", "/dev/zero", "/proc",
+                             "/"]),
        which=st.sampled_from([["design", "hover-short", "-o"], ["fly", "hover-short", "--quiet", "--out"],
                               ["fly", "hover-short", "--quiet", "--design"], ["component", "vehicle", "--config"],
                               ["compare", "hover-short", "--out"]]))

@@ -152,6 +152,10 @@ def test_output_paths_on_special_or_wrong_files(capsys: pytest.CaptureFixture[st
     assert_clean(rc, err, "--out", "/etc/hostname")
     rc, _, err = amtc(capsys, "design", "hover-short", "-o", str(tmp_path))
     assert_clean(rc, err, "-o/--output", "not a regular file")
+    # -o never replaces an unrelated file (as root, /etc/hostname would be writable).
+    rc, _, err = amtc(capsys, "design", "hover-short", "-o", str(f))
+    assert_clean(rc, err, "-o/--output", "not an amtc-design file")
+    assert f.read_text() == "x"
 
 
 def test_design_from_dev_zero_is_refused_unread(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:

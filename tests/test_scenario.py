@@ -244,7 +244,10 @@ def test_builtins_load_and_paper_is_the_reference_mission() -> None:
 
 def test_load_file_relative_vehicle_and_yaml_errors(tmp_path: Path) -> None:
     (tmp_path / "v").mkdir()
-    (tmp_path / "v" / "heavy.toml").write_text("# vehicle\n")
+    # A real vehicle file: the scenario's plausibility check reads it at load.
+    from amtc import _core
+
+    (tmp_path / "v" / "heavy.toml").write_text("# vehicle\n" + _core.Helicopter.builtin("rmax").to_toml())
     data = with_change("vehicle", "v/heavy.toml")
     f = tmp_path / "s.yaml"
     f.write_text(yaml.safe_dump(data))

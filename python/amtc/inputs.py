@@ -297,9 +297,10 @@ def parse_yaml(text: str, *, name: str, kind: str = "scenario") -> Any:
         Syntax error, an anchor or alias, too deep, too many values, a duplicate or
         unhashable key, or a scalar the safe constructor cannot build (naming the line).
     """
-    loader = LimitedLoader(text)
-    loader.max_nodes = MAX_NODES.get(kind, 200_000)
+    loader: LimitedLoader | None = None
     try:
+        loader = LimitedLoader(text)  # the reader checks the characters here
+        loader.max_nodes = MAX_NODES.get(kind, 200_000)
         return loader.get_single_data()
     except _Refused as exc:
         raise InputError(name, "", "", exc.reason, line=exc.line) from None
@@ -314,7 +315,8 @@ def parse_yaml(text: str, *, name: str, kind: str = "scenario") -> Any:
         # A scalar the constructor cannot build (an integer of 5000 digits, a date 2001-13-45).
         raise InputError(name, "", "", f"invalid value ({one_line(str(exc), 120)})") from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
 
 
 # ---------------------------------------------------------------- JSON

@@ -21,10 +21,12 @@ pyo3::import_exception!(amtc.errors, InfeasibleError);
 pyo3::import_exception!(amtc.errors, SolverError);
 
 fn to_py_err(e: AmtcError) -> PyErr {
+    // One line (a serde or toml message can span several), as every amtc error is.
+    let msg = e.to_string().split_whitespace().collect::<Vec<_>>().join(" ");
     match &e {
-        AmtcError::Config { .. } => ConfigError::new_err(e.to_string()),
-        AmtcError::Infeasible(_) => InfeasibleError::new_err(e.to_string()),
-        AmtcError::Solver(_) => SolverError::new_err(e.to_string()),
+        AmtcError::Config { .. } => ConfigError::new_err(msg),
+        AmtcError::Infeasible(_) => InfeasibleError::new_err(msg),
+        AmtcError::Solver(_) => SolverError::new_err(msg),
     }
 }
 
@@ -332,7 +334,7 @@ fn builtin_vehicles() -> Vec<&'static str> {
 #[pyfunction]
 #[pyo3(signature = (name, toml_text=None))]
 fn validated_range(name: &str, toml_text: Option<&str>) -> PyResult<std::collections::BTreeMap<&'static str, f64>> {
-    use amtc_core::validated_range::ValidatedRange;
+    use amtc_core::plant::validated_range::ValidatedRange;
     let r = match toml_text {
         Some(t) => ValidatedRange::from_toml_str(t, name),
         None => ValidatedRange::builtin(name),

@@ -297,7 +297,7 @@ def design_cmd(
     from amtc.flight import design_for
     from amtc.scenario import load_scenario
 
-    opt.output_file("-o/--output", output)
+    opt.output_file("-o/--output", output, replaces="amtc-design")
     try:
         sc = load_scenario(scenario)
         with opt.naming(sc.source):

@@ -130,6 +130,8 @@ def output_dir(option: str, path: Path | str | None) -> None:
     """
     if path is None:
         return
+    if not str(path).strip():
+        raise OptionError(option, str(path), "empty path")
     p = Path(path)
     if _is_special(p):
         raise OptionError(option, str(p), "is on a special file system (/proc, /sys, /dev), not an output directory")
@@ -138,9 +140,11 @@ def output_dir(option: str, path: Path | str | None) -> None:
     _writable_ancestor(option, p)
 
 
-def output_file(option: str, path: Path | str | None) -> None:
-    """Check an output file: not on a special file system; a regular file if it exists
-    (it is replaced); its directory existing or creatable, and writable.
+def output_file(option: str, path: Path | str | None, *, replaces: str | None = None) -> None:
+    """Check an output file: not on a special file system; a regular file if it exists;
+    its directory existing or creatable, and writable. With ``replaces`` (a format tag
+    such as ``amtc-design``), an existing file is replaced only if it carries that tag
+    near its start — ``-o`` never overwrites an unrelated file.
 
     Raises
     ------
@@ -148,6 +152,8 @@ def output_file(option: str, path: Path | str | None) -> None:
     """
     if path is None:
         return
+    if not str(path).strip():
+        raise OptionError(option, str(path), "empty path")
     p = Path(path)
     if _is_special(p):
         raise OptionError(option, str(p), "is on a special file system (/proc, /sys, /dev), not an output file")
@@ -155,6 +161,14 @@ def output_file(option: str, path: Path | str | None) -> None:
         raise OptionError(option, str(p), "exists and is not a regular file")
     if str(path).endswith(("/", os.sep)):
         raise OptionError(option, str(p), "names a directory, not a file")
+    if replaces is not None and p.is_file() and p.stat().st_size > 0:
+        try:
+            with open(p, "rb") as f:
+                head = f.read(512)
+        except OSError as exc:
+            raise OptionError(option, str(p), f"cannot read the existing file ({exc.strerror})") from None
+        if f'"format": "{replaces}"'.encode() not in head and f'"format":"{replaces}"'.encode() not in head:
+            raise OptionError(option, str(p), f"exists and is not an {replaces} file: refusing to replace it")
     _writable_ancestor(option, p.parent if str(p.parent) else Path("."))
 
 
@@ -169,6 +183,8 @@ def input_file(option: str, path: Path | str | None, kind: str) -> None:
     """
     if path is None:
         return
+    if not str(path).strip():
+        raise OptionError(option, str(path), "empty path")
     try:
         check_regular_file(path, kind)
     except ConfigError as exc:

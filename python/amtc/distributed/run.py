@@ -444,7 +444,9 @@ def fly_distributed(
     if auth is True:
         sec = write_auth_file(work / "auth.txt")
     elif auth:
-        text = Path(auth).read_text(encoding="utf-8") if Path(auth).is_file() else ""
+        from amtc.inputs import read_text
+
+        text = read_text(auth, "auth", label=f"auth = {auth}") if Path(auth).exists() else ""
         first = next((ln.split(":", 1)[0] for ln in text.splitlines() if ":" in ln), None)
         if first is None:
             raise ConfigError(f"auth = {auth}: not a user/password file (lines user:password)")

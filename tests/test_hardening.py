@@ -399,12 +399,24 @@ def test_a_50_mb_mission_is_refused_before_parsing(capsys: pytest.CaptureFixture
     assert_clean(rc, err, "big.yaml", "larger than the scenario file limit")
 
 
-def test_many_commands_under_the_size_cap_are_counted(tmp_path: Path) -> None:
+def test_many_commands_are_counted() -> None:
+    from amtc.scenario import scenario_from_dict
+
     cmd = "      - hover: {duration_s: 1}\n"
-    text = HOVER_SHORT + cmd * 10_001
-    assert len(text) < MAX_BYTES["scenario"]
-    with pytest.raises(ScenarioError, match=r"more than 10000 commands"):
+    text = HOVER_SHORT + cmd * 5_000
+    assert len(text) > MAX_BYTES["scenario"]
+    with pytest.raises(ScenarioError, match=r"larger than the scenario file limit"):
         parse_scenario(text, source_name="many.yaml")
+    # Within the size cap, the value count stops a long mission before validation ...
+    text = HOVER_SHORT + "  - limits: {max_speed_ft_s: 15, max_accel_ft_s2: 3}\n    commands: [" + "{hold: {duration_s: 1}}, " * 5_000 + "]\n"
+    assert len(text) < MAX_BYTES["scenario"]
+    with pytest.raises(ScenarioError, match=r"more than 25000 values"):
+        parse_scenario(text, source_name="many.yaml")
+    # ... and a mapping built in Python is held to the command count.
+    data = scenario_data()
+    data["sections"][0]["commands"] += [{"hold": {"duration_s": 1.0}}] * 5_000
+    with pytest.raises(ScenarioError, match=r"sections = 5003 commands: more than 5000 commands"):
+        scenario_from_dict(data, source_name="many.yaml")
 
 
 def test_yaml_scalars_the_constructor_cannot_build() -> None:

@@ -50,21 +50,22 @@ __all__ = [
 ]
 
 #: Size cap per kind of file, bytes. A scenario or re-plan is a few kB (the paper
-#: mission is 3 kB); a design file of the paper's three modes is about 0.3 MB; a run file
-#: carries the SimConfig with the design inside.
+#: mission is 3 kB); a design file of the paper's three modes is 1.4 MB; a run file
+#: carries the SimConfig with the design inside. Each cap keeps the worst case of
+#: reading, parsing and validating well inside the issue's 5 s (docs/hardening.md).
 MAX_BYTES: dict[str, int] = {
-    "scenario": 1 << 20,
-    "replan": 1 << 20,
+    "scenario": 128 << 10,
+    "replan": 128 << 10,
     "vehicle": 256 << 10,
-    "design": 16 << 20,
+    "design": 8 << 20,
     "run": 32 << 20,
     "auth": 64 << 10,
 }
 #: Deepest nesting of mappings and lists (a scenario needs 7).
 MAX_DEPTH = 32
-#: Most values (scalars, mappings and lists) in one YAML or JSON document. A design file
-#: of the paper's modes holds about 40 000 numbers.
-MAX_NODES: dict[str, int] = {"scenario": 200_000, "replan": 200_000, "design": 4_000_000, "run": 8_000_000}
+#: Most values (scalars, mappings and lists) in one YAML or JSON document. The paper
+#: mission holds about 400; a design file of the paper's modes about 42 000 numbers.
+MAX_NODES: dict[str, int] = {"scenario": 25_000, "replan": 25_000, "design": 1_000_000, "run": 2_000_000}
 #: Longest value text in an error message.
 SHORT_CHARS = 60
 
@@ -237,36 +238,13 @@ class _Refused(Exception):
         self.line = mark.line + 1 if mark is not None else None
 
 
-class LimitedLoader(yaml.SafeLoader):
-    """A safe YAML loader with limits: no anchors or aliases, bounded depth and node
-    count, and no key given twice in one mapping."""
+_Base: Any = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml when PyYAML has it
 
-    max_depth = MAX_DEPTH
-    max_nodes = 200_000
 
-    def __init__(self, stream: Any) -> None:
-        super().__init__(stream)
-        self._depth = 0
-        self._nodes = 0
-
-    def compose_node(self, parent: Any, index: Any) -> Any:
-        event = self.peek_event()
-        if isinstance(event, yaml.AliasEvent):
-            raise _Refused(f"YAML alias *{short(event.anchor, 20)}: anchors and aliases are not accepted",
-                           event.start_mark)
-        if getattr(event, "anchor", None) is not None:
-            raise _Refused(f"YAML anchor &{short(event.anchor, 20)}: anchors and aliases are not accepted",
-                           event.start_mark)
-        self._nodes += 1
-        if self._nodes > self.max_nodes:
-            raise _Refused(f"more than {self.max_nodes} values", event.start_mark)
-        self._depth += 1
-        try:
-            if self._depth > self.max_depth:
-                raise _Refused(f"nested deeper than {self.max_depth} levels", event.start_mark)
-            return super().compose_node(parent, index)
-        finally:
-            self._depth -= 1
+class LimitedLoader(_Base):  # type: ignore[misc, valid-type]
+    """The safe YAML loader (libyaml's when available) that refuses a key given twice in
+    one mapping or a key that is not a plain value. Use it through :func:`parse_yaml`,
+    which first checks the event stream for anchors, aliases, depth and counts."""
 
     def construct_mapping(self, node: Any, deep: bool = False) -> Any:
         if isinstance(node, yaml.MappingNode):
@@ -288,8 +266,33 @@ LimitedLoader.add_constructor(
 )
 
 
+def _scan_events(text: str, max_nodes: int) -> None:
+    """Walk the parser's events (no composing, nothing expanded): refuse an anchor or an
+    alias, nesting deeper than :data:`MAX_DEPTH`, more than ``max_nodes`` values."""
+    depth = 0
+    nodes = 0
+    for event in yaml.parse(text, Loader=_Base):
+        if isinstance(event, yaml.AliasEvent):
+            raise _Refused(f"YAML alias *{short(event.anchor, 20)}: anchors and aliases are not accepted",
+                           event.start_mark)
+        if isinstance(event, yaml.NodeEvent):
+            if event.anchor is not None:
+                raise _Refused(f"YAML anchor &{short(event.anchor, 20)}: anchors and aliases are not accepted",
+                               event.start_mark)
+            nodes += 1
+            if nodes > max_nodes:
+                raise _Refused(f"more than {max_nodes} values", event.start_mark)
+            if isinstance(event, yaml.CollectionStartEvent):
+                depth += 1
+                if depth > MAX_DEPTH:
+                    raise _Refused(f"nested deeper than {MAX_DEPTH} levels", event.start_mark)
+        elif isinstance(event, yaml.CollectionEndEvent):
+            depth -= 1
+
+
 def parse_yaml(text: str, *, name: str, kind: str = "scenario") -> Any:
-    """Parse YAML text with :class:`LimitedLoader`.
+    """Parse YAML text with limits: the event stream is checked first (no anchors or
+    aliases, depth, counts), then the document is built by :class:`LimitedLoader`.
 
     Raises
     ------
@@ -297,26 +300,21 @@ def parse_yaml(text: str, *, name: str, kind: str = "scenario") -> Any:
         Syntax error, an anchor or alias, too deep, too many values, a duplicate or
         unhashable key, or a scalar the safe constructor cannot build (naming the line).
     """
-    loader: LimitedLoader | None = None
     try:
-        loader = LimitedLoader(text)  # the reader checks the characters here
-        loader.max_nodes = MAX_NODES.get(kind, 200_000)
-        return loader.get_single_data()
+        _scan_events(text, MAX_NODES.get(kind, 100_000))
+        return yaml.load(text, Loader=LimitedLoader)  # noqa: S506 — a safe loader
     except _Refused as exc:
         raise InputError(name, "", "", exc.reason, line=exc.line) from None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line = mark.line + 1 if mark is not None else None
         problem = exc.problem or exc.context or "YAML error"
-        raise InputError(name, "", "", f"YAML syntax error: {problem}", line=line) from None
+        raise InputError(name, "", "", f"YAML syntax error: {one_line(problem, 160)}", line=line) from None
     except yaml.YAMLError as exc:
         raise InputError(name, "", "", f"YAML error: {one_line(str(exc), 120)}") from None
     except (ValueError, TypeError, OverflowError, RecursionError) as exc:
         # A scalar the constructor cannot build (an integer of 5000 digits, a date 2001-13-45).
         raise InputError(name, "", "", f"invalid value ({one_line(str(exc), 120)})") from None
-    finally:
-        if loader is not None:
-            loader.dispose()
 
 
 # ---------------------------------------------------------------- JSON
@@ -349,22 +347,36 @@ def parse_json(text: str, *, name: str, kind: str = "design") -> Any:
 
 def check_tree(doc: Any, *, name: str, max_nodes: int, max_depth: int = MAX_DEPTH) -> None:
     """Walk a parsed document without recursion; refuse a too deep or too large one and a
-    non-finite float (TOML's ``nan``/``inf``)."""
+    non-finite float (JSON's ``1e999``, TOML's ``nan``/``inf``). Scalars are checked in
+    one pass per container, only containers are pushed."""
     stack: list[tuple[Any, int, str]] = [(doc, 1, "")]
-    nodes = 0
+    nodes = 1
+    finite = math.isfinite
     while stack:
         v, depth, path = stack.pop()
-        nodes += 1
-        if nodes > max_nodes:
-            raise InputError(name, "", "", f"more than {max_nodes} values")
         if depth > max_depth:
             raise InputError(name, path, "", f"nested deeper than {max_depth} levels")
         if isinstance(v, dict):
-            stack.extend((item, depth + 1, f"{path}.{k}" if path else str(k)) for k, item in v.items())
+            items: Any = v.items()
+            nodes += len(v)
+            label = lambda k: f"{path}.{k}" if path else str(k)  # noqa: E731
         elif isinstance(v, list):
-            stack.extend((item, depth + 1, f"{path}[{i}]") for i, item in enumerate(v))
-        elif isinstance(v, float) and not math.isfinite(v):
-            raise InputError(name, path, short(v), "must be a finite number")
+            items = enumerate(v)
+            nodes += len(v)
+            label = lambda i: f"{path}[{i}]"  # noqa: E731
+        else:
+            if isinstance(v, float) and not finite(v):
+                raise InputError(name, path, short(v), "must be a finite number")
+            continue
+        if nodes > max_nodes:
+            raise InputError(name, "", "", f"more than {max_nodes} values")
+        for k, item in items:
+            t = type(item)
+            if t is float:
+                if not finite(item):
+                    raise InputError(name, label(k), short(item), "must be a finite number")
+            elif t is dict or t is list:
+                stack.append((item, depth + 1, label(k)))
 
 
 # ---------------------------------------------------------------- TOML

@@ -30,9 +30,9 @@ if TYPE_CHECKING:
 __all__ = ["MAX_COMMANDS", "MAX_EVENTS", "check_scenario", "envelope_warnings", "vehicle_range"]
 
 #: Most commands in a scenario (sections and re-plans together).
-MAX_COMMANDS = 10_000
+MAX_COMMANDS = 5_000
 #: Most events in a scenario.
-MAX_EVENTS = 10_000
+MAX_EVENTS = 5_000
 #: A commanded speed this far above the fastest mode's trim speed is warned about, ft/s.
 ENVELOPE_MARGIN_FT_S = 5.0
 

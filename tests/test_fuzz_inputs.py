@@ -8,7 +8,8 @@ hang or a crash.
 
 Example counts are bounded for ``make test`` (hypothesis profile ``amtc-bounded``); the
 long run is ``AMTC_FUZZ=1 .venv/bin/python -m pytest tests/test_fuzz_inputs.py``
-(profile ``amtc-fuzz``: thousands of examples and the issue's 5 s deadline per input).
+(profile ``amtc-fuzz``: 2000 examples per test, or ``AMTC_FUZZ_EXAMPLES``, and the
+issue's 5 s deadline per input).
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ settings.register_profile(
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
 )
 settings.register_profile(
-    "amtc-fuzz", max_examples=2000, deadline=5000, database=None,
+    "amtc-fuzz", max_examples=int(os.environ.get("AMTC_FUZZ_EXAMPLES", "2000")), deadline=5000, database=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
 )
 PROFILE = "amtc-fuzz" if os.environ.get("AMTC_FUZZ") else "amtc-bounded"

@@ -41,11 +41,10 @@ def trim(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Trim the helicopter in steady flight and print the trim state and actuators."""
-    from amtc import design
-
     opt.number("--speed", speed, lo=0.0, hi=500.0)
     opt.number("--heading", heading, lo=-360.0, hi=360.0)
     opt.number("--climb", climb, lo=-50.0, hi=50.0)
+    from amtc import design
 
     try:
         tr = design.trim(speed, heading_deg=heading, climb_ft_s=climb, vehicle=vehicle)
@@ -80,11 +79,10 @@ def linearize(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Linearize about the trim at a speed: continuous A, B and the eigenvalues of A."""
-    from amtc import design
-
     opt.number("--speed", speed, lo=0.0, hi=500.0)
     opt.number("--heading", heading, lo=-360.0, hi=360.0)
     opt.number("--dt", dt, lo=0.0, hi=1.0, lo_open=True)
+    from amtc import design
 
     try:
         tr = design.trim(speed, heading_deg=heading, vehicle=vehicle)
@@ -129,8 +127,6 @@ def hold(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Fly the nonlinear plant under one speed's local LQR from a perturbed start."""
-    from amtc.design import hold as hold_mod
-
     opt.number("--speed", speed, lo=0.0, hi=500.0)
     opt.number("--seconds", seconds, lo=0.0, hi=3600.0, lo_open=True)
     opt.number("--heading", heading, lo=-360.0, hi=360.0)
@@ -138,6 +134,7 @@ def hold(
     opt.number("--heading-error-deg", heading_error_deg, lo=-180.0, hi=180.0)
     opt.number("--speed-error-ft-s", speed_error_ft_s, lo=-100.0, hi=100.0)
     opt.number("--dt", dt, lo=0.0, hi=0.1, lo_open=True)
+    from amtc.design import hold as hold_mod
 
     try:
         res = hold_mod.fly_hold(

@@ -24,7 +24,7 @@ from amtc.cli import app
 from amtc.cli.options import run
 from amtc.errors import ConfigError
 from amtc.inputs import MAX_BYTES, InputError, parse_json, parse_yaml, short
-from amtc.scenario import ScenarioError, load_scenario, parse_scenario
+from amtc.scenario import ScenarioError, load_replan, load_scenario, parse_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "python" / "amtc" / "scenario" / "builtin"
 HOVER_SHORT = (SCENARIOS / "hover-short.yaml").read_text()
@@ -467,3 +467,18 @@ def test_absurd_bus_values_are_dropped_counted_and_logged() -> None:
 
 def test_python_version_is_supported() -> None:
     assert sys.version_info >= (3, 11)
+
+
+def test_found_by_fuzzing_a_null_command_and_a_long_core_message(tmp_path: Path) -> None:
+    from amtc import design
+
+    r = tmp_path / "r.yaml"
+    r.write_text("how: append\nsections:\n  - limits: {max_speed_ft_s: 10, max_accel_ft_s2: 2}\n    commands:\n      - goto: null\n")
+    with pytest.raises(ScenarioError, match=r"sections\[0\]\.commands\[0\].*parameters are missing"):
+        load_replan(r)
+    v = tmp_path / "v.toml"
+    v.write_text(_core.Helicopter.builtin("rmax").to_toml() + "\n[extra]\n" + "".join(f"k{i} = {10.0 ** 300}\n" for i in range(40)))
+    with pytest.raises(ConfigError) as info:
+        design.load_vehicle(str(v))
+    assert str(v) in str(info.value) and "\n" not in str(info.value) and len(str(info.value)) <= 400
+

@@ -22,7 +22,10 @@ pyo3::import_exception!(amtc.errors, SolverError);
 
 fn to_py_err(e: AmtcError) -> PyErr {
     // One line (a serde or toml message can span several), as every amtc error is.
-    let msg = e.to_string().split_whitespace().collect::<Vec<_>>().join(" ");
+    let mut msg = e.to_string().split_whitespace().collect::<Vec<_>>().join(" ");
+    if msg.chars().count() > 400 {
+        msg = msg.chars().take(397).collect::<String>() + "...";
+    }
     match &e {
         AmtcError::Config { .. } => ConfigError::new_err(msg),
         AmtcError::Infeasible(_) => InfeasibleError::new_err(msg),

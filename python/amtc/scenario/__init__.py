@@ -316,6 +316,12 @@ class Command(_Model):
             )
         return data
 
+    @model_validator(mode="after")
+    def _has_body(self) -> Command:
+        if all(getattr(self, k) is None for k in _COMMAND_KINDS):
+            raise ValueError("the command's parameters are missing (null)")
+        return self
+
     @property
     def kind(self) -> str:
         """The command's name (``hover``, ``goto``, ``hold`` or ``goto_hover``)."""

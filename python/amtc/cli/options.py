@@ -108,6 +108,15 @@ def _is_special(p: Path) -> bool:
     )
 
 
+#: System directories no output goes into (running as root would otherwise allow it).
+_SYSTEM_ROOTS = ("/etc", "/usr", "/bin", "/sbin", "/boot", "/lib", "/lib64", "/lib32")
+
+
+def _is_system(p: Path) -> bool:
+    real = os.path.realpath(p)
+    return real == "/" or any(real == r or real.startswith(r + "/") for r in _SYSTEM_ROOTS)
+
+
 def _writable_ancestor(option: str, p: Path) -> None:
     a = p.absolute()
     while not a.exists():
@@ -135,6 +144,8 @@ def output_dir(option: str, path: Path | str | None) -> None:
     p = Path(path)
     if _is_special(p):
         raise OptionError(option, str(p), "is on a special file system (/proc, /sys, /dev), not an output directory")
+    if _is_system(p):
+        raise OptionError(option, str(p), "is the root or a system directory, not an output directory")
     if p.exists() and not p.is_dir():
         raise OptionError(option, str(p), "exists and is not a directory")
     _writable_ancestor(option, p)
@@ -157,6 +168,8 @@ def output_file(option: str, path: Path | str | None, *, replaces: str | None = 
     p = Path(path)
     if _is_special(p):
         raise OptionError(option, str(p), "is on a special file system (/proc, /sys, /dev), not an output file")
+    if _is_system(p):
+        raise OptionError(option, str(p), "is the root or in a system directory, not an output file")
     if p.exists() and not p.is_file():
         raise OptionError(option, str(p), "exists and is not a regular file")
     if str(path).endswith(("/", os.sep)):

@@ -21,10 +21,15 @@ pyo3::import_exception!(amtc.errors, InfeasibleError);
 pyo3::import_exception!(amtc.errors, SolverError);
 
 fn to_py_err(e: AmtcError) -> PyErr {
+    // One line (a serde or toml message can span several), as every amtc error is.
+    let mut msg = e.to_string().split_whitespace().collect::<Vec<_>>().join(" ");
+    if msg.chars().count() > 400 {
+        msg = msg.chars().take(397).collect::<String>() + "...";
+    }
     match &e {
-        AmtcError::Config { .. } => ConfigError::new_err(e.to_string()),
-        AmtcError::Infeasible(_) => InfeasibleError::new_err(e.to_string()),
-        AmtcError::Solver(_) => SolverError::new_err(e.to_string()),
+        AmtcError::Config { .. } => ConfigError::new_err(msg),
+        AmtcError::Infeasible(_) => InfeasibleError::new_err(msg),
+        AmtcError::Solver(_) => SolverError::new_err(msg),
     }
 }
 
@@ -326,6 +331,28 @@ fn builtin_vehicles() -> Vec<&'static str> {
     VehicleParams::BUILTINS.to_vec()
 }
 
+/// The validated range of a vehicle (its file's `[validated_range]` table, or the
+/// defaults): `{max_steady_wind_ft_s, max_turbulence_ft_s, min_weight_lb, max_weight_lb}`.
+/// `toml_text` None: the built-in vehicle `name`.
+#[pyfunction]
+#[pyo3(signature = (name, toml_text=None))]
+fn validated_range(name: &str, toml_text: Option<&str>) -> PyResult<std::collections::BTreeMap<&'static str, f64>> {
+    use amtc_core::plant::validated_range::ValidatedRange;
+    let r = match toml_text {
+        Some(t) => ValidatedRange::from_toml_str(t, name),
+        None => ValidatedRange::builtin(name),
+    }
+    .map_err(to_py_err)?;
+    Ok([
+        ("max_steady_wind_ft_s", r.max_steady_wind_ft_s),
+        ("max_turbulence_ft_s", r.max_turbulence_ft_s),
+        ("min_weight_lb", r.min_weight_lb),
+        ("max_weight_lb", r.max_weight_lb),
+    ]
+    .into_iter()
+    .collect())
+}
+
 /// Wrap an angle to (−π, π].
 #[pyfunction]
 fn wrap_pi(a: f64) -> f64 {
@@ -502,6 +529,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Simulation>()?;
     m.add_class::<SimSnapshot>()?;
     m.add_function(wrap_pyfunction!(builtin_vehicles, m)?)?;
+    m.add_function(wrap_pyfunction!(validated_range, m)?)?;
     m.add_function(wrap_pyfunction!(wrap_pi, m)?)?;
     m.add_function(wrap_pyfunction!(fly_hold, m)?)?;
     m.add_function(wrap_pyfunction!(check_modes_disjoint, m)?)?;

@@ -204,7 +204,10 @@ def test_a_speed_outside_every_modes_envelope_warns_at_load() -> None:
 def test_the_cli_prints_the_warning_as_one_line(tmp_path: Path, amtc_exe: Path) -> None:
     f = tmp_path / "fast.yaml"
     f.write_text(yaml.safe_dump(fast_mission(70.0)))
-    p = subprocess.run([str(amtc_exe), "fly", str(f), "--design", str(tmp_path / "none.json"), "--quiet"],
+    # A design file made for other modes: refused after the scenario (and its warning) is read.
+    other = tmp_path / "other.json"
+    other.write_text("{}")
+    p = subprocess.run([str(amtc_exe), "fly", str(f), "--design", str(other), "--quiet"],
                        capture_output=True, text=True, check=False, timeout=120)
     lines = p.stderr.strip().splitlines()
     assert lines[0].startswith(f"amtc: warning: {f}: sections[0].commands[1].goto.speed_ft_s = 70: outside"), p.stderr

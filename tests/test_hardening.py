@@ -366,12 +366,13 @@ def scenario_from_file(tmp_path: Path, data: dict[str, Any]) -> Any:
 
 
 def test_commands_beyond_the_fastest_mode_are_warned(capsys: pytest.CaptureFixture[str]) -> None:
-    from amtc.scenario.envelope import speed_envelope_warnings
+    from amtc.scenario.envelope import ScenarioWarning, speed_envelope_warnings
 
     data = scenario_data()
     data["sections"][0]["limits"]["max_speed_ft_s"] = 72
     data["sections"][0]["commands"][1]["goto"]["speed_ft_s"] = 70
-    sc = parse_scenario(yaml.safe_dump(data), source_name="fast.yaml")
+    with pytest.warns(ScenarioWarning):
+        sc = parse_scenario(yaml.safe_dump(data), source_name="fast.yaml")
     (w,) = speed_envelope_warnings(sc)
     assert "sections[0].commands[1].goto.speed_ft_s = 70" in w and "fwd50" in w
     assert speed_envelope_warnings(load_scenario("paper")) == []

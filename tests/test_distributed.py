@@ -308,7 +308,7 @@ def test_killed_mid_level_is_restarted_and_the_mission_completes(tmp_path: Any,
     assert s["distributed"]["restarts"]["mid_level"] == 1
     killed = _kinds(ev, "mid_level (pid")
     hold = _kinds(ev, "hover hold at")
-    resumed = _kinds(ev, "resumed task=1")
+    resumed = _kinds(ev, "resumed task 1")
     assert killed and hold and resumed, [e["detail"] for e in ev]
     assert killed[0]["t_s"] < hold[0]["t_s"] < resumed[0]["t_s"]
     # While the set points were stale the controller held the vehicle near where it was.
@@ -484,7 +484,7 @@ def test_cli_commands_monitor_and_authentication_during_a_flight(tmp_path: Any, 
     # The swap took effect at the first task boundary after its acknowledgement.
     swaps = _kinds(res.events, "controller swapped to switched")
     assert len(swaps) == 1 and swaps[0]["t_s"] > from_cli[1]["t_s"], (swaps, from_cli)
-    nxt = min(e["t_s"] for e in res.events if e["detail"].startswith("TaskStarted") and e["t_s"] > from_cli[1]["t_s"])
+    nxt = min(e["t_s"] for e in res.events if e["detail"].startswith("task ") and e["detail"].endswith(" started") and e["t_s"] > from_cli[1]["t_s"])
     assert swaps[0]["t_s"] <= nxt + 0.1 and "task boundary" in swaps[0]["detail"], (swaps, nxt)
     print(f"acks at t = {[round(a['t_s'], 2) for a in from_cli]} s; swap at {swaps[0]['t_s']:.2f} s")
     assert not bus_file.exists()  # removed at the end of the flight

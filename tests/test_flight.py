@@ -102,10 +102,10 @@ def test_paper_summary_keys_and_tasks(paper_run: tuple[subprocess.CompletedProce
     # Events: every started task ended in success.
     with open(out / "events.csv", newline="") as fh:
         events = list(csv.DictReader(fh))
-    started = [e for e in events if e["detail"].startswith("TaskStarted")]
-    succeeded = [e for e in events if e["detail"].startswith("TaskSucceeded")]
+    started = [e for e in events if re.match(r"task \d+ .* started$", e["detail"])]
+    succeeded = [e for e in events if re.fullmatch(r"task \d+ succeeded", e["detail"])]
     assert len(started) == len(succeeded) == t["total"]
-    assert not [e for e in events if e["detail"].startswith("TaskFailed")]
+    assert not [e for e in events if re.match(r"task \d+ (failed|preempted)", e["detail"])]
 
 
 def test_paper_log_follows_plan_and_rms_recomputes(paper_run: tuple[subprocess.CompletedProcess[str], Path]) -> None:
@@ -268,10 +268,10 @@ def fly_replan(design_result: flight.Design, how: str | None, at_s: float = 0.0)
 
 
 def started(res: flight.FlightResult) -> list[tuple[float, int, np.ndarray]]:
-    """(time, task id, target) of each TaskStarted event."""
+    """(time, task id, target) of each "task N ... started" event."""
     out = []
     for e in res.events:
-        m = re.match(r"TaskStarted task=(\d+) .* to \[([^\]]+)\] ft", e["detail"])
+        m = re.match(r"task (\d+) .*?\(([^)]+)\) ft.* started$", e["detail"])
         if m:
             out.append((e["t_s"], int(m.group(1)), np.array([float(v) for v in m.group(2).split(",")])))
     return out
@@ -298,7 +298,7 @@ def first_divergence_s(a: flight.FlightResult, b: flight.FlightResult) -> float:
 def test_replan_append_runs_after_the_queue(short_design: flight.Design, baseline: flight.FlightResult) -> None:
     res = fly_replan(short_design, "append", at_s=2.0)
     assert res.completed
-    assert details(res, "Replanned { how: Append }")
+    assert details(res, "re-planned (append)")
     st = started(res)
     base_st = started(baseline)
     # The original tasks run unchanged, then the new ones.
@@ -330,7 +330,7 @@ def test_replan_replace_now_turns_at_once(short_design: flight.Design, baseline:
     at = 10.0  # mid-way through the goto to the old waypoint, flying north at ~10 ft/s
     res = fly_replan(short_design, "replace_now", at_s=at)
     log = res.log
-    pre = details(res, "TaskFailed { reason: Preempted }")
+    pre = details(res, "task 1 preempted")
     assert len(pre) == 1 and pre[0]["task_id"] == 1 and pre[0]["t_s"] == pytest.approx(at, abs=0.1)
     assert res.summary["tasks"]["failed"] == 0 and res.summary["tasks"]["preempted"] == 1
     st = [s for s in started(res) if s[0] >= at - 1e-9]
@@ -358,12 +358,12 @@ def test_replan_replace_now_turns_at_once(short_design: flight.Design, baseline:
 
 def test_replan_clear_queued_tasks_never_start(short_design: flight.Design, baseline: flight.FlightResult) -> None:
     res = fly_replan(short_design, "clear", at_s=2.0)
-    assert details(res, "Replanned { how: Clear }")
+    assert details(res, "re-planned (clear)")
     st = started(res)
     assert [s[1] for s in st] == [0]  # only the running hover
     assert set(np.unique(res.log.task_id)) <= {0, -1}
     assert res.summary["tasks"] == {"total": 1, "succeeded": 1, "failed": 0, "preempted": 0}
     # The running hover finished at its planned time; the vehicle never left the spot.
-    end = details(res, "TaskSucceeded task=0")
+    end = details(res, "task 0 succeeded")
     assert end and end[0]["t_s"] == pytest.approx(started(baseline)[1][0])
     assert np.max(np.linalg.norm(res.log.x[:, 0:3] - np.array([0.0, 0.0, -50.0]), axis=1)) < 1.0

@@ -84,7 +84,7 @@ def test_controller_swap_event_happens_at_the_next_task_boundary(short_design) -
     assert len(req) == 1 and req[0]["t_s"] == pytest.approx(5.0, abs=0.021)
     assert len(done) == 1
     # The swap waits for the boundary: the first task (a 20 s hover) ends after 5 s.
-    starts = [e["t_s"] for e in r.events if e["detail"].startswith("TaskStarted")]
+    starts = [e["t_s"] for e in r.events if e["detail"].startswith("task ") and e["detail"].endswith(" started")]
     t_swap = done[0]["t_s"]
     assert any(abs(t_swap - s) <= 0.05 for s in starts[1:]), (t_swap, starts)
     # Before the swap the switched controller ran the forward modes; after it, hover-lqr

@@ -25,6 +25,7 @@ pub mod adaptation;
 pub mod angles;
 pub mod control;
 pub mod error;
+pub mod event_text;
 pub mod flight;
 pub mod learning;
 pub mod mission;

@@ -152,7 +152,7 @@ def scenarios() -> None:
 
 def _fly_with_progress(
     scenario: str, *, out: Path, controller: Optional[str], seed: Optional[int], quiet: bool, design: Optional[Path] = None,
-    adapt: Optional[bool] = None, plant_adapt: Optional[bool] = None,
+    adapt: Optional[bool] = None, plant_adapt: Optional[bool] = None, log_format: str = "both", on_advance=None,
 ):
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -161,7 +161,8 @@ def _fly_with_progress(
 
     sc = load_scenario(scenario)
     if quiet:
-        return fly_fn(sc, controller=controller, seed=seed, out_dir=out, design_path=design, adapt=adapt, plant_adapt=plant_adapt)
+        return fly_fn(sc, controller=controller, seed=seed, out_dir=out, design_path=design, adapt=adapt, plant_adapt=plant_adapt,
+                      log_format=log_format, on_advance=on_advance)
     with Progress(
         TextColumn("[bold]flying[/] {task.description}"),
         BarColumn(),
@@ -177,7 +178,7 @@ def _fly_with_progress(
             bar.update(task, completed=t)
 
         res = fly_fn(sc, controller=controller, seed=seed, out_dir=out, progress=cb, design_path=design,
-                     adapt=adapt, plant_adapt=plant_adapt)
+                     adapt=adapt, plant_adapt=plant_adapt, log_format=log_format, on_advance=on_advance)
         bar.update(task, completed=duration_limit_s(sc))
     return res
 
@@ -189,6 +190,7 @@ def _summary_line(s: dict) -> str:
         f"tasks {s['tasks']['succeeded']}/{s['tasks']['total']} succeeded; "
         f"position error rms {pe['rms']:.2f} ft, max {pe['max']:.2f} ft; "
         f"flight {s['flight_time_s']:.1f} s in {s['wall_time_s']:.1f} s wall"
+        + (f"; reason: {s['reason']}" if s.get("reason") else "")
     )
 
 
@@ -206,13 +208,23 @@ def fly(
     quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
     adapt: Optional[bool] = typer.Option(None, "--adapt/--no-adapt", help="Control adaptation on/off at the start (amtc; default: the scenario's)."),
     plant_adapt: Optional[bool] = typer.Option(None, "--plant-adapt/--no-plant-adapt", help="Plant adaptation on/off at the start (amtc; default: the scenario's)."),
+    log_format: str = typer.Option("both", "--log", help="Flight log format: csv, mcap (Foxglove) or both."),
+    mavlink: Optional[str] = typer.Option(None, "--mavlink", help="Stream MAVLink 2 telemetry live, e.g. udpout:127.0.0.1:14550 (QGroundControl); paced by --speed-up."),
+    realtime: bool = typer.Option(False, "--realtime", help="With --mavlink: pace the flight to the wall clock (--speed-up 1)."),
+    home: Optional[str] = typer.Option(None, "--home", help="Geodetic home LAT,LON,ALT_FT of the NED origin for --mavlink (default: the scenario's home, else Georgia Tech)."),
 ) -> None:
-    """Fly a scenario in simulation; write log.csv, events.csv, summary.json and report.html.
+    """Fly a scenario (YAML, built-in name, or a QGroundControl .plan / QGC WPL file) in simulation;
+    write log.csv, log.mcap, events.csv, summary.json and report.html.
 
     Exit status 0 when the flight completed, 1 when it failed (outputs still written),
     2 for a bad scenario or option.
     """
     try:
+        from amtc.cli_interop import check_log_format, mavlink_stream
+
+        check_log_format(log_format)
+        stream = mavlink_stream(scenario, mavlink, realtime=realtime, speed_up=speed_up, home=home,
+                                distributed=distributed)
         if distributed:
             if not (speed_up > 0 and speed_up <= 100):
                 raise ConfigError(f"--speed-up = {speed_up}: must be in (0, 100]")
@@ -225,11 +237,16 @@ def fly(
                 sc, controller=controller, seed=seed, out_dir=out, speed_up=speed_up, report=True,
                 design_result=get_design(sc, design_path=design),
                 auth=None if auth is None else (True if auth == "1" else auth),
-                tls=None if tls is None else (True if tls == "1" else tls),
+                tls=None if tls is None else (True if tls == "1" else tls), log_format=log_format,
             )
         else:
-            res = _fly_with_progress(scenario, out=out, controller=controller, seed=seed, quiet=quiet, design=design,
-                                     adapt=adapt, plant_adapt=plant_adapt)
+            try:
+                res = _fly_with_progress(scenario, out=out, controller=controller, seed=seed, quiet=quiet or stream is not None,
+                                         design=design, adapt=adapt, plant_adapt=plant_adapt, log_format=log_format,
+                                         on_advance=None if stream is None else stream.feed)
+            finally:
+                if stream is not None:
+                    stream.close()
     except AmtcError as exc:
         _fail(exc, 2)
     typer.echo(_summary_line(res.summary))
@@ -344,6 +361,10 @@ def demo(out: Path = typer.Option(Path("out"), "--out", help="Output directory."
 from amtc.cli.bus import register as _register_bus  # noqa: E402
 
 _register_bus(app)
+# QGroundControl missions (`amtc import`).
+from amtc.cli_interop import register as _register_interop  # noqa: E402
+
+_register_interop(app)
 
 
 def main() -> None:  # pragma: no cover - console entry point

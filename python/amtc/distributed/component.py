@@ -353,8 +353,8 @@ class ComponentProcess:
             if "replan rejected" in e["detail"]:
                 self._ack(c, False, f"refused by the planner: {e['detail'].split(': ', 1)[-1]}")
                 return
-        applied = [e["detail"] for e in new_events if e["detail"].startswith("Replanned")]
-        self._ack(c, True, f"applied at t = {t:.3f} s" + (f": {applied[0].split('task=- ', 1)[-1]}" if applied else ""))
+        applied = [e["detail"] for e in new_events if e["detail"].startswith("re-planned")]
+        self._ack(c, True, f"applied at t = {t:.3f} s" + (f": {applied[0].split(': ', 1)[-1]}" if applied else ""))
 
     def _apply_command(self, cmd: str | None, c: dict[str, Any]) -> tuple[bool, str]:
         from amtc import _core
@@ -483,7 +483,7 @@ class ComponentProcess:
             sp = wire.build(Kind.SETPOINT, x_d=np.asarray(h.output("setpoint")), task_id=task_id)
             if self.k0 > 0 and not self._resumed and task_id >= 0:
                 self._resumed = True
-                self.event("reconfig", f"resumed task={int(task_id)} from the actual state; the progress "
+                self.event("reconfig", f"resumed task {int(task_id)} from the actual state; the progress "
                            "along its path before the restart is lost", t_s=t)
             b.publish(Kind.SETPOINT, t, sp)
             b.publish(Kind.TASK_STATUS, t, self._seq_offset(Kind.TASK_STATUS, np.asarray(h.output("task_status"))))

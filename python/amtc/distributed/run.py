@@ -375,6 +375,7 @@ def fly_distributed(
     auth: bool | str | Path | None = None,
     tls: bool | str | Path | None = None,
     bus_file: str | Path | None | bool = True,
+    log_format: str = "both",
 ) -> flight.FlightResult:
     """Fly a scenario with one process per component over Zenoh (loopback) and write the
     same outputs as :func:`amtc.flight.fly`.
@@ -586,5 +587,5 @@ def _fly(sc: Any, dsg: flight.Design, cfg: dict[str, Any], ctrl: str, *, work: P
         "latency_state_to_command_ms": {"p50": _percentile_ms(lat, 50), "p99": _percentile_ms(lat, 99),
                                         "max": _percentile_ms(lat, 100), "samples": len(lat)},
     }
-    written = flight.write_outputs(out, sc, dsg, log, summary, events, report=report)
+    written = flight.write_outputs(out, sc, dsg, log, summary, events, report=report, log_format=log_format)
     return flight.FlightResult(summary=summary, log=log, events=events, out_dir=written)

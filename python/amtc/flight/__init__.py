@@ -51,6 +51,8 @@ APM_SEED = 7
 #: neither control nor plant adaptation; ``amtc:no-plant-adapt``: control adaptation on a
 #: fixed plant model).
 CONTROLLER_SUFFIXES = ("no-adapt", "no-plant-adapt")
+#: What ``amtc fly --log`` writes: the CSV, the MCAP file, or both.
+LOG_FORMATS = ("csv", "mcap", "both")
 
 
 @dataclass(frozen=True)
@@ -438,14 +440,22 @@ class FlightResult:
         return bool(self.summary["completed"])
 
 
-_TASK_RE = re.compile(r"task=(\d+)")
+#: The task an event sentence is about: ``task 3 ...`` (older texts: ``task=3``).
+_TASK_RE = re.compile(r"\btask[= ](\d+)\b")
+
+
+def event_time_s(t_s: float) -> float:
+    """An event time rounded to the plant step (``110.46``, not ``110.46000000000001``)."""
+    steps = round(float(t_s) / PLANT_STEP_S)
+    return round(steps * PLANT_STEP_S, 6)
 
 
 def _events(raw: list[tuple[float, str, str, str]]) -> list[dict[str, Any]]:
     out = []
     for t, source, kind, msg in raw:
         m = _TASK_RE.search(msg)
-        out.append({"t_s": t, "source": source, "kind": kind.lower(), "task_id": int(m.group(1)) if m else None, "detail": msg})
+        out.append({"t_s": event_time_s(t), "source": source, "kind": kind.lower(),
+                    "task_id": int(m.group(1)) if m else None, "detail": msg})
     return out
 
 
@@ -489,6 +499,8 @@ def fly(
     design_path: str | Path | None = None,
     adapt: bool | None = None,
     plant_adapt: bool | None = None,
+    log_format: str = "both",
+    on_advance: Callable[[Any], None] | None = None,
 ) -> FlightResult:
     """Fly a scenario and (with ``out_dir``) write log, events, summary and report.
 
@@ -513,6 +525,11 @@ def fly(
     adapt, plant_adapt
         Switch control / plant adaptation on or off at the start (None: as the scenario
         says; a controller suffix wins).
+    log_format
+        ``csv``, ``mcap`` or ``both`` (see :func:`write_outputs`).
+    on_advance
+        Called with the native simulation after each advance (e.g.
+        :meth:`amtc.mavlink.MavlinkStream.feed`, which streams and paces the flight).
 
     Raises
     ------
@@ -526,6 +543,8 @@ def fly(
     plant_adapt = p_on if p_on is not None else plant_adapt
     if c_on is False:
         plant_adapt = False
+    if log_format not in LOG_FORMATS:
+        raise ConfigError(f"--log = {log_format!r}: one of {', '.join(LOG_FORMATS)}")
     dsg = design_result or get_design(sc, design_path=design_path)
     cfg = sim_config(sc, dsg, controller=ctrl, seed=seed, adapt=adapt, plant_adapt=plant_adapt)
     wall0 = time.perf_counter()
@@ -537,6 +556,8 @@ def fly(
     while not done:
         t += chunk
         done = sim.advance_to(t)
+        if on_advance is not None:
+            on_advance(sim)
         if progress is not None:
             progress(min(sim.time_s, total), total)
     wall = time.perf_counter() - wall0
@@ -557,7 +578,7 @@ def fly(
         wall_time_s=wall,
         adaptation=_adaptation_summary(sim, log, events),
     )
-    out = write_outputs(out_dir, sc, dsg, log, summary, events, report=report)
+    out = write_outputs(out_dir, sc, dsg, log, summary, events, report=report, log_format=log_format)
     return FlightResult(summary=summary, log=log, events=events, out_dir=out)
 
 
@@ -610,7 +631,59 @@ def flight_summary(
     summary["longest_saturation_s"] = sustained
     summary["transition_position_error_ft"] = transition_position_error(log)
     summary["adaptation"] = adaptation
+    summary["reason"] = None if completed else non_completion_reason(
+        sc, log, events, counts=counts, mission_done=mission_done, fault=fault,
+        geofence_violated=geofence_violated)
     return summary
+
+
+def non_completion_reason(
+    sc: Scenario,
+    log: FlightLog,
+    events: list[dict[str, Any]],
+    *,
+    counts: dict[str, int],
+    mission_done: bool,
+    fault: str | None,
+    geofence_violated: bool,
+) -> str:
+    """Why a flight did not complete, in one line: each cause that applies (a fault, the
+    geofence, every failed task with its reason, a sustained saturation with the actuator,
+    its start and length, the duration limit with the task that was running), joined
+    by ``; ``. The texts come from the core's event sentences and from the log."""
+    from amtc.metrics import ACTUATOR_NAMES
+
+    parts: list[str] = []
+    if fault is not None:
+        parts.append(fault)
+    if geofence_violated:
+        fence = [e for e in events if e["detail"].startswith("geofence:")]
+        parts.append(f"left the geofence at t = {fence[0]['t_s']:g} s ({fence[0]['detail'][10:]})" if fence
+                     else "left the geofence")
+    failed = [e for e in events if re.match(r"task \d+ failed:", e["detail"])]
+    for e in failed[:3]:
+        parts.append(f"{e['detail']} (t = {e['t_s']:g} s)")
+    if len(failed) > 3:
+        parts.append(f"{len(failed) - 3} more tasks failed")
+    dt = sc.dt_s
+    for i, name in enumerate(ACTUATOR_NAMES):
+        best, start, run = 0, 0, 0
+        for k, f in enumerate(log.saturated[:, i].tolist()):
+            run = run + 1 if f else 0
+            if run > best:
+                best, start = run, k - run + 1
+        if best * dt > SUSTAINED_SATURATION_S:
+            parts.append(f"{name} held at a position limit for {best * dt:.2f} s from t = {log.t_s[start]:.2f} s "
+                         f"(more than {SUSTAINED_SATURATION_S:g} s)")
+    if not mission_done and fault is None:
+        running = int(log.task_id[-1]) if len(log) else -1
+        left = counts["total"] - counts["succeeded"] - counts["failed"] - counts["preempted"]
+        what = f"task {running} still running" if running >= 0 else "no task running"
+        parts.append(f"the duration limit {duration_limit_s(sc):g} s was reached with {what} and {left} tasks not done")
+    if not parts:
+        parts.append(f"{counts['total'] - counts['succeeded'] - counts['preempted']} of {counts['total']} tasks "
+                     "did not succeed")
+    return "; ".join(parts)
 
 
 def write_outputs(
@@ -622,20 +695,33 @@ def write_outputs(
     events: list[dict[str, Any]],
     *,
     report: bool,
+    log_format: str = "both",
 ) -> Path | None:
-    """Write ``log.csv``, ``events.csv``, ``summary.json`` and (with ``report``) the report
-    into ``out_dir``; the log first, so that a failure later still leaves it."""
+    """Write ``log.csv`` and/or ``log.mcap`` (``log_format``: ``csv``, ``mcap`` or
+    ``both``), ``events.csv``, ``summary.json`` and (with ``report``) the report into
+    ``out_dir``; the log first, so that a failure later still leaves it."""
     if out_dir is None:
         return None
+    if log_format not in LOG_FORMATS:
+        raise ConfigError(f"--log = {log_format!r}: one of {', '.join(LOG_FORMATS)}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    write_log_csv(log, out / "log.csv")
+    unadapted = _unadapted_alpha(log, dsg)
+    if log_format in ("csv", "both"):
+        write_log_csv(log, out / "log.csv")
+    if log_format in ("mcap", "both"):
+        from amtc.mcaplog import write_mcap_log
+
+        meta = {"scenario": sc.name, "controller": str(summary.get("controller", "")),
+                "completed": str(summary.get("completed")), "reason": str(summary.get("reason") or "")}
+        write_mcap_log(log, events, out / "log.mcap", plan_ned_ft=plan_waypoints(sc), unadapted_alpha=unadapted,
+                       metadata=meta)
     write_events_csv(events, out / "events.csv")
     write_summary_json(summary, out / "summary.json")
     if report:
         from amtc.flight.report import write_report
 
-        write_report(out, log, summary, events, plan_path=plan_waypoints(sc), unadapted_alpha=_unadapted_alpha(log, dsg))
+        write_report(out, log, summary, events, plan_path=plan_waypoints(sc), unadapted_alpha=unadapted)
     return out
 
 

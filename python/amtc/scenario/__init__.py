@@ -47,6 +47,7 @@ __all__ = [
     "Event",
     "FailurePolicy",
     "Geofence",
+    "Home",
     "GotoCommand",
     "GotoHoverCommand",
     "HoldCommand",
@@ -160,6 +161,15 @@ class Start(_Model):
     position_ned_ft: Vec3Ft
     heading_deg: HeadingDeg = 0.0
     speed_ft_s: Annotated[float, Strict(), Field(ge=0.0, le=_MAX_SPEED_FT_S)] = 0.0
+
+
+class Home(_Model):
+    """The geodetic origin of the NED frame (WGS-84; altitude above sea level, ft): what
+    MAVLink positions and geodetic waypoints (``lat_deg, lon_deg, alt_ft``) refer to."""
+
+    lat_deg: Annotated[float, Strict(), Field(ge=-90.0, le=90.0)]
+    lon_deg: Annotated[float, Strict(), Field(ge=-180.0, le=180.0)]
+    alt_ft: Annotated[float, Strict(), Field(ge=-1500.0, le=60000.0)]
 
 
 class Geofence(_Model):
@@ -444,6 +454,7 @@ class Scenario(_Model):
     controller: Annotated[str, Strict()]
     seed: Seed | None = None
     start: Start
+    home: Home | None = None
     geofence: Geofence
     wind: Wind = Wind()
     vehicle_mismatch: VehicleMismatch | None = None
@@ -720,6 +731,13 @@ def scenario_from_dict(
     """
     if not isinstance(data, dict):
         raise ScenarioError(source_name, "", _fmt(data), "a scenario is a mapping of keys")
+    from amtc.geodetic import resolve_geodetic
+
+    data, geo_errors = resolve_geodetic(data)
+    if geo_errors:
+        key, value, reason = geo_errors[0]
+        more = f" (and {len(geo_errors) - 1} more)" if len(geo_errors) > 1 else ""
+        raise ScenarioError(source_name, key, _fmt(value) if value != "" else "", reason + more)
     try:
         return Scenario.model_validate(
             data, context={"source_name": source_name, "base_dir": base_dir}
@@ -807,4 +825,8 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
     if not path.is_file():
         known = ", ".join(builtin_scenarios())
         raise ScenarioError(text_name, "", "", f"no such file, nor a built-in scenario ({known})")
+    from amtc import qgc
+
+    if qgc.is_mission_file(path):
+        return qgc.load_mission_scenario(path)
     return parse_scenario(path.read_text(encoding="utf-8"), source_name=text_name, base_dir=path.parent)

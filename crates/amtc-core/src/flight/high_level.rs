@@ -59,10 +59,9 @@ impl HighLevel {
     }
 }
 
-/// One line for a planner event: `kind task=<id> <detail>`.
+/// One sentence for a planner event (see [`crate::event_text`]).
 pub(crate) fn planner_event_text(ev: &PlannerEvent) -> String {
-    let id = ev.task_id.map(|i| i.to_string()).unwrap_or_else(|| "-".into());
-    format!("{:?} task={} {}", ev.kind, id, ev.detail)
+    crate::event_text::PlannerSentence(ev).to_string()
 }
 
 impl Component for HighLevel {

@@ -265,7 +265,12 @@ impl ComponentHost {
                 self.monitor.on_plant_step(self.graph.output_by_id(id));
             }
             if report.status.is_fault() {
-                self.fault = Some(format!("{} faulted ({:?}) at t = {:.3} s", self.name, report.status, self.graph.time_s()));
+                self.fault = Some(format!(
+                    "{} faulted ({}) at t = {:.3} s",
+                    self.name,
+                    crate::event_text::StatusText(report.status),
+                    self.graph.time_s()
+                ));
                 self.graph.push_event("host", EventKind::Fault, self.fault.clone().unwrap_or_default());
                 break;
             }

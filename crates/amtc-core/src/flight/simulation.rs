@@ -377,7 +377,11 @@ impl Simulation {
         self.collect_events();
         if report.status.is_fault() {
             let who = report.component.and_then(|c| self.graph.component_name(c)).unwrap_or("?").to_string();
-            self.fault = Some(format!("{who} faulted ({:?}) at t = {:.3} s", report.status, self.graph.time_s()));
+            self.fault = Some(format!(
+                "{who} faulted ({}) at t = {:.3} s",
+                crate::event_text::StatusText(report.status),
+                self.graph.time_s()
+            ));
             self.finished = true;
         }
         let done = self

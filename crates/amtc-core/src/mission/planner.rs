@@ -115,13 +115,13 @@ impl Geofence {
         let alt = -p.z;
         if !(alt >= self.min_altitude_ft) {
             return Some(format!(
-                "altitude {alt} ft is below the geofence min_altitude_ft {}",
+                "altitude {alt:.1} ft is below the geofence min_altitude_ft {}",
                 self.min_altitude_ft
             ));
         }
         if !(alt <= self.max_altitude_ft) {
             return Some(format!(
-                "altitude {alt} ft is above the geofence max_altitude_ft {}",
+                "altitude {alt:.1} ft is above the geofence max_altitude_ft {}",
                 self.max_altitude_ft
             ));
         }
@@ -635,6 +635,14 @@ impl TailContext {
     }
 }
 
+/// A task status in words, for the event log.
+fn status_word(status: &TaskStatus) -> &'static str {
+    match status {
+        TaskStatus::Success { .. } => "success",
+        TaskStatus::Failure { reason, .. } => reason.as_str(),
+    }
+}
+
 /// What happened, for the event log.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -933,15 +941,7 @@ impl MissionPlanner {
         self.plan.head_ctx = q.end;
         self.plan.current = Some(q);
         self.plan.counts.started += 1;
-        let detail = format!(
-            "{:?} (command {}) to [{}, {}, {}] ft at {} ft/s",
-            task.kind,
-            task.command_index,
-            task.target_pos_ned_ft.x,
-            task.target_pos_ned_ft.y,
-            task.target_pos_ned_ft.z,
-            task.target_speed_ft_s
-        );
+        let detail = crate::event_text::TaskLine(&task).to_string();
         self.log(t_s, PlannerEventKind::TaskStarted, Some(task.id), detail);
         Some(task)
     }
@@ -955,10 +955,11 @@ impl MissionPlanner {
         let Some(q) = self.plan.current.take_if(|q| q.task.id == id) else {
             let detail = match &self.plan.current {
                 Some(q) => format!(
-                    "status {status:?} ignored: task {} is outstanding",
+                    "its status ({}) was ignored: task {} is outstanding",
+                    status_word(&status),
                     q.task.id
                 ),
-                None => format!("status {status:?} ignored: no task is outstanding"),
+                None => format!("its status ({}) was ignored: no task is outstanding", status_word(&status)),
             };
             self.log(t_s, PlannerEventKind::StatusIgnored, Some(id), detail);
             return;
@@ -1081,8 +1082,11 @@ impl MissionPlanner {
                 let dropped = self.plan.queue.len();
                 self.plan.queue.clear();
                 let detail = format!(
-                    "{dropped} queued tasks dropped; hover task {} at [{}, {}, {}] ft",
-                    task.id, ctx.pos_ned_ft.x, ctx.pos_ned_ft.y, ctx.pos_ned_ft.z
+                    "{dropped} queued tasks dropped; hover task {} at ({}, {}, {}) ft",
+                    task.id,
+                    crate::event_text::Num(ctx.pos_ned_ft.x),
+                    crate::event_text::Num(ctx.pos_ned_ft.y),
+                    crate::event_text::Num(ctx.pos_ned_ft.z)
                 );
                 self.plan.queue.push_back(Queued { task, end });
                 self.log(

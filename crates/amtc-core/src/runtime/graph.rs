@@ -161,7 +161,11 @@ impl Graph {
                     time_s,
                     component: Arc::clone(&node.name),
                     kind: EventKind::StatusChange,
-                    message: Cow::Owned(format!("status {:?} -> {:?}", node.status, status)),
+                    message: Cow::Owned(format!(
+                        "status {} -> {}",
+                        crate::event_text::StatusText(node.status),
+                        crate::event_text::StatusText(status)
+                    )),
                 });
                 node.status = status;
             }

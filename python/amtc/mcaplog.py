@@ -1,0 +1,306 @@
+"""The flight log as MCAP, for Foxglove (and any MCAP reader): typed JSON channels.
+
+Written with the ``mcap`` library (the format's reference Python implementation: a
+writer and an indexed reader in one pure-Python package, no code generation).
+``foxglove-sdk`` would also write MCAP, but it encodes its built-in types as protobuf
+and pulls in a native extension; JSON-encoded messages keep every value exactly as the
+CSV's shortest-repr floats (a test reads both and compares them bit for bit), and
+Foxglove reads ``jsonschema`` channels natively.
+
+One log schema: the numeric channels are built from :data:`amtc.metrics.LOG_COLUMNS`
+(the CSV's columns); each channel is a named group of those columns, and its fields
+carry the column names. A column that no channel takes is an error at import time.
+Time stamps are flight time (0 at the start of the flight, ns). NaN, which JSON cannot
+hold, is written as ``null``.
+
+Channels (see :data:`CHANNELS`, ``docs/foxglove-layout.json`` uses them):
+
+- ``/vehicle/state`` state x (13), ``/setpoint`` set point x_d (13),
+  ``/actuators/command`` u (5), ``/actuators/saturated`` clipped at a position limit (5),
+  ``/mode`` active mode or transition label, ``/task`` running task id,
+  ``/alpha`` α (adapted, as flown) and ``alpha_unadapted`` (the design's ACM at the
+  same states), ``/adaptation/apm_error``, ``/rotor`` rotor rpm and its set point;
+- ``/vehicle/pose`` ``foxglove.PoseInFrame`` and ``/tf`` ``foxglove.FrameTransform``
+  (frame ``ned`` under an ENU ``world``, so Foxglove's 3-D panel draws z up), ``/plan``
+  ``foxglove.PosesInFrame`` (the planned waypoints, once at t = 0); positions in ft;
+- ``/task/status`` every start, success, failure and preemption of a task;
+- ``/events`` ``foxglove.Log`` with a level per event.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from amtc.errors import ConfigError
+from amtc.metrics import ACTUATOR_NAMES, LOG_COLUMNS, STATE_NAMES, FlightLog
+
+__all__ = ["CHANNELS", "DERIVED_CHANNELS", "read_mcap_log", "write_mcap_log"]
+
+#: Numeric channels: topic -> (schema name, CSV columns it carries).
+CHANNELS: dict[str, tuple[str, tuple[str, ...]]] = {
+    "/vehicle/state": ("amtc.VehicleState", STATE_NAMES),
+    "/setpoint": ("amtc.SetPoint", tuple(f"xd_{n}" for n in STATE_NAMES)),
+    "/actuators/command": ("amtc.ActuatorCommand", tuple(f"u_{n}" for n in ACTUATOR_NAMES)),
+    "/actuators/saturated": ("amtc.ActuatorSaturation", tuple(f"sat_{i}" for i in range(5))),
+    "/mode": ("amtc.Mode", ("mode",)),
+    "/task": ("amtc.Task", ("task_id",)),
+    "/alpha": ("amtc.Alpha", ("alpha",)),
+    "/adaptation/apm_error": ("amtc.ApmError", ("apm_error",)),
+}
+_COVERED = {c for _, cols in CHANNELS.values() for c in cols}
+if _COVERED | {"t_s"} != set(LOG_COLUMNS):  # pragma: no cover - a schema change without this module
+    raise ImportError(f"amtc.mcaplog: log columns without a channel: {sorted(set(LOG_COLUMNS) - _COVERED - {'t_s'})}")
+
+#: Channels computed from the log (not a second copy of a column).
+DERIVED_CHANNELS: dict[str, str] = {
+    "/rotor": "amtc.Rotor",
+    "/vehicle/pose": "foxglove.PoseInFrame",
+    "/tf": "foxglove.FrameTransform",
+    "/plan": "foxglove.PosesInFrame",
+    "/task/status": "amtc.TaskStatus",
+    "/events": "foxglove.Log",
+}
+
+_STRING_COLUMNS = {"mode"}
+_INT_COLUMNS = {"task_id"} | {f"sat_{i}" for i in range(5)}
+#: foxglove.Log levels.
+LOG_LEVEL = {"debug": 1, "info": 2, "warning": 3, "error": 4, "fatal": 5}
+#: NED expressed in an ENU world: x_enu = east, y_enu = north, z_enu = up (180° about (1, 1, 0)/√2).
+_NED_IN_ENU = {"x": math.sqrt(0.5), "y": math.sqrt(0.5), "z": 0.0, "w": 0.0}
+
+_TIME = {
+    "type": "object",
+    "properties": {"sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0}},
+}
+_VEC3 = {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}}
+_QUAT = {"type": "object", "properties": {k: {"type": "number"} for k in "xyzw"}}
+_POSE = {"type": "object", "properties": {"position": _VEC3, "orientation": _QUAT}}
+
+
+def _field_schema(col: str) -> dict[str, Any]:
+    if col in _STRING_COLUMNS:
+        return {"type": "string"}
+    if col in _INT_COLUMNS:
+        return {"type": "integer"}
+    return {"type": ["number", "null"]}
+
+
+def _object(title: str, props: Mapping[str, Any], description: str = "") -> bytes:
+    body = {"title": title, "type": "object", "properties": dict(props)}
+    if description:
+        body["description"] = description
+    return json.dumps(body, separators=(",", ":")).encode()
+
+
+def _schemas() -> dict[str, bytes]:
+    out = {}
+    for _topic, (name, cols) in CHANNELS.items():
+        props = {"timestamp": _TIME, **{c: _field_schema(c) for c in cols}}
+        if name == "amtc.Alpha":
+            props["alpha_unadapted"] = {"type": ["number", "null"]}
+        out[name] = _object(name, props, "Columns of amtc's log.csv at control rate (units in the names); null = NaN")
+    out["amtc.Rotor"] = _object("amtc.Rotor", {"timestamp": _TIME, "rotor_rpm": {"type": "number"},
+                                               "xd_rotor_rpm": {"type": "number"}})
+    out["amtc.TaskStatus"] = _object("amtc.TaskStatus", {
+        "timestamp": _TIME, "task_id": {"type": "integer"},
+        "status": {"type": "string", "enum": ["started", "succeeded", "failed", "preempted"]},
+        "text": {"type": "string"}})
+    out["foxglove.PoseInFrame"] = _object("foxglove.PoseInFrame", {
+        "timestamp": _TIME, "frame_id": {"type": "string"}, "pose": _POSE})
+    out["foxglove.PosesInFrame"] = _object("foxglove.PosesInFrame", {
+        "timestamp": _TIME, "frame_id": {"type": "string"}, "poses": {"type": "array", "items": _POSE}})
+    out["foxglove.FrameTransform"] = _object("foxglove.FrameTransform", {
+        "timestamp": _TIME, "parent_frame_id": {"type": "string"}, "child_frame_id": {"type": "string"},
+        "translation": _VEC3, "rotation": _QUAT})
+    out["foxglove.Log"] = _object("foxglove.Log", {
+        "timestamp": _TIME,
+        "level": {"type": "integer", "description": "0 unknown, 1 debug, 2 info, 3 warning, 4 error, 5 fatal"},
+        "message": {"type": "string"}, "name": {"type": "string"}, "file": {"type": "string"},
+        "line": {"type": "integer", "minimum": 0}})
+    return out
+
+
+def _ns(t_s: float) -> int:
+    return max(0, int(round(t_s * 1e9)))
+
+
+def _stamp(ns: int) -> dict[str, int]:
+    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+
+
+def _num(v: float) -> float | None:
+    return float(v) if math.isfinite(v) else None
+
+
+def event_level(ev: Mapping[str, Any]) -> int:
+    """The foxglove.Log level of an event: faults are errors, warnings and failed tasks
+    warnings, everything else info."""
+    kind = str(ev.get("kind", "")).lower()
+    detail = str(ev.get("detail", ""))
+    if kind == "fault" or " faulted " in detail:
+        return LOG_LEVEL["error"]
+    if kind == "warning" or " failed" in detail or "rejected" in detail:
+        return LOG_LEVEL["warning"]
+    return LOG_LEVEL["info"]
+
+
+def task_status_of(ev: Mapping[str, Any]) -> str | None:
+    """``started``/``succeeded``/``failed``/``preempted`` for a planner event about a task."""
+    if str(ev.get("kind", "")).lower() != "task" or ev.get("task_id") is None:
+        return None
+    d = str(ev["detail"])
+    head = f"task {ev['task_id']} "
+    if not d.startswith(head):
+        return None
+    rest = d[len(head):]
+    for word in ("succeeded", "failed", "preempted"):
+        if rest.startswith(word):
+            return word
+    return "started" if d.endswith(" started") else None
+
+
+def _columns(log: FlightLog, unadapted_alpha: np.ndarray | None) -> dict[str, list[Any]]:
+    """Every CSV column of the log as a list (the same values write_log_csv writes)."""
+    n = len(log)
+    cols: dict[str, list[Any]] = {"t_s": log.t_s.tolist()}
+    for i, nm in enumerate(STATE_NAMES):
+        cols[nm] = log.x[:, i].tolist()
+        cols[f"xd_{nm}"] = log.x_d[:, i].tolist()
+    for i, nm in enumerate(ACTUATOR_NAMES):
+        cols[f"u_{nm}"] = log.u[:, i].tolist()
+    for i in range(5):
+        cols[f"sat_{i}"] = log.saturated[:, i].astype(int).tolist()
+    cols["mode"] = [str(m) for m in log.mode.tolist()]
+    cols["alpha"] = log.alpha.tolist()
+    cols["task_id"] = log.task_id.tolist()
+    cols["apm_error"] = (log.apm_error if log.apm_error is not None else np.full(n, np.nan)).tolist()
+    cols["alpha_unadapted"] = (unadapted_alpha if unadapted_alpha is not None else np.full(n, np.nan)).tolist()
+    return cols
+
+
+def write_mcap_log(
+    log: FlightLog,
+    events: Sequence[Mapping[str, Any]],
+    path: str | Path,
+    *,
+    plan_ned_ft: np.ndarray | None = None,
+    unadapted_alpha: np.ndarray | None = None,
+    metadata: Mapping[str, str] | None = None,
+) -> None:
+    """Write a flight's log and events as MCAP (channels: module docstring).
+
+    Parameters
+    ----------
+    log : FlightLog
+        The flight's log (the same object ``log.csv`` is written from).
+    events : sequence of mappings
+        The flight's events (``t_s, source, kind, task_id, detail``).
+    path : str or Path
+        Output file (written whole, then renamed into place).
+    plan_ned_ft : ndarray, shape (m, 3), optional
+        Planned waypoints for ``/plan``.
+    unadapted_alpha : ndarray, shape (n,), optional
+        α of the design's ACMs at the logged states (``/alpha`` field ``alpha_unadapted``).
+    metadata : mapping, optional
+        Written as the file's ``amtc`` metadata record (scenario, controller, ...).
+    """
+    from mcap.writer import CompressionType, Writer
+
+    path = Path(path)
+    tmp = path.with_name(path.name + ".part")
+    cols = _columns(log, unadapted_alpha)
+    times = [_ns(t) for t in cols["t_s"]]
+    schemas = _schemas()
+    dumps = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
+    with open(tmp, "wb") as fh:
+        w = Writer(fh, compression=CompressionType.ZSTD)
+        w.start(profile="", library="amtc (mcap-python)")
+        sid = {name: w.register_schema(name=name, encoding="jsonschema", data=data) for name, data in schemas.items()}
+        ch = {}
+        for topic, (name, _cols) in CHANNELS.items():
+            ch[topic] = w.register_channel(topic=topic, message_encoding="json", schema_id=sid[name])
+        for topic, name in DERIVED_CHANNELS.items():
+            ch[topic] = w.register_channel(topic=topic, message_encoding="json", schema_id=sid[name])
+        if metadata:
+            w.add_metadata("amtc", {str(k): str(v) for k, v in metadata.items()})
+
+        def put(topic: str, ns: int, msg: dict[str, Any]) -> None:
+            w.add_message(channel_id=ch[topic], log_time=ns, publish_time=ns, data=dumps(msg).encode())
+
+        put("/tf", 0, {"timestamp": _stamp(0), "parent_frame_id": "world", "child_frame_id": "ned",
+                       "translation": {"x": 0.0, "y": 0.0, "z": 0.0}, "rotation": _NED_IN_ENU})
+        if plan_ned_ft is not None and len(plan_ned_ft):
+            ident = {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}
+            poses = [{"position": {"x": float(p[0]), "y": float(p[1]), "z": float(p[2])}, "orientation": ident}
+                     for p in np.asarray(plan_ned_ft, dtype=float)]
+            put("/plan", 0, {"timestamp": _stamp(0), "frame_id": "ned", "poses": poses})
+        quat = Rotation.from_euler("ZYX", log.x[:, [5, 4, 3]]).as_quat() if len(log) else np.zeros((0, 4))
+        # Time-ordered: per sample every channel, events interleaved at their times.
+        ev_sorted = sorted(events, key=lambda e: float(e["t_s"]))
+        ei = 0
+        for k, ns in enumerate(times):
+            while ei < len(ev_sorted) and _ns(float(ev_sorted[ei]["t_s"])) <= ns:
+                _put_event(put, ev_sorted[ei])
+                ei += 1
+            st = _stamp(ns)
+            for topic, (name, ccols) in CHANNELS.items():
+                msg: dict[str, Any] = {"timestamp": st}
+                for c in ccols:
+                    v = cols[c][k]
+                    msg[c] = v if c in _STRING_COLUMNS or c in _INT_COLUMNS else _num(v)
+                if name == "amtc.Alpha":
+                    msg["alpha_unadapted"] = _num(cols["alpha_unadapted"][k])
+                put(topic, ns, msg)
+            put("/rotor", ns, {"timestamp": st, "rotor_rpm": _num(cols["rotor_rpm"][k]),
+                               "xd_rotor_rpm": _num(cols["xd_rotor_rpm"][k])})
+            q = quat[k]
+            put("/vehicle/pose", ns, {"timestamp": st, "frame_id": "ned", "pose": {
+                "position": {"x": _num(cols["x_ft"][k]), "y": _num(cols["y_ft"][k]), "z": _num(cols["z_ft"][k])},
+                "orientation": {"x": float(q[0]), "y": float(q[1]), "z": float(q[2]), "w": float(q[3])}}})
+        for ev in ev_sorted[ei:]:
+            _put_event(put, ev)
+        w.finish()
+    tmp.replace(path)
+
+
+def _put_event(put: Any, ev: Mapping[str, Any]) -> None:
+    ns = _ns(float(ev["t_s"]))
+    st = _stamp(ns)
+    text = str(ev["detail"])
+    put("/events", ns, {"timestamp": st, "level": event_level(ev), "message": text,
+                        "name": str(ev.get("source", "")), "file": "", "line": 0})
+    status = task_status_of(ev)
+    if status is not None:
+        put("/task/status", ns, {"timestamp": st, "task_id": int(ev["task_id"]), "status": status, "text": text})
+
+
+def read_mcap_log(path: str | Path) -> dict[str, list[dict[str, Any]]]:
+    """Read an MCAP log back: topic -> decoded JSON messages in log-time order, each
+    with ``log_time_ns`` added (``null`` fields stay ``None``).
+
+    Raises
+    ------
+    ConfigError
+        The file is not a readable MCAP log.
+    """
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+
+    out: dict[str, list[dict[str, Any]]] = {}
+    try:
+        with open(path, "rb") as fh:
+            reader = make_reader(fh)
+            for _schema, channel, message in reader.iter_messages(log_time_order=True):
+                msg = json.loads(message.data)
+                msg["log_time_ns"] = message.log_time
+                out.setdefault(channel.topic, []).append(msg)
+    except (OSError, McapError, ValueError) as exc:
+        raise ConfigError(f"{path}: not a readable MCAP log ({exc})") from None
+    return out

@@ -220,7 +220,7 @@ def fly(
     2 for a bad scenario or option.
     """
     try:
-        from amtc.cli_interop import check_log_format, mavlink_stream
+        from amtc.cli.interop import check_log_format, mavlink_stream
 
         check_log_format(log_format)
         stream = mavlink_stream(scenario, mavlink, realtime=realtime, speed_up=speed_up, home=home,
@@ -362,7 +362,7 @@ from amtc.cli.bus import register as _register_bus  # noqa: E402
 
 _register_bus(app)
 # QGroundControl missions (`amtc import`).
-from amtc.cli_interop import register as _register_interop  # noqa: E402
+from amtc.cli.interop import register as _register_interop  # noqa: E402
 
 _register_interop(app)
 

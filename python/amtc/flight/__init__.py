@@ -529,7 +529,7 @@ def fly(
         ``csv``, ``mcap`` or ``both`` (see :func:`write_outputs`).
     on_advance
         Called with the native simulation after each advance (e.g.
-        :meth:`amtc.mavlink.MavlinkStream.feed`, which streams and paces the flight).
+        :meth:`amtc.flight.mavlink.MavlinkStream.feed`, which streams and paces the flight).
 
     Raises
     ------
@@ -651,7 +651,7 @@ def non_completion_reason(
     geofence, every failed task with its reason, a sustained saturation with the actuator,
     its start and length, the duration limit with the task that was running), joined
     by ``; ``. The texts come from the core's event sentences and from the log."""
-    from amtc.metrics import ACTUATOR_NAMES
+    from amtc.schema import ACTUATOR_NAMES
 
     parts: list[str] = []
     if fault is not None:
@@ -710,7 +710,7 @@ def write_outputs(
     if log_format in ("csv", "both"):
         write_log_csv(log, out / "log.csv")
     if log_format in ("mcap", "both"):
-        from amtc.mcaplog import write_mcap_log
+        from amtc.flight.mcaplog import write_mcap_log
 
         meta = {"scenario": sc.name, "controller": str(summary.get("controller", "")),
                 "completed": str(summary.get("completed")), "reason": str(summary.get("reason") or "")}

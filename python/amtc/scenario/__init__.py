@@ -731,7 +731,7 @@ def scenario_from_dict(
     """
     if not isinstance(data, dict):
         raise ScenarioError(source_name, "", _fmt(data), "a scenario is a mapping of keys")
-    from amtc.geodetic import resolve_geodetic
+    from amtc.scenario.geodetic import resolve_geodetic
 
     data, geo_errors = resolve_geodetic(data)
     if geo_errors:
@@ -825,7 +825,7 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
     if not path.is_file():
         known = ", ".join(builtin_scenarios())
         raise ScenarioError(text_name, "", "", f"no such file, nor a built-in scenario ({known})")
-    from amtc import qgc
+    from amtc.scenario import qgc
 
     if qgc.is_mission_file(path):
         return qgc.load_mission_scenario(path)

@@ -28,14 +28,14 @@ def check_log_format(log_format: str) -> str:
 
 
 def parse_home(text: str) -> Any:
-    """``--home LAT,LON,ALT_FT`` as a :class:`amtc.geodetic.Home`.
+    """``--home LAT,LON,ALT_FT`` as a :class:`amtc.scenario.geodetic.Home`.
 
     Raises
     ------
     ConfigError
         Not three finite numbers in range.
     """
-    from amtc.geodetic import Home
+    from amtc.scenario.geodetic import Home
 
     parts = text.split(",")
     try:
@@ -52,7 +52,7 @@ def parse_home(text: str) -> Any:
 
 def mavlink_stream(scenario: str, url: Optional[str], *, realtime: bool, speed_up: float, home: Optional[str],
                    distributed: bool) -> Any:
-    """The :class:`amtc.mavlink.MavlinkStream` of ``amtc fly --mavlink``, or None without it.
+    """The :class:`amtc.flight.mavlink.MavlinkStream` of ``amtc fly --mavlink``, or None without it.
 
     Raises
     ------
@@ -65,8 +65,8 @@ def mavlink_stream(scenario: str, url: Optional[str], *, realtime: bool, speed_u
         return None
     if distributed:
         raise ConfigError("--mavlink streams in-process flights; fly without --distributed (or watch with amtc monitor)")
-    from amtc.geodetic import DEFAULT_HOME, Home
-    from amtc.mavlink import MavlinkStream, check_url
+    from amtc.scenario.geodetic import DEFAULT_HOME, Home
+    from amtc.flight.mavlink import MavlinkStream, check_url
     from amtc.scenario import load_scenario
 
     check_url(url)
@@ -94,7 +94,7 @@ def register(app: typer.Typer) -> None:
         Exit status 0 when written; 2 when an item is not supported or the file is
         malformed (the message names the item's index and command id; nothing is written).
         """
-        from amtc.qgc import write_scenario_yaml
+        from amtc.scenario.qgc import write_scenario_yaml
 
         try:
             if not plan.is_file():

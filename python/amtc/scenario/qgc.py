@@ -41,7 +41,7 @@ import re
 from pathlib import Path
 from typing import Any
 
-from amtc.geodetic import FT_PER_M, Home
+from amtc.scenario.geodetic import FT_PER_M, Home
 
 __all__ = ["PlanError", "is_mission_file", "load_mission_scenario", "plan_to_scenario_dict", "read_mission"]
 

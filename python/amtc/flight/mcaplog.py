@@ -39,7 +39,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from amtc.errors import ConfigError
-from amtc.metrics import ACTUATOR_NAMES, LOG_COLUMNS, STATE_NAMES, FlightLog
+from amtc.flight.metrics import FlightLog
+from amtc.schema import ACTUATOR_NAMES, LOG_COLUMNS, STATE_NAMES
 
 __all__ = ["CHANNELS", "DERIVED_CHANNELS", "read_mcap_log", "write_mcap_log"]
 
@@ -56,7 +57,7 @@ CHANNELS: dict[str, tuple[str, tuple[str, ...]]] = {
 }
 _COVERED = {c for _, cols in CHANNELS.values() for c in cols}
 if _COVERED | {"t_s"} != set(LOG_COLUMNS):  # pragma: no cover - a schema change without this module
-    raise ImportError(f"amtc.mcaplog: log columns without a channel: {sorted(set(LOG_COLUMNS) - _COVERED - {'t_s'})}")
+    raise ImportError(f"amtc.flight.mcaplog: log columns without a channel: {sorted(set(LOG_COLUMNS) - _COVERED - {'t_s'})}")
 
 #: Channels computed from the log (not a second copy of a column).
 DERIVED_CHANNELS: dict[str, str] = {

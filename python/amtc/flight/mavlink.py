@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from amtc.errors import ConfigError
-from amtc.geodetic import FT_PER_M, Home
+from amtc.scenario.geodetic import FT_PER_M, Home
 
 __all__ = ["MavlinkStream", "check_url"]
 

@@ -170,9 +170,11 @@ class MavlinkStream:
         m = _CMD_RE.search(text)
         if m and text.endswith(" started"):
             self._command = int(m.group(1))
-        k = kind.lower()
-        sev = SEVERITY["error"] if k == "fault" else (
-            SEVERITY["warning"] if k == "warning" or " failed" in text or "rejected" in text else SEVERITY["info"])
+        from amtc.flight.mcaplog import LOG_LEVEL, event_level
+
+        level = event_level({"kind": kind, "detail": text})
+        sev = SEVERITY["error"] if level >= LOG_LEVEL["error"] else (
+            SEVERITY["warning"] if level == LOG_LEVEL["warning"] else SEVERITY["info"])
         data = text.encode("utf-8")[:50 * 8]
         chunks = [data[i:i + 50] for i in range(0, len(data), 50)] or [b""]
         self._statustext_id = self._statustext_id % 65535 + 1

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -140,6 +141,9 @@ def _num(v: float) -> float | None:
     return float(v) if math.isfinite(v) else None
 
 
+_WARNING_RE = re.compile(r"^(task \d+ failed|task \d+: failure policy|mission command rejected)")
+
+
 def event_level(ev: Mapping[str, Any]) -> int:
     """The foxglove.Log level of an event: faults are errors, warnings and failed tasks
     warnings, everything else info."""
@@ -147,7 +151,7 @@ def event_level(ev: Mapping[str, Any]) -> int:
     detail = str(ev.get("detail", ""))
     if kind == "fault" or " faulted " in detail:
         return LOG_LEVEL["error"]
-    if kind == "warning" or " failed" in detail or "rejected" in detail:
+    if kind == "warning" or _WARNING_RE.match(detail):
         return LOG_LEVEL["warning"]
     return LOG_LEVEL["info"]
 

@@ -829,7 +829,7 @@ fn statuses_are_reported_logged_on_change_and_a_fault_stops_the_run() {
         changes,
         [(10, EventKind::StatusChange), (25, EventKind::StatusChange)]
     );
-    assert!(g.events()[0].message.contains("Warning(7)"));
+    assert!(g.events()[0].message.contains("warning (code 7)"));
     let w = {
         let mut b = GraphBuilder::new();
         b.add(

@@ -32,7 +32,7 @@ from amtc.scenario.geodetic import FT_PER_M, Home
 
 __all__ = ["MavlinkStream", "check_url"]
 
-_URL = re.compile(r"^(udpout|udpin|udp|tcp|tcpin):([^:]+):(\d{1,5})$")
+_URL = re.compile(r"^(udpout|udpin|udp|tcp|tcpin):([A-Za-z0-9][A-Za-z0-9.-]*):(\d{1,5})$")
 #: MAV_SEVERITY.
 SEVERITY = {"error": 3, "warning": 4, "info": 6}
 _CMD_RE = re.compile(r"\(command (\d+)\)")

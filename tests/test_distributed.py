@@ -25,7 +25,7 @@ from amtc import _core, flight
 from amtc.distributed import Kill, command, fly_distributed, wire
 from amtc.distributed.wire import Kind, WireError
 from amtc.scenario import load_scenario, parse_scenario
-from amtc.schema import POS
+from amtc.schema import POS, STATE_NAMES
 
 import zenoh  # noqa: F401 — a dependency of amtc: its absence is an error, not a skip
 
@@ -253,7 +253,7 @@ def test_distributed_hover_short_matches_in_process(tmp_path: Any, short_design:
     lat = s["distributed"]["latency_state_to_command_ms"]
     assert lat["samples"] > 0.9 * len(res.log)
     print(f"\nlatency state -> command: p50 {lat['p50']:.2f} ms, p99 {lat['p99']:.2f} ms; RMS {rms:.3f} vs {ref:.3f} ft")
-    for f in ("log.csv", "events.csv", "summary.json"):
+    for f in ("log.csv", "log.mcap", "events.csv", "summary.json"):
         assert (tmp_path / f).is_file()
     assert s["distributed"]["dropped_total"] == 0
     # One flight monitor (the core's, in both): the same columns on the same time grid,
@@ -273,6 +273,12 @@ def test_distributed_hover_short_matches_in_process(tmp_path: Any, short_design:
     assert list(np.unique(a.task_id)) == list(np.unique(b.task_id))
     pos_gap = np.max(np.linalg.norm(a.x[:n, POS] - b.x[:n, POS], axis=1))
     assert pos_gap < 5.0, pos_gap
+    # The same MCAP as an in-process flight: the state channel is the CSV's state.
+    from amtc.flight.mcaplog import read_mcap_log
+
+    state = read_mcap_log(tmp_path / "log.mcap")["/vehicle/state"]
+    assert len(state) == len(res.log)
+    assert np.array_equal(np.array([[m[c] for c in STATE_NAMES] for m in state]), res.log.x)
 
 
 def test_bad_messages_on_every_key_are_dropped_and_counted(tmp_path: Any, short_design: flight.Design,

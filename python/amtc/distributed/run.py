@@ -560,6 +560,7 @@ def _fly(sc: Any, dsg: flight.Design, cfg: dict[str, Any], ctrl: str, *, work: P
     for e in events:
         m = flight._TASK_RE.search(e["detail"])
         e["task_id"] = int(m.group(1)) if m else None
+        e["t_s"] = flight.event_time_s(e["t_s"])
     events = [{k: e[k] for k in ("t_s", "source", "kind", "task_id", "detail")} for e in events]
     counts = (hl or {}).get("counts") or {"total": 0, "succeeded": 0, "failed": 0, "preempted": 0}
     mission_done = bool((hl or {}).get("mission_done"))

@@ -149,7 +149,7 @@ def event_level(ev: Mapping[str, Any]) -> int:
     warnings, everything else info."""
     kind = str(ev.get("kind", "")).lower()
     detail = str(ev.get("detail", ""))
-    if kind == "fault" or " faulted " in detail:
+    if kind == "fault" or " reported a fault " in detail:
         return LOG_LEVEL["error"]
     if kind == "warning" or _WARNING_RE.match(detail):
         return LOG_LEVEL["warning"]

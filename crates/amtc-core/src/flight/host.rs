@@ -266,7 +266,7 @@ impl ComponentHost {
             }
             if report.status.is_fault() {
                 self.fault = Some(format!(
-                    "{} faulted ({}) at t = {:.3} s",
+                    "{} reported a {} at t = {:.3} s",
                     self.name,
                     crate::event_text::StatusText(report.status),
                     self.graph.time_s()

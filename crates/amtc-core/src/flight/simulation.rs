@@ -378,7 +378,7 @@ impl Simulation {
         if report.status.is_fault() {
             let who = report.component.and_then(|c| self.graph.component_name(c)).unwrap_or("?").to_string();
             self.fault = Some(format!(
-                "{who} faulted ({}) at t = {:.3} s",
+                "{who} reported a {} at t = {:.3} s",
                 crate::event_text::StatusText(report.status),
                 self.graph.time_s()
             ));

@@ -29,6 +29,12 @@ import numpy as np
 
 from amtc.errors import ConfigError
 from amtc.scenario.geodetic import FT_PER_M, Home
+from amtc.schema import LOG_INDEX, STATE_NAMES
+
+#: Where the stream reads the log rows (the core's one log schema).
+_T = LOG_INDEX["t_s"]
+_X = np.array([LOG_INDEX[n] for n in STATE_NAMES])
+_THROTTLE = LOG_INDEX["u_throttle"]
 
 __all__ = ["MavlinkStream", "check_url"]
 
@@ -133,11 +139,11 @@ class MavlinkStream:
         self._count("SYS_STATUS")
 
     def _sample(self, row: np.ndarray) -> None:
-        """One log row (the core's layout: t, x(13), x_d(13), u(5), ...)."""
+        """One log row (columns :data:`amtc.schema.LOG_COLUMNS`)."""
         mav = self._conn.mav
-        t = float(row[0])
+        t = float(row[_T])
         ms = int(round(t * 1000.0))
-        x = row[1:14]
+        x = row[_X]
         n, e, d, phi, theta, psi = (float(v) for v in x[0:6])
         vn, ve, vd = (float(v) for v in x[6:9])
         phid, thetad, psid = (float(v) for v in x[9:12])
@@ -158,7 +164,7 @@ class MavlinkStream:
             int(round(vd * m_ * 100.0)), int(round(hdg_deg * 100.0)) % 36000)
         self._count("GLOBAL_POSITION_INT")
         gs = math.hypot(vn, ve) * m_
-        throttle = int(round(min(max(float(row[27]), 0.0), 1.0) * 100.0))
+        throttle = int(round(min(max(float(row[_THROTTLE]), 0.0), 1.0) * 100.0))
         mav.vfr_hud_send(gs, gs, int(hdg_deg) % 360, throttle, alt_ft * m_, -vd * m_)
         self._count("VFR_HUD")
         if self._command >= 0:
@@ -193,7 +199,7 @@ class MavlinkStream:
         evs = events[self._events_done:]
         ei = 0
         for row in rows:
-            t = float(row[0])
+            t = float(row[_T])
             if ei < len(evs) and evs[ei][0] <= t + 1e-9:
                 self._pace(t)
                 while ei < len(evs) and evs[ei][0] <= t + 1e-9:

@@ -413,6 +413,8 @@ def fly_distributed(
         Where to write the discovery file for ``amtc cmd`` / ``amtc monitor``: True for
         the default (:func:`amtc.distributed.client.default_bus_file`), a path, or
         False/None for ``<work>/bus.json`` only.
+    log_format
+        ``csv``, ``mcap`` or ``both`` (see :func:`amtc.flight.write_outputs`).
 
     Raises
     ------
@@ -471,7 +473,7 @@ def fly_distributed(
                     vehicle_name=vehicle_name, kills=kills, commands=commands,
                     inject_bad_messages=inject_bad_messages, stale_periods=stale_periods,
                     min_stale_wall_s=min_stale_wall_s, max_restarts=max_restarts,
-                    python=python or sys.executable)
+                    python=python or sys.executable, log_format=log_format)
     finally:
         if tmp_ctx is not None:
             tmp_ctx.cleanup()
@@ -480,7 +482,7 @@ def fly_distributed(
 def _fly(sc: Any, dsg: flight.Design, cfg: dict[str, Any], ctrl: str, *, work: Path, out: Path | None,
          speed_up: float, report: bool, vehicle_name: str, kills: Sequence[Kill], commands: Sequence[Command],
          inject_bad_messages: bool, stale_periods: float, min_stale_wall_s: float, max_restarts: int,
-         python: str, security: Security, bus_file: Path | None) -> flight.FlightResult:
+         python: str, security: Security, bus_file: Path | None, log_format: str = "both") -> flight.FlightResult:
     wall0 = time.perf_counter()
     sup = Supervisor(cfg, work_dir=work, vehicle=vehicle_name, speed_up=speed_up, stale_periods=stale_periods,
                      min_stale_wall_s=min_stale_wall_s, max_restarts=max_restarts, python=python,

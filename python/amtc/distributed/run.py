@@ -375,6 +375,7 @@ def fly_distributed(
     auth: bool | str | Path | None = None,
     tls: bool | str | Path | None = None,
     bus_file: str | Path | None | bool = True,
+    log_format: str = "both",
 ) -> flight.FlightResult:
     """Fly a scenario with one process per component over Zenoh (loopback) and write the
     same outputs as :func:`amtc.flight.fly`.
@@ -412,6 +413,8 @@ def fly_distributed(
         Where to write the discovery file for ``amtc cmd`` / ``amtc monitor``: True for
         the default (:func:`amtc.distributed.client.default_bus_file`), a path, or
         False/None for ``<work>/bus.json`` only.
+    log_format
+        ``csv``, ``mcap`` or ``both`` (see :func:`amtc.flight.write_outputs`).
 
     Raises
     ------
@@ -472,7 +475,7 @@ def fly_distributed(
                     vehicle_name=vehicle_name, kills=kills, commands=commands,
                     inject_bad_messages=inject_bad_messages, stale_periods=stale_periods,
                     min_stale_wall_s=min_stale_wall_s, max_restarts=max_restarts,
-                    python=python or sys.executable)
+                    python=python or sys.executable, log_format=log_format)
     finally:
         if tmp_ctx is not None:
             tmp_ctx.cleanup()
@@ -481,7 +484,7 @@ def fly_distributed(
 def _fly(sc: Any, dsg: flight.Design, cfg: dict[str, Any], ctrl: str, *, work: Path, out: Path | None,
          speed_up: float, report: bool, vehicle_name: str, kills: Sequence[Kill], commands: Sequence[Command],
          inject_bad_messages: bool, stale_periods: float, min_stale_wall_s: float, max_restarts: int,
-         python: str, security: Security, bus_file: Path | None) -> flight.FlightResult:
+         python: str, security: Security, bus_file: Path | None, log_format: str = "both") -> flight.FlightResult:
     wall0 = time.perf_counter()
     sup = Supervisor(cfg, work_dir=work, vehicle=vehicle_name, speed_up=speed_up, stale_periods=stale_periods,
                      min_stale_wall_s=min_stale_wall_s, max_restarts=max_restarts, python=python,
@@ -561,6 +564,7 @@ def _fly(sc: Any, dsg: flight.Design, cfg: dict[str, Any], ctrl: str, *, work: P
     for e in events:
         m = flight._TASK_RE.search(e["detail"])
         e["task_id"] = int(m.group(1)) if m else None
+        e["t_s"] = flight.event_time_s(e["t_s"])
     events = [{k: e[k] for k in ("t_s", "source", "kind", "task_id", "detail")} for e in events]
     counts = (hl or {}).get("counts") or {"total": 0, "succeeded": 0, "failed": 0, "preempted": 0}
     mission_done = bool((hl or {}).get("mission_done"))
@@ -588,5 +592,5 @@ def _fly(sc: Any, dsg: flight.Design, cfg: dict[str, Any], ctrl: str, *, work: P
         "latency_state_to_command_ms": {"p50": _percentile_ms(lat, 50), "p99": _percentile_ms(lat, 99),
                                         "max": _percentile_ms(lat, 100), "samples": len(lat)},
     }
-    written = flight.write_outputs(out, sc, dsg, log, summary, events, report=report)
+    written = flight.write_outputs(out, sc, dsg, log, summary, events, report=report, log_format=log_format)
     return flight.FlightResult(summary=summary, log=log, events=events, out_dir=written)

@@ -18,7 +18,7 @@ from amtc.cli import app
 from amtc.flight.mcaplog import CHANNELS, DERIVED_CHANNELS, read_mcap_log
 from amtc.flight.metrics import read_events_csv, read_log_csv
 from amtc.scenario import PLANT_STEP_S, load_scenario, scenario_from_dict
-from amtc.schema import LOG_COLUMNS, STATE_NAMES
+from amtc.schema import ACTUATOR_NAMES, LOG_COLUMNS, STATE_NAMES
 
 LAYOUT = Path(__file__).resolve().parents[1] / "docs" / "foxglove-layout.json"
 
@@ -51,8 +51,10 @@ def test_mcap_reproduces_every_csv_column_exactly(paper_out: Path, paper_mcap: d
     for i, nm in enumerate(STATE_NAMES):
         csv_cols[nm] = log.x[:, i]
         csv_cols[f"xd_{nm}"] = log.x_d[:, i]
-    for i, nm in enumerate(header[27:32]):
-        csv_cols[nm] = log.u[:, i]
+    assert log.u_cmd is not None
+    for i, nm in enumerate(ACTUATOR_NAMES):
+        csv_cols[f"u_{nm}"] = log.u[:, i]
+        csv_cols[f"ucmd_{nm}"] = log.u_cmd[:, i]
     for i in range(5):
         csv_cols[f"sat_{i}"] = log.saturated[:, i].astype(float)
     checked = set()

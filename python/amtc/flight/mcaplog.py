@@ -16,7 +16,9 @@ hold, is written as ``null``.
 Channels (see :data:`CHANNELS`, ``docs/foxglove-layout.json`` uses them):
 
 - ``/vehicle/state`` state x (13), ``/setpoint`` set point x_d (13),
-  ``/actuators/command`` u (5), ``/actuators/saturated`` clipped at a position limit (5),
+  ``/actuators/applied`` u as the plant applied it (5), ``/actuators/command`` the
+  controller's command before the rate limits (5; null where a log has none),
+  ``/actuators/saturated`` clipped at a position limit (5),
   ``/mode`` active mode or transition label, ``/task`` running task id,
   ``/alpha`` α (adapted, as flown) and ``alpha_unadapted`` (the design's ACM at the
   same states), ``/adaptation/apm_error``, ``/rotor`` rotor rpm and its set point;
@@ -49,7 +51,8 @@ __all__ = ["CHANNELS", "DERIVED_CHANNELS", "read_mcap_log", "write_mcap_log"]
 CHANNELS: dict[str, tuple[str, tuple[str, ...]]] = {
     "/vehicle/state": ("amtc.VehicleState", STATE_NAMES),
     "/setpoint": ("amtc.SetPoint", tuple(f"xd_{n}" for n in STATE_NAMES)),
-    "/actuators/command": ("amtc.ActuatorCommand", tuple(f"u_{n}" for n in ACTUATOR_NAMES)),
+    "/actuators/applied": ("amtc.ActuatorApplied", tuple(f"u_{n}" for n in ACTUATOR_NAMES)),
+    "/actuators/command": ("amtc.ActuatorCommand", tuple(f"ucmd_{n}" for n in ACTUATOR_NAMES)),
     "/actuators/saturated": ("amtc.ActuatorSaturation", tuple(f"sat_{i}" for i in range(5))),
     "/mode": ("amtc.Mode", ("mode",)),
     "/task": ("amtc.Task", ("task_id",)),
@@ -178,8 +181,10 @@ def _columns(log: FlightLog, unadapted_alpha: np.ndarray | None) -> dict[str, li
     for i, nm in enumerate(STATE_NAMES):
         cols[nm] = log.x[:, i].tolist()
         cols[f"xd_{nm}"] = log.x_d[:, i].tolist()
+    ucmd = log.u_cmd if log.u_cmd is not None else np.full((n, len(ACTUATOR_NAMES)), np.nan)
     for i, nm in enumerate(ACTUATOR_NAMES):
         cols[f"u_{nm}"] = log.u[:, i].tolist()
+        cols[f"ucmd_{nm}"] = ucmd[:, i].tolist()
     for i in range(5):
         cols[f"sat_{i}"] = log.saturated[:, i].astype(int).tolist()
     cols["mode"] = [str(m) for m in log.mode.tolist()]

@@ -19,7 +19,7 @@
 use std::any::Any;
 
 use crate::control::{
-    ControlStatus, GainScheduledController, HoverLqr, ModeTransitionController, MtcState,
+    ControlStatus, GainScheduledController, HoverLqr, Integrator, ModeTransitionController, MtcState,
     MtcStatus, SwitchedController,
 };
 use crate::error::{AmtcError, Result};
@@ -82,6 +82,21 @@ pub trait Controller: Any + Send {
     fn load_state(&mut self, state: &dyn Any) -> Result<()>;
 }
 
+/// A controller's saved state: its own, plus the integrator ξ of SPEC §6 (integral action)
+/// and, for amtc, the adaptation's residual per transition — both mutable state.
+pub struct Saved<S> {
+    /// The implementation's own state.
+    pub inner: S,
+    /// The integrator (ξ, its hold count and its small settings), when integral action is on.
+    pub integrator: Option<Integrator>,
+    /// amtc: the residual per transition (pair order); empty otherwise.
+    pub residual: Vec<Input>,
+}
+
+fn saved<S: Send + 'static>(inner: S, integrator: Option<&Integrator>, residual: Vec<Input>) -> Box<dyn Any + Send> {
+    Box::new(Saved { inner, integrator: integrator.cloned(), residual })
+}
+
 fn wrong_state(which: &str) -> AmtcError {
     AmtcError::config(
         "snapshot",
@@ -104,13 +119,12 @@ impl Controller for HoverLqr {
     }
     /// Stateless: the state is `()`.
     fn save_state(&self) -> Box<dyn Any + Send> {
-        Box::new(())
+        saved((), self.integrator.as_ref(), Vec::new())
     }
     fn load_state(&mut self, state: &dyn Any) -> Result<()> {
-        state
-            .downcast_ref::<()>()
-            .map(|_| ())
-            .ok_or_else(|| wrong_state("hover-lqr"))
+        let s = state.downcast_ref::<Saved<()>>().ok_or_else(|| wrong_state("hover-lqr"))?;
+        self.integrator.clone_from(&s.integrator);
+        Ok(())
     }
 }
 
@@ -133,15 +147,15 @@ impl Controller for SwitchedController {
         }
     }
     fn save_state(&self) -> Box<dyn Any + Send> {
-        Box::new(SwitchedState {
-            last_mode: self.last_mode(),
-        })
+        saved(SwitchedState { last_mode: self.last_mode() }, self.integrator(), Vec::new())
     }
     fn load_state(&mut self, state: &dyn Any) -> Result<()> {
-        let s = state
-            .downcast_ref::<SwitchedState>()
-            .ok_or_else(|| wrong_state("switched"))?;
-        self.set_last_mode(s.last_mode)
+        let s = state.downcast_ref::<Saved<SwitchedState>>().ok_or_else(|| wrong_state("switched"))?;
+        self.set_last_mode(s.inner.last_mode)?;
+        if let Some(i) = &s.integrator {
+            self.set_integrator(i.clone());
+        }
+        Ok(())
     }
 }
 
@@ -158,13 +172,14 @@ impl Controller for GainScheduledController {
     }
     /// Stateless (the schedule is a function of the state): the state is `()`.
     fn save_state(&self) -> Box<dyn Any + Send> {
-        Box::new(())
+        saved((), self.integrator(), Vec::new())
     }
     fn load_state(&mut self, state: &dyn Any) -> Result<()> {
-        state
-            .downcast_ref::<()>()
-            .map(|_| ())
-            .ok_or_else(|| wrong_state("gain-scheduled"))
+        let s = state.downcast_ref::<Saved<()>>().ok_or_else(|| wrong_state("gain-scheduled"))?;
+        if let Some(i) = &s.integrator {
+            self.set_integrator(i.clone());
+        }
+        Ok(())
     }
 }
 
@@ -200,13 +215,32 @@ impl Controller for ModeTransitionController {
     }
 
     fn save_state(&self) -> Box<dyn Any + Send> {
-        Box::new(self.state())
+        let n = self.n_modes();
+        let mut residual = Vec::new();
+        for i in 0..n {
+            for j in (i + 1)..n {
+                residual.push(self.residual(i, j).copied().unwrap_or_else(Input::zeros));
+            }
+        }
+        saved(self.state(), self.integrator(), residual)
     }
     fn load_state(&mut self, state: &dyn Any) -> Result<()> {
-        let s = state
-            .downcast_ref::<MtcState>()
-            .ok_or_else(|| wrong_state("amtc"))?;
-        self.set_state(s)
+        let s = state.downcast_ref::<Saved<MtcState>>().ok_or_else(|| wrong_state("amtc"))?;
+        self.set_state(&s.inner)?;
+        if let Some(i) = &s.integrator {
+            self.set_integrator(i.clone());
+        }
+        let n = self.n_modes();
+        let mut k = 0;
+        for i in 0..n {
+            for j in (i + 1)..n {
+                if let Some(r) = s.residual.get(k) {
+                    self.set_residual(i, j, r);
+                }
+                k += 1;
+            }
+        }
+        Ok(())
     }
 }
 

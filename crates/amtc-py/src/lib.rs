@@ -124,6 +124,61 @@ impl Helicopter {
         Ok(to_np(py, &self.inner.derivatives(&x, &u, &w)))
     }
 
+    /// Names of the truth model's hidden states (empty without the truth-model tables).
+    #[getter]
+    fn hidden_names(&self) -> Vec<&'static str> {
+        if self.inner.has_hidden_states() { amtc_core::plant::HIDDEN_NAMES.to_vec() } else { Vec::new() }
+    }
+
+    /// Transport delay between command and servo input, s (0 without the truth model).
+    #[getter]
+    fn transport_delay_s(&self) -> f64 {
+        self.inner.transport_delay_s()
+    }
+
+    /// Quasi-steady hidden states at `(x, u)` (the residualized model's).
+    #[pyo3(signature = (x, u, wind_ned_ft_s=None))]
+    fn equilibrium_hidden<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray1<'py, f64>,
+        u: PyReadonlyArray1<'py, f64>,
+        wind_ned_ft_s: Option<PyReadonlyArray1<'py, f64>>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let x = vec_n::<NX>(&x, "x")?;
+        let u = vec_n::<NU>(&u, "u")?;
+        let w = match wind_ned_ft_s {
+            Some(w) => vec_n::<3>(&w, "wind_ned_ft_s")?,
+            None => Vec3::zeros(),
+        };
+        Ok(to_np(py, &self.inner.equilibrium_hidden(&x, &u, &w)))
+    }
+
+    /// The truth model's derivatives at the full state `xf = [x (13), hidden]` with the
+    /// servo-input command `u`: `[ẋ, ḣ]`.
+    #[pyo3(signature = (xf, u, wind_ned_ft_s=None))]
+    fn derivatives_full<'py>(
+        &self,
+        py: Python<'py>,
+        xf: PyReadonlyArray1<'py, f64>,
+        u: PyReadonlyArray1<'py, f64>,
+        wind_ned_ft_s: Option<PyReadonlyArray1<'py, f64>>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        use amtc_core::plant::{Hidden, NXF};
+        let xf = vec_n::<NXF>(&xf, "xf")?;
+        let u = vec_n::<NU>(&u, "u")?;
+        let w = match wind_ned_ft_s {
+            Some(w) => vec_n::<3>(&w, "wind_ned_ft_s")?,
+            None => Vec3::zeros(),
+        };
+        let x = State::from_fn(|i, _| xf[i]);
+        let h = Hidden::from_fn(|i, _| xf[NX + i]);
+        let mut d = Diagnostics::default();
+        let (xd, hd) = self.inner.evaluate_full(&x, &h, &u, &w, &mut d);
+        let out = nalgebra::SVector::<f64, NXF>::from_fn(|i, _| if i < NX { xd[i] } else { hd[i - NX] });
+        Ok(to_np(py, &out))
+    }
+
     /// Forces, moments, powers and rotor quantities at `(x, u)` as a dict.
     #[pyo3(signature = (x, u, wind_ned_ft_s=None))]
     fn diagnostics<'py>(

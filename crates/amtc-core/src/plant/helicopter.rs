@@ -77,6 +77,91 @@ pub struct Diagnostics {
     pub air_velocity_body_ft_s: Vec3,
 }
 
+/// What [`Helicopter::airframe`] computes after the main rotor.
+struct Airframe {
+    xd: State,
+    tail: RotorSolution,
+    tail_torque: f64,
+    q_engine: f64,
+    force: Vec3,
+    moment: Vec3,
+}
+
+/// Number of hidden states of the truth model (issue 10).
+pub const NH: usize = 11;
+/// The truth model's hidden states (not measured; not part of `x`).
+pub type Hidden = nalgebra::SVector<f64, NH>;
+/// Full state of the truth model: `x` (13) then the hidden states (11).
+pub const NXF: usize = NX + NH;
+
+/// Indices of the hidden states.
+pub mod ih {
+    /// Tip-path-plane tilt relative to the shaft, aft (rad).
+    pub const A1: usize = 0;
+    /// Tip-path-plane tilt relative to the shaft, right (rad).
+    pub const B1: usize = 1;
+    /// Stabilizer-bar flapping, aft (rad).
+    pub const BAR_C: usize = 2;
+    /// Stabilizer-bar flapping, right (rad).
+    pub const BAR_D: usize = 3;
+    /// Servo positions, in the order of the actuators (5).
+    pub const SERVO: usize = 4;
+    /// Yaw-rate damper's filtered yaw rate (rad/s).
+    pub const GYRO: usize = 9;
+    /// Governor integrator (throttle).
+    pub const GOV: usize = 10;
+}
+
+/// Names of the hidden states, in the order of [`ih`].
+pub const HIDDEN_NAMES: [&str; NH] = [
+    "a1", "b1", "bar_c", "bar_d", "servo_throttle", "servo_collective", "servo_lon_cyclic",
+    "servo_lat_cyclic", "servo_pedal", "gyro_r", "governor_integral",
+];
+
+/// Fixed-point passes that find the quasi-steady flapping of the residualized model.
+const N_FLAP_PASSES: usize = 4;
+/// Capacity of the transport-delay line, in plant substeps.
+pub const DELAY_CAPACITY: usize = 256;
+
+/// Derived constants of the truth model.
+#[derive(Debug, Clone, Copy)]
+struct TruthConsts {
+    cross: f64,
+    tau_bar: f64,
+    bar_mix: f64,
+    direct: f64,
+    bar_input: f64,
+    damper_gain: f64,
+    tau_gyro: f64,
+    gov_kp: f64,
+    gov_ki: f64,
+    tau_servo: f64,
+    delay_s: f64,
+}
+
+impl TruthConsts {
+    fn from_params(p: &VehicleParams) -> Option<TruthConsts> {
+        let (Some(f), Some(b), Some(y), Some(g), Some(s)) =
+            (&p.flapping, &p.stabilizer_bar, &p.yaw_damper, &p.governor, &p.servos)
+        else {
+            return None;
+        };
+        Some(TruthConsts {
+            cross: f.cross_coupling,
+            tau_bar: b.time_constant_s,
+            bar_mix: b.mixing_gain,
+            direct: b.direct_cyclic_fraction,
+            bar_input: (1.0 - b.direct_cyclic_fraction) / b.mixing_gain,
+            damper_gain: if y.enabled { y.gain_rad_per_rad_s } else { 0.0 },
+            tau_gyro: y.time_constant_s,
+            gov_kp: if g.enabled { g.proportional_per_frac } else { 0.0 },
+            gov_ki: if g.enabled { g.integral_per_frac_s } else { 0.0 },
+            tau_servo: s.time_constant_s,
+            delay_s: s.transport_delay_s,
+        })
+    }
+}
+
 /// Constants of one rotor derived from its parameters.
 #[derive(Debug, Clone, Copy)]
 struct RotorConsts {
@@ -260,6 +345,7 @@ pub struct Helicopter {
     r_hs: Vec3,
     r_vf: Vec3,
     engine_torque_max_ft_lbf: f64,
+    truth: Option<TruthConsts>,
 }
 
 impl Helicopter {
@@ -322,6 +408,7 @@ impl Helicopter {
             r_hs: Vec3::new(-hs.arm_ft, 0.0, -hs.height_ft),
             r_vf: Vec3::new(-vf.arm_ft, 0.0, -vf.height_ft),
             engine_torque_max_ft_lbf: params.max_power_ft_lbf_s() / omega_nom,
+            truth: TruthConsts::from_params(&params),
             params,
         }
     }
@@ -357,6 +444,10 @@ impl Helicopter {
 
     /// `ẋ = f(x, u, wind)`: the 13-element state derivative (SPEC §2 order).
     /// Allocation-free; a non-finite input gives a non-finite output (no panic).
+    ///
+    /// With the truth-model tables this is the REDUCED (residualized) model: the hidden
+    /// states at their quasi-steady values for `(x, u)` ([`Helicopter::equilibrium_hidden`]),
+    /// the governor's integrator at zero; the design (trim, linearization) uses it.
     pub fn derivatives(&self, x: &State, u: &Input, wind_ned_ft_s: &Vec3) -> State {
         let mut d = Diagnostics::default();
         self.evaluate(x, u, wind_ned_ft_s, &mut d)
@@ -370,7 +461,220 @@ impl Helicopter {
         wind_ned_ft_s: &Vec3,
         diag: &mut Diagnostics,
     ) -> State {
+        if self.truth.is_some() {
+            let h = self.equilibrium_hidden(x, u, wind_ned_ft_s);
+            return self.evaluate_full(x, &h, u, wind_ned_ft_s, diag).0;
+        }
         self.evaluate_steps(x, u, wind_ned_ft_s, diag, N_NEWTON)
+    }
+
+    /// True when the plant is the truth model (hidden states, servos, delay).
+    pub fn has_hidden_states(&self) -> bool {
+        self.truth.is_some()
+    }
+
+    /// Transport delay between command and servo input, s (0 without the truth model).
+    pub fn transport_delay_s(&self) -> f64 {
+        self.truth.map(|t| t.delay_s).unwrap_or(0.0)
+    }
+
+    /// Servo inputs for the command `u` at the state `(x, h)`: the command plus the yaw
+    /// damper on the pedal and the governor on the throttle, clamped into the limits.
+    fn servo_inputs(&self, tc: &TruthConsts, x: &State, h: &Hidden, u: &Input) -> Input {
+        let mut s = *u;
+        let rpm_err = (self.omega_nom - x[ix::RPM] * RAD_S_PER_RPM) / self.omega_nom;
+        s[iu::THROTTLE] += tc.gov_kp * rpm_err + h[ih::GOV];
+        s[iu::PEDAL] += tc.damper_gain * h[ih::GYRO];
+        for i in [iu::THROTTLE, iu::PEDAL] {
+            s[i] = clamp_no_panic(s[i], self.limits.min[i], self.limits.max[i]);
+        }
+        s
+    }
+
+    /// Quasi-steady hidden states at `(x, u)`: servos at their inputs, gyro at the yaw
+    /// rate, governor integrator at zero, bar and flapping at rest for the body rates
+    /// (flapping by [`N_FLAP_PASSES`] fixed-point passes through the inflow). Zeros
+    /// without the truth model.
+    pub fn equilibrium_hidden(&self, x: &State, u: &Input, wind_ned_ft_s: &Vec3) -> Hidden {
+        let mut h = Hidden::zeros();
+        let Some(tc) = self.truth else { return h };
+        let (phi, theta) = (x[ix::PHI], x[ix::THETA]);
+        let w = body_rates(phi, theta, &Vec3::new(x[ix::PHI_DOT], x[ix::THETA_DOT], x[ix::PSI_DOT]));
+        h[ih::GYRO] = w.z;
+        let s = self.servo_inputs(&tc, x, &h, u);
+        for i in 0..NU {
+            h[ih::SERVO + i] = s[i];
+        }
+        h[ih::BAR_C] = -tc.tau_bar * w.y - tc.bar_input * s[iu::LON_CYCLIC];
+        h[ih::BAR_D] = -tc.tau_bar * w.x + tc.bar_input * s[iu::LAT_CYCLIC];
+        let k = tc.cross;
+        for _ in 0..N_FLAP_PASSES {
+            let mut d = Diagnostics::default();
+            let (_, (fa, fb)) = self.evaluate_full_forcing(x, &h, u, wind_ned_ft_s, &mut d);
+            // Steady state of τ ȧ = fa − a + k b, τ ḃ = fb − b − k a.
+            let den = 1.0 + k * k;
+            h[ih::A1] = (fa + k * fb) / den;
+            h[ih::B1] = (fb - k * fa) / den;
+        }
+        h
+    }
+
+    /// The truth model: `(ẋ, ḣ)` at state `(x, h)` with the servo inputs driven by the
+    /// (delayed, limited) command `u`. Allocation-free; non-finite in, non-finite out.
+    /// Without the truth-model tables `ḣ = 0` and `ẋ` is [`Helicopter::evaluate`].
+    pub fn evaluate_full(
+        &self,
+        x: &State,
+        h: &Hidden,
+        u: &Input,
+        wind_ned_ft_s: &Vec3,
+        diag: &mut Diagnostics,
+    ) -> (State, Hidden) {
+        let (out, _) = self.evaluate_full_forcing(x, h, u, wind_ned_ft_s, diag);
+        out
+    }
+
+    /// [`Helicopter::evaluate_full`] plus the flapping forcing `(f_a, f_b)`.
+    fn evaluate_full_forcing(
+        &self,
+        x: &State,
+        h: &Hidden,
+        u: &Input,
+        wind_ned_ft_s: &Vec3,
+        diag: &mut Diagnostics,
+    ) -> ((State, Hidden), (f64, f64)) {
+        let Some(tc) = self.truth else {
+            let xd = self.evaluate_steps(x, u, wind_ned_ft_s, diag, N_NEWTON);
+            return ((xd, Hidden::zeros()), (0.0, 0.0));
+        };
+        let (phi, theta, psi) = (x[ix::PHI], x[ix::THETA], x[ix::PSI]);
+        let (phid, thetad, psid) = (x[ix::PHI_DOT], x[ix::THETA_DOT], x[ix::PSI_DOT]);
+        let omega_b = body_rates(phi, theta, &Vec3::new(phid, thetad, psid));
+        let (p, q) = (omega_b.x, omega_b.y);
+        let r_nb = Rotation3::from_euler_angles(phi, theta, psi);
+        let v_ned = Vec3::new(x[ix::VX], x[ix::VY], x[ix::VZ]);
+        let v_air_b = r_nb.inverse_transform_vector(&(v_ned - wind_ned_ft_s));
+        let omega_rad_s = x[ix::RPM] * RAD_S_PER_RPM;
+        let om = omega_rad_s.max(OMEGA_FLOOR_FRAC * self.omega_nom);
+        let tip = om * self.main.radius_ft;
+
+        // Swashplate and throttle as the servos hold them.
+        let mut us = Input::zeros();
+        for i in 0..NU {
+            us[i] = h[ih::SERVO + i];
+        }
+        let (a1, b1) = (h[ih::A1], h[ih::B1]);
+
+        // ---- Main rotor with the disc tilt as a state: inflow through the tilted disc,
+        // then the quasi-steady forcing of the flap equation (the same terms as the
+        // quasi-steady model, cyclic split between the blades and the bar).
+        let v_hub = v_air_b + omega_b.cross(&self.r_hub);
+        let mu_x = v_hub.x / tip;
+        let mu_y = v_hub.y / tip;
+        let mu2 = mu_x * mu_x + mu_y * mu_y;
+        let theta0 = us[iu::COLLECTIVE];
+        let twist = self.main.twist_rad;
+        let gamma = self.lock_number;
+        let (p_bar, q_bar) = (p / om, q / om);
+        let long_den = 1.0 - 0.5 * mu2;
+        let lat_den = 1.0 + 0.5 * mu2;
+        let beta0_0 = gamma / 8.0 * (theta0 * (1.0 + mu2) + 0.8 * twist * (1.0 + 5.0 / 6.0 * mu2));
+        let beta0_1 = -gamma / 6.0;
+        let f0 = (8.0 / 3.0 * theta0 + 2.0 * twist) / long_den;
+        let f1 = -2.0 / long_den;
+        let g0 = 4.0 / 3.0 * beta0_0 / lat_den;
+        let g1 = 4.0 / 3.0 * beta0_1 / lat_den;
+        let w_r = v_hub.z + v_hub.x * a1 - v_hub.y * b1;
+        let vt2 = v_hub.x * v_hub.x + v_hub.y * v_hub.y;
+        let sol = solve_rotor(&self.main, om, theta0, w_r, 0.0, vt2, N_NEWTON);
+        let vi = sol.inflow_ft_s;
+        let lambda = (vi - sol.w_r_ft_s) / tip;
+        let (bar_c, bar_d) = (h[ih::BAR_C], h[ih::BAR_D]);
+        let fa = f0 * mu_x + g0 * mu_y + (f1 * mu_x + g1 * mu_y) * lambda - tc.direct * us[iu::LON_CYCLIC]
+            + p_bar
+            - 16.0 / gamma * q_bar
+            + tc.bar_mix * bar_c;
+        let fb = g0 * mu_x - f0 * mu_y + (g1 * mu_x - f1 * mu_y) * lambda + tc.direct * us[iu::LAT_CYCLIC]
+            - q_bar
+            - 16.0 / gamma * p_bar
+            + tc.bar_mix * bar_d;
+        let beta0 = beta0_0 + beta0_1 * lambda;
+        let (sa, ca) = a1.sin_cos();
+        let (sb, cb) = b1.sin_cos();
+        let t_hat = Vec3::new(-sa * cb, sb, -ca * cb);
+        let main_force = t_hat * sol.thrust_lbf;
+        let main_torque = sol.power_ft_lbf_s / om;
+        let k_beta = self.params.main_rotor.hub_stiffness_ft_lbf_per_rad;
+        let moment = self.r_hub.cross(&main_force) + Vec3::new(k_beta * b1, k_beta * a1, main_torque);
+
+        let Airframe {
+            xd,
+            tail,
+            tail_torque,
+            q_engine,
+            force,
+            moment,
+        } = self.airframe(
+            x,
+            &omega_b,
+            &v_air_b,
+            &r_nb,
+            &v_ned,
+            om,
+            vi,
+            main_torque,
+            us[iu::PEDAL],
+            us[iu::THROTTLE],
+            main_force,
+            moment,
+            N_NEWTON,
+        );
+
+        // ---- Hidden-state derivatives.
+        let tau_f = 16.0 / (gamma * om);
+        let k = tc.cross;
+        let mut hd = Hidden::zeros();
+        hd[ih::A1] = (fa - a1 + k * b1) / tau_f;
+        hd[ih::B1] = (fb - b1 - k * a1) / tau_f;
+        hd[ih::BAR_C] = (-bar_c - tc.tau_bar * q - tc.bar_input * us[iu::LON_CYCLIC]) / tc.tau_bar;
+        hd[ih::BAR_D] = (-bar_d - tc.tau_bar * p + tc.bar_input * us[iu::LAT_CYCLIC]) / tc.tau_bar;
+        let s_in = self.servo_inputs(&tc, x, h, u);
+        for i in 0..NU {
+            hd[ih::SERVO + i] = (s_in[i] - us[i]) / tc.tau_servo;
+        }
+        hd[ih::GYRO] = (omega_b.z - h[ih::GYRO]) / tc.tau_gyro;
+        let rpm_err = (self.omega_nom - omega_rad_s) / self.omega_nom;
+        // Conditional integration: the integrator stops while the throttle is saturated in
+        // the direction the error pushes it (anti-windup).
+        let thr = u[iu::THROTTLE] + tc.gov_kp * rpm_err + h[ih::GOV];
+        let winding = (thr >= self.limits.max[iu::THROTTLE] && rpm_err > 0.0)
+            || (thr <= self.limits.min[iu::THROTTLE] && rpm_err < 0.0);
+        hd[ih::GOV] = if winding { 0.0 } else { tc.gov_ki * rpm_err };
+
+        let hp = 1.0 / FT_LBF_S_PER_HP;
+        *diag = Diagnostics {
+            main_thrust_lbf: sol.thrust_lbf,
+            main_inflow_ft_s: vi,
+            main_torque_ft_lbf: main_torque,
+            main_power_hp: sol.power_ft_lbf_s * hp,
+            main_induced_power_hp: sol.induced_power_ft_lbf_s * hp,
+            main_profile_power_hp: sol.profile_power_ft_lbf_s * hp,
+            tail_thrust_lbf: tail.thrust_lbf,
+            tail_inflow_ft_s: tail.inflow_ft_s,
+            tail_torque_ft_lbf: tail_torque,
+            tail_power_hp: tail.power_ft_lbf_s * hp,
+            shaft_power_hp: (sol.power_ft_lbf_s + tail.power_ft_lbf_s) * hp,
+            engine_power_hp: q_engine * omega_rad_s * hp,
+            a1_rad: a1,
+            b1_rad: b1,
+            coning_rad: beta0,
+            advance_ratio: mu2.sqrt(),
+            rotor_speed_rad_s: omega_rad_s,
+            force_body_lbf: force,
+            moment_body_ft_lbf: moment,
+            air_velocity_body_ft_s: v_air_b,
+        };
+        ((xd, hd), (fa, fb))
     }
 
     /// The model with a chosen number of inflow Newton steps (a test compares the fixed
@@ -443,10 +747,85 @@ impl Helicopter {
         let main_force = t_hat * sol.thrust_lbf;
         let main_torque = sol.power_ft_lbf_s / om;
         let k_beta = self.params.main_rotor.hub_stiffness_ft_lbf_per_rad;
-        let mut moment =
+        let moment =
             self.r_hub.cross(&main_force) + Vec3::new(k_beta * b1, k_beta * a1, main_torque);
-        let mut force = main_force;
+        let force = main_force;
 
+        let Airframe {
+            xd,
+            tail,
+            tail_torque,
+            q_engine,
+            force,
+            moment,
+        } = self.airframe(
+            x,
+            &omega_b,
+            &v_air_b,
+            &r_nb,
+            &v_ned,
+            om,
+            vi,
+            main_torque,
+            u[iu::PEDAL],
+            u[iu::THROTTLE],
+            force,
+            moment,
+            n_newton,
+        );
+
+        let hp = 1.0 / FT_LBF_S_PER_HP;
+        *diag = Diagnostics {
+            main_thrust_lbf: sol.thrust_lbf,
+            main_inflow_ft_s: vi,
+            main_torque_ft_lbf: main_torque,
+            main_power_hp: sol.power_ft_lbf_s * hp,
+            main_induced_power_hp: sol.induced_power_ft_lbf_s * hp,
+            main_profile_power_hp: sol.profile_power_ft_lbf_s * hp,
+            tail_thrust_lbf: tail.thrust_lbf,
+            tail_inflow_ft_s: tail.inflow_ft_s,
+            tail_torque_ft_lbf: tail_torque,
+            tail_power_hp: tail.power_ft_lbf_s * hp,
+            shaft_power_hp: (sol.power_ft_lbf_s + tail.power_ft_lbf_s) * hp,
+            engine_power_hp: q_engine * omega_rad_s * hp,
+            a1_rad: a1,
+            b1_rad: b1,
+            coning_rad: beta0,
+            advance_ratio: mu2.sqrt(),
+            rotor_speed_rad_s: omega_rad_s,
+            force_body_lbf: force,
+            moment_body_ft_lbf: moment,
+            air_velocity_body_ft_s: v_air_b,
+        };
+        xd
+    }
+
+    /// Tail rotor, fuselage, stabilizers, rigid body and rotor speed: everything after the
+    /// main rotor's force and moment (shared by the quasi-steady and the truth model).
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    fn airframe(
+        &self,
+        x: &State,
+        omega_b: &Vec3,
+        v_air_b: &Vec3,
+        r_nb: &Rotation3<f64>,
+        v_ned: &Vec3,
+        om: f64,
+        vi: f64,
+        main_torque: f64,
+        pedal: f64,
+        throttle: f64,
+        mut force: Vec3,
+        mut moment: Vec3,
+        n_newton: usize,
+    ) -> Airframe {
+        let (phi, theta) = (x[ix::PHI], x[ix::THETA]);
+        let (phid, thetad, psid) = (x[ix::PHI_DOT], x[ix::THETA_DOT], x[ix::PSI_DOT]);
+        let omega_b = *omega_b;
+        let v_air_b = *v_air_b;
+        let r_nb = *r_nb;
+        let v_ned = *v_ned;
         // ---- Tail rotor: thrust along +y, geared to the main rotor.
         let gear = self.params.tail_rotor.gear_ratio;
         let om_t = om * gear;
@@ -456,7 +835,7 @@ impl Helicopter {
         let tail = solve_rotor(
             &self.tail,
             om_t,
-            u[iu::PEDAL],
+            pedal,
             w_r_t,
             0.0,
             vt2_t,
@@ -520,8 +899,7 @@ impl Helicopter {
         let (phidd, thetadd, psidd) = (eta_dd.x, eta_dd.y, eta_dd.z);
 
         // ---- Rotor speed: I·dΩ/dt = η·Q_engine − Q_main − n·Q_tail.
-        let throttle = u[iu::THROTTLE];
-        let eta = self.params.engine.transmission_efficiency;
+                let eta = self.params.engine.transmission_efficiency;
         let q_engine = throttle * self.engine_torque_max_ft_lbf;
         let omega_dot_rotor = (eta * q_engine - main_torque - gear * tail_torque)
             / self.params.main_rotor.drive_polar_inertia_slug_ft2;
@@ -540,31 +918,14 @@ impl Helicopter {
         xd[ix::THETA_DOT] = thetadd;
         xd[ix::PSI_DOT] = psidd;
         xd[ix::RPM] = omega_dot_rotor * RPM_PER_RAD_S;
-
-        let hp = 1.0 / FT_LBF_S_PER_HP;
-        *diag = Diagnostics {
-            main_thrust_lbf: sol.thrust_lbf,
-            main_inflow_ft_s: vi,
-            main_torque_ft_lbf: main_torque,
-            main_power_hp: sol.power_ft_lbf_s * hp,
-            main_induced_power_hp: sol.induced_power_ft_lbf_s * hp,
-            main_profile_power_hp: sol.profile_power_ft_lbf_s * hp,
-            tail_thrust_lbf: tail.thrust_lbf,
-            tail_inflow_ft_s: tail.inflow_ft_s,
-            tail_torque_ft_lbf: tail_torque,
-            tail_power_hp: tail.power_ft_lbf_s * hp,
-            shaft_power_hp: (sol.power_ft_lbf_s + tail.power_ft_lbf_s) * hp,
-            engine_power_hp: q_engine * omega_rad_s * hp,
-            a1_rad: a1,
-            b1_rad: b1,
-            coning_rad: beta0,
-            advance_ratio: mu2.sqrt(),
-            rotor_speed_rad_s: omega_rad_s,
-            force_body_lbf: force,
-            moment_body_ft_lbf: moment,
-            air_velocity_body_ft_s: v_air_b,
-        };
-        xd
+        Airframe {
+            xd,
+            tail,
+            tail_torque,
+            q_engine,
+            force,
+            moment,
+        }
     }
 }
 
@@ -616,12 +977,53 @@ fn rk4(heli: &Helicopter, x: &State, u: &Input, wind: &Vec3, h: f64) -> State {
     x + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0)
 }
 
+/// One RK4 step of the truth model, state `(x, h)`, with `u` and `wind` held.
+fn rk4_full(heli: &Helicopter, x: &State, hs: &Hidden, u: &Input, wind: &Vec3, h: f64) -> (State, Hidden) {
+    let mut d = Diagnostics::default();
+    let (k1, l1) = heli.evaluate_full(x, hs, u, wind, &mut d);
+    let (k2, l2) = heli.evaluate_full(&(x + k1 * (0.5 * h)), &(hs + l1 * (0.5 * h)), u, wind, &mut d);
+    let (k3, l3) = heli.evaluate_full(&(x + k2 * (0.5 * h)), &(hs + l2 * (0.5 * h)), u, wind, &mut d);
+    let (k4, l4) = heli.evaluate_full(&(x + k3 * h), &(hs + l3 * h), u, wind, &mut d);
+    (
+        x + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0),
+        hs + (l1 + l2 * 2.0 + l3 * 2.0 + l4) * (h / 6.0),
+    )
+}
+
+/// Fixed-capacity ring buffer of commands, one per plant substep: the transport delay.
+#[derive(Debug, Clone)]
+pub struct DelayLine {
+    buf: [Input; DELAY_CAPACITY],
+    head: usize,
+}
+
+impl DelayLine {
+    fn filled(u: &Input) -> DelayLine {
+        DelayLine { buf: [*u; DELAY_CAPACITY], head: 0 }
+    }
+
+    /// Push this substep's command; return the one `n` substeps old (`n` is capped at
+    /// the capacity − 1; `n = 0` returns `u` itself).
+    #[inline]
+    fn push(&mut self, u: &Input, n: usize) -> Input {
+        self.head = (self.head + 1) % DELAY_CAPACITY;
+        self.buf[self.head] = *u;
+        let n = n.min(DELAY_CAPACITY - 1);
+        self.buf[(self.head + DELAY_CAPACITY - n) % DELAY_CAPACITY]
+    }
+}
+
 /// The plant in the loop: state, applied actuators, wind, time and sensor noise.
-/// `Clone` is a full snapshot (random generators included).
+/// `Clone` is a full snapshot (random generators, hidden states and delay line included).
 #[derive(Debug, Clone)]
 pub struct SimulatedVehicle {
     heli: Helicopter,
     x: State,
+    /// Truth model: flapping, bar, servos, gyro, governor (zeros otherwise).
+    hidden: Hidden,
+    /// Truth model: servo positions (the actuators the rotor sees); otherwise `u_applied`.
+    u_servo: Input,
+    delay: Box<DelayLine>,
     u_applied: Input,
     wind: WindModel,
     wind_now_ned_ft_s: Vec3,
@@ -642,6 +1044,16 @@ fn clamp_no_panic(v: f64, lo: f64, hi: f64) -> f64 {
     }
 }
 
+/// The actuators the rotor sees: the servo states (truth model) or the applied input.
+#[inline]
+fn servo_positions(heli: &Helicopter, h: &Hidden, u_applied: &Input) -> Input {
+    if heli.has_hidden_states() {
+        Input::from_fn(|i, _| h[ih::SERVO + i])
+    } else {
+        *u_applied
+    }
+}
+
 /// Largest number of substeps one `step` call performs.
 const MAX_SUBSTEPS: usize = 1_000_000;
 
@@ -657,7 +1069,12 @@ impl SimulatedVehicle {
         let seed = config.sensor_noise.as_ref().map(|n| n.seed).unwrap_or(0);
         let u_applied = heli.limits().clamp(&u0);
         let wind_now = wind.steady_ned_ft_s;
+        let hidden = heli.equilibrium_hidden(&x0, &u_applied, &wind_now);
+        let u_servo = servo_positions(&heli, &hidden, &u_applied);
         SimulatedVehicle {
+            delay: Box::new(DelayLine::filled(&u_applied)),
+            hidden,
+            u_servo,
             heli,
             x: x0,
             u_applied,
@@ -693,7 +1110,16 @@ impl SimulatedVehicle {
         let n = ((dt_s / sub).ceil() as usize).clamp(1, MAX_SUBSTEPS);
         let h = dt_s / n as f64;
         let lim = *self.heli.limits();
+        let truth = self.heli.has_hidden_states();
+        let n_delay = if truth {
+            let d = (self.heli.transport_delay_s() / h).round();
+            if d.is_finite() && d > 0.0 { (d as usize).min(DELAY_CAPACITY - 1) } else { 0 }
+        } else {
+            0
+        };
         for _ in 0..n {
+            // Truth model: the command reaches the servos `n_delay` substeps late.
+            let target = if truth { self.delay.push(&target, n_delay) } else { target };
             for i in 0..NU {
                 // Rate limit toward the command, then the position limit. The rate limit
                 // is reported only when it binds short of the reachable (clamped) command.
@@ -722,6 +1148,25 @@ impl SimulatedVehicle {
             };
             let altitude_ft = -self.x[ix::Z];
             self.wind_now_ned_ft_s = self.wind.sample(h, airspeed, altitude_ft, self.x[ix::PSI]);
+            if truth {
+                let (next, next_h) = rk4_full(
+                    &self.heli,
+                    &self.x,
+                    &self.hidden,
+                    &self.u_applied,
+                    &self.wind_now_ned_ft_s,
+                    h,
+                );
+                if !(all_finite(&next) && next_h.iter().all(|v| v.is_finite())) {
+                    status.non_finite = true;
+                    break;
+                }
+                self.x = next;
+                self.hidden = next_h;
+                self.u_servo = servo_positions(&self.heli, &self.hidden, &self.u_applied);
+                self.time_s += h;
+                continue;
+            }
             let next = rk4(
                 &self.heli,
                 &self.x,
@@ -735,6 +1180,9 @@ impl SimulatedVehicle {
             }
             self.x = next;
             self.time_s += h;
+        }
+        if !truth {
+            self.u_servo = self.u_applied;
         }
         self.x[ix::PSI] = wrap_pi(self.x[ix::PSI]);
         status
@@ -758,9 +1206,21 @@ impl SimulatedVehicle {
         m
     }
 
-    /// Input currently applied (after rate and position limits).
+    /// Input currently applied (after rate and position limits); with the truth model
+    /// the servo positions (after the delay, the limits and the servo lag).
     pub fn applied_input(&self) -> &Input {
-        &self.u_applied
+        &self.u_servo
+    }
+
+    /// The truth model's hidden states (zeros without it), in the order of [`ih`].
+    pub fn hidden_state(&self) -> &Hidden {
+        &self.hidden
+    }
+
+    /// Overwrite the hidden states (tests, restores of an external snapshot).
+    pub fn set_hidden_state(&mut self, h: Hidden) {
+        self.hidden = h;
+        self.u_servo = servo_positions(&self.heli, &self.hidden, &self.u_applied);
     }
 
     /// Wind at the vehicle at the last substep, NED ft/s.
@@ -783,9 +1243,14 @@ impl SimulatedVehicle {
         self.heli = heli;
     }
 
-    /// Overwrite the state (reset).
+    /// Overwrite the state (reset). The truth model's hidden states restart at rest for
+    /// the new state and the applied input.
     pub fn set_state(&mut self, x: State) {
         self.x = x;
+        if self.heli.has_hidden_states() {
+            self.hidden = self.heli.equilibrium_hidden(&self.x, &self.u_applied, &self.wind_now_ned_ft_s);
+            self.u_servo = servo_positions(&self.heli, &self.hidden, &self.u_applied);
+        }
     }
 
     /// Replace the wind model.

@@ -111,6 +111,63 @@ pub struct PerformanceParams {
     pub top_speed_ft_s: f64,
 }
 
+/// Truth model (issue 10): first-order tip-path-plane flapping. The flapping time
+/// constant is `16/(γΩ)` from the Lock number (blade inertia); this table adds the
+/// lateral/longitudinal cross-coupling of the flap response.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FlappingParams {
+    /// `k` in `τ_f ȧ = f_a − a + k b`, `τ_f ḃ = f_b − b − k a`: the tangent of the flap
+    /// response's phase shift (hub spring), dimensionless.
+    pub cross_coupling: f64,
+}
+
+/// Truth model: Bell-Hiller stabilizer bar. Its flapping `c` (longitudinal) and `d`
+/// (lateral) obey `τ_s ċ = −c − τ_s q − C δmp`, `τ_s ḋ = −d − τ_s p + C δmr` and add
+/// `mixing_gain × (c, d)` to the main-blade cyclic; the swashplate drives the blades
+/// directly by `direct_cyclic_fraction` and the bar by `C = (1 − direct)/mixing`, so the
+/// steady disc tilt per rad of cyclic is 1 (trims as without the bar).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StabilizerBarParams {
+    pub time_constant_s: f64,
+    pub mixing_gain: f64,
+    pub direct_cyclic_fraction: f64,
+}
+
+/// Truth model: yaw-rate damper (the tail gyro): `pedal += gain × r_f`,
+/// `τ ṙ_f = r − r_f`, into the tail servo after the flight computer's command.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct YawDamperParams {
+    pub enabled: bool,
+    pub gain_rad_per_rad_s: f64,
+    pub time_constant_s: f64,
+}
+
+/// Truth model: rpm governor, a PI on the rotor-speed error (fraction of nominal) that
+/// adds to the throttle command (the command stays the feed-forward; with the governor
+/// off the throttle is the controller's alone).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GovernorParams {
+    pub enabled: bool,
+    pub proportional_per_frac: f64,
+    pub integral_per_frac_s: f64,
+}
+
+/// Truth model: first-order servos (all five actuators) after a transport delay.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ServoParams {
+    pub time_constant_s: f64,
+    /// Delay between the command and the servo input (at least one control period).
+    pub transport_delay_s: f64,
+}
+
+/// Longest transport delay a vehicle file may ask for, s.
+pub const MAX_TRANSPORT_DELAY_S: f64 = 0.2;
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AtmosphereParams {
@@ -178,7 +235,22 @@ pub struct VehicleParams {
     pub atmosphere: AtmosphereParams,
     pub actuators: ActuatorParams,
     pub performance: PerformanceParams,
+    /// Truth-model tables (issue 10): all five or none. Without them the plant is the
+    /// quasi-steady model of issue 2, bit for bit.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub flapping: Option<FlappingParams>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stabilizer_bar: Option<StabilizerBarParams>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub yaw_damper: Option<YawDamperParams>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub governor: Option<GovernorParams>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub servos: Option<ServoParams>,
 }
+
+/// Tables of the truth model: optional, but all or none.
+const TRUTH_SECTIONS: [&str; 5] = ["flapping", "stabilizer_bar", "yaw_damper", "governor", "servos"];
 
 const SECTIONS: [&str; 10] = [
     "mass",
@@ -225,6 +297,18 @@ fn section<T: for<'de> Deserialize<'de>>(
     })
 }
 
+fn optional_section<T: for<'de> Deserialize<'de>>(
+    table: &toml::Table,
+    name: &str,
+    source_name: &str,
+) -> Result<Option<T>> {
+    if table.contains_key(name) {
+        section(table, name, source_name).map(Some)
+    } else {
+        Ok(None)
+    }
+}
+
 impl VehicleParams {
     /// Names of the vehicles shipped with the crate.
     pub const BUILTINS: &'static [&'static str] = &["rmax"];
@@ -240,12 +324,12 @@ impl VehicleParams {
             AmtcError::config(source_name, "<toml>", "", e.to_string().trim().to_string())
         })?;
         for key in table.keys() {
-            if !SECTIONS.contains(&key.as_str()) {
+            if !SECTIONS.contains(&key.as_str()) && !TRUTH_SECTIONS.contains(&key.as_str()) {
                 return Err(AmtcError::config(
                     source_name,
                     key.clone(),
                     table[key].to_string(),
-                    format!("unknown table, expected one of {SECTIONS:?}"),
+                    format!("unknown table, expected one of {SECTIONS:?} or {TRUTH_SECTIONS:?}"),
                 ));
             }
         }
@@ -260,6 +344,11 @@ impl VehicleParams {
             atmosphere: section(&table, "atmosphere", source_name)?,
             actuators: section(&table, "actuators", source_name)?,
             performance: section(&table, "performance", source_name)?,
+            flapping: optional_section(&table, "flapping", source_name)?,
+            stabilizer_bar: optional_section(&table, "stabilizer_bar", source_name)?,
+            yaw_damper: optional_section(&table, "yaw_damper", source_name)?,
+            governor: optional_section(&table, "governor", source_name)?,
+            servos: optional_section(&table, "servos", source_name)?,
         };
         p.validate(source_name)?;
         Ok(p)
@@ -633,6 +722,65 @@ impl VehicleParams {
                 tr.chord_ft,
                 "chord must be below half the radius",
             );
+        }
+        self.validate_truth(source_name)
+    }
+
+    /// True when the vehicle carries the truth-model tables (flapping, bar, damper,
+    /// governor, servos): the plant then has hidden states.
+    pub fn has_truth_model(&self) -> bool {
+        self.flapping.is_some()
+    }
+
+    fn validate_truth(&self, source_name: &str) -> Result<()> {
+        let present = [
+            self.flapping.is_some(),
+            self.stabilizer_bar.is_some(),
+            self.yaw_damper.is_some(),
+            self.governor.is_some(),
+            self.servos.is_some(),
+        ];
+        if present.iter().all(|&p| !p) {
+            return Ok(());
+        }
+        if let Some(i) = present.iter().position(|&p| !p) {
+            return Err(AmtcError::config(
+                source_name,
+                TRUTH_SECTIONS[i],
+                "<missing>",
+                format!("the truth-model tables {TRUTH_SECTIONS:?} come all together or not at all"),
+            ));
+        }
+        let (Some(f), Some(b), Some(y), Some(g), Some(s)) = (
+            &self.flapping,
+            &self.stabilizer_bar,
+            &self.yaw_damper,
+            &self.governor,
+            &self.servos,
+        ) else {
+            return Ok(());
+        };
+        let ranged: [(&str, f64, f64, f64); 10] = [
+            ("flapping.cross_coupling", f.cross_coupling, -2.0, 2.0),
+            ("stabilizer_bar.time_constant_s", b.time_constant_s, 0.01, 5.0),
+            ("stabilizer_bar.mixing_gain", b.mixing_gain, 0.01, 2.0),
+            ("stabilizer_bar.direct_cyclic_fraction", b.direct_cyclic_fraction, 0.0, 1.0),
+            ("yaw_damper.gain_rad_per_rad_s", y.gain_rad_per_rad_s, 0.0, 5.0),
+            ("yaw_damper.time_constant_s", y.time_constant_s, 0.001, 2.0),
+            ("governor.proportional_per_frac", g.proportional_per_frac, 0.0, 1e3),
+            ("governor.integral_per_frac_s", g.integral_per_frac_s, 0.0, 1e4),
+            ("servos.time_constant_s", s.time_constant_s, 0.001, 1.0),
+            ("servos.transport_delay_s", s.transport_delay_s, 0.0, MAX_TRANSPORT_DELAY_S),
+        ];
+        for (key, v, lo, hi) in ranged {
+            if !in_range(v, lo, hi) {
+                let reason = if v.is_finite() {
+                    format!("must lie in [{lo}, {hi}] (physical range)")
+                } else {
+                    "must be finite".to_string()
+                };
+                return Err(AmtcError::config(source_name, key, v, reason));
+            }
         }
         Ok(())
     }

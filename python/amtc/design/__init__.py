@@ -303,8 +303,14 @@ def discretize(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.
 DEFAULT_STATE_DEVIATION = np.array(
     [1.0, 1.0, 0.5, 0.2, 0.2, 0.05, 2.0, 2.0, 1.5, 0.5, 0.5, 0.3, 20.0]
 )
-#: Acceptable actuator excursions: throttle 0.2, collective and cyclic 0.05 rad, pedal 0.1 rad.
-DEFAULT_INPUT_DEVIATION = np.array([0.2, 0.05, 0.05, 0.05, 0.1])
+#: Acceptable actuator excursions: throttle 0.2, collective 0.04 rad, longitudinal cyclic
+#: 0.008 rad, lateral cyclic 0.009 rad, pedal 0.1 rad. The cyclic weights (0.05 rad before
+#: issue 10) set the attitude loops' crossover near 4–5 rad/s: on the truth model the
+#: swashplate reaches the disc through the delay (0.02 s), the servos (0.025 s) and the
+#: flapping (0.046 s), about 0.09 s of lag, and at 0.05 rad the loops crossed over at
+#: 9–13 rad/s with 7–11° of phase margin (``amtc margins``). Collective 0.05 → 0.04 rad
+#: keeps its phase margin above 45° at 50 ft/s.
+DEFAULT_INPUT_DEVIATION = np.array([0.2, 0.04, 0.008, 0.009, 0.1])
 
 
 def default_q() -> np.ndarray:

@@ -76,13 +76,18 @@ def linearize(
     dt: Optional[float] = typer.Option(None, "--dt", help="Also print the zero-order-hold (Phi, Gamma) at this sample time, s."),
     vehicle: str = typer.Option("rmax", "--vehicle", help="Built-in vehicle name or vehicle TOML file."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    full: bool = typer.Option(False, "--full", help="The truth model with its hidden states (flapping, bar, servos, gyro, governor)."),
 ) -> None:
     """Linearize about the trim at a speed: continuous A, B and the eigenvalues of A."""
     from amtc import design
+    from amtc.design import analysis
 
     try:
         tr = design.trim(speed, heading_deg=heading, vehicle=vehicle)
-        A, B = design.linearize(tr.x, tr.u, vehicle=vehicle)
+        if full:
+            A, B = analysis.linearize_full(tr.x, tr.u, vehicle=vehicle)
+        else:
+            A, B = design.linearize(tr.x, tr.u, vehicle=vehicle)
     except InfeasibleError as exc:
         _fail(exc, 1)
     except AmtcError as exc:
@@ -94,7 +99,7 @@ def linearize(
         "A": A.tolist(),
         "B": B.tolist(),
         "eigenvalues": [[float(e.real), float(e.imag)] for e in eig],
-        "state_names": list(design.STATE_NAMES),
+        "state_names": analysis.full_state_names(vehicle) if full else list(design.STATE_NAMES),
         "input_names": list(design.INPUT_NAMES),
     }
     if dt is not None:
@@ -410,6 +415,11 @@ _register_bus(app)
 from amtc.cli.campaign import register as _register_campaign  # noqa: E402
 
 _register_campaign(app)
+
+# `amtc margins`, `amtc validate` (truth-model analysis, issue 10).
+from amtc.cli.analysis import register as _register_analysis  # noqa: E402
+
+_register_analysis(app)
 
 
 def main() -> None:  # pragma: no cover - console entry point

@@ -17,6 +17,7 @@ servos, yaw gyro, governor), with the transport delay exact in discrete time.
 
 from __future__ import annotations
 
+import warnings
 from typing import Sequence
 
 import numpy as np
@@ -145,7 +146,9 @@ def loop_margins(A: np.ndarray, B: np.ndarray, K: np.ndarray, dt: float, n_delay
         # Nyquist (a transfer-function form of a 30-state loop is ill-conditioned), then
         # python-control's margins on that response.
         omega = np.logspace(-3, np.log10(np.pi / dt), 4000)[:-1]
-        gm, pm, _sm, wpc, wgc, _wms = control.stability_margins(control.frd(sys_i, omega))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            gm, pm, _sm, wpc, wgc, _wms = control.stability_margins(control.frd(sys_i, omega))
         gm_db = None if not np.isfinite(gm) else float(20.0 * np.log10(gm)) if gm > 0 else float("-inf")
         pm_deg = None if not np.isfinite(pm) else float(pm)
         loops.append(

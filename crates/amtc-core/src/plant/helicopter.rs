@@ -510,7 +510,7 @@ impl Helicopter {
         let k = tc.cross;
         for _ in 0..N_FLAP_PASSES {
             let mut d = Diagnostics::default();
-            let (_, (fa, fb)) = self.evaluate_full_forcing(x, &h, u, wind_ned_ft_s, &mut d);
+            let (_, (fa, fb)) = self.evaluate_full_forcing(x, &h, u, wind_ned_ft_s, &mut d, N_NEWTON);
             // Steady state of τ ȧ = fa − a + k b, τ ḃ = fb − b − k a.
             let den = 1.0 + k * k;
             h[ih::A1] = (fa + k * fb) / den;
@@ -530,8 +530,22 @@ impl Helicopter {
         wind_ned_ft_s: &Vec3,
         diag: &mut Diagnostics,
     ) -> (State, Hidden) {
-        let (out, _) = self.evaluate_full_forcing(x, h, u, wind_ned_ft_s, diag);
+        let (out, _) = self.evaluate_full_forcing(x, h, u, wind_ned_ft_s, diag, N_NEWTON);
         out
+    }
+
+    /// [`Helicopter::evaluate_full`] with a chosen number of inflow Newton steps (tests).
+    #[cfg(test)]
+    fn evaluate_full_steps(
+        &self,
+        x: &State,
+        h: &Hidden,
+        u: &Input,
+        wind_ned_ft_s: &Vec3,
+        diag: &mut Diagnostics,
+        n_newton: usize,
+    ) -> (State, Hidden) {
+        self.evaluate_full_forcing(x, h, u, wind_ned_ft_s, diag, n_newton).0
     }
 
     /// [`Helicopter::evaluate_full`] plus the flapping forcing `(f_a, f_b)`.
@@ -542,9 +556,10 @@ impl Helicopter {
         u: &Input,
         wind_ned_ft_s: &Vec3,
         diag: &mut Diagnostics,
+        n_newton: usize,
     ) -> ((State, Hidden), (f64, f64)) {
         let Some(tc) = self.truth else {
-            let xd = self.evaluate_steps(x, u, wind_ned_ft_s, diag, N_NEWTON);
+            let xd = self.evaluate_steps(x, u, wind_ned_ft_s, diag, n_newton);
             return ((xd, Hidden::zeros()), (0.0, 0.0));
         };
         let (phi, theta, psi) = (x[ix::PHI], x[ix::THETA], x[ix::PSI]);
@@ -586,7 +601,7 @@ impl Helicopter {
         let g1 = 4.0 / 3.0 * beta0_1 / lat_den;
         let w_r = v_hub.z + v_hub.x * a1 - v_hub.y * b1;
         let vt2 = v_hub.x * v_hub.x + v_hub.y * v_hub.y;
-        let sol = solve_rotor(&self.main, om, theta0, w_r, 0.0, vt2, N_NEWTON);
+        let sol = solve_rotor(&self.main, om, theta0, w_r, 0.0, vt2, n_newton);
         let vi = sol.inflow_ft_s;
         let lambda = (vi - sol.w_r_ft_s) / tip;
         let (bar_c, bar_d) = (h[ih::BAR_C], h[ih::BAR_D]);
@@ -627,7 +642,7 @@ impl Helicopter {
             us[iu::THROTTLE],
             main_force,
             moment,
-            N_NEWTON,
+            n_newton,
         );
 
         // ---- Hidden-state derivatives.

@@ -14,6 +14,12 @@ fn rmax() -> Helicopter {
     Helicopter::new(VehicleParams::builtin("rmax").unwrap())
 }
 
+/// The vehicle of issue 2: quasi-steady flapping, no hidden states.
+fn rmax_qs() -> Helicopter {
+    let text = include_str!("../vehicles/rmax-quasi-steady.toml");
+    Helicopter::new(VehicleParams::from_toml_str(text, "rmax-quasi-steady.toml").unwrap())
+}
+
 fn trim_state(heli: &Helicopter, z: &V7, speed: f64, psi: f64) -> (State, Input) {
     let mut x = State::zeros();
     x[ix::Z] = -100.0;
@@ -302,7 +308,7 @@ fn hover_linearization_has_rmax_like_modes() {
 /// solution (so the cheap evaluation is the model, not an approximation of it).
 #[test]
 fn fixed_iterations_are_converged() {
-    let heli = rmax();
+    let heli = rmax_qs();
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     let mut worst: f64 = 0.0;
     for &v in &SPEEDS {
@@ -537,7 +543,8 @@ fn rk4_is_fourth_order() {
 
 #[test]
 fn actuator_rate_and_position_limits_are_enforced_and_reported() {
-    let heli = rmax();
+    // The limiter itself, on the quasi-steady plant (no delay, no servo lag in between).
+    let heli = rmax_qs();
     let (x, u) = trim(&heli, 0.0, 0.0);
     let lim = *heli.limits();
     let mut sim = SimulatedVehicle::new(heli, x, u, WindModel::calm(), PlantConfig::default());
@@ -654,4 +661,208 @@ fn payload_change_at_run_time() {
     let mut sim0 = SimulatedVehicle::new(heli, x, u, WindModel::calm(), PlantConfig::default());
     sim0.step(&u, 0.5);
     assert!((sim0.state() - x).norm() < 1e-6);
+}
+
+
+// ---------------------------------------------------------------------------------------
+// Truth model (issue 10)
+// ---------------------------------------------------------------------------------------
+
+#[test]
+fn truth_tables_switch_the_hidden_states_on() {
+    assert!(rmax().has_hidden_states());
+    assert!(!rmax_qs().has_hidden_states());
+    assert_eq!(rmax_qs().transport_delay_s(), 0.0);
+    // A vehicle with only some of the tables is refused, naming the missing one.
+    let text = include_str!("../vehicles/rmax.toml").replace("[governor]", "[governor_x]");
+    assert!(VehicleParams::from_toml_str(&text, "t.toml").is_err());
+    let cut = include_str!("../vehicles/rmax.toml");
+    let cut = &cut[..cut.find("[servos]").unwrap()];
+    match VehicleParams::from_toml_str(cut, "t.toml").unwrap_err() {
+        crate::error::AmtcError::Config { field, .. } => assert_eq!(field, "servos"),
+        e => panic!("{e:?}"),
+    }
+}
+
+#[test]
+fn truth_trim_is_an_equilibrium_of_the_full_model() {
+    let heli = rmax();
+    for &v in &[0.0, 50.0] {
+        let (x, u) = trim(&heli, v, 0.0);
+        let h = heli.equilibrium_hidden(&x, &u, &Vec3::zeros());
+        let mut d = Diagnostics::default();
+        let (xd, hd) = heli.evaluate_full(&x, &h, &u, &Vec3::zeros(), &mut d);
+        for i in ix::VX..NX {
+            assert!(xd[i].abs() < 1e-6, "V {v}: x'[{i}] = {}", xd[i]);
+        }
+        assert!(hd.amax() < 1e-6, "V {v}: h' = {hd:?}");
+        // The governor integrator rests at zero at nominal rpm.
+        assert_eq!(h[ih::GOV], 0.0);
+    }
+}
+
+/// Fits the time constant of a first-order lag `τ ẏ = g·s(t) − y` to a recorded `y`,
+/// driven by the recorded `s`, over a grid of `τ` (1 ms steps).
+fn fit_lag(t: &[f64], s: &[f64], y: &[f64], gain: f64) -> f64 {
+    let mut best = (f64::INFINITY, 0.0);
+    for k in 1..200 {
+        let tau = k as f64 * 0.001;
+        let mut m = y[0];
+        let mut err = 0.0;
+        for i in 1..t.len() {
+            let dt = t[i] - t[i - 1];
+            m += dt / tau * (gain * s[i - 1] - m);
+            err += (m - y[i]).powi(2);
+        }
+        if err < best.0 {
+            best = (err, tau);
+        }
+    }
+    best.1
+}
+
+#[test]
+fn truth_cyclic_step_shows_delay_servo_and_flapping_lag() {
+    let heli = rmax();
+    let p = heli.params().clone();
+    let tau_f_expected = 16.0 / (heli.lock_number() * p.nominal_omega_rad_s());
+    let servo_tau = p.servos.as_ref().unwrap().time_constant_s;
+    let delay = p.servos.as_ref().unwrap().transport_delay_s;
+    let direct = p.stabilizer_bar.as_ref().unwrap().direct_cyclic_fraction;
+    let (x, u) = trim(&heli, 0.0, 0.0);
+    let mut sim = SimulatedVehicle::new(heli, x, u, WindModel::calm(), PlantConfig::default());
+    let h0 = *sim.hidden_state();
+    let mut cmd = u;
+    cmd[iu::LAT_CYCLIC] += 0.01;
+    let (mut ts, mut servo, mut b1, mut pr) = (vec![0.0], vec![0.0], vec![0.0], vec![0.0]);
+    for k in 1..=150 {
+        sim.step(&cmd, 0.002);
+        let h = sim.hidden_state();
+        ts.push(k as f64 * 0.002);
+        servo.push(h[ih::SERVO + iu::LAT_CYCLIC] - h0[ih::SERVO + iu::LAT_CYCLIC]);
+        b1.push(h[ih::B1] - h0[ih::B1]);
+        pr.push(sim.state()[ix::PHI_DOT] - x[ix::PHI_DOT]);
+    }
+    // Nothing reaches the servo during the transport delay.
+    let n_delay = (delay / 0.002).round() as usize;
+    for i in 0..=n_delay {
+        assert_eq!(servo[i], 0.0, "servo moved at {} s", ts[i]);
+        assert_eq!(b1[i], 0.0);
+    }
+    // The servo follows a first-order lag; the disc lags the servo by τ_f (the direct
+    // share of the cyclic; over the first 80 ms the bar and the roll rate barely act).
+    let w = n_delay..n_delay + 40;
+    let servo_cmd = vec![0.01; w.len()];
+    let tau_s = fit_lag(&ts[w.clone()], &servo_cmd, &servo[w.clone()], 1.0);
+    assert!((tau_s - servo_tau).abs() <= 0.1 * servo_tau, "servo τ {tau_s}");
+    let tau_f = fit_lag(&ts[w.clone()], &servo[w.clone()], &b1[w.clone()], direct);
+    assert!(
+        (tau_f - tau_f_expected).abs() <= 0.25 * tau_f_expected,
+        "flapping τ {tau_f} against {tau_f_expected}"
+    );
+    eprintln!("cyclic step: servo τ {tau_s} s, flapping τ {tau_f} s (16/(γΩ) = {tau_f_expected})");
+    // Roll rate builds through the lag: 10 ms after the servo starts it is still small
+    // against what the quasi-steady disc (b1 = servo) would have produced.
+    let lb = 166.0;
+    let i = n_delay + 5;
+    let qs: f64 = (n_delay..i).map(|j| lb * direct * servo[j] * 0.002).sum();
+    assert!(pr[i].abs() < 0.5 * qs.abs(), "p {} against quasi-steady {}", pr[i], qs);
+    assert!(pr[150] > 0.0, "a right cyclic rolls right");
+}
+
+#[test]
+fn truth_governor_holds_rpm_and_throttle_is_an_actuator_without_it() {
+    let run = |gov: bool| {
+        let mut p = VehicleParams::builtin("rmax").unwrap();
+        p.governor.as_mut().unwrap().enabled = gov;
+        let heli = Helicopter::new(p);
+        let (x, u) = trim(&heli, 0.0, 0.0);
+        let mut sim = SimulatedVehicle::new(heli, x, u, WindModel::calm(), PlantConfig::default());
+        let mut cmd = u;
+        cmd[iu::COLLECTIVE] += 0.01; // more load at the same throttle
+        for _ in 0..250 {
+            sim.step(&cmd, 0.02);
+        }
+        let rpm_load = sim.state()[ix::RPM];
+        cmd[iu::THROTTLE] += 0.1;
+        for _ in 0..100 {
+            sim.step(&cmd, 0.02);
+        }
+        (rpm_load, sim.state()[ix::RPM])
+    };
+    let (on, on_thr) = run(true);
+    let (off, off_thr) = run(false);
+    assert!((on - 850.0).abs() < 1.0, "governor on: {on} rpm");
+    assert!(off < 850.0 - 10.0, "governor off: {off} rpm");
+    // Without the governor the throttle moves the rotor speed; with it the rpm is held.
+    assert!(off_thr > off + 10.0, "throttle off-governor: {off} → {off_thr}");
+    assert!((on_thr - 850.0).abs() < 1.0, "throttle with governor: {on_thr}");
+}
+
+#[test]
+fn truth_snapshot_includes_hidden_states_and_delay_line() {
+    let heli = rmax();
+    let (x, u) = trim(&heli, 20.0, 0.0);
+    let mut sim = SimulatedVehicle::new(heli, x, u, WindModel::calm(), PlantConfig::default());
+    let mut cmd = u;
+    cmd[iu::LON_CYCLIC] += 0.01;
+    cmd[iu::PEDAL] -= 0.02;
+    // Mid-delay: the new command is in the line, not yet at the servos.
+    for _ in 0..3 {
+        sim.step(&cmd, 0.002);
+    }
+    let snap = sim.clone();
+    let run = |mut s: SimulatedVehicle| {
+        let mut out = Vec::new();
+        for k in 0..200 {
+            let mut c = cmd;
+            c[iu::LAT_CYCLIC] += 0.001 * (k as f64 * 0.1).sin();
+            s.step(&c, 0.002);
+            out.push((*s.state(), *s.hidden_state()));
+        }
+        out
+    };
+    let a = run(sim);
+    let b = run(snap);
+    assert_eq!(a, b);
+    assert!(a[199].1[ih::A1] != a[0].1[ih::A1]);
+}
+
+#[test]
+fn truth_step_does_not_allocate_and_survives_bad_input() {
+    use crate::runtime::tests::count_allocs;
+    let heli = rmax();
+    let (x, u) = trim(&heli, 50.0, 0.0);
+    let mut sim = SimulatedVehicle::new(heli, x, u, WindModel::calm(), PlantConfig::default());
+    let (_, n) = count_allocs(|| {
+        for k in 0..500 {
+            let mut c = u;
+            c[iu::COLLECTIVE] += 0.01 * (k as f64 * 0.05).sin();
+            sim.step(&c, 0.002);
+        }
+    });
+    assert_eq!(n, 0);
+    let mut bad = u;
+    bad[iu::LAT_CYCLIC] = f64::NAN;
+    assert!(sim.step(&bad, 0.02).non_finite);
+    assert!(all_finite(sim.state()) && sim.hidden_state().iter().all(|v| v.is_finite()));
+    assert!(sim.step(&u, f64::INFINITY).non_finite);
+    let mut huge = u;
+    huge[iu::PEDAL] = 1e300;
+    let _ = sim.step(&huge, 0.02);
+    assert!(all_finite(sim.state()));
+}
+
+#[test]
+fn truth_inflow_fixed_steps_are_converged() {
+    let heli = rmax();
+    for &v in &SPEEDS {
+        let (x, u) = trim(&heli, v, 0.0);
+        let h = heli.equilibrium_hidden(&x, &u, &Vec3::zeros());
+        let mut d = Diagnostics::default();
+        let (fast, _) = heli.evaluate_full(&x, &h, &u, &Vec3::zeros(), &mut d);
+        let (slow, _) = heli.evaluate_full_steps(&x, &h, &u, &Vec3::zeros(), &mut d, 60);
+        let err = (fast - slow).norm() / slow.norm().max(1.0);
+        assert!(err < 1e-12, "V {v}: rel err {err:e}");
+    }
 }

@@ -10,13 +10,21 @@
 //!   one derivative evaluation, both measured in the same repetition; ≈ 4 (four evaluations)
 //!   plus the rate/position limits, the wind sample and the state combinations.
 //!
+//! - `quasi_steady`: the same three figures for the issue-2 vehicle file (quasi-steady
+//!   flapping, no hidden states), flown in the same run, and `truth_over_quasi_steady`:
+//!   per point, the truth model's wall time per RK4 substep ÷ the quasi-steady model's
+//!   (median of per-repetition ratios): what the hidden states, servos and delay line cost.
+//!
+//! For the truth model the "derivative" is [`Helicopter::evaluate_full`] (what the plant
+//! integrates), not the residualized [`Helicopter::derivatives`] the design uses.
+//!
 //! Every figure is the median over [`REPS`] repetitions, interleaved so that a burst of
 //! load on the (shared) machine hits all of them alike; `rel_spread` is (max − min) / median.
 
 use std::hint::black_box;
 use std::time::Instant;
 
-use amtc_core::plant::{Helicopter, PlantConfig, SimulatedVehicle};
+use amtc_core::plant::{Diagnostics, Helicopter, PlantConfig, SimulatedVehicle};
 use amtc_core::state::{ix, Input, State, Vec3};
 use amtc_core::plant::vehicle::VehicleParams;
 use amtc_core::plant::wind::WindModel;
@@ -104,12 +112,21 @@ fn summary(v: &[f64]) -> (f64, f64) {
     (m, (hi - lo) / m)
 }
 
-/// Wall seconds of `EVALS_PER_REP` derivative evaluations.
+/// Wall seconds of `EVALS_PER_REP` derivative evaluations (the full model's for the truth
+/// model, hidden states at rest).
 fn time_derivatives(heli: &Helicopter, x: &State, u: &Input) -> f64 {
     let w = Vec3::zeros();
     let t0 = Instant::now();
-    for _ in 0..EVALS_PER_REP {
-        black_box(heli.derivatives(black_box(x), black_box(u), black_box(&w)));
+    if heli.has_hidden_states() {
+        let h = heli.equilibrium_hidden(x, u, &w);
+        let mut d = Diagnostics::default();
+        for _ in 0..EVALS_PER_REP {
+            black_box(heli.evaluate_full(black_box(x), black_box(&h), black_box(u), black_box(&w), &mut d));
+        }
+    } else {
+        for _ in 0..EVALS_PER_REP {
+            black_box(heli.derivatives(black_box(x), black_box(u), black_box(&w)));
+        }
     }
     t0.elapsed().as_secs_f64()
 }
@@ -136,8 +153,46 @@ fn main() {
             std::process::exit(2);
         }
     };
-    let heli = Helicopter::new(params);
+    let qs_params = match VehicleParams::from_toml_str(
+        include_str!("../../../crates/amtc-core/vehicles/rmax-quasi-steady.toml"),
+        "rmax-quasi-steady.toml",
+    ) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("plant bench: {e}");
+            std::process::exit(2);
+        }
+    };
     let wall0 = Instant::now();
+    let truth = measure(Helicopter::new(params));
+    let qs = measure(Helicopter::new(qs_params));
+    let mut over = serde_json::Map::new();
+    for (name, _) in POINTS {
+        let r: Vec<f64> = truth.2[name].iter().zip(&qs.2[name]).map(|(a, b)| a / b).collect();
+        let (m, spread) = summary(&r);
+        over.insert(name.into(), json!({ "substep_cost_ratio": m, "rel_spread": spread }));
+    }
+    let out: Value = json!({
+        "vehicle": "rmax",
+        "repetitions": REPS,
+        "evals_per_rep": EVALS_PER_REP,
+        "substeps_per_rep": SUBSTEPS_PER_REP,
+        "substep_s": SUBSTEP_S,
+        "trim": truth.0["trim"],
+        "derivatives": truth.0["derivatives"],
+        "rk4_500hz": truth.0["rk4_500hz"],
+        "ratio_rk4_substep_to_derivative": truth.0["ratio_rk4_substep_to_derivative"],
+        "quasi_steady": qs.0,
+        "truth_over_quasi_steady": over,
+        "bench_wall_s": wall0.elapsed().as_secs_f64(),
+    });
+    println!("{out}");
+}
+
+/// The figures of one vehicle: the JSON block, and per point the per-repetition wall
+/// seconds per substep (for ratios against another vehicle measured the same way).
+#[allow(clippy::type_complexity)]
+fn measure(heli: Helicopter) -> (Value, (), std::collections::BTreeMap<&'static str, Vec<f64>>) {
 
     struct Point {
         name: &'static str,
@@ -241,17 +296,15 @@ fn main() {
         );
     }
 
-    let out: Value = json!({
-        "vehicle": "rmax",
-        "repetitions": REPS,
-        "evals_per_rep": EVALS_PER_REP,
-        "substeps_per_rep": SUBSTEPS_PER_REP,
-        "substep_s": SUBSTEP_S,
-        "trim": trims,
-        "derivatives": derivs,
-        "rk4_500hz": rk4,
-        "ratio_rk4_substep_to_derivative": ratios,
-        "bench_wall_s": wall0.elapsed().as_secs_f64(),
-    });
-    println!("{out}");
+    let per_point = points.iter().map(|p| (p.name, p.substep_s.clone())).collect();
+    (
+        json!({
+            "trim": trims,
+            "derivatives": derivs,
+            "rk4_500hz": rk4,
+            "ratio_rk4_substep_to_derivative": ratios,
+        }),
+        (),
+        per_point,
+    )
 }

@@ -16,7 +16,7 @@ fn rmax() -> Helicopter {
 
 /// The vehicle of issue 2: quasi-steady flapping, no hidden states.
 fn rmax_qs() -> Helicopter {
-    let text = include_str!("../vehicles/rmax-quasi-steady.toml");
+    let text = include_str!("../../vehicles/rmax-quasi-steady.toml");
     Helicopter::new(VehicleParams::from_toml_str(text, "rmax-quasi-steady.toml").unwrap())
 }
 
@@ -674,9 +674,9 @@ fn truth_tables_switch_the_hidden_states_on() {
     assert!(!rmax_qs().has_hidden_states());
     assert_eq!(rmax_qs().transport_delay_s(), 0.0);
     // A vehicle with only some of the tables is refused, naming the missing one.
-    let text = include_str!("../vehicles/rmax.toml").replace("[governor]", "[governor_x]");
+    let text = include_str!("../../vehicles/rmax.toml").replace("[governor]", "[governor_x]");
     assert!(VehicleParams::from_toml_str(&text, "t.toml").is_err());
-    let cut = include_str!("../vehicles/rmax.toml");
+    let cut = include_str!("../../vehicles/rmax.toml");
     let cut = &cut[..cut.find("[servos]").unwrap()];
     match VehicleParams::from_toml_str(cut, "t.toml").unwrap_err() {
         crate::error::AmtcError::Config { field, .. } => assert_eq!(field, "servos"),

@@ -32,7 +32,9 @@ def test_paper_with_adaptation_keeps_part1_accuracy(paper_design: flight.Design)
     res = flight.fly("paper", design_result=paper_design, report=False)
     s = res.summary
     assert s["completed"]
-    assert s["position_error_ft"]["rms"] <= 1.5 and s["position_error_ft"]["max"] <= 4.0
+    # Truth model (issue 10): attitude loops at 4–5 rad/s for ≥ 45° of phase margin through
+    # delay, servos and flapping (9–13 rad/s before), so about twice part 1's 1.5 / 4 ft.
+    assert s["position_error_ft"]["rms"] <= 3.0 and s["position_error_ft"]["max"] <= 8.0
     assert s["longest_saturation_s"] <= flight.SUSTAINED_SATURATION_S
     ad = s["adaptation"]
     assert ad["control"] and ad["plant"]

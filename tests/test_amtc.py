@@ -93,8 +93,10 @@ def test_amtc_flies_the_paper_mission_through_both_transitions_both_ways(paper_r
         entries = {seq[i - 1] for i in range(1, len(seq)) if seq[i] == t}
         assert entries == {a, b}, (t, seq)
         assert s["time_in_s"][t] > 0.0
-    assert s["position_error_ft"]["rms"] <= 1.5
-    assert s["position_error_ft"]["max"] <= 4.0
+    # Truth model (issue 10): attitude loops at 4–5 rad/s for ≥ 45° of phase margin through
+    # delay, servos and flapping (9–13 rad/s before), so about twice the 1.5 / 4 ft of before.
+    assert s["position_error_ft"]["rms"] <= 3.0
+    assert s["position_error_ft"]["max"] <= 8.0
     assert s["longest_saturation_s"] <= 1.0
     # α is defined exactly in the transitions and blends there.
     in_tr = np.array(["~" in m for m in r.log.mode])

@@ -31,6 +31,7 @@ from amtc.scenario import load_scenario, scenario_from_dict
 
 PNGS = ("path3d.png", "position_error.png", "speed.png", "heading.png", "modes.png", "actuators.png", "rotor_rpm.png")
 POS_TOL_FT = 5.0  # the trajectory generator's completion tolerance
+PAPER_MAX_POS_ERR_FT = 8.0  # largest tracking error on the paper mission (truth model)
 SUMMARY_KEYS = (
     "scenario", "controller", "completed", "tasks", "flight_time_s", "position_error_ft",
     "speed_error_ft_s", "heading_error_deg", "time_in_s", "control", "wall_time_s", "real_time_factor",
@@ -150,8 +151,10 @@ def test_paper_log_follows_plan_and_rms_recomputes(paper_run: tuple[subprocess.C
     e_hdg = wrap_deg(np.degrees(c["xd_psi_rad"] - c["psi_rad"]))
     assert s["heading_error_deg"]["rms"] == pytest.approx(math.sqrt(np.mean(e_hdg**2)), rel=1e-9)
     assert s["flight_time_s"] == pytest.approx(t[-1] - t[0] + sc.dt_s, rel=1e-9)
-    # The paper's accuracy: a few feet at most.
-    assert s["position_error_ft"]["max"] < POS_TOL_FT
+    # The paper's accuracy: a few feet at most. On the truth model (issue 10) the attitude
+    # loops cross over at 4–5 rad/s (≥ 45° of phase margin through delay, servos and
+    # flapping) instead of 9–13, and the peak error while accelerating roughly doubles.
+    assert s["position_error_ft"]["max"] < PAPER_MAX_POS_ERR_FT
 
 
 def test_hover_lqr_flies_hover_short(cli: Any, tmp_path: Path) -> None:

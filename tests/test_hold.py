@@ -78,7 +78,10 @@ def test_heading_wrap_turns_the_short_way(speed: float) -> None:
     assert np.degrees(r.x_d[0, 5]) == pytest.approx(179.0, abs=1e-9)
     _, _, hdg = errors(r)
     assert hdg[0] == pytest.approx(2.0, abs=1e-9)
-    assert hdg.max() <= 2.5
+    # The long way round would pass 180°. On the truth model (issue 10) the start's
+    # collective transient yaws the nose through the tail servo's delay and lag before the
+    # heading loop catches it: up to ≈ 3.5° at hover (2.5° was the quasi-steady plant's).
+    assert hdg.max() <= 4.0
     assert hdg[-1] < 1.0
     # The short way from −179° to 179° is a 2° turn to the LEFT (ψ decreasing through ±180°).
     psi_unwrapped = np.degrees(np.unwrap(r.x[:, 5]))
@@ -88,7 +91,11 @@ def test_heading_wrap_turns_the_short_way(speed: float) -> None:
     yaw_rate = r.x[:, 11]
     assert yaw_rate[r.t_s <= 2.0].mean() < 0.0
     assert np.min(yaw_rate) < -1e-3  # it actually turns
-    assert np.max(yaw_rate) < 0.01  # never a sustained turn the long way (rad/s)
+    # Never a sustained turn the long way: on the truth model the start's torque-reaction
+    # yaw (see above) turns the nose the wrong way for at most a few tenths of a second and
+    # by less than 2°, never toward the 358° of the long way.
+    assert np.sum(yaw_rate > 0.01) * 0.02 <= 0.3
+    assert np.max(turn) < 2.0
     # The wrapped angle crosses ±180°: it leaves −179°, ends near +179°.
     assert psi_deg[-1] == pytest.approx(179.0, abs=1.0)
 

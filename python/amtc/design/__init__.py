@@ -298,10 +298,12 @@ def discretize(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.
 #: Position 1 ft horizontally and 0.5 ft vertically (tighter than this buys little and
 #: costs actuator activity; looser doubles the lag error while the set point accelerates);
 #: attitude 0.2 rad roll/pitch (the attitude set point is only the trim schedule, so it is
-#: weighted loosely) and 0.05 rad heading; velocity 2 ft/s; Euler rates 0.5 rad/s; rotor
-#: speed 20 rpm.
+#: weighted loosely) and 0.03 rad heading (0.05 before issue 10: on the truth model the
+#: torque-reaction yaw of a collective transient reaches the heading through the tail
+#: servo's delay and lag, and the tighter heading loop halves that excursion at 60° of
+#: phase margin); velocity 2 ft/s; Euler rates 0.5 rad/s; rotor speed 20 rpm.
 DEFAULT_STATE_DEVIATION = np.array(
-    [1.0, 1.0, 0.5, 0.2, 0.2, 0.05, 2.0, 2.0, 1.5, 0.5, 0.5, 0.3, 20.0]
+    [1.0, 1.0, 0.5, 0.2, 0.2, 0.03, 2.0, 2.0, 1.5, 0.5, 0.5, 0.3, 20.0]
 )
 #: Acceptable actuator excursions: throttle 0.2, collective 0.04 rad, longitudinal cyclic
 #: 0.008 rad, lateral cyclic 0.009 rad, pedal 0.1 rad. The cyclic weights (0.05 rad before

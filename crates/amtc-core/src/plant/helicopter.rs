@@ -480,13 +480,17 @@ impl Helicopter {
 
     /// Servo inputs for the command `u` at the state `(x, h)`: the command plus the yaw
     /// damper on the pedal and the governor on the throttle, clamped into the limits.
-    fn servo_inputs(&self, tc: &TruthConsts, x: &State, h: &Hidden, u: &Input) -> Input {
+    /// `clamp = false` for the design model, which must stay smooth beyond the limits so
+    /// that a trim outside them is found and reported as such.
+    fn servo_inputs(&self, tc: &TruthConsts, x: &State, h: &Hidden, u: &Input, clamp: bool) -> Input {
         let mut s = *u;
         let rpm_err = (self.omega_nom - x[ix::RPM] * RAD_S_PER_RPM) / self.omega_nom;
         s[iu::THROTTLE] += tc.gov_kp * rpm_err + h[ih::GOV];
         s[iu::PEDAL] += tc.damper_gain * h[ih::GYRO];
-        for i in [iu::THROTTLE, iu::PEDAL] {
-            s[i] = clamp_no_panic(s[i], self.limits.min[i], self.limits.max[i]);
+        if clamp {
+            for i in [iu::THROTTLE, iu::PEDAL] {
+                s[i] = clamp_no_panic(s[i], self.limits.min[i], self.limits.max[i]);
+            }
         }
         s
     }
@@ -501,7 +505,7 @@ impl Helicopter {
         let (phi, theta) = (x[ix::PHI], x[ix::THETA]);
         let w = body_rates(phi, theta, &Vec3::new(x[ix::PHI_DOT], x[ix::THETA_DOT], x[ix::PSI_DOT]));
         h[ih::GYRO] = w.z;
-        let s = self.servo_inputs(&tc, x, &h, u);
+        let s = self.servo_inputs(&tc, x, &h, u, false);
         for i in 0..NU {
             h[ih::SERVO + i] = s[i];
         }
@@ -653,7 +657,7 @@ impl Helicopter {
         hd[ih::B1] = (fb - b1 - k * a1) / tau_f;
         hd[ih::BAR_C] = (-bar_c - tc.tau_bar * q - tc.bar_input * us[iu::LON_CYCLIC]) / tc.tau_bar;
         hd[ih::BAR_D] = (-bar_d - tc.tau_bar * p + tc.bar_input * us[iu::LAT_CYCLIC]) / tc.tau_bar;
-        let s_in = self.servo_inputs(&tc, x, h, u);
+        let s_in = self.servo_inputs(&tc, x, h, u, true);
         for i in 0..NU {
             hd[ih::SERVO + i] = (s_in[i] - us[i]) / tc.tau_servo;
         }

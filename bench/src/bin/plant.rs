@@ -33,6 +33,8 @@ use serde_json::{json, Value};
 
 /// Repetitions of every measurement.
 const REPS: usize = 21;
+/// Alternating rounds of the truth-model and quasi-steady measurements.
+const ROUNDS: usize = 3;
 /// Derivative evaluations per repetition and point.
 const EVALS_PER_REP: usize = 50_000;
 /// RK4 substeps per repetition and point (20 s simulated).
@@ -164,13 +166,27 @@ fn main() {
         }
     };
     let wall0 = Instant::now();
-    let truth = measure(Helicopter::new(params));
-    let qs = measure(Helicopter::new(qs_params));
+    // Rounds alternate the two vehicles so that a burst of load on the shared machine
+    // hits both alike; the ratio is the median over rounds of the per-round ratio of
+    // median substep times.
+    let truth_heli = Helicopter::new(params);
+    let qs_heli = Helicopter::new(qs_params);
+    let mut round_ratios: std::collections::BTreeMap<&'static str, Vec<f64>> = Default::default();
+    let mut truth = measure(truth_heli.clone());
+    let mut qs = measure(qs_heli.clone());
+    for round in 0..ROUNDS {
+        if round > 0 {
+            truth = measure(truth_heli.clone());
+            qs = measure(qs_heli.clone());
+        }
+        for (name, _) in POINTS {
+            round_ratios.entry(name).or_default().push(median(&truth.2[name]) / median(&qs.2[name]));
+        }
+    }
     let mut over = serde_json::Map::new();
     for (name, _) in POINTS {
-        let r: Vec<f64> = truth.2[name].iter().zip(&qs.2[name]).map(|(a, b)| a / b).collect();
-        let (m, spread) = summary(&r);
-        over.insert(name.into(), json!({ "substep_cost_ratio": m, "rel_spread": spread }));
+        let (m, spread) = summary(&round_ratios[name]);
+        over.insert(name.into(), json!({ "substep_cost_ratio": m, "rel_spread": spread, "rounds": ROUNDS }));
     }
     let out: Value = json!({
         "vehicle": "rmax",

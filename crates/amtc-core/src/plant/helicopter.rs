@@ -1285,6 +1285,10 @@ impl SimulatedVehicle {
 #[derive(Debug, Clone)]
 pub struct PlantState {
     x: State,
+    /// Truth model: hidden states, servo positions and the delay line (issue 10).
+    hidden: Hidden,
+    u_servo: Input,
+    delay: Box<DelayLine>,
     u_applied: Input,
     turbulence: Option<crate::plant::wind::Dryden>,
     wind_now_ned_ft_s: Vec3,
@@ -1297,6 +1301,9 @@ impl SimulatedVehicle {
     pub fn plant_state(&self) -> PlantState {
         PlantState {
             x: self.x,
+            hidden: self.hidden,
+            u_servo: self.u_servo,
+            delay: self.delay.clone(),
             u_applied: self.u_applied,
             turbulence: self.wind.turbulence.clone(),
             wind_now_ned_ft_s: self.wind_now_ned_ft_s,
@@ -1309,6 +1316,9 @@ impl SimulatedVehicle {
     /// stay this vehicle's.
     pub fn set_plant_state(&mut self, s: &PlantState) {
         self.x = s.x;
+        self.hidden = s.hidden;
+        self.u_servo = s.u_servo;
+        self.delay.clone_from(&s.delay);
         self.u_applied = s.u_applied;
         self.wind.turbulence.clone_from(&s.turbulence);
         self.wind_now_ned_ft_s = s.wind_now_ned_ft_s;

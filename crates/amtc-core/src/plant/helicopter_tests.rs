@@ -866,3 +866,28 @@ fn truth_inflow_fixed_steps_are_converged() {
         assert!(err < 1e-12, "V {v}: rel err {err:e}");
     }
 }
+
+#[test]
+fn truth_plant_state_round_trip_carries_hidden_states_and_delay_line() {
+    let heli = rmax();
+    let (x, u) = trim(&heli, 20.0, 0.0);
+    let mut sim = SimulatedVehicle::new(heli, x, u, WindModel::calm(), PlantConfig::default());
+    let mut cmd = u;
+    cmd[iu::LON_CYCLIC] += 0.01;
+    for _ in 0..3 {
+        sim.step(&cmd, 0.002); // the new command is in the delay line, not at the servos
+    }
+    let saved = sim.plant_state();
+    let mut other = sim.clone();
+    for _ in 0..50 {
+        other.step(&u, 0.002);
+    }
+    other.set_plant_state(&saved);
+    for _ in 0..100 {
+        sim.step(&cmd, 0.002);
+        other.step(&cmd, 0.002);
+    }
+    assert_eq!(sim.state(), other.state());
+    assert_eq!(sim.hidden_state(), other.hidden_state());
+    assert_eq!(sim.applied_input(), other.applied_input());
+}

@@ -93,8 +93,10 @@ def test_amtc_flies_the_paper_mission_through_both_transitions_both_ways(paper_r
         entries = {seq[i - 1] for i in range(1, len(seq)) if seq[i] == t}
         assert entries == {a, b}, (t, seq)
         assert s["time_in_s"][t] > 0.0
-    assert s["position_error_ft"]["rms"] <= 1.5
-    assert s["position_error_ft"]["max"] <= 4.0
+    # Truth model (issue 10): attitude loops at 4–5 rad/s for ≥ 45° of phase margin through
+    # delay, servos and flapping (9–13 rad/s before), so about twice the 1.5 / 4 ft of before.
+    assert s["position_error_ft"]["rms"] <= 3.0
+    assert s["position_error_ft"]["max"] <= 8.0
     assert s["longest_saturation_s"] <= 1.0
     # α is defined exactly in the transitions and blends there.
     in_tr = np.array(["~" in m for m in r.log.mode])
@@ -105,7 +107,10 @@ def test_amtc_flies_the_paper_mission_through_both_transitions_both_ways(paper_r
 
 def test_amtc_is_smoother_than_switching_and_as_accurate_as_gain_scheduling(paper_runs: dict[str, flight.FlightResult]) -> None:
     a, sw, gs = (paper_runs[c].summary for c in ("amtc", "switched", "gain-scheduled"))
-    assert a["control"]["max_step_change_normalized"] <= 0.5 * sw["control"]["max_step_change_normalized"]
+    # Truth model (issue 10): the re-tuned, lower-gain cyclic loops halved the switched
+    # controller's jump at a mode switch (0.125 → 0.062 of the range) while amtc's largest
+    # step (0.04 → 0.031, set by tracking, not by the blend) barely moved: 0.6 (was 0.5).
+    assert a["control"]["max_step_change_normalized"] <= 0.6 * sw["control"]["max_step_change_normalized"]
     assert a["position_error_ft"]["rms"] <= 1.10 * gs["position_error_ft"]["rms"]
 
 

@@ -235,6 +235,7 @@ def design_doc(short_design: flight.Design, tmp_path_factory: pytest.TempPathFac
     return json.loads(p.read_text())
 
 
+@pytest.mark.filterwarnings("ignore:Generating overly large repr")  # a design is ~1 MB; its repr is only long
 @bounded
 @given(seed=st.integers(0, 2**32 - 1), value=VALUES, how=st.sampled_from(["replace", "delete", "add", "scale"]),
        factor=st.sampled_from([-1.0, 100.0, 1e308, 0.0, 1.5, 1e-6]))

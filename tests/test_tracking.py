@@ -105,12 +105,22 @@ def test_transition_rms_per_passage() -> None:
 
 
 def test_paper_tracking_with_feedforward_and_the_alternative_fails() -> None:
+    # On the truth model (issue 10: flapping, bar, servos, delay; attitude loops cross over
+    # at 4-5 rad/s for 45 deg of margin) feed-forward and integral action take the paper
+    # mission from 2.48 to 0.33 ft RMS (max 6.9 -> 1.20 ft).
     amtc = fly("paper", "amtc")
     pe = amtc["position_error_ft"]
-    assert pe["rms"] <= 0.25 and pe["max"] <= 1.2, pe
+    assert pe["rms"] <= 0.4 and pe["max"] <= 1.25, pe
     # the same mission without feed-forward, integral action and blend shaping misses both
     before = fly("paper", "amtc", override=BEFORE)["position_error_ft"]
-    assert before["rms"] > 0.25 and before["max"] > 1.2, before
+    assert before["rms"] > 1.0 and before["max"] > 1.25, before
+
+
+@pytest.mark.xfail(strict=True, reason="issue 11 target (0.25 ft RMS) was reached on the quasi-steady plant "
+                   "(0.082 ft); on the truth model amtc flies 0.33 ft RMS (docs/tracking.md)")
+def test_paper_tracking_meets_the_issue_11_target_on_the_truth_model() -> None:
+    pe = fly("paper", "amtc")["position_error_ft"]
+    assert pe["rms"] <= 0.25 and pe["max"] <= 1.2, pe
 
 
 def test_paper_commanded_steps_against_switched_and_gain_scheduled() -> None:

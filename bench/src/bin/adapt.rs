@@ -14,16 +14,21 @@ use std::time::Instant;
 
 use amtc_core::adaptation::{AdaptConfig, ControlAdaptation};
 use amtc_core::control::LocalController;
-use amtc_core::plant::Helicopter;
 use amtc_core::flight::SimConfig;
-use amtc_core::state::{Input, MatA, State, NU, NX};
 use amtc_core::plant::vehicle::VehicleParams;
+use amtc_core::plant::Helicopter;
+use amtc_core::state::{Input, MatA, State, NU, NX};
 use nalgebra::SMatrix;
 
 fn local(m: &amtc_core::flight::ModeDesign) -> LocalController {
     let k = SMatrix::<f64, NU, NX>::from_fn(|r, c| m.k[r][c]);
-    LocalController::new(m.name.clone(), k, State::from_column_slice(&m.x_trim), Input::from_column_slice(&m.u_trim))
-        .expect("local controller")
+    LocalController::new(
+        m.name.clone(),
+        k,
+        State::from_column_slice(&m.x_trim),
+        Input::from_column_slice(&m.u_trim),
+    )
+    .expect("local controller")
 }
 
 fn weights(m: &amtc_core::flight::ModeDesign) -> (MatA, SMatrix<f64, NU, NU>) {
@@ -42,8 +47,11 @@ fn stats(mut v: Vec<f64>) -> serde_json::Value {
 }
 
 fn main() {
-    let path = std::env::args().nth(1).expect("usage: adapt SIMCONFIG.json");
-    let cfg: SimConfig = serde_json::from_str(&std::fs::read_to_string(path).expect("read")).expect("SimConfig json");
+    let path = std::env::args()
+        .nth(1)
+        .expect("usage: adapt SIMCONFIG.json");
+    let cfg: SimConfig = serde_json::from_str(&std::fs::read_to_string(path).expect("read"))
+        .expect("SimConfig json");
     let t = cfg.transitions.first().expect("a transition");
     let mut acm = t.acm.clone().expect("transition has an ACM");
     let apm = t.apm.clone().expect("transition has an APM");
@@ -53,7 +61,8 @@ fn main() {
     let (li, lj) = (local(mi), local(mj));
     let (qi, ri) = weights(mi);
     let (qj, rj) = weights(mj);
-    let params = VehicleParams::from_toml_str(&cfg.vehicle_toml, &cfg.vehicle_source).expect("vehicle");
+    let params =
+        VehicleParams::from_toml_str(&cfg.vehicle_toml, &cfg.vehicle_source).expect("vehicle");
     let lim = *Helicopter::new(params).limits();
     let mut ac = AdaptConfig::blended(&qi, &ri, &qj, &rj, lim.max - lim.min);
     ac.horizon = cfg.adaptation.horizon;

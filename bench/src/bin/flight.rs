@@ -22,11 +22,11 @@
 
 use std::time::Instant;
 
-use amtc_core::plant::{Helicopter, PlantConfig, SimulatedVehicle};
 use amtc_core::flight::{SimConfig, Simulation};
-use amtc_core::state::{Input, State, Vec3};
 use amtc_core::plant::vehicle::VehicleParams;
 use amtc_core::plant::wind::{Dryden, WindModel};
+use amtc_core::plant::{Helicopter, PlantConfig, SimulatedVehicle};
+use amtc_core::state::{Input, State, Vec3};
 use serde_json::json;
 
 /// Repetitions of the flight (each about 1 s of wall time for the paper mission).

@@ -24,10 +24,10 @@
 use std::hint::black_box;
 use std::time::Instant;
 
-use amtc_core::plant::{Diagnostics, Helicopter, PlantConfig, SimulatedVehicle};
-use amtc_core::state::{ix, Input, State, Vec3};
 use amtc_core::plant::vehicle::VehicleParams;
 use amtc_core::plant::wind::WindModel;
+use amtc_core::plant::{Diagnostics, Helicopter, PlantConfig, SimulatedVehicle};
+use amtc_core::state::{ix, Input, State, Vec3};
 use nalgebra::{SMatrix, SVector};
 use serde_json::{json, Value};
 
@@ -123,7 +123,13 @@ fn time_derivatives(heli: &Helicopter, x: &State, u: &Input) -> f64 {
         let h = heli.equilibrium_hidden(x, u, &w);
         let mut d = Diagnostics::default();
         for _ in 0..EVALS_PER_REP {
-            black_box(heli.evaluate_full(black_box(x), black_box(&h), black_box(u), black_box(&w), &mut d));
+            black_box(heli.evaluate_full(
+                black_box(x),
+                black_box(&h),
+                black_box(u),
+                black_box(&w),
+                &mut d,
+            ));
         }
     } else {
         for _ in 0..EVALS_PER_REP {
@@ -180,13 +186,19 @@ fn main() {
             qs = measure(qs_heli.clone());
         }
         for (name, _) in POINTS {
-            round_ratios.entry(name).or_default().push(median(&truth.2[name]) / median(&qs.2[name]));
+            round_ratios
+                .entry(name)
+                .or_default()
+                .push(median(&truth.2[name]) / median(&qs.2[name]));
         }
     }
     let mut over = serde_json::Map::new();
     for (name, _) in POINTS {
         let (m, spread) = summary(&round_ratios[name]);
-        over.insert(name.into(), json!({ "substep_cost_ratio": m, "rel_spread": spread, "rounds": ROUNDS }));
+        over.insert(
+            name.into(),
+            json!({ "substep_cost_ratio": m, "rel_spread": spread, "rounds": ROUNDS }),
+        );
     }
     let out: Value = json!({
         "vehicle": "rmax",
@@ -208,8 +220,13 @@ fn main() {
 /// The figures of one vehicle: the JSON block, and per point the per-repetition wall
 /// seconds per substep (for ratios against another vehicle measured the same way).
 #[allow(clippy::type_complexity)]
-fn measure(heli: Helicopter) -> (Value, (), std::collections::BTreeMap<&'static str, Vec<f64>>) {
-
+fn measure(
+    heli: Helicopter,
+) -> (
+    Value,
+    (),
+    std::collections::BTreeMap<&'static str, Vec<f64>>,
+) {
     struct Point {
         name: &'static str,
         speed_ft_s: f64,
@@ -312,7 +329,10 @@ fn measure(heli: Helicopter) -> (Value, (), std::collections::BTreeMap<&'static 
         );
     }
 
-    let per_point = points.iter().map(|p| (p.name, p.substep_s.clone())).collect();
+    let per_point = points
+        .iter()
+        .map(|p| (p.name, p.substep_s.clone()))
+        .collect();
     (
         json!({
             "trim": trims,

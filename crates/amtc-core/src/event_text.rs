@@ -9,9 +9,9 @@
 
 use std::fmt;
 
+use crate::mission::task::{FailureReason, HeadingMode, Task, TaskKind};
 use crate::mission::{PlannerEvent, PlannerEventKind, PolicyAction, ReplanHow};
 use crate::runtime::ComponentStatus;
-use crate::mission::task::{FailureReason, HeadingMode, Task, TaskKind};
 use crate::units::DEG_PER_RAD;
 
 /// A number as a person writes it: integers without a decimal point, others to 0.1
@@ -44,12 +44,22 @@ impl fmt::Display for TaskLine<'_> {
         let pos = format_args!("({}, {}, {}) ft", Num(p.x), Num(p.y), Num(p.z));
         match t.kind {
             TaskKind::Goto => {
-                write!(f, "task {} goto {pos} at {} ft/s", t.id, Num(t.cruise_speed_ft_s))?;
+                write!(
+                    f,
+                    "task {} goto {pos} at {} ft/s",
+                    t.id,
+                    Num(t.cruise_speed_ft_s)
+                )?;
                 if (t.target_speed_ft_s - t.cruise_speed_ft_s).abs() > 1e-9 {
                     write!(f, ", arriving at {} ft/s", Num(t.target_speed_ft_s))?;
                 }
             }
-            TaskKind::Hover => write!(f, "task {} hover at {pos} for {} s", t.id, Num(t.duration_s))?,
+            TaskKind::Hover => write!(
+                f,
+                "task {} hover at {pos} for {} s",
+                t.id,
+                Num(t.duration_s)
+            )?,
             TaskKind::Hold => write!(
                 f,
                 "task {} hold at {} ft/s for {} s, to {pos}",
@@ -61,7 +71,9 @@ impl fmt::Display for TaskLine<'_> {
         if let Some(h) = t.target_heading_rad {
             match t.heading_mode {
                 HeadingMode::Absolute => write!(f, ", heading {}°", Num(h * DEG_PER_RAD))?,
-                HeadingMode::Coordinated => write!(f, ", nose {}° off the path", Num(h * DEG_PER_RAD))?,
+                HeadingMode::Coordinated => {
+                    write!(f, ", nose {}° off the path", Num(h * DEG_PER_RAD))?
+                }
             }
         }
         write!(f, " (command {})", t.command_index)
@@ -104,18 +116,32 @@ impl fmt::Display for PlannerSentence<'_> {
         let id = ev.task_id.unwrap_or(u32::MAX);
         let d = ev.detail.as_str();
         match &ev.kind {
-            PlannerEventKind::MissionLoaded { tasks } => write!(f, "mission loaded: {tasks} tasks queued"),
+            PlannerEventKind::MissionLoaded { tasks } => {
+                write!(f, "mission loaded: {tasks} tasks queued")
+            }
             PlannerEventKind::TaskStarted => write!(f, "{d} started"),
             PlannerEventKind::TaskSucceeded => write!(f, "task {id} succeeded"),
-            PlannerEventKind::TaskFailed { reason: FailureReason::Preempted } => write!(f, "task {id} {d}"),
-            PlannerEventKind::TaskFailed { reason } => write!(f, "task {id} failed: {}", failure_clause(*reason)),
+            PlannerEventKind::TaskFailed {
+                reason: FailureReason::Preempted,
+            } => write!(f, "task {id} {d}"),
+            PlannerEventKind::TaskFailed { reason } => {
+                write!(f, "task {id} failed: {}", failure_clause(*reason))
+            }
             PlannerEventKind::StatusIgnored => write!(f, "task {id}: {d}"),
-            PlannerEventKind::Replanned { how } => write!(f, "re-planned ({}): {d}", how_text(*how)),
+            PlannerEventKind::Replanned { how } => {
+                write!(f, "re-planned ({}): {d}", how_text(*how))
+            }
             PlannerEventKind::CommandRejected { field, reason } => {
-                write!(f, "mission command rejected, nothing changed: {field} ({d}): {reason}")
+                write!(
+                    f,
+                    "mission command rejected, nothing changed: {field} ({d}): {reason}"
+                )
             }
             PlannerEventKind::PolicyApplied { action } => match action {
-                PolicyAction::Continue => write!(f, "task {id}: failure policy continue, going on with the next task"),
+                PolicyAction::Continue => write!(
+                    f,
+                    "task {id}: failure policy continue, going on with the next task"
+                ),
                 PolicyAction::Retry { .. } => write!(f, "task {id}: failure policy retry, {d}"),
                 PolicyAction::RetriesExhausted => {
                     write!(f, "task {id}: failure policy retry gave up ({d}), going on with the next task")
@@ -158,7 +184,9 @@ mod tests {
     fn failure_sentences_name_the_task_and_the_limit() {
         let ev = PlannerEvent {
             t_s: 1.0,
-            kind: PlannerEventKind::TaskFailed { reason: FailureReason::SpeedTolerance },
+            kind: PlannerEventKind::TaskFailed {
+                reason: FailureReason::SpeedTolerance,
+            },
             task_id: Some(3),
             detail: String::new(),
         };

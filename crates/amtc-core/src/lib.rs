@@ -21,6 +21,14 @@
 //! - [`flight`]: the five boxes as components, their messages and configuration, the
 //!   flight graph, the simulation runner and the component host (§1, §8).
 
+// Range checks are written `!(x > 0.0)` on purpose, so that NaN fails them (STYLE.md);
+// numerical kernels index several arrays in one loop, which reads better than zipped iterators.
+#![allow(
+    clippy::neg_cmp_op_on_partial_ord,
+    clippy::needless_range_loop,
+    clippy::too_many_arguments
+)]
+
 pub mod adaptation;
 pub mod angles;
 pub mod control;

@@ -69,13 +69,28 @@ pub mod iu {
 
 /// Names of the state elements, as used in logs and Python.
 pub const STATE_NAMES: [&str; NX] = [
-    "x_ft", "y_ft", "z_ft", "phi_rad", "theta_rad", "psi_rad", "vx_ft_s", "vy_ft_s", "vz_ft_s",
-    "phi_dot_rad_s", "theta_dot_rad_s", "psi_dot_rad_s", "rotor_rpm",
+    "x_ft",
+    "y_ft",
+    "z_ft",
+    "phi_rad",
+    "theta_rad",
+    "psi_rad",
+    "vx_ft_s",
+    "vy_ft_s",
+    "vz_ft_s",
+    "phi_dot_rad_s",
+    "theta_dot_rad_s",
+    "psi_dot_rad_s",
+    "rotor_rpm",
 ];
 
 /// Names of the actuators, as used in logs and Python.
 pub const INPUT_NAMES: [&str; NU] = [
-    "throttle", "collective_rad", "lon_cyclic_rad", "lat_cyclic_rad", "pedal_rad",
+    "throttle",
+    "collective_rad",
+    "lon_cyclic_rad",
+    "lat_cyclic_rad",
+    "pedal_rad",
 ];
 
 /// True when every element is finite.

@@ -6,8 +6,8 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
 use amtc_core::flight::host;
-use amtc_core::runtime::EventKind;
 use amtc_core::flight::SimConfig;
+use amtc_core::runtime::EventKind;
 
 use crate::{to_py_err, ConfigError};
 
@@ -24,7 +24,9 @@ impl ComponentHost {
     fn new(config_json: &str, name: &str) -> PyResult<Self> {
         let cfg: SimConfig = serde_json::from_str(config_json)
             .map_err(|e| ConfigError::new_err(format!("simulation config: {e}")))?;
-        Ok(ComponentHost { inner: host::ComponentHost::new(&cfg, name).map_err(to_py_err)? })
+        Ok(ComponentHost {
+            inner: host::ComponentHost::new(&cfg, name).map_err(to_py_err)?,
+        })
     }
 
     /// Name of the hosted component.
@@ -35,24 +37,36 @@ impl ComponentHost {
 
     /// Input ports as `[(name, size), …]`.
     fn input_ports(&self) -> Vec<(String, usize)> {
-        self.inner.input_ports().into_iter().map(|p| (p.name, p.size)).collect()
+        self.inner
+            .input_ports()
+            .into_iter()
+            .map(|p| (p.name, p.size))
+            .collect()
     }
 
     /// Output ports as `[(name, size), …]`.
     fn output_ports(&self) -> Vec<(String, usize)> {
-        self.inner.output_ports().into_iter().map(|p| (p.name, p.size)).collect()
+        self.inner
+            .output_ports()
+            .into_iter()
+            .map(|p| (p.name, p.size))
+            .collect()
     }
 
     /// Set input `port` (held until set again).
     fn set_input(&mut self, port: &str, values: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
-        let s = values.as_slice().map_err(|_| PyValueError::new_err("values: array must be contiguous"))?;
+        let s = values
+            .as_slice()
+            .map_err(|_| PyValueError::new_err("values: array must be contiguous"))?;
         self.inner.set_input(port, s).map_err(to_py_err)
     }
 
     /// Set input `port` from a bus message if plausible (the core's `Envelope`); an
     /// implausible one is dropped, counted and logged. Returns whether it was taken.
     fn offer_input(&mut self, port: &str, values: PyReadonlyArray1<'_, f64>) -> PyResult<bool> {
-        let s = values.as_slice().map_err(|_| PyValueError::new_err("values: array must be contiguous"))?;
+        let s = values
+            .as_slice()
+            .map_err(|_| PyValueError::new_err("values: array must be contiguous"))?;
         self.inner.offer_input(port, s).map_err(to_py_err)
     }
 
@@ -63,13 +77,19 @@ impl ComponentHost {
 
     /// Current value of input `port`.
     fn input<'py>(&self, py: Python<'py>, port: &str) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let v = self.inner.input(port).ok_or_else(|| ConfigError::new_err(format!("no input port {port:?}")))?;
+        let v = self
+            .inner
+            .input(port)
+            .ok_or_else(|| ConfigError::new_err(format!("no input port {port:?}")))?;
         Ok(PyArray1::from_slice(py, v))
     }
 
     /// Current value of output `port`.
     fn output<'py>(&self, py: Python<'py>, port: &str) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let v = self.inner.output(port).ok_or_else(|| ConfigError::new_err(format!("no output port {port:?}")))?;
+        let v = self
+            .inner
+            .output(port)
+            .ok_or_else(|| ConfigError::new_err(format!("no output port {port:?}")))?;
         Ok(PyArray1::from_slice(py, v))
     }
 
@@ -120,7 +140,11 @@ impl ComponentHost {
             "warning" => EventKind::Warning,
             "fault" => EventKind::Fault,
             "reconfig" => EventKind::Reconfig,
-            other => return Err(ConfigError::new_err(format!("event kind {other:?}: one of info, warning, fault, reconfig"))),
+            other => {
+                return Err(ConfigError::new_err(format!(
+                    "event kind {other:?}: one of info, warning, fault, reconfig"
+                )))
+            }
         };
         self.inner.push_event(source, k, message);
         Ok(())
@@ -139,8 +163,16 @@ impl ComponentHost {
     /// Vehicle: one control period with its log row (the flight monitor's, as in process):
     /// the set point (13 or 14 values), its task id, the controller's mode `[code, α]`
     /// and the adaptation's APM error. False once the vehicle has faulted.
-    fn vehicle_step(&mut self, setpoint: Vec<f64>, task_id: f64, mode: Vec<f64>, apm_error: f64) -> PyResult<bool> {
-        self.inner.vehicle_step(&setpoint, task_id, &mode, apm_error).map_err(to_py_err)
+    fn vehicle_step(
+        &mut self,
+        setpoint: Vec<f64>,
+        task_id: f64,
+        mode: Vec<f64>,
+        apm_error: f64,
+    ) -> PyResult<bool> {
+        self.inner
+            .vehicle_step(&setpoint, task_id, &mode, apm_error)
+            .map_err(to_py_err)
     }
 
     /// Vehicle: the log rows so far as an (n, LOG_WIDTH) array.
@@ -148,7 +180,7 @@ impl ComponentHost {
         let flat = self.inner.log();
         let n = flat.len() / amtc_core::flight::LOG_WIDTH;
         let a = PyArray1::from_slice(py, flat);
-        Ok(a.reshape([n, amtc_core::flight::LOG_WIDTH])?)
+        a.reshape([n, amtc_core::flight::LOG_WIDTH])
     }
 
     /// Controller: the set point input is stale (hover hold at the present position) or
@@ -159,7 +191,9 @@ impl ComponentHost {
 
     /// Controller: swap to `controller` at the next task boundary (a bus command).
     fn request_controller_swap(&mut self, controller: &str) -> PyResult<()> {
-        self.inner.request_controller_swap(controller).map_err(to_py_err)
+        self.inner
+            .request_controller_swap(controller)
+            .map_err(to_py_err)
     }
 
     /// Controller: the task id that came with the set point (a change carries out a
@@ -204,13 +238,22 @@ impl ComponentHost {
 
     /// The flight's components in firing order (with `adaptation` when it has one).
     fn components(&self) -> Vec<String> {
-        self.inner.components().into_iter().map(str::to_string).collect()
+        self.inner
+            .components()
+            .into_iter()
+            .map(str::to_string)
+            .collect()
     }
 
     /// Adaptation: dict `control`, `plant` (switches now), `acm_updates`, `apm_updates`,
     /// `frozen_events`; None for another component.
-    fn adaptation_counts<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, pyo3::types::PyDict>>> {
-        let Some((c, control, plant)) = self.inner.adaptation_state() else { return Ok(None) };
+    fn adaptation_counts<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<Option<Bound<'py, pyo3::types::PyDict>>> {
+        let Some((c, control, plant)) = self.inner.adaptation_state() else {
+            return Ok(None);
+        };
         let d = pyo3::types::PyDict::new(py);
         d.set_item("control", control)?;
         d.set_item("plant", plant)?;
@@ -223,8 +266,15 @@ impl ComponentHost {
     /// Adaptation: switch control and/or plant adaptation (None: unchanged) at the first
     /// firing at or after local time `at_s`.
     #[pyo3(signature = (control, plant, at_s))]
-    fn schedule_adaptation_switch(&mut self, control: Option<bool>, plant: Option<bool>, at_s: f64) -> PyResult<()> {
-        self.inner.schedule_adaptation_switch(control, plant, at_s).map_err(to_py_err)
+    fn schedule_adaptation_switch(
+        &mut self,
+        control: Option<bool>,
+        plant: Option<bool>,
+        at_s: f64,
+    ) -> PyResult<()> {
+        self.inner
+            .schedule_adaptation_switch(control, plant, at_s)
+            .map_err(to_py_err)
     }
 
     /// Adaptation: the inputs had a gap; the next firing learns no plant sample.
@@ -237,7 +287,9 @@ impl ComponentHost {
     /// firing at or after local time `at_s`; the planner's verdict is in that firing's
     /// events (`replan rejected, …` on a refusal).
     fn schedule_replan(&mut self, how: &str, mission_json: &str, at_s: f64) -> PyResult<()> {
-        self.inner.schedule_replan(how, mission_json, at_s).map_err(to_py_err)
+        self.inner
+            .schedule_replan(how, mission_json, at_s)
+            .map_err(to_py_err)
     }
 }
 

@@ -3,17 +3,20 @@
 
 mod host;
 
-use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyArrayMethods};
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use amtc_core::control::LocalController;
-use amtc_core::plant::{Diagnostics, Helicopter as CoreHelicopter};
 use amtc_core::flight::{self, SimConfig};
-use amtc_core::state::{Input, MatK, State, Vec3, INPUT_NAMES as CORE_INPUT_NAMES, NU, NX, STATE_NAMES as CORE_STATE_NAMES};
 use amtc_core::plant::vehicle::VehicleParams;
 use amtc_core::plant::wind::WindModel;
+use amtc_core::plant::{Diagnostics, Helicopter as CoreHelicopter};
+use amtc_core::state::{
+    Input, MatK, State, Vec3, INPUT_NAMES as CORE_INPUT_NAMES, NU, NX,
+    STATE_NAMES as CORE_STATE_NAMES,
+};
 use amtc_core::AmtcError;
 
 pyo3::import_exception!(amtc.errors, ConfigError);
@@ -22,7 +25,11 @@ pyo3::import_exception!(amtc.errors, SolverError);
 
 fn to_py_err(e: AmtcError) -> PyErr {
     // One line (a serde or toml message can span several), as every amtc error is.
-    let mut msg = e.to_string().split_whitespace().collect::<Vec<_>>().join(" ");
+    let mut msg = e
+        .to_string()
+        .split_whitespace()
+        .collect::<Vec<_>>()
+        .join(" ");
     if msg.chars().count() > 400 {
         msg = msg.chars().take(397).collect::<String>() + "...";
     }
@@ -33,15 +40,26 @@ fn to_py_err(e: AmtcError) -> PyErr {
     }
 }
 
-fn vec_n<const N: usize>(a: &PyReadonlyArray1<'_, f64>, what: &str) -> PyResult<nalgebra::SVector<f64, N>> {
-    let s = a.as_slice().map_err(|_| PyValueError::new_err(format!("{what}: array must be contiguous")))?;
+fn vec_n<const N: usize>(
+    a: &PyReadonlyArray1<'_, f64>,
+    what: &str,
+) -> PyResult<nalgebra::SVector<f64, N>> {
+    let s = a
+        .as_slice()
+        .map_err(|_| PyValueError::new_err(format!("{what}: array must be contiguous")))?;
     if s.len() != N {
-        return Err(ConfigError::new_err(format!("{what}: expected {N} elements, got {}", s.len())));
+        return Err(ConfigError::new_err(format!(
+            "{what}: expected {N} elements, got {}",
+            s.len()
+        )));
     }
     Ok(nalgebra::SVector::<f64, N>::from_column_slice(s))
 }
 
-fn to_np<'py, const N: usize>(py: Python<'py>, v: &nalgebra::SVector<f64, N>) -> Bound<'py, PyArray1<f64>> {
+fn to_np<'py, const N: usize>(
+    py: Python<'py>,
+    v: &nalgebra::SVector<f64, N>,
+) -> Bound<'py, PyArray1<f64>> {
     PyArray1::from_slice(py, v.as_slice())
 }
 
@@ -59,27 +77,52 @@ impl Helicopter {
     #[staticmethod]
     fn builtin(name: &str) -> PyResult<Self> {
         let p = VehicleParams::builtin(name).map_err(to_py_err)?;
-        Ok(Helicopter { inner: CoreHelicopter::new(p), source: name.to_string() })
+        Ok(Helicopter {
+            inner: CoreHelicopter::new(p),
+            source: name.to_string(),
+        })
     }
 
     /// A vehicle from TOML text; `source_name` names the file in errors.
     #[staticmethod]
     fn from_toml(text: &str, source_name: &str) -> PyResult<Self> {
         let p = VehicleParams::from_toml_str(text, source_name).map_err(to_py_err)?;
-        Ok(Helicopter { inner: CoreHelicopter::new(p), source: source_name.to_string() })
+        Ok(Helicopter {
+            inner: CoreHelicopter::new(p),
+            source: source_name.to_string(),
+        })
     }
 
     /// The same vehicle at another gross weight, lb.
     fn with_weight_lb(&self, weight_lb: f64) -> PyResult<Self> {
-        let p = self.inner.params().with_weight_lb(weight_lb).map_err(to_py_err)?;
-        Ok(Helicopter { inner: CoreHelicopter::new(p), source: self.source.clone() })
+        let p = self
+            .inner
+            .params()
+            .with_weight_lb(weight_lb)
+            .map_err(to_py_err)?;
+        Ok(Helicopter {
+            inner: CoreHelicopter::new(p),
+            source: self.source.clone(),
+        })
     }
 
     /// The same vehicle with a design-model mismatch: inertias, main-rotor lift slope
     /// and engine torque scaled.
-    fn with_mismatch(&self, inertia_scale: f64, lift_slope_scale: f64, engine_torque_scale: f64) -> PyResult<Self> {
-        let p = self.inner.params().with_mismatch(inertia_scale, lift_slope_scale, engine_torque_scale).map_err(to_py_err)?;
-        Ok(Helicopter { inner: CoreHelicopter::new(p), source: format!("{} (mismatched)", self.source) })
+    fn with_mismatch(
+        &self,
+        inertia_scale: f64,
+        lift_slope_scale: f64,
+        engine_torque_scale: f64,
+    ) -> PyResult<Self> {
+        let p = self
+            .inner
+            .params()
+            .with_mismatch(inertia_scale, lift_slope_scale, engine_torque_scale)
+            .map_err(to_py_err)?;
+        Ok(Helicopter {
+            inner: CoreHelicopter::new(p),
+            source: format!("{} (mismatched)", self.source),
+        })
     }
 
     /// The vehicle's parameters as TOML text.
@@ -132,7 +175,11 @@ impl Helicopter {
     /// Names of the truth model's hidden states (empty without the truth-model tables).
     #[getter]
     fn hidden_names(&self) -> Vec<&'static str> {
-        if self.inner.has_hidden_states() { amtc_core::plant::HIDDEN_NAMES.to_vec() } else { Vec::new() }
+        if self.inner.has_hidden_states() {
+            amtc_core::plant::HIDDEN_NAMES.to_vec()
+        } else {
+            Vec::new()
+        }
     }
 
     /// Transport delay between command and servo input, s (0 without the truth model).
@@ -180,7 +227,8 @@ impl Helicopter {
         let h = Hidden::from_fn(|i, _| xf[NX + i]);
         let mut d = Diagnostics::default();
         let (xd, hd) = self.inner.evaluate_full(&x, &h, &u, &w, &mut d);
-        let out = nalgebra::SVector::<f64, NXF>::from_fn(|i, _| if i < NX { xd[i] } else { hd[i - NX] });
+        let out =
+            nalgebra::SVector::<f64, NXF>::from_fn(|i, _| if i < NX { xd[i] } else { hd[i - NX] });
         Ok(to_np(py, &out))
     }
 
@@ -214,7 +262,10 @@ impl Helicopter {
         out.set_item("engine_power_hp", d.engine_power_hp)?;
         out.set_item("advance_ratio", d.advance_ratio)?;
         out.set_item("force_body_lbf", d.force_body_lbf.as_slice().to_vec())?;
-        out.set_item("moment_body_ft_lbf", d.moment_body_ft_lbf.as_slice().to_vec())?;
+        out.set_item(
+            "moment_body_ft_lbf",
+            d.moment_body_ft_lbf.as_slice().to_vec(),
+        )?;
         Ok(out)
     }
 
@@ -236,8 +287,8 @@ impl Helicopter {
 /// "wire_kind"}, …]}`.
 #[pyfunction]
 fn flight_graph<'py>(py: Python<'py>, config_json: &str) -> PyResult<Bound<'py, PyDict>> {
-    let cfg: SimConfig =
-        serde_json::from_str(config_json).map_err(|e| ConfigError::new_err(format!("simulation config: {e}")))?;
+    let cfg: SimConfig = serde_json::from_str(config_json)
+        .map_err(|e| ConfigError::new_err(format!("simulation config: {e}")))?;
     let parts = flight::FlightParts::new(&cfg).map_err(to_py_err)?;
     let g = parts.graph_description().map_err(to_py_err)?;
     let out = PyDict::new(py);
@@ -273,8 +324,8 @@ fn check_modes_disjoint(modes_json: &str) -> PyResult<()> {
         x_trim: [f64; NX],
         sigma: [f64; NX],
     }
-    let modes: Vec<M> =
-        serde_json::from_str(modes_json).map_err(|e| ConfigError::new_err(format!("modes: {e}")))?;
+    let modes: Vec<M> = serde_json::from_str(modes_json)
+        .map_err(|e| ConfigError::new_err(format!("modes: {e}")))?;
     let mut set = Vec::with_capacity(modes.len());
     for m in &modes {
         let mm = amtc_core::control::ModeMembership::new(
@@ -291,7 +342,13 @@ fn check_modes_disjoint(modes_json: &str) -> PyResult<()> {
 /// `{"name", "x_trim", "sigma"}` for each; returns the ACM as JSON (design files keep it).
 #[pyfunction]
 #[pyo3(signature = (mode_i_json, mode_j_json, samples=400, n_rules=7, seed=1))]
-fn train_acm(mode_i_json: &str, mode_j_json: &str, samples: usize, n_rules: usize, seed: u64) -> PyResult<String> {
+fn train_acm(
+    mode_i_json: &str,
+    mode_j_json: &str,
+    samples: usize,
+    n_rules: usize,
+    seed: u64,
+) -> PyResult<String> {
     #[derive(serde::Deserialize)]
     struct M {
         #[allow(dead_code)]
@@ -300,12 +357,17 @@ fn train_acm(mode_i_json: &str, mode_j_json: &str, samples: usize, n_rules: usiz
         sigma: [f64; NX],
     }
     let parse = |t: &str| -> PyResult<amtc_core::control::ModeMembership> {
-        let m: M = serde_json::from_str(t).map_err(|e| ConfigError::new_err(format!("mode: {e}")))?;
-        amtc_core::control::ModeMembership::new(State::from_column_slice(&m.x_trim), State::from_column_slice(&m.sigma))
-            .map_err(to_py_err)
+        let m: M =
+            serde_json::from_str(t).map_err(|e| ConfigError::new_err(format!("mode: {e}")))?;
+        amtc_core::control::ModeMembership::new(
+            State::from_column_slice(&m.x_trim),
+            State::from_column_slice(&m.sigma),
+        )
+        .map_err(to_py_err)
     };
     let (mi, mj) = (parse(mode_i_json)?, parse(mode_j_json)?);
-    let acm = amtc_core::control::ActiveControlModel::train(&mi, &mj, samples, n_rules, seed).map_err(to_py_err)?;
+    let acm = amtc_core::control::ActiveControlModel::train(&mi, &mj, samples, n_rules, seed)
+        .map_err(to_py_err)?;
     serde_json::to_string(&acm).map_err(|e| SolverError::new_err(format!("acm: {e}")))
 }
 
@@ -333,7 +395,11 @@ fn pretrain_apm<'py>(
     ];
     let h = heli.inner.clone();
     let apm = py
-        .detach(|| amtc_core::adaptation::ActivePlantModel::pretrain(&h, &trims, dt_s, samples, n_rules, seed))
+        .detach(|| {
+            amtc_core::adaptation::ActivePlantModel::pretrain(
+                &h, &trims, dt_s, samples, n_rules, seed,
+            )
+        })
         .map_err(to_py_err)?;
     serde_json::to_string(&apm).map_err(|e| SolverError::new_err(format!("apm: {e}")))
 }
@@ -391,7 +457,10 @@ fn builtin_vehicles() -> Vec<&'static str> {
 /// `toml_text` None: the built-in vehicle `name`.
 #[pyfunction]
 #[pyo3(signature = (name, toml_text=None))]
-fn validated_range(name: &str, toml_text: Option<&str>) -> PyResult<std::collections::BTreeMap<&'static str, f64>> {
+fn validated_range(
+    name: &str,
+    toml_text: Option<&str>,
+) -> PyResult<std::collections::BTreeMap<&'static str, f64>> {
     use amtc_core::plant::validated_range::ValidatedRange;
     let r = match toml_text {
         Some(t) => ValidatedRange::from_toml_str(t, name),
@@ -417,7 +486,10 @@ fn wrap_pi(a: f64) -> f64 {
 fn mat_k(k: &PyReadonlyArray2<'_, f64>) -> PyResult<MatK> {
     let a = k.as_array();
     if a.shape() != [NU, NX] {
-        return Err(ConfigError::new_err(format!("K: expected shape (5, 13), got {:?}", a.shape())));
+        return Err(ConfigError::new_err(format!(
+            "K: expected shape (5, 13), got {:?}",
+            a.shape()
+        )));
     }
     Ok(MatK::from_fn(|r, c| a[[r, c]]))
 }
@@ -438,17 +510,34 @@ fn fly_hold<'py>(
     seconds: f64,
     dt_s: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let ctrl = LocalController::new("hold", mat_k(&k)?, vec_n::<NX>(&x_trim, "x_trim")?, vec_n::<NU>(&u_trim, "u_trim")?)
-        .map_err(to_py_err)?;
+    let ctrl = LocalController::new(
+        "hold",
+        mat_k(&k)?,
+        vec_n::<NX>(&x_trim, "x_trim")?,
+        vec_n::<NU>(&u_trim, "u_trim")?,
+    )
+    .map_err(to_py_err)?;
     let x0 = vec_n::<NX>(&x0, "x0")?;
     let x_ref = vec_n::<NX>(&x_ref, "x_ref")?;
     let u0: Input = ctrl.u_trim;
     let heli = heli.inner.clone();
     let run = py
-        .detach(|| flight::fly_hold(heli, &ctrl, &x0, &u0, &x_ref, seconds, dt_s, WindModel::calm()))
+        .detach(|| {
+            flight::fly_hold(
+                heli,
+                &ctrl,
+                &x0,
+                &u0,
+                &x_ref,
+                seconds,
+                dt_s,
+                WindModel::calm(),
+            )
+        })
         .map_err(to_py_err)?;
     let n = run.t_s.len();
-    let rows = |v: &Vec<State>| -> Vec<Vec<f64>> { v.iter().map(|s| s.as_slice().to_vec()).collect() };
+    let rows =
+        |v: &Vec<State>| -> Vec<Vec<f64>> { v.iter().map(|s| s.as_slice().to_vec()).collect() };
     let out = PyDict::new(py);
     out.set_item("t_s", PyArray1::from_slice(py, &run.t_s))?;
     out.set_item("x", PyArray2::from_vec2(py, &rows(&run.x))?)?;
@@ -473,7 +562,9 @@ impl Simulation {
     fn new(config_json: &str) -> PyResult<Self> {
         let cfg: SimConfig = serde_json::from_str(config_json)
             .map_err(|e| ConfigError::new_err(format!("simulation config: {e}")))?;
-        Ok(Simulation { inner: flight::Simulation::new(&cfg).map_err(to_py_err)? })
+        Ok(Simulation {
+            inner: flight::Simulation::new(&cfg).map_err(to_py_err)?,
+        })
     }
 
     /// Run to simulated time `t_s` or the end of the flight; True when the flight ended.
@@ -493,7 +584,7 @@ impl Simulation {
         let flat = self.inner.log();
         let n = flat.len() / flight::LOG_WIDTH;
         let a = PyArray1::from_slice(py, flat);
-        Ok(a.reshape([n, flight::LOG_WIDTH])?)
+        a.reshape([n, flight::LOG_WIDTH])
     }
 
     /// Events as a list of `(t_s, component, kind, message)`.
@@ -529,7 +620,9 @@ impl Simulation {
 
     /// A snapshot of the whole flight (all component states, ports, log length).
     fn snapshot(&self) -> SimSnapshot {
-        SimSnapshot { inner: self.inner.snapshot() }
+        SimSnapshot {
+            inner: self.inner.snapshot(),
+        }
     }
 
     /// Go back to a snapshot of this flight.
@@ -546,7 +639,9 @@ impl Simulation {
     /// `acm_updates`, `apm_updates`, `frozen_events`, `residual` (`max_normalized`,
     /// `rms_normalized`: |r|/range of SPEC §7 step 8); None without adaptation.
     fn adaptation_counts<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
-        let Some(a) = self.inner.adaptation() else { return Ok(None) };
+        let Some(a) = self.inner.adaptation() else {
+            return Ok(None);
+        };
         let c = a.counts();
         let (control, plant) = a.switches_on();
         let d = PyDict::new(py);
@@ -566,8 +661,12 @@ impl Simulation {
     /// The adaptation mechanism's current (adapted) ACM of transition `(i, j)` (mode
     /// indices, i < j) as JSON; None without adaptation of that transition.
     fn adaptation_acm(&self, i: usize, j: usize) -> PyResult<Option<String>> {
-        let Some(acm) = self.inner.adaptation().and_then(|a| a.acm(i, j)) else { return Ok(None) };
-        serde_json::to_string(acm).map(Some).map_err(|e| SolverError::new_err(format!("acm: {e}")))
+        let Some(acm) = self.inner.adaptation().and_then(|a| a.acm(i, j)) else {
+            return Ok(None);
+        };
+        serde_json::to_string(acm)
+            .map(Some)
+            .map_err(|e| SolverError::new_err(format!("acm: {e}")))
     }
 }
 
@@ -589,7 +688,10 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(fly_hold, m)?)?;
     m.add_function(wrap_pyfunction!(check_modes_disjoint, m)?)?;
     m.add_function(wrap_pyfunction!(flight_graph, m)?)?;
-    m.add("FLIGHT_BOXES", flight::BOXES.iter().map(|b| b.name).collect::<Vec<_>>())?;
+    m.add(
+        "FLIGHT_BOXES",
+        flight::BOXES.iter().map(|b| b.name).collect::<Vec<_>>(),
+    )?;
     m.add_function(wrap_pyfunction!(train_acm, m)?)?;
     m.add_function(wrap_pyfunction!(acm_alpha, m)?)?;
     m.add_function(wrap_pyfunction!(pretrain_apm, m)?)?;
@@ -604,7 +706,14 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
         d.set_item("name", k.name)?;
         d.set_item("code", k.code)?;
         d.set_item("topic", k.topic)?;
-        d.set_item("size", if k.text || k.variable { None } else { Some(k.size) })?;
+        d.set_item(
+            "size",
+            if k.text || k.variable {
+                None
+            } else {
+                Some(k.size)
+            },
+        )?;
         d.set_item("variable", k.variable)?;
         d.set_item("text", k.text)?;
         let fields = PyDict::new(m.py());
@@ -616,7 +725,10 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     }
     m.add("WIRE_KINDS", kinds)?;
     m.add("WIRE_VERSION", flight::wire::WIRE_VERSION)?;
-    m.add("WIRE_MAGIC", pyo3::types::PyBytes::new(m.py(), flight::wire::WIRE_MAGIC))?;
+    m.add(
+        "WIRE_MAGIC",
+        pyo3::types::PyBytes::new(m.py(), flight::wire::WIRE_MAGIC),
+    )?;
     let ix = PyDict::new(m.py());
     for (name, i) in amtc_core::state::ix::ALL {
         ix.set_item(name, i)?;

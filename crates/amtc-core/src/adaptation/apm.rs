@@ -28,15 +28,15 @@
 //! nothing and never panics; sizes are fixed at construction.
 
 use crate::angles::wrap_pi;
+use crate::control::ActiveControlModel;
 use crate::control::{membership_vector, tracking_error};
 use crate::error::{AmtcError, Result};
 use crate::learning::fnn::{Fnn, FnnRls, FnnStatus, PremiseConfig};
 use crate::learning::lq::{LqStatus, LqSweep13x5};
-use crate::control::ActiveControlModel;
-use crate::plant::{Helicopter, PlantConfig, SimulatedVehicle};
 use crate::learning::rls::RlsStatus;
-use crate::state::{all_finite, ix, Input, MatA, MatB, State, NU, NX};
 use crate::plant::wind::WindModel;
+use crate::plant::{Helicopter, PlantConfig, SimulatedVehicle};
+use crate::state::{all_finite, ix, Input, MatA, MatB, State, NU, NX};
 use nalgebra::{DMatrix, SMatrix};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

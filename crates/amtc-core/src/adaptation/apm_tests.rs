@@ -5,8 +5,8 @@
 
 use super::*;
 use crate::control::ModeMembership;
-use crate::state::Vec3;
 use crate::plant::vehicle::VehicleParams;
+use crate::state::Vec3;
 use nalgebra::{DMatrix, DVector, SVector};
 use std::sync::OnceLock;
 

@@ -11,8 +11,8 @@ use crate::control::{ActiveControlModel, LocalController};
 use crate::error::{AmtcError, Result};
 use crate::flight::*;
 use crate::runtime::{
-    restore_clone, snapshot_clone, Component, ComponentStatus, EventKind, InitContext, Inputs, Outputs, PortSpec,
-    StepContext,
+    restore_clone, snapshot_clone, Component, ComponentStatus, EventKind, InitContext, Inputs,
+    Outputs, PortSpec, StepContext,
 };
 use crate::state::{Input, State, NU, NX};
 
@@ -165,8 +165,10 @@ pub struct AdaptationMechanism {
     pub(crate) residual_steps: u64,
 }
 
-pub(crate) static AD_OUT: [PortSpec; 2] =
-    [PortSpec::new("acm_update", AcmUpdateMsg::SIZE), PortSpec::new("status", ADAPT_STATUS_SIZE)];
+pub(crate) static AD_OUT: [PortSpec; 2] = [
+    PortSpec::new("acm_update", AcmUpdateMsg::SIZE),
+    PortSpec::new("status", ADAPT_STATUS_SIZE),
+];
 
 impl AdaptationMechanism {
     /// The adaptation box over `modes` (local designs, with `q`, `r`) and the transitions
@@ -190,10 +192,17 @@ impl AdaptationMechanism {
         let mut slots = Vec::new();
         let mut by_pair = vec![None; crate::control::n_pairs(n)];
         for (t_idx, t) in transitions.iter().enumerate() {
-            let (Some(acm), Some(apm)) = (&t.acm, &t.apm) else { continue };
+            let (Some(acm), Some(apm)) = (&t.acm, &t.apm) else {
+                continue;
+            };
             let find = |name: &str| modes.iter().position(|m| m.name == name);
             let (Some(a), Some(b)) = (find(&t.modes[0]), find(&t.modes[1])) else {
-                return Err(AmtcError::config("design", format!("transitions[{t_idx}].modes"), t.modes.join("~"), "unknown mode"));
+                return Err(AmtcError::config(
+                    "design",
+                    format!("transitions[{t_idx}].modes"),
+                    t.modes.join("~"),
+                    "unknown mode",
+                ));
             };
             let (i, j) = if a < b { (a, b) } else { (b, a) };
             if acm.consequents().len() > AcmUpdateMsg::MAX_CONSEQUENTS {
@@ -201,7 +210,10 @@ impl AdaptationMechanism {
                     "design",
                     format!("transitions[{t_idx}].acm"),
                     acm.consequents().len(),
-                    format!("at most {} consequents fit an ACM update", AcmUpdateMsg::MAX_CONSEQUENTS),
+                    format!(
+                        "at most {} consequents fit an ACM update",
+                        AcmUpdateMsg::MAX_CONSEQUENTS
+                    ),
                 ));
             }
             let (qi, ri) = weights(&modes[i])?;
@@ -218,7 +230,12 @@ impl AdaptationMechanism {
             ca.set_control_adaptation(cfg.control);
             ca.set_plant_adaptation(cfg.plant);
             let pair = crate::control::pair_index(n, i, j).ok_or_else(|| {
-                AmtcError::config("design", format!("transitions[{t_idx}]"), t.modes.join("~"), "not a pair of modes")
+                AmtcError::config(
+                    "design",
+                    format!("transitions[{t_idx}]"),
+                    t.modes.join("~"),
+                    "not a pair of modes",
+                )
             })?;
             by_pair[pair] = Some(slots.len());
             slots.push(AdaptSlot {
@@ -235,15 +252,30 @@ impl AdaptationMechanism {
         let mut switches = cfg.switches.clone();
         for (k, s) in switches.iter().enumerate() {
             if !(s.at_s >= 0.0 && s.at_s.is_finite()) {
-                return Err(AmtcError::config("scenario", format!("adaptation.switches[{k}].at_s"), s.at_s, "must be ≥ 0"));
+                return Err(AmtcError::config(
+                    "scenario",
+                    format!("adaptation.switches[{k}].at_s"),
+                    s.at_s,
+                    "must be ≥ 0",
+                ));
             }
         }
         switches.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
         if !(cfg.residual_rho >= 0.0 && cfg.residual_rho <= 1.0) {
-            return Err(AmtcError::config("scenario", "adaptation.residual_rho", cfg.residual_rho, "must be in [0, 1]"));
+            return Err(AmtcError::config(
+                "scenario",
+                "adaptation.residual_rho",
+                cfg.residual_rho,
+                "must be in [0, 1]",
+            ));
         }
         if !(cfg.residual_beta > 0.0 && cfg.residual_beta <= 1.0) {
-            return Err(AmtcError::config("scenario", "adaptation.residual_beta", cfg.residual_beta, "must be in (0, 1]"));
+            return Err(AmtcError::config(
+                "scenario",
+                "adaptation.residual_beta",
+                cfg.residual_beta,
+                "must be in (0, 1]",
+            ));
         }
         let h = cfg.horizon;
         let inputs = vec![
@@ -282,7 +314,11 @@ impl AdaptationMechanism {
     /// The residual's largest |r_c|/range_c over the flight and its RMS over the steps it
     /// was applied (0, 0 without one).
     pub fn residual_stats(&self) -> (f64, f64) {
-        let rms = if self.residual_steps > 0 { (self.residual_sq / self.residual_steps as f64).sqrt() } else { 0.0 };
+        let rms = if self.residual_steps > 0 {
+            (self.residual_sq / self.residual_steps as f64).sqrt()
+        } else {
+            0.0
+        };
         (self.residual_max, rms)
     }
 
@@ -298,17 +334,28 @@ impl AdaptationMechanism {
 
     /// The adapted ACM of transition (i, j), if this box adapts it.
     pub fn acm(&self, i: usize, j: usize) -> Option<&ActiveControlModel> {
-        self.slots.iter().find(|s| s.i == i && s.j == j).map(|s| &s.acm)
+        self.slots
+            .iter()
+            .find(|s| s.i == i && s.j == j)
+            .map(|s| &s.acm)
     }
 
     /// The APM of transition (i, j), if this box adapts it.
     pub fn apm(&self, i: usize, j: usize) -> Option<&ActivePlantModel> {
-        self.slots.iter().find(|s| s.i == i && s.j == j).map(|s| &s.apm)
+        self.slots
+            .iter()
+            .find(|s| s.i == i && s.j == j)
+            .map(|s| &s.apm)
     }
 
     /// Switch control and/or plant adaptation (a scenario event or a command from the bus);
     /// switching control adaptation on clears a freeze. Logged.
-    pub fn switch(&mut self, ctx: &mut StepContext<'_>, control: Option<bool>, plant: Option<bool>) {
+    pub fn switch(
+        &mut self,
+        ctx: &mut StepContext<'_>,
+        control: Option<bool>,
+        plant: Option<bool>,
+    ) {
         if let Some(c) = control {
             self.control_on = c;
             for s in &mut self.slots {
@@ -327,7 +374,11 @@ impl AdaptationMechanism {
         let on = |b: bool| if b { "on" } else { "off" };
         ctx.emit(
             EventKind::Reconfig,
-            format!("adaptation: control {}, plant {}", on(self.control_on), on(self.plant_on)),
+            format!(
+                "adaptation: control {}, plant {}",
+                on(self.control_on),
+                on(self.plant_on)
+            ),
         );
     }
 
@@ -348,10 +399,20 @@ impl AdaptationMechanism {
 
 pub(crate) fn riccati(m: &ModeDesign) -> Result<crate::state::MatA> {
     let Some(s) = &m.s else {
-        return Err(AmtcError::config("design", format!("modes.{}.s", m.name), "missing", "the terminal cost needs each mode's Riccati matrix S"));
+        return Err(AmtcError::config(
+            "design",
+            format!("modes.{}.s", m.name),
+            "missing",
+            "the terminal cost needs each mode's Riccati matrix S",
+        ));
     };
     if s.len() != NX * NX || !s.iter().all(|v| v.is_finite()) {
-        return Err(AmtcError::config("design", format!("modes.{}.s", m.name), "shape", "S needs 169 finite elements (row-major)"));
+        return Err(AmtcError::config(
+            "design",
+            format!("modes.{}.s", m.name),
+            "shape",
+            "S needs 169 finite elements (row-major)",
+        ));
     }
     let m_ = crate::state::MatA::from_row_slice(s);
     Ok((m_ + m_.transpose()) * 0.5)
@@ -359,10 +420,20 @@ pub(crate) fn riccati(m: &ModeDesign) -> Result<crate::state::MatA> {
 
 pub(crate) fn weights(m: &ModeDesign) -> Result<(crate::state::MatA, SMatrix<f64, NU, NU>)> {
     let (Some(q), Some(r)) = (&m.q, &m.r) else {
-        return Err(AmtcError::config("design", format!("modes.{}.q", m.name), "missing", "the adaptation needs each mode's Q and R diagonals"));
+        return Err(AmtcError::config(
+            "design",
+            format!("modes.{}.q", m.name),
+            "missing",
+            "the adaptation needs each mode's Q and R diagonals",
+        ));
     };
     if q.len() != NX || r.len() != NU {
-        return Err(AmtcError::config("design", format!("modes.{}.q", m.name), "shape", "Q needs 13 and R 5 diagonal elements"));
+        return Err(AmtcError::config(
+            "design",
+            format!("modes.{}.q", m.name),
+            "shape",
+            "Q needs 13 and R 5 diagonal elements",
+        ));
     }
     let q = crate::state::MatA::from_diagonal(&State::from_column_slice(q));
     let r = SMatrix::<f64, NU, NU>::from_diagonal(&Input::from_column_slice(r));
@@ -392,11 +463,18 @@ impl Component for AdaptationMechanism {
         Ok(())
     }
 
-    fn step(&mut self, ctx: &mut StepContext<'_>, inputs: &Inputs<'_>, outputs: &mut Outputs<'_>) -> ComponentStatus {
+    fn step(
+        &mut self,
+        ctx: &mut StepContext<'_>,
+        inputs: &Inputs<'_>,
+        outputs: &mut Outputs<'_>,
+    ) -> ComponentStatus {
         let (Some(x), Some(u_prev)) = (inputs.vector::<NX>(0), inputs.vector::<NU>(1)) else {
             return ComponentStatus::Fault(1);
         };
-        while self.next_switch < self.switches.len() && self.switches[self.next_switch].at_s <= ctx.time_s + 1e-9 {
+        while self.next_switch < self.switches.len()
+            && self.switches[self.next_switch].at_s <= ctx.time_s + 1e-9
+        {
             let s = self.switches[self.next_switch];
             self.next_switch += 1;
             self.switch(ctx, s.control, s.plant);
@@ -407,7 +485,10 @@ impl Component for AdaptationMechanism {
         let mode = inputs.get(3);
         let code = mode.first().copied().unwrap_or(-1.0);
         let slot = if code.is_finite() && code >= self.n_modes as f64 {
-            self.by_pair.get(code as usize - self.n_modes).copied().flatten()
+            self.by_pair
+                .get(code as usize - self.n_modes)
+                .copied()
+                .flatten()
         } else {
             None
         };
@@ -418,7 +499,10 @@ impl Component for AdaptationMechanism {
                 s.residual = Input::zeros();
                 if s.ca.frozen().is_some() {
                     s.ca.unfreeze();
-                    ctx.emit(EventKind::Reconfig, format!("adaptation of {} resumed", s.label));
+                    ctx.emit(
+                        EventKind::Reconfig,
+                        format!("adaptation of {} resumed", s.label),
+                    );
                 }
             }
             self.active = slot;
@@ -429,7 +513,9 @@ impl Component for AdaptationMechanism {
         if let Some(k) = slot {
             let s = &mut self.slots[k];
             if self.has_prev {
-                if let crate::adaptation::PlantUpdate::Updated(st) = s.ca.plant_step(&mut s.apm, &self.x_prev, &u_prev, &x) {
+                if let crate::adaptation::PlantUpdate::Updated(st) =
+                    s.ca.plant_step(&mut s.apm, &self.x_prev, &u_prev, &x)
+                {
                     if st.applied() {
                         self.counts.apm_updates += 1;
                     }
@@ -450,7 +536,8 @@ impl Component for AdaptationMechanism {
                 }
             }
             let was_frozen = s.ca.frozen().is_some();
-            let status = s.ca.step(&x, &u_prev, &self.preview, &u_i, &u_j, &mut s.acm, &s.apm);
+            let status =
+                s.ca.step(&x, &u_prev, &self.preview, &u_i, &u_j, &mut s.acm, &s.apm);
             if self.residual_rho > 0.0 && matches!(status, AdaptStatus::Disabled) {
                 // Control adaptation off: the residual goes with it (one last message).
                 if s.residual.iter().any(|v| *v != 0.0) {
@@ -483,7 +570,9 @@ impl Component for AdaptationMechanism {
                     s.residual = Input::zeros();
                 }
                 // Once it has decayed below 1e-6 of the range, it is zero (no more messages).
-                if (0..NU).all(|c| (s.residual[c] / self.u_range[c]).abs() < 1e-6) && target == Input::zeros() {
+                if (0..NU).all(|c| (s.residual[c] / self.u_range[c]).abs() < 1e-6)
+                    && target == Input::zeros()
+                {
                     s.residual = Input::zeros();
                 }
                 let changed = s.residual != before || matches!(status, AdaptStatus::Updated(_));
@@ -507,7 +596,12 @@ impl Component for AdaptationMechanism {
                     alpha_target = s.ca.last().alpha;
                     if self.residual_rho <= 0.0 {
                         self.seq += 1;
-                        let _ = AcmUpdateMsg::encode(self.seq, s.pair, s.acm.consequents(), outputs.get_mut(0));
+                        let _ = AcmUpdateMsg::encode(
+                            self.seq,
+                            s.pair,
+                            s.acm.consequents(),
+                            outputs.get_mut(0),
+                        );
                     }
                 }
                 AdaptStatus::Frozen(r) if !was_frozen => {
@@ -553,4 +647,3 @@ impl Component for AdaptationMechanism {
         restore_clone(self, s)
     }
 }
-

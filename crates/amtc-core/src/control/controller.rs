@@ -19,8 +19,8 @@
 use std::any::Any;
 
 use crate::control::{
-    ControlStatus, GainScheduledController, HoverLqr, Integrator, ModeTransitionController, MtcState,
-    MtcStatus, SwitchedController,
+    ControlStatus, GainScheduledController, HoverLqr, Integrator, ModeTransitionController,
+    MtcState, MtcStatus, SwitchedController,
 };
 use crate::error::{AmtcError, Result};
 use crate::state::{Input, State};
@@ -65,7 +65,12 @@ pub trait Controller: Any + Send {
     /// Offer new consequents `theta` for the ACM of transition `pair` (pair index, see
     /// [`crate::control::pair_index`]). Default: [`AcmUpdateOutcome::Ignored`].
     /// `residual` is the adaptation's bounded residual for that transition (SPEC §7 step 8).
-    fn apply_acm_update(&mut self, pair: usize, theta: &[f64], residual: &Input) -> AcmUpdateOutcome {
+    fn apply_acm_update(
+        &mut self,
+        pair: usize,
+        theta: &[f64],
+        residual: &Input,
+    ) -> AcmUpdateOutcome {
         let _ = (pair, theta, residual);
         AcmUpdateOutcome::Ignored
     }
@@ -93,8 +98,16 @@ pub struct Saved<S> {
     pub residual: Vec<Input>,
 }
 
-fn saved<S: Send + 'static>(inner: S, integrator: Option<&Integrator>, residual: Vec<Input>) -> Box<dyn Any + Send> {
-    Box::new(Saved { inner, integrator: integrator.cloned(), residual })
+fn saved<S: Send + 'static>(
+    inner: S,
+    integrator: Option<&Integrator>,
+    residual: Vec<Input>,
+) -> Box<dyn Any + Send> {
+    Box::new(Saved {
+        inner,
+        integrator: integrator.cloned(),
+        residual,
+    })
 }
 
 fn wrong_state(which: &str) -> AmtcError {
@@ -122,7 +135,9 @@ impl Controller for HoverLqr {
         saved((), self.integrator.as_ref(), Vec::new())
     }
     fn load_state(&mut self, state: &dyn Any) -> Result<()> {
-        let s = state.downcast_ref::<Saved<()>>().ok_or_else(|| wrong_state("hover-lqr"))?;
+        let s = state
+            .downcast_ref::<Saved<()>>()
+            .ok_or_else(|| wrong_state("hover-lqr"))?;
         self.integrator.clone_from(&s.integrator);
         Ok(())
     }
@@ -147,10 +162,18 @@ impl Controller for SwitchedController {
         }
     }
     fn save_state(&self) -> Box<dyn Any + Send> {
-        saved(SwitchedState { last_mode: self.last_mode() }, self.integrator(), Vec::new())
+        saved(
+            SwitchedState {
+                last_mode: self.last_mode(),
+            },
+            self.integrator(),
+            Vec::new(),
+        )
     }
     fn load_state(&mut self, state: &dyn Any) -> Result<()> {
-        let s = state.downcast_ref::<Saved<SwitchedState>>().ok_or_else(|| wrong_state("switched"))?;
+        let s = state
+            .downcast_ref::<Saved<SwitchedState>>()
+            .ok_or_else(|| wrong_state("switched"))?;
         self.set_last_mode(s.inner.last_mode)?;
         if let Some(i) = &s.integrator {
             self.set_integrator(i.clone());
@@ -175,7 +198,9 @@ impl Controller for GainScheduledController {
         saved((), self.integrator(), Vec::new())
     }
     fn load_state(&mut self, state: &dyn Any) -> Result<()> {
-        let s = state.downcast_ref::<Saved<()>>().ok_or_else(|| wrong_state("gain-scheduled"))?;
+        let s = state
+            .downcast_ref::<Saved<()>>()
+            .ok_or_else(|| wrong_state("gain-scheduled"))?;
         if let Some(i) = &s.integrator {
             self.set_integrator(i.clone());
         }
@@ -199,7 +224,12 @@ impl Controller for ModeTransitionController {
         }
     }
 
-    fn apply_acm_update(&mut self, pair: usize, theta: &[f64], residual: &Input) -> AcmUpdateOutcome {
+    fn apply_acm_update(
+        &mut self,
+        pair: usize,
+        theta: &[f64],
+        residual: &Input,
+    ) -> AcmUpdateOutcome {
         let Some((i, j)) = pair_of_index(self.n_modes(), pair) else {
             return AcmUpdateOutcome::UnknownTransition;
         };
@@ -225,7 +255,9 @@ impl Controller for ModeTransitionController {
         saved(self.state(), self.integrator(), residual)
     }
     fn load_state(&mut self, state: &dyn Any) -> Result<()> {
-        let s = state.downcast_ref::<Saved<MtcState>>().ok_or_else(|| wrong_state("amtc"))?;
+        let s = state
+            .downcast_ref::<Saved<MtcState>>()
+            .ok_or_else(|| wrong_state("amtc"))?;
         self.set_state(&s.inner)?;
         if let Some(i) = &s.integrator {
             self.set_integrator(i.clone());

@@ -170,7 +170,12 @@ impl Integrator {
     #[allow(clippy::neg_cmp_op_on_partial_ord)]
     pub fn new(config: IntegratorConfig) -> Result<Self> {
         if !(config.dt_s > 0.0 && config.dt_s.is_finite()) {
-            return Err(AmtcError::config("integrator", "dt_s", config.dt_s, "must be finite and > 0"));
+            return Err(AmtcError::config(
+                "integrator",
+                "dt_s",
+                config.dt_s,
+                "must be finite and > 0",
+            ));
         }
         if !config.xi_limit.iter().all(|v| *v >= 0.0 && v.is_finite()) {
             return Err(AmtcError::config(
@@ -188,7 +193,11 @@ impl Integrator {
                 "must be ≤ u_max",
             ));
         }
-        Ok(Integrator { config, xi: VecXi::zeros(), held_steps: 0 })
+        Ok(Integrator {
+            config,
+            xi: VecXi::zeros(),
+            held_steps: 0,
+        })
     }
 
     /// ξ.
@@ -881,7 +890,10 @@ impl HoverLqr {
     /// As [`LocalController::validate`].
     pub fn new(controller: LocalController) -> Result<Self> {
         controller.validate()?;
-        Ok(HoverLqr { controller, integrator: None })
+        Ok(HoverLqr {
+            controller,
+            integrator: None,
+        })
     }
 
     /// `u = K e + u_trim` of the hover controller (`+ K_I ξ` with integral action).
@@ -972,7 +984,10 @@ impl SwitchedController {
                 "snapshot",
                 "controller.last_mode",
                 l,
-                format!("no such mode (this controller has {})", self.controllers.len()),
+                format!(
+                    "no such mode (this controller has {})",
+                    self.controllers.len()
+                ),
             ));
         }
         self.last_mode = l;

@@ -34,8 +34,8 @@
 //! with `p` the lexicographic index over `i < j` ([`pair_index`]), labels from [`code_labels`].
 
 use crate::control::{
-    membership_vector, tracking_error, Active, ControlStatus, Integrator, LocalController,
-    MatKi, ModeMembership, ModeTransitionManager, VecXi,
+    membership_vector, tracking_error, Active, ControlStatus, Integrator, LocalController, MatKi,
+    ModeMembership, ModeTransitionManager, VecXi,
 };
 use crate::error::{AmtcError, Result};
 use crate::learning::fnn::{Fnn, FnnRls, FnnStatus, PremiseConfig};
@@ -491,8 +491,13 @@ impl ActiveControlModel {
     /// # Errors
     /// [`AmtcError::Config`] unless `band` is in [0, 0.5) (NaN fails); the model unchanged.
     pub fn set_edge_band(&mut self, band: f64) -> Result<()> {
-        if !(band >= 0.0 && band < 0.5) {
-            return Err(AmtcError::config("acm", "edge_band", band, "must be in [0, 0.5)"));
+        if !(0.0..0.5).contains(&band) {
+            return Err(AmtcError::config(
+                "acm",
+                "edge_band",
+                band,
+                "must be in [0, 0.5)",
+            ));
         }
         self.edge_band = band;
         Ok(())
@@ -506,7 +511,7 @@ impl ActiveControlModel {
     #[inline]
     pub fn shape_alpha(&self, alpha: f64, mu_i: f64, mu_j: f64) -> f64 {
         let b = self.edge_band;
-        if !(b > 0.0) || !(mu_i.is_finite() && mu_j.is_finite()) {
+        if !(b > 0.0) || !mu_i.is_finite() || !mu_j.is_finite() {
             return alpha;
         }
         let w = |mu: f64| {
@@ -515,7 +520,11 @@ impl ActiveControlModel {
         };
         let (wi, wj) = (w(mu_i), w(mu_j));
         let tot = wi + wj;
-        let (wi, wj) = if tot > 1.0 { (wi / tot, wj / tot) } else { (wi, wj) };
+        let (wi, wj) = if tot > 1.0 {
+            (wi / tot, wj / tot)
+        } else {
+            (wi, wj)
+        };
         (wj + (1.0 - wi - wj) * alpha).clamp(0.0, 1.0)
     }
 
@@ -524,7 +533,7 @@ impl ActiveControlModel {
     #[inline]
     pub fn edge_weight(&self, mu_i: f64, mu_j: f64) -> f64 {
         let b = self.edge_band;
-        if !(b > 0.0) || !(mu_i.is_finite() && mu_j.is_finite()) {
+        if !(b > 0.0) || !mu_i.is_finite() || !mu_j.is_finite() {
             return 1.0;
         }
         let w = |mu: f64| {
@@ -820,7 +829,9 @@ impl ModeTransitionController {
     /// update). Non-finite residuals are ignored. The residual is weighted by the ACM's
     /// edge weight, so it is zero at the transition's edges.
     pub fn set_residual(&mut self, i: usize, j: usize, r: &Input) {
-        if let Some(slot) = pair_index(self.controllers.len(), i, j).and_then(|p| self.residual.get_mut(p)) {
+        if let Some(slot) =
+            pair_index(self.controllers.len(), i, j).and_then(|p| self.residual.get_mut(p))
+        {
             if all_finite(r) {
                 *slot = *r;
             }
@@ -1272,11 +1283,16 @@ impl ModeTransitionController {
     pub fn set_state(&mut self, s: &MtcState) -> Result<()> {
         let n = self.n_modes();
         let fits = s.consequents.len() == self.acms.len()
-            && s.consequents.iter().zip(&self.acms).all(|(t, a)| match (t, a) {
-                (Some(t), Some(a)) => t.len() == a.consequents().len() && t.iter().all(|v| v.is_finite()),
-                (None, None) => true,
-                _ => false,
-            })
+            && s.consequents
+                .iter()
+                .zip(&self.acms)
+                .all(|(t, a)| match (t, a) {
+                    (Some(t), Some(a)) => {
+                        t.len() == a.consequents().len() && t.iter().all(|v| v.is_finite())
+                    }
+                    (None, None) => true,
+                    _ => false,
+                })
             && s.last_mode < n
             && s.last_code < n + n_pairs(n);
         if !fits {

@@ -723,8 +723,11 @@ fn shaped_blend_is_continuous_at_the_transition_edges() {
         }
         let ms = memberships();
         let modes: Vec<_> = cs.iter().cloned().zip(ms.clone()).collect();
-        let mut mtc =
-            ModeTransitionController::new(modes, vec![("hover".into(), "fwd20".into(), acm.clone())]).unwrap();
+        let mut mtc = ModeTransitionController::new(
+            modes,
+            vec![("hover".into(), "fwd20".into(), acm.clone())],
+        )
+        .unwrap();
         let xd = ms[1].m;
         let n = 20000;
         let mut prev: Option<Input> = None;
@@ -753,7 +756,10 @@ fn shaped_blend_is_continuous_at_the_transition_edges() {
         let _ = cs[1].compute(&x_mid, &xd, &mut u1);
         let gap = (u1 - u0).amax();
         // steps of 1/20000 of the way: a continuous law moves by a tiny fraction of the gap
-        assert!(worst < 0.003 * gap + 1e-4, "variant {variant}: max step {worst} vs gap {gap}");
+        assert!(
+            worst < 0.003 * gap + 1e-4,
+            "variant {variant}: max step {worst} vs gap {gap}"
+        );
     }
     // shape_alpha itself: exactly 0 and 1 at the edges, α in the middle, zero band = identity
     let (_, mut acm, _) = mtc_with_one_acm();

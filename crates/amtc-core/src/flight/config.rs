@@ -174,11 +174,20 @@ pub struct ModeLabels {
 
 pub(crate) fn local_controller(m: &ModeDesign) -> Result<LocalController> {
     if m.k.len() != NU || m.k.iter().any(|r| r.len() != NX) {
-        return Err(AmtcError::config("design", format!("modes.{}.k", m.name), "shape", "K must be 5×13"));
+        return Err(AmtcError::config(
+            "design",
+            format!("modes.{}.k", m.name),
+            "shape",
+            "K must be 5×13",
+        ));
     }
     let k = SMatrix::<f64, NU, NX>::from_fn(|r, c| m.k[r][c]);
-    let mut c =
-        LocalController::new(m.name.clone(), k, State::from_column_slice(&m.x_trim), Input::from_column_slice(&m.u_trim))?;
+    let mut c = LocalController::new(
+        m.name.clone(),
+        k,
+        State::from_column_slice(&m.x_trim),
+        Input::from_column_slice(&m.u_trim),
+    )?;
     if let Some(i) = &m.integral {
         c.k_i = i.gain(&m.name)?;
     }
@@ -195,11 +204,15 @@ pub(crate) fn integrator_of(modes: &[ModeDesign]) -> Result<Option<crate::contro
 }
 
 pub(crate) fn membership(m: &ModeDesign) -> Result<ModeMembership> {
-    ModeMembership::new(State::from_column_slice(&m.x_trim), State::from_column_slice(&m.sigma))
+    ModeMembership::new(
+        State::from_column_slice(&m.x_trim),
+        State::from_column_slice(&m.sigma),
+    )
 }
 
 /// Builds one controller implementation from the flight's mode and transition designs.
-pub type ControllerConstructor = fn(&[ModeDesign], &[TransitionDesign]) -> Result<Box<dyn Controller>>;
+pub type ControllerConstructor =
+    fn(&[ModeDesign], &[TransitionDesign]) -> Result<Box<dyn Controller>>;
 
 /// The controller implementations this build offers, by name, with their constructors.
 ///
@@ -252,7 +265,12 @@ pub const CONTROLLER_TABLE: [(&str, ControllerConstructor); 4] = [
             c.integrator = integrator_of(modes)?;
             Ok(Box::new(c))
         }
-        None => Err(AmtcError::config("design", "modes", "[]", "at least one mode is needed")),
+        None => Err(AmtcError::config(
+            "design",
+            "modes",
+            "[]",
+            "at least one mode is needed",
+        )),
     }),
 ];
 
@@ -278,7 +296,12 @@ pub fn build_controller(
     transitions: &[TransitionDesign],
 ) -> Result<(&'static str, Box<dyn Controller>)> {
     if modes.is_empty() {
-        return Err(AmtcError::config("design", "modes", "[]", "at least one mode is needed"));
+        return Err(AmtcError::config(
+            "design",
+            "modes",
+            "[]",
+            "at least one mode is needed",
+        ));
     }
     match CONTROLLER_TABLE.iter().find(|(n, _)| *n == name) {
         Some((n, build)) => Ok((*n, build(modes, transitions)?)),
@@ -303,8 +326,16 @@ pub struct ControllerCatalog {
 
 impl ControllerCatalog {
     /// From the mode and transition designs and the mode-code labels.
-    pub fn new(modes: Vec<ModeDesign>, transitions: Vec<TransitionDesign>, labels: Vec<String>) -> Self {
-        ControllerCatalog { modes, transitions, labels }
+    pub fn new(
+        modes: Vec<ModeDesign>,
+        transitions: Vec<TransitionDesign>,
+        labels: Vec<String>,
+    ) -> Self {
+        ControllerCatalog {
+            modes,
+            transitions,
+            labels,
+        }
     }
 
     /// Build the implementation `name` (see [`build_controller`]).

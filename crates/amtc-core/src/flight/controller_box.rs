@@ -41,9 +41,13 @@ pub struct ControllerBoxState {
 }
 
 pub(crate) static ACM_UPDATE_ZERO: [f64; AcmUpdateMsg::SIZE] = [0.0; AcmUpdateMsg::SIZE];
-pub(crate) static CT_IN: [PortSpec; 3] =
-    [PortSpec::new("state", NX), PortSpec::new("setpoint", NX), PortSpec::optional("acm_update", &ACM_UPDATE_ZERO)];
-pub(crate) static CT_OUT: [PortSpec; 2] = [PortSpec::new("u", NU), PortSpec::new("mode", MODE_MSG_SIZE)];
+pub(crate) static CT_IN: [PortSpec; 3] = [
+    PortSpec::new("state", NX),
+    PortSpec::new("setpoint", NX),
+    PortSpec::optional("acm_update", &ACM_UPDATE_ZERO),
+];
+pub(crate) static CT_OUT: [PortSpec; 2] =
+    [PortSpec::new("u", NU), PortSpec::new("mode", MODE_MSG_SIZE)];
 
 impl ControllerBox {
     /// A controller box flying the implementation `name` of `catalog`; `u0` is the output
@@ -51,9 +55,22 @@ impl ControllerBox {
     ///
     /// # Errors
     /// As [`build_controller`] (unknown name, bad design).
-    pub fn new(catalog: Arc<ControllerCatalog>, name: &str, u0: Input, period_ticks: u32) -> Result<Self> {
+    pub fn new(
+        catalog: Arc<ControllerCatalog>,
+        name: &str,
+        u0: Input,
+        period_ticks: u32,
+    ) -> Result<Self> {
         let (name, imp) = catalog.build(name)?;
-        Ok(ControllerBox { catalog, name, imp, u0, period_ticks, last_code: -1.0, last_acm_seq: 0 })
+        Ok(ControllerBox {
+            catalog,
+            name,
+            imp,
+            u0,
+            period_ticks,
+            last_code: -1.0,
+            last_acm_seq: 0,
+        })
     }
 
     /// Name of the implementation flying (one of [`CONTROLLERS`]).
@@ -68,7 +85,9 @@ impl ControllerBox {
 
     /// Offer a new ACM update message to the controller flying.
     pub(crate) fn apply_acm_update(&mut self, ctx: &mut StepContext<'_>, msg: &[f64]) {
-        let Some((seq, pair, theta)) = AcmUpdateMsg::decode(msg) else { return };
+        let Some((seq, pair, theta)) = AcmUpdateMsg::decode(msg) else {
+            return;
+        };
         let residual = AcmUpdateMsg::residual(msg);
         if seq == self.last_acm_seq {
             return;
@@ -76,11 +95,17 @@ impl ControllerBox {
         self.last_acm_seq = seq;
         match self.imp.apply_acm_update(pair, theta, &residual) {
             AcmUpdateOutcome::Applied | AcmUpdateOutcome::Ignored => {}
-            AcmUpdateOutcome::UnknownTransition => {
-                ctx.emit(EventKind::Warning, "ACM update for an unknown transition dropped")
+            AcmUpdateOutcome::UnknownTransition => ctx.emit(
+                EventKind::Warning,
+                "ACM update for an unknown transition dropped",
+            ),
+            AcmUpdateOutcome::NoAcm => ctx.emit(
+                EventKind::Warning,
+                "ACM update for a transition without ACM dropped",
+            ),
+            AcmUpdateOutcome::Refused(e) => {
+                ctx.emit(EventKind::Warning, format!("ACM update refused: {e}"))
             }
-            AcmUpdateOutcome::NoAcm => ctx.emit(EventKind::Warning, "ACM update for a transition without ACM dropped"),
-            AcmUpdateOutcome::Refused(e) => ctx.emit(EventKind::Warning, format!("ACM update refused: {e}")),
         }
     }
 }
@@ -165,7 +190,12 @@ impl Component for ControllerBox {
         Ok(())
     }
 
-    fn step(&mut self, ctx: &mut StepContext<'_>, inputs: &Inputs<'_>, outputs: &mut Outputs<'_>) -> ComponentStatus {
+    fn step(
+        &mut self,
+        ctx: &mut StepContext<'_>,
+        inputs: &Inputs<'_>,
+        outputs: &mut Outputs<'_>,
+    ) -> ComponentStatus {
         let (Some(x), Some(xd)) = (inputs.vector::<NX>(0), inputs.vector::<NX>(1)) else {
             return ComponentStatus::Fault(1);
         };
@@ -176,7 +206,12 @@ impl Component for ControllerBox {
         let _ = outputs.set(1, &[code as f64, out.alpha]);
         if code as f64 != self.last_code {
             self.last_code = code as f64;
-            let name = self.catalog.labels().get(code).map(String::as_str).unwrap_or("?");
+            let name = self
+                .catalog
+                .labels()
+                .get(code)
+                .map(String::as_str)
+                .unwrap_or("?");
             ctx.emit(EventKind::Mode, format!("active {name}"));
         }
         match out.status {

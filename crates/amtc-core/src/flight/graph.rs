@@ -27,11 +27,31 @@ pub struct BoxSpec {
 
 /// The boxes, in firing order (the adaptation only in a flight that has one).
 pub const BOXES: [BoxSpec; 5] = [
-    BoxSpec { name: "high_level", kind: "mission_planner", phase: -0.25 },
-    BoxSpec { name: "mid_level", kind: "trajectory_generator", phase: -0.25 },
-    BoxSpec { name: "controller", kind: "controller_box", phase: 0.0 },
-    BoxSpec { name: ADAPTATION, kind: "adaptation_mechanism", phase: 0.25 },
-    BoxSpec { name: "vehicle", kind: "vehicle_link", phase: 0.5 },
+    BoxSpec {
+        name: "high_level",
+        kind: "mission_planner",
+        phase: -0.25,
+    },
+    BoxSpec {
+        name: "mid_level",
+        kind: "trajectory_generator",
+        phase: -0.25,
+    },
+    BoxSpec {
+        name: "controller",
+        kind: "controller_box",
+        phase: 0.0,
+    },
+    BoxSpec {
+        name: ADAPTATION,
+        kind: "adaptation_mechanism",
+        phase: 0.25,
+    },
+    BoxSpec {
+        name: "vehicle",
+        kind: "vehicle_link",
+        phase: 0.5,
+    },
 ];
 
 /// The wire message kind ([`crate::flight::wire::WIRE_KINDS`]) of each output that
@@ -128,7 +148,11 @@ impl FlightParts {
             .components()
             .into_iter()
             .filter_map(|n| BOXES.iter().find(|b| b.name == n))
-            .map(|b| ComponentConfig { name: b.name.to_string(), kind: b.kind.to_string(), params: Default::default() })
+            .map(|b| ComponentConfig {
+                name: b.name.to_string(),
+                kind: b.kind.to_string(),
+                params: Default::default(),
+            })
             .collect();
         g
     }
@@ -143,7 +167,12 @@ impl FlightParts {
         let mut boxes = Vec::with_capacity(cfg.components.len());
         for c in &cfg.components {
             let spec = *BOXES.iter().find(|b| b.name == c.name).ok_or_else(|| {
-                AmtcError::config("flight", "components", &c.name, "not a box of the flight graph")
+                AmtcError::config(
+                    "flight",
+                    "components",
+                    &c.name,
+                    "not a box of the flight graph",
+                )
             })?;
             let period = f64::from(self.component(&c.name)?.period_ticks()) * self.base_dt_s;
             boxes.push((spec, period));
@@ -156,7 +185,14 @@ impl FlightParts {
                 .iter()
                 .find(|(o, _)| *o == c.from)
                 .map(|(_, k)| *k)
-                .ok_or_else(|| AmtcError::config("flight", "connections", &c.from, "output without a wire kind"))?;
+                .ok_or_else(|| {
+                    AmtcError::config(
+                        "flight",
+                        "connections",
+                        &c.from,
+                        "output without a wire kind",
+                    )
+                })?;
             links.push(Link {
                 from_box: from_box.to_string(),
                 from_port: from_port.to_string(),
@@ -179,7 +215,10 @@ pub fn flight_registry(parts: &Arc<FlightParts>) -> Result<ComponentRegistry> {
     let mut reg = ComponentRegistry::new();
     for b in BOXES {
         let p = Arc::clone(parts);
-        reg.register(b.kind, move |c: &ComponentConfig, _ctx: &FactoryContext<'_>| p.component(&c.name))?;
+        reg.register(
+            b.kind,
+            move |c: &ComponentConfig, _ctx: &FactoryContext<'_>| p.component(&c.name),
+        )?;
     }
     Ok(reg)
 }

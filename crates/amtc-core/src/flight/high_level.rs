@@ -26,14 +26,29 @@ pub struct HighLevel {
     pub(crate) abort_pending: bool,
 }
 
-pub(crate) static HL_IN: [PortSpec; 2] = [PortSpec::new("state", NX), PortSpec::new("task_status", StatusMsg::SIZE)];
+pub(crate) static HL_IN: [PortSpec; 2] = [
+    PortSpec::new("state", NX),
+    PortSpec::new("task_status", StatusMsg::SIZE),
+];
 pub(crate) static HL_OUT: [PortSpec; 1] = [PortSpec::new("task", TaskMsg::SIZE)];
 
 impl HighLevel {
     /// A planner box firing every `period_ticks`, with re-plans sorted by time.
-    pub fn new(planner: MissionPlanner, mut replans: Vec<ScheduledReplan>, period_ticks: u32) -> Self {
+    pub fn new(
+        planner: MissionPlanner,
+        mut replans: Vec<ScheduledReplan>,
+        period_ticks: u32,
+    ) -> Self {
         replans.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
-        HighLevel { planner, replans, next_replan: 0, period_ticks, task_seq: 0, last_status_seq: 0, abort_pending: false }
+        HighLevel {
+            planner,
+            replans,
+            next_replan: 0,
+            period_ticks,
+            task_seq: 0,
+            last_status_seq: 0,
+            abort_pending: false,
+        }
     }
 
     /// The planner inside.
@@ -78,11 +93,20 @@ impl Component for HighLevel {
         self.period_ticks
     }
 
-    fn step(&mut self, ctx: &mut StepContext<'_>, inputs: &Inputs<'_>, outputs: &mut Outputs<'_>) -> ComponentStatus {
-        let Some(x) = inputs.vector::<NX>(0) else { return ComponentStatus::Fault(1) };
+    fn step(
+        &mut self,
+        ctx: &mut StepContext<'_>,
+        inputs: &Inputs<'_>,
+        outputs: &mut Outputs<'_>,
+    ) -> ComponentStatus {
+        let Some(x) = inputs.vector::<NX>(0) else {
+            return ComponentStatus::Fault(1);
+        };
         let t = ctx.time_s;
         // Scheduled re-plans whose time has come (SPEC §4 run-time changes).
-        while self.next_replan < self.replans.len() && self.replans[self.next_replan].at_s <= t + 1e-9 {
+        while self.next_replan < self.replans.len()
+            && self.replans[self.next_replan].at_s <= t + 1e-9
+        {
             let r = &self.replans[self.next_replan];
             match self.planner.replan(r.how, &r.sections, &x, t) {
                 Ok(effect) => {
@@ -90,7 +114,10 @@ impl Component for HighLevel {
                         self.abort_pending = true;
                     }
                 }
-                Err(e) => ctx.emit(EventKind::Warning, format!("replan rejected, queue unchanged: {e}")),
+                Err(e) => ctx.emit(
+                    EventKind::Warning,
+                    format!("replan rejected, queue unchanged: {e}"),
+                ),
             }
             self.next_replan += 1;
         }
@@ -124,4 +151,3 @@ impl Component for HighLevel {
         restore_clone(self, s)
     }
 }
-

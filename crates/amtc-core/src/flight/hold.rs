@@ -32,7 +32,12 @@ pub fn fly_hold(
     wind: WindModel,
 ) -> Result<HoldRun> {
     if !(dt_s > 0.0 && seconds > 0.0 && seconds <= 1e5) {
-        return Err(AmtcError::config("hold", "seconds", seconds, "must be in (0, 1e5] with dt_s > 0"));
+        return Err(AmtcError::config(
+            "hold",
+            "seconds",
+            seconds,
+            "must be in (0, 1e5] with dt_s > 0",
+        ));
     }
     let n = (seconds / dt_s).round() as usize;
     let mut v = SimulatedVehicle::new(heli, *x0, *u0, wind, PlantConfig::default());
@@ -69,4 +74,3 @@ pub fn fly_hold(
     }
     Ok(run)
 }
-

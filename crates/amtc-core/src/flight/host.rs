@@ -22,17 +22,18 @@
 use std::any::Any;
 
 use crate::error::{AmtcError, Result};
+use crate::flight::AcmUpdateMsg;
+use crate::flight::{
+    stale_setpoint_hover_hold, AdaptationCounts, AdaptationMechanism, AdaptationSwitch,
+    ControllerBox, FlightMonitor, FlightParts, HighLevel, ScheduledReplan, SimConfig, StepSignals,
+    LOG_WIDTH,
+};
 use crate::mission::{Mission, ReplanHow};
 use crate::runtime::{
-    restore_clone, snapshot_clone, Component, ComponentStatus, Connection, EventKind, Graph, GraphBuilder,
-    GraphConfig, Inputs, OutputId, Outputs, PortSpec, StepContext,
-};
-use crate::flight::{
-    stale_setpoint_hover_hold, AdaptationCounts, AdaptationMechanism, AdaptationSwitch, ControllerBox, FlightMonitor,
-    FlightParts, HighLevel, ScheduledReplan, SimConfig, StepSignals, LOG_WIDTH,
+    restore_clone, snapshot_clone, Component, ComponentStatus, Connection, EventKind, Graph,
+    GraphBuilder, GraphConfig, Inputs, OutputId, Outputs, PortSpec, StepContext,
 };
 use crate::state::{ix, State, NU, NX};
-use crate::flight::AcmUpdateMsg;
 
 /// Name of the bridge node inside a host graph.
 pub const BRIDGE_NAME: &str = "bridge";
@@ -64,7 +65,12 @@ impl Component for Bridge {
     fn period_ticks(&self) -> u32 {
         1
     }
-    fn step(&mut self, _ctx: &mut StepContext<'_>, _inputs: &Inputs<'_>, _outputs: &mut Outputs<'_>) -> ComponentStatus {
+    fn step(
+        &mut self,
+        _ctx: &mut StepContext<'_>,
+        _inputs: &Inputs<'_>,
+        _outputs: &mut Outputs<'_>,
+    ) -> ComponentStatus {
         ComponentStatus::Ok
     }
     fn snapshot(&self) -> Box<dyn Any + Send> {
@@ -124,18 +130,26 @@ impl Envelope {
     /// transitions (the range of an ACM update's pair index).
     pub fn check(&self, port: &str, values: &[f64], x0: &[f64], pairs: usize) -> Option<String> {
         match port {
-            "state" | "setpoint" | "true_state" if values.len() == NX => self.check_state(values, x0),
-            "preview" if values.len() % NX == 0 => {
-                values.chunks(NX).enumerate().find_map(|(i, c)| self.check_state(c, x0).map(|w| format!("point {i}: {w}")))
+            "state" | "setpoint" | "true_state" if values.len() == NX => {
+                self.check_state(values, x0)
             }
+            "preview" if values.len().is_multiple_of(NX) => values
+                .chunks(NX)
+                .enumerate()
+                .find_map(|(i, c)| self.check_state(c, x0).map(|w| format!("point {i}: {w}"))),
             "u" | "applied_u" if values.len() == NU => {
                 let t = values[0];
                 if !(t >= -self.max_actuator && t <= 1.0 + self.max_actuator) {
-                    return Some(format!("u[0] (throttle) = {t:e} outside [{}, {}]", -self.max_actuator, 1.0 + self.max_actuator));
+                    return Some(format!(
+                        "u[0] (throttle) = {t:e} outside [{}, {}]",
+                        -self.max_actuator,
+                        1.0 + self.max_actuator
+                    ));
                 }
                 (1..NU).find_map(|i| {
                     let v = values[i];
-                    (!(v.abs() <= self.max_actuator)).then(|| format!("u[{i}] = {v:e} rad beyond ±{}", self.max_actuator))
+                    (!(v.abs() <= self.max_actuator))
+                        .then(|| format!("u[{i}] = {v:e} rad beyond ±{}", self.max_actuator))
                 })
             }
             "acm_update" if values.len() == AcmUpdateMsg::SIZE => self.check_acm(values, pairs),
@@ -149,12 +163,22 @@ impl Envelope {
     fn check_state(&self, x: &[f64], x0: &[f64]) -> Option<String> {
         let bound = |i: usize, lo: f64, hi: f64, what: &str| -> Option<String> {
             let v = x[i];
-            (!(v >= lo && v <= hi)).then(|| format!("x[{i}] ({what}) = {v:e} outside [{lo:e}, {hi:e}]"))
+            (!(v >= lo && v <= hi))
+                .then(|| format!("x[{i}] ({what}) = {v:e} outside [{lo:e}, {hi:e}]"))
         };
-        let rpm0 = x0.get(ix::RPM).copied().filter(|r| *r > 0.0).unwrap_or(1.0e3);
+        let rpm0 = x0
+            .get(ix::RPM)
+            .copied()
+            .filter(|r| *r > 0.0)
+            .unwrap_or(1.0e3);
         let c = |i: usize| x0.get(i).copied().unwrap_or(0.0);
-        let (p, a, h, v, r) =
-            (self.max_position_ft, self.max_tilt_rad, self.max_heading_rad, self.max_speed_ft_s, self.max_rate_rad_s);
+        let (p, a, h, v, r) = (
+            self.max_position_ft,
+            self.max_tilt_rad,
+            self.max_heading_rad,
+            self.max_speed_ft_s,
+            self.max_rate_rad_s,
+        );
         let checks: [(usize, f64, f64, &str); NX] = [
             (ix::X, c(ix::X) - p, c(ix::X) + p, "north"),
             (ix::Y, c(ix::Y) - p, c(ix::Y) + p, "east"),
@@ -170,7 +194,9 @@ impl Envelope {
             (11, -r, r, "heading rate"),
             (ix::RPM, 0.0, self.max_rpm_factor * rpm0, "rotor rpm"),
         ];
-        checks.into_iter().find_map(|(i, lo, hi, what)| bound(i, lo, hi, what))
+        checks
+            .into_iter()
+            .find_map(|(i, lo, hi, what)| bound(i, lo, hi, what))
     }
 
     fn check_acm(&self, m: &[f64], pairs: usize) -> Option<String> {
@@ -179,19 +205,30 @@ impl Envelope {
             return None;
         }
         let (seq, pair, n) = (m[0], m[1], m[2]);
-        if !(seq >= 1.0 && seq <= 9.0e15 && seq.fract() == 0.0) {
+        if !((1.0..=9.0e15).contains(&seq) && seq.fract() == 0.0) {
             return Some(format!("acm_update seq = {seq:e}: not a positive integer"));
         }
         if !(pair >= 0.0 && pair < pairs as f64 && pair.fract() == 0.0) {
-            return Some(format!("acm_update pair = {pair:e}: not a transition index below {pairs}"));
+            return Some(format!(
+                "acm_update pair = {pair:e}: not a transition index below {pairs}"
+            ));
         }
         if !(n >= 0.0 && n <= AcmUpdateMsg::MAX_CONSEQUENTS as f64 && n.fract() == 0.0) {
-            return Some(format!("acm_update n = {n:e}: not a count up to {}", AcmUpdateMsg::MAX_CONSEQUENTS));
+            return Some(format!(
+                "acm_update n = {n:e}: not a count up to {}",
+                AcmUpdateMsg::MAX_CONSEQUENTS
+            ));
         }
         m[3..3 + n as usize]
             .iter()
             .position(|v| !(v.abs() <= self.max_acm_parameter))
-            .map(|i| format!("acm_update θ[{i}] = {:e} beyond ±{:e}", m[3 + i], self.max_acm_parameter))
+            .map(|i| {
+                format!(
+                    "acm_update θ[{i}] = {:e} beyond ±{:e}",
+                    m[3 + i],
+                    self.max_acm_parameter
+                )
+            })
     }
 }
 
@@ -251,7 +288,9 @@ impl ComponentHost {
         let mut connections = Vec::with_capacity(component.inputs().len());
         for p in component.inputs() {
             let start: Option<Vec<f64>> = match &*p.name {
-                "state" | "setpoint" if p.size == parts.x0.len() => Some(parts.x0.as_slice().to_vec()),
+                "state" | "setpoint" if p.size == parts.x0.len() => {
+                    Some(parts.x0.as_slice().to_vec())
+                }
                 "u" | "applied_u" if p.size == NU => Some(parts.u0.as_slice().to_vec()),
                 _ => None,
             };
@@ -260,12 +299,27 @@ impl ComponentHost {
                 spec = spec.with_default(v);
             }
             bridge_ports.push(spec);
-            connections.push(Connection::new(format!("{BRIDGE_NAME}.{}", p.name), format!("{name}.{}", p.name)));
+            connections.push(Connection::new(
+                format!("{BRIDGE_NAME}.{}", p.name),
+                format!("{name}.{}", p.name),
+            ));
         }
-        let in_specs: Vec<PortInfo> =
-            component.inputs().iter().map(|p| PortInfo { name: p.name.to_string(), size: p.size }).collect();
-        let out_specs: Vec<PortInfo> =
-            component.outputs().iter().map(|p| PortInfo { name: p.name.to_string(), size: p.size }).collect();
+        let in_specs: Vec<PortInfo> = component
+            .inputs()
+            .iter()
+            .map(|p| PortInfo {
+                name: p.name.to_string(),
+                size: p.size,
+            })
+            .collect();
+        let out_specs: Vec<PortInfo> = component
+            .outputs()
+            .iter()
+            .map(|p| PortInfo {
+                name: p.name.to_string(),
+                size: p.size,
+            })
+            .collect();
         let mut b = GraphBuilder::new();
         b.source_name(format!("{}:{name}", cfg.name));
         b.add(BRIDGE_NAME, Bridge::new(bridge_ports));
@@ -283,7 +337,11 @@ impl ComponentHost {
         }
         let in_count = inputs.len();
         let is_vehicle = name == "vehicle";
-        let step_ticks = if is_vehicle { parts.control_ticks } else { period_ticks };
+        let step_ticks = if is_vehicle {
+            parts.control_ticks
+        } else {
+            period_ticks
+        };
         let (id_status, id_true_state, id_applied_u) = if is_vehicle {
             (
                 Some(graph.output_id("vehicle.status")?),
@@ -356,7 +414,12 @@ impl ComponentHost {
     /// [`AmtcError::Config`] for an unknown port or a wrong length.
     pub fn set_input(&mut self, port: &str, values: &[f64]) -> Result<()> {
         let Some((p, id)) = self.inputs.iter().find(|(p, _)| p.name == port) else {
-            return Err(AmtcError::config("host", format!("{}.inputs", self.name), port, "no such input port"));
+            return Err(AmtcError::config(
+                "host",
+                format!("{}.inputs", self.name),
+                port,
+                "no such input port",
+            ));
         };
         if values.len() != p.size {
             return Err(AmtcError::config(
@@ -378,14 +441,23 @@ impl ComponentHost {
     /// [`AmtcError::Config`] for an unknown port or a wrong length (as [`Self::set_input`]).
     pub fn offer_input(&mut self, port: &str, values: &[f64]) -> Result<bool> {
         let Some(k) = self.inputs.iter().position(|(p, _)| p.name == port) else {
-            return Err(AmtcError::config("host", format!("{}.inputs", self.name), port, "no such input port"));
+            return Err(AmtcError::config(
+                "host",
+                format!("{}.inputs", self.name),
+                port,
+                "no such input port",
+            ));
         };
         if values.len() == self.inputs[k].0.size {
             let pairs = self.parts.labels.iter().filter(|l| l.contains('~')).count();
-            if let Some(why) = self.envelope.check(port, values, self.parts.x0.as_slice(), pairs) {
+            if let Some(why) = self
+                .envelope
+                .check(port, values, self.parts.x0.as_slice(), pairs)
+            {
                 self.implausible[k] += 1;
                 if self.implausible[k] == 1 {
-                    let msg = format!("implausible {port} message dropped: {why} (further ones counted)");
+                    let msg =
+                        format!("implausible {port} message dropped: {why} (further ones counted)");
                     self.graph.push_event("bridge", EventKind::Warning, msg);
                     self.collect_events();
                 }
@@ -413,12 +485,18 @@ impl ComponentHost {
 
     /// Current value of input `port` (as last set).
     pub fn input(&self, port: &str) -> Option<&[f64]> {
-        self.inputs.iter().find(|(p, _)| p.name == port).map(|(_, id)| self.graph.output_by_id(*id))
+        self.inputs
+            .iter()
+            .find(|(p, _)| p.name == port)
+            .map(|(_, id)| self.graph.output_by_id(*id))
     }
 
     /// Current value of output `port`.
     pub fn output(&self, port: &str) -> Option<&[f64]> {
-        self.outputs.iter().find(|(p, _)| p.name == port).map(|(_, id)| self.graph.output_by_id(*id))
+        self.outputs
+            .iter()
+            .find(|(p, _)| p.name == port)
+            .map(|(_, id)| self.graph.output_by_id(*id))
     }
 
     /// Advance one host period (see the type's docs). Returns false once the component
@@ -446,7 +524,11 @@ impl ComponentHost {
                     crate::event_text::StatusText(report.status),
                     self.graph.time_s()
                 ));
-                self.graph.push_event("host", EventKind::Fault, self.fault.clone().unwrap_or_default());
+                self.graph.push_event(
+                    "host",
+                    EventKind::Fault,
+                    self.fault.clone().unwrap_or_default(),
+                );
                 break;
             }
         }
@@ -471,12 +553,28 @@ impl ComponentHost {
     ///
     /// # Errors
     /// [`AmtcError::Config`] when this host is not the vehicle or a slice is too short.
-    pub fn vehicle_step(&mut self, setpoint: &[f64], task_id: f64, mode: &[f64], apm_error: f64) -> Result<bool> {
+    pub fn vehicle_step(
+        &mut self,
+        setpoint: &[f64],
+        task_id: f64,
+        mode: &[f64],
+        apm_error: f64,
+    ) -> Result<bool> {
         let (Some(id_x), Some(id_u)) = (self.id_true_state, self.id_applied_u) else {
-            return Err(AmtcError::config("host", "vehicle_step", &self.name, "this host does not run the vehicle"));
+            return Err(AmtcError::config(
+                "host",
+                "vehicle_step",
+                &self.name,
+                "this host does not run the vehicle",
+            ));
         };
         if setpoint.len() < NX || mode.len() < 2 {
-            return Err(AmtcError::config("host", "vehicle_step", setpoint.len(), "set point of 13 and mode of 2 values"));
+            return Err(AmtcError::config(
+                "host",
+                "vehicle_step",
+                setpoint.len(),
+                "set point of 13 and mode of 2 values",
+            ));
         }
         let mut x = State::zeros();
         x.copy_from_slice(self.graph.output_by_id(id_x));
@@ -514,7 +612,12 @@ impl ComponentHost {
     /// [`AmtcError::Config`] when this host is not the controller.
     pub fn setpoint_stale(&mut self, stale: bool) -> Result<()> {
         if self.graph.component::<ControllerBox>(&self.name).is_none() {
-            return Err(AmtcError::config("host", "setpoint_stale", &self.name, "this host does not run the controller box"));
+            return Err(AmtcError::config(
+                "host",
+                "setpoint_stale",
+                &self.name,
+                "this host does not run the controller box",
+            ));
         }
         if !stale {
             self.hold_setpoint = None;
@@ -532,7 +635,12 @@ impl ComponentHost {
                 self.graph.push_event(
                     "host",
                     EventKind::Reconfig,
-                    format!("hover hold at ({:.1}, {:.1}, {:.1}) ft", x[ix::X], x[ix::Y], x[ix::Z]),
+                    format!(
+                        "hover hold at ({:.1}, {:.1}, {:.1}) ft",
+                        x[ix::X],
+                        x[ix::Y],
+                        x[ix::Z]
+                    ),
                 );
                 h
             }
@@ -547,7 +655,12 @@ impl ComponentHost {
     /// [`AmtcError::Config`] when this host is not the controller or the name is unknown.
     pub fn request_controller_swap(&mut self, controller: &str) -> Result<()> {
         if self.graph.component::<ControllerBox>(&self.name).is_none() {
-            return Err(AmtcError::config("host", "controller", &self.name, "this host does not run the controller box"));
+            return Err(AmtcError::config(
+                "host",
+                "controller",
+                &self.name,
+                "this host does not run the controller box",
+            ));
         }
         self.parts.controller_impl(controller)?;
         self.monitor.request_swap(controller);
@@ -558,14 +671,29 @@ impl ComponentHost {
     /// pending carries the swap out (bumpless, [`ComponentHost::replace_controller`]).
     pub fn note_task_id(&mut self, task_id: f64) {
         let old = self.monitor.snapshot().last_task_id;
-        let Some(want) = self.monitor.task_boundary_swap(task_id) else { return };
-        let label = |t: f64| if t < 0.0 { "idle".to_string() } else { format!("task {}", t as i64) };
+        let Some(want) = self.monitor.task_boundary_swap(task_id) else {
+            return;
+        };
+        let label = |t: f64| {
+            if t < 0.0 {
+                "idle".to_string()
+            } else {
+                format!("task {}", t as i64)
+            }
+        };
         let (kind, msg) = match self.replace_controller(&want) {
             Ok(()) => (
                 EventKind::Reconfig,
-                format!("controller swapped to {want} at the task boundary ({} -> {})", label(old), label(task_id)),
+                format!(
+                    "controller swapped to {want} at the task boundary ({} -> {})",
+                    label(old),
+                    label(task_id)
+                ),
             ),
-            Err(e) => (EventKind::Warning, format!("controller swap to {want} refused: {e}")),
+            Err(e) => (
+                EventKind::Warning,
+                format!("controller swap to {want} refused: {e}"),
+            ),
         };
         self.graph.push_event("host", kind, msg);
         self.collect_events();
@@ -573,7 +701,12 @@ impl ComponentHost {
 
     fn collect_events(&mut self) {
         for ev in self.graph.drain_events() {
-            self.events.push((ev.time_s, ev.component.to_string(), format!("{:?}", ev.kind), ev.message.to_string()));
+            self.events.push((
+                ev.time_s,
+                ev.component.to_string(),
+                format!("{:?}", ev.kind),
+                ev.message.to_string(),
+            ));
         }
     }
 
@@ -600,7 +733,9 @@ impl ComponentHost {
 
     /// High level: the planner has no task left.
     pub fn mission_done(&self) -> Option<bool> {
-        self.graph.component::<HighLevel>(&self.name).map(|h| h.planner().is_done())
+        self.graph
+            .component::<HighLevel>(&self.name)
+            .map(|h| h.planner().is_done())
     }
 
     /// High level: `(total, succeeded, failed, preempted)` as in
@@ -608,7 +743,12 @@ impl ComponentHost {
     pub fn counts(&self) -> Option<(u32, u32, u32, u32)> {
         self.graph.component::<HighLevel>(&self.name).map(|h| {
             let c = h.planner().counts();
-            (c.started + h.planner().queue_len() as u32, c.succeeded, c.failed, c.preempted)
+            (
+                c.started + h.planner().queue_len() as u32,
+                c.succeeded,
+                c.failed,
+                c.preempted,
+            )
         })
     }
 
@@ -624,7 +764,12 @@ impl ComponentHost {
     /// [`AmtcError::Config`] when this host is not the controller or the name is unknown.
     pub fn replace_controller(&mut self, controller: &str) -> Result<()> {
         if self.graph.component::<ControllerBox>(&self.name).is_none() {
-            return Err(AmtcError::config("host", "controller", &self.name, "this host does not run the controller box"));
+            return Err(AmtcError::config(
+                "host",
+                "controller",
+                &self.name,
+                "this host does not run the controller box",
+            ));
         }
         let new = self.parts.controller_box(controller, self.parts.u0)?;
         // Bumpless: the box's init writes u0; restore the command it last gave.
@@ -653,21 +798,48 @@ impl ComponentHost {
     /// the sections do not parse.
     pub fn schedule_replan(&mut self, how: &str, mission_json: &str, at_s: f64) -> Result<()> {
         if self.graph.component::<HighLevel>(&self.name).is_none() {
-            return Err(AmtcError::config("host", "replan", &self.name, "this host does not run the high level"));
+            return Err(AmtcError::config(
+                "host",
+                "replan",
+                &self.name,
+                "this host does not run the high level",
+            ));
         }
-        let how: ReplanHow = serde_json::from_value(serde_json::Value::String(how.to_string())).map_err(|_| {
-            AmtcError::config("command", "replan.how", how, "one of append, replace_after_current, replace_now, clear")
-        })?;
+        let how: ReplanHow = serde_json::from_value(serde_json::Value::String(how.to_string()))
+            .map_err(|_| {
+                AmtcError::config(
+                    "command",
+                    "replan.how",
+                    how,
+                    "one of append, replace_after_current, replace_now, clear",
+                )
+            })?;
         if !at_s.is_finite() {
-            return Err(AmtcError::config("command", "replan.at_s", at_s, "must be finite"));
+            return Err(AmtcError::config(
+                "command",
+                "replan.at_s",
+                at_s,
+                "must be finite",
+            ));
         }
         let m = Mission::from_json(mission_json, "command.replan")?;
         let name = self.name.clone();
         let hl = self
             .graph
             .component_mut::<HighLevel>(&name)
-            .ok_or_else(|| AmtcError::config("host", "replan", &name, "this host does not run the high level"))?;
-        hl.schedule_replan(ScheduledReplan { at_s, how, sections: m.sections });
+            .ok_or_else(|| {
+                AmtcError::config(
+                    "host",
+                    "replan",
+                    &name,
+                    "this host does not run the high level",
+                )
+            })?;
+        hl.schedule_replan(ScheduledReplan {
+            at_s,
+            how,
+            sections: m.sections,
+        });
         Ok(())
     }
 
@@ -683,10 +855,12 @@ impl ComponentHost {
 
     /// Adaptation only: its counters and switches `(counts, control_on, plant_on)`.
     pub fn adaptation_state(&self) -> Option<(AdaptationCounts, bool, bool)> {
-        self.graph.component::<AdaptationMechanism>(&self.name).map(|a| {
-            let (c, p) = a.switches_on();
-            (a.counts(), c, p)
-        })
+        self.graph
+            .component::<AdaptationMechanism>(&self.name)
+            .map(|a| {
+                let (c, p) = a.switches_on();
+                (a.counts(), c, p)
+            })
     }
 
     /// Adaptation only: switch control and/or plant adaptation (a bus command) at the
@@ -694,16 +868,37 @@ impl ComponentHost {
     ///
     /// # Errors
     /// [`AmtcError::Config`] when this host is not the adaptation or `at_s` is not finite.
-    pub fn schedule_adaptation_switch(&mut self, control: Option<bool>, plant: Option<bool>, at_s: f64) -> Result<()> {
+    pub fn schedule_adaptation_switch(
+        &mut self,
+        control: Option<bool>,
+        plant: Option<bool>,
+        at_s: f64,
+    ) -> Result<()> {
         if !at_s.is_finite() {
-            return Err(AmtcError::config("command", "adapt.at_s", at_s, "must be finite"));
+            return Err(AmtcError::config(
+                "command",
+                "adapt.at_s",
+                at_s,
+                "must be finite",
+            ));
         }
         let name = self.name.clone();
         let a = self
             .graph
             .component_mut::<AdaptationMechanism>(&name)
-            .ok_or_else(|| AmtcError::config("host", "adapt", &name, "this host does not run the adaptation"))?;
-        a.schedule_switch(AdaptationSwitch { at_s, control, plant });
+            .ok_or_else(|| {
+                AmtcError::config(
+                    "host",
+                    "adapt",
+                    &name,
+                    "this host does not run the adaptation",
+                )
+            })?;
+        a.schedule_switch(AdaptationSwitch {
+            at_s,
+            control,
+            plant,
+        });
         Ok(())
     }
 
@@ -745,16 +940,34 @@ mod plausibility_tests {
         assert!(h.offer_input("state", &x).unwrap());
         assert_eq!(h.input("state").unwrap(), x.as_slice());
         let _ = h.drain_events();
-        for (i, bad) in [(ix::X, 1e7), (ix::PHI, 4.0), (6, 1e4), (ix::RPM, 1e5), (ix::RPM, -1.0), (ix::PSI, f64::NAN)] {
+        for (i, bad) in [
+            (ix::X, 1e7),
+            (ix::PHI, 4.0),
+            (6, 1e4),
+            (ix::RPM, 1e5),
+            (ix::RPM, -1.0),
+            (ix::PSI, f64::NAN),
+        ] {
             let mut y = x.clone();
             y[i] = bad;
             assert!(!h.offer_input("state", &y).unwrap(), "x[{i}] = {bad} taken");
-            assert_eq!(h.input("state").unwrap(), x.as_slice(), "the last plausible value stays");
+            assert_eq!(
+                h.input("state").unwrap(),
+                x.as_slice(),
+                "the last plausible value stays"
+            );
         }
         assert_eq!(h.implausible_counts(), vec![("state".to_string(), 6)]);
         let ev = h.drain_events();
-        let warnings: Vec<_> = ev.iter().filter(|e| e.3.contains("implausible state")).collect();
-        assert_eq!(warnings.len(), 1, "the first refusal is logged, the rest counted: {ev:?}");
+        let warnings: Vec<_> = ev
+            .iter()
+            .filter(|e| e.3.contains("implausible state"))
+            .collect();
+        assert_eq!(
+            warnings.len(),
+            1,
+            "the first refusal is logged, the rest counted: {ev:?}"
+        );
         assert!(warnings[0].3.contains("x[0]"), "{}", warnings[0].3);
     }
 
@@ -764,11 +977,19 @@ mod plausibility_tests {
         let pairs = h.mode_labels().iter().filter(|l| l.contains('~')).count();
         assert!(pairs >= 1);
         let mut m = vec![0.0; AcmUpdateMsg::SIZE];
-        assert!(h.offer_input("acm_update", &m).unwrap(), "all zeros is 'no update'");
+        assert!(
+            h.offer_input("acm_update", &m).unwrap(),
+            "all zeros is 'no update'"
+        );
         assert!(AcmUpdateMsg::encode(1, 0, &[0.5; 8], &mut m));
         assert!(h.offer_input("acm_update", &m).unwrap());
         let mut big = vec![0.0; AcmUpdateMsg::SIZE];
-        assert!(AcmUpdateMsg::encode(2, 0, &[1e6, -1e6, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1], &mut big));
+        assert!(AcmUpdateMsg::encode(
+            2,
+            0,
+            &[1e6, -1e6, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1],
+            &mut big
+        ));
         assert!(!h.offer_input("acm_update", &big).unwrap());
         let mut bad_pair = vec![0.0; AcmUpdateMsg::SIZE];
         assert!(AcmUpdateMsg::encode(3, pairs, &[0.5; 8], &mut bad_pair));

@@ -31,7 +31,11 @@ impl TaskMsg {
         out[4] = task.duration_s;
         out[5..8].copy_from_slice(task.target_pos_ned_ft.as_slice());
         out[8..11].copy_from_slice(task.target_dir_ned.as_slice());
-        out[11] = if task.target_heading_rad.is_some() { 1.0 } else { 0.0 };
+        out[11] = if task.target_heading_rad.is_some() {
+            1.0
+        } else {
+            0.0
+        };
         out[12] = task.target_heading_rad.unwrap_or(0.0);
         out[13] = match task.heading_mode {
             HeadingMode::Absolute => 0.0,
@@ -41,7 +45,11 @@ impl TaskMsg {
         out[15] = task.cruise_speed_ft_s;
         out[16] = task.max_speed_ft_s;
         out[17] = task.max_accel_ft_s2;
-        out[18] = if task.max_climb_ft_s.is_some() { 1.0 } else { 0.0 };
+        out[18] = if task.max_climb_ft_s.is_some() {
+            1.0
+        } else {
+            0.0
+        };
         out[19] = task.max_climb_ft_s.unwrap_or(0.0);
         out[20] = if abort { 1.0 } else { 0.0 };
     }
@@ -65,7 +73,11 @@ impl TaskMsg {
             target_pos_ned_ft: Vec3::new(m[5], m[6], m[7]),
             target_dir_ned: Vec3::new(m[8], m[9], m[10]),
             target_heading_rad: if m[11] > 0.5 { Some(m[12]) } else { None },
-            heading_mode: if m[13] > 0.5 { HeadingMode::Coordinated } else { HeadingMode::Absolute },
+            heading_mode: if m[13] > 0.5 {
+                HeadingMode::Coordinated
+            } else {
+                HeadingMode::Absolute
+            },
             target_speed_ft_s: m[14],
             cruise_speed_ft_s: m[15],
             max_speed_ft_s: m[16],
@@ -143,4 +155,3 @@ pub const MODE_MSG_SIZE: usize = 2;
 /// Size of the vehicle's `status` port: 5 position-limited flags, 5 rate-limited flags,
 /// a non-finite flag (1.0 = set).
 pub const PLANT_STATUS_SIZE: usize = 2 * NU + 1;
-

@@ -22,7 +22,10 @@ pub struct MidLevel {
     pub(crate) last_succeeded: bool,
 }
 
-pub(crate) static ML_IN: [PortSpec; 2] = [PortSpec::new("state", NX), PortSpec::new("task", TaskMsg::SIZE)];
+pub(crate) static ML_IN: [PortSpec; 2] = [
+    PortSpec::new("state", NX),
+    PortSpec::new("task", TaskMsg::SIZE),
+];
 /// Default preview horizon N of the mid level and the adaptation mechanism (SPEC §7).
 pub const DEFAULT_HORIZON: usize = 20;
 
@@ -88,7 +91,16 @@ impl MidLevel {
         .sqrt();
         if !abort && self.last_succeeded && dp <= tol && all_finite(&xd_now) {
             let mut s = *x;
-            for i in [ix::X, ix::Y, ix::Z, ix::PSI, ix::VX, ix::VY, ix::VZ, ix::PSI_DOT] {
+            for i in [
+                ix::X,
+                ix::Y,
+                ix::Z,
+                ix::PSI,
+                ix::VX,
+                ix::VY,
+                ix::VZ,
+                ix::PSI_DOT,
+            ] {
                 s[i] = xd_now[i];
             }
             s
@@ -127,11 +139,22 @@ impl Component for MidLevel {
         Ok(())
     }
 
-    fn step(&mut self, ctx: &mut StepContext<'_>, inputs: &Inputs<'_>, outputs: &mut Outputs<'_>) -> ComponentStatus {
-        let Some(x) = inputs.vector::<NX>(0) else { return ComponentStatus::Fault(1) };
+    fn step(
+        &mut self,
+        ctx: &mut StepContext<'_>,
+        inputs: &Inputs<'_>,
+        outputs: &mut Outputs<'_>,
+    ) -> ComponentStatus {
+        let Some(x) = inputs.vector::<NX>(0) else {
+            return ComponentStatus::Fault(1);
+        };
         let t = ctx.time_s;
         let msg = inputs.get(1);
-        if msg.len() >= TaskMsg::SIZE && msg[0] >= 1.0 && msg[0].is_finite() && msg[0] as u64 != self.last_task_seq {
+        if msg.len() >= TaskMsg::SIZE
+            && msg[0] >= 1.0
+            && msg[0].is_finite()
+            && msg[0] as u64 != self.last_task_seq
+        {
             self.last_task_seq = msg[0] as u64;
             if msg[3] == 3.0 {
                 // "Replace now" with nothing to fly: drop the task, hover where the vehicle is.
@@ -141,7 +164,10 @@ impl Component for MidLevel {
                     Some((_, task, abort)) => {
                         let start = self.path_start(&x, abort, t);
                         if let Err(e) = self.generator.start_task(&task, &start, t) {
-                            ctx.emit(EventKind::Warning, format!("task {} cannot be flown: {e}", task.id));
+                            ctx.emit(
+                                EventKind::Warning,
+                                format!("task {} cannot be flown: {e}", task.id),
+                            );
                         }
                     }
                     None => ctx.emit(EventKind::Warning, "malformed task message dropped"),
@@ -155,7 +181,11 @@ impl Component for MidLevel {
             StatusMsg::encode(&status, self.status_seq, outputs.get_mut(1));
         }
         let _ = outputs.set_vector(0, &xd);
-        let id = self.generator.current_task_id().map(|i| i as f64).unwrap_or(-1.0);
+        let id = self
+            .generator
+            .current_task_id()
+            .map(|i| i as f64)
+            .unwrap_or(-1.0);
         let _ = outputs.set_scalar(2, id);
         self.publish_preview(t, ctx.period_s, outputs);
         if all_finite(&xd) {
@@ -172,4 +202,3 @@ impl Component for MidLevel {
         restore_clone(self, s)
     }
 }
-

@@ -20,20 +20,25 @@ use nalgebra::SMatrix;
 use serde::Deserialize;
 
 use crate::adaptation::ActivePlantModel;
-use crate::adaptation::{AdaptationConfig, AdaptationCounts, AdaptationMechanism, AdaptationSwitch};
+use crate::adaptation::{
+    AdaptationConfig, AdaptationCounts, AdaptationMechanism, AdaptationSwitch,
+};
+use crate::control::{AcmUpdateOutcome, ControlStatus, Controller};
 use crate::control::{ActiveControlModel, GainScheduledController, ModeTransitionController};
 use crate::control::{HoverLqr, LocalController, ModeMembership, SwitchedController};
-use crate::control::{AcmUpdateOutcome, ControlStatus, Controller};
 use crate::error::{AmtcError, Result};
 use crate::mission::task::{FailureReason, HeadingMode, Task, TaskKind, TaskStatus};
-use crate::mission::{FailurePolicy, Geofence, Mission, MissionPlanner, PlannerEvent, ReplanHow, Section};
+use crate::mission::{
+    FailurePolicy, Geofence, Mission, MissionPlanner, PlannerEvent, ReplanHow, Section,
+};
 use crate::plant::vehicle::VehicleParams;
 use crate::plant::wind::{Dryden, WindModel};
-use crate::plant::{Helicopter, PlantConfig, SimulatedVehicle};
 use crate::plant::PlantState;
+use crate::plant::{Helicopter, PlantConfig, SimulatedVehicle};
 use crate::runtime::{
-    restore_clone, snapshot_clone, Component, ComponentStatus, Connection, EventKind, Graph,
-    FactoryContext, GraphConfig, GraphSnapshot, InitContext, Inputs, OutputId, Outputs, PortSpec, StepContext,
+    restore_clone, snapshot_clone, Component, ComponentStatus, Connection, EventKind,
+    FactoryContext, Graph, GraphConfig, GraphSnapshot, InitContext, Inputs, OutputId, Outputs,
+    PortSpec, StepContext,
 };
 use crate::state::{all_finite, ix, Input, State, Vec3, NU, NX, STATE_NAMES};
 use crate::trajectory::{TrajectoryConfig, TrajectoryGenerator, TrimSchedule};

@@ -57,10 +57,21 @@ const fn log_columns() -> [&'static str; LOG_WIDTH] {
         "xd_psi_dot_rad_s",
         "xd_rotor_rpm",
     ];
-    const U: [&str; NU] = ["u_throttle", "u_collective_rad", "u_lon_cyclic_rad", "u_lat_cyclic_rad", "u_pedal_rad"];
+    const U: [&str; NU] = [
+        "u_throttle",
+        "u_collective_rad",
+        "u_lon_cyclic_rad",
+        "u_lat_cyclic_rad",
+        "u_pedal_rad",
+    ];
     const SAT: [&str; NU] = ["sat_0", "sat_1", "sat_2", "sat_3", "sat_4"];
-    const U_CMD: [&str; NU] =
-        ["ucmd_throttle", "ucmd_collective_rad", "ucmd_lon_cyclic_rad", "ucmd_lat_cyclic_rad", "ucmd_pedal_rad"];
+    const U_CMD: [&str; NU] = [
+        "ucmd_throttle",
+        "ucmd_collective_rad",
+        "ucmd_lon_cyclic_rad",
+        "ucmd_lat_cyclic_rad",
+        "ucmd_pedal_rad",
+    ];
     let mut out = [""; LOG_WIDTH];
     out[col::T] = "t_s";
     let mut i = 0;
@@ -147,7 +158,12 @@ impl FlightMonitor {
         let mut swaps = parts.cfg.controller_events.clone();
         for (i, e) in swaps.iter().enumerate() {
             if !(e.at_s >= 0.0 && e.at_s.is_finite()) {
-                return Err(AmtcError::config("scenario", format!("controller_events[{i}].at_s"), e.at_s, "must be ≥ 0"));
+                return Err(AmtcError::config(
+                    "scenario",
+                    format!("controller_events[{i}].at_s"),
+                    e.at_s,
+                    "must be ≥ 0",
+                ));
             }
             parts.controller_impl(&e.controller).map_err(|_| {
                 AmtcError::config(
@@ -160,7 +176,7 @@ impl FlightMonitor {
         }
         swaps.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
         Ok(FlightMonitor {
-            geofence: parts.mission.geofence.clone(),
+            geofence: parts.mission.geofence,
             fence_center: parts.start_pos,
             swaps,
             state: MonitorState {

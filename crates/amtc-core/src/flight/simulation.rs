@@ -74,7 +74,11 @@ impl FlightParts {
     pub fn new(cfg: &SimConfig) -> Result<FlightParts> {
         let base = cfg.substep_s;
         let ratio = cfg.dt_s / base;
-        if !(base > 0.0 && cfg.dt_s > 0.0 && (ratio - ratio.round()).abs() < 1e-9 && ratio.round() >= 1.0) {
+        if !(base > 0.0
+            && cfg.dt_s > 0.0
+            && (ratio - ratio.round()).abs() < 1e-9
+            && ratio.round() >= 1.0)
+        {
             return Err(AmtcError::config(
                 "scenario",
                 "dt_s",
@@ -83,7 +87,12 @@ impl FlightParts {
             ));
         }
         if !(cfg.duration_limit_s > 0.0 && cfg.duration_limit_s <= 1e6) {
-            return Err(AmtcError::config("scenario", "duration_limit_s", cfg.duration_limit_s, "must be in (0, 1e6]"));
+            return Err(AmtcError::config(
+                "scenario",
+                "duration_limit_s",
+                cfg.duration_limit_s,
+                "must be in (0, 1e6]",
+            ));
         }
         let control_ticks = ratio.round() as u32;
         let planner_ticks = match cfg.planner_period_s {
@@ -95,12 +104,22 @@ impl FlightParts {
             Some(p) => crate::runtime::period_ticks_from_s(p, base)?,
         };
         if !(cfg.adaptation.horizon >= 1 && cfg.adaptation.horizon <= 1000) {
-            return Err(AmtcError::config("scenario", "adaptation.horizon", cfg.adaptation.horizon, "must be in 1..=1000"));
+            return Err(AmtcError::config(
+                "scenario",
+                "adaptation.horizon",
+                cfg.adaptation.horizon,
+                "must be in 1..=1000",
+            ));
         }
         let x0 = State::from_column_slice(&cfg.start_state);
         let u0 = Input::from_column_slice(&cfg.start_input);
         if !all_finite(&x0) || !all_finite(&u0) {
-            return Err(AmtcError::config("scenario", "start", "NaN", "start state must be finite"));
+            return Err(AmtcError::config(
+                "scenario",
+                "start",
+                "NaN",
+                "start state must be finite",
+            ));
         }
         let mission = Mission::from_json(&cfg.mission_json, "mission")?;
         let mut labels: Vec<String> = cfg.modes.iter().map(|m| m.name.clone()).collect();
@@ -118,7 +137,11 @@ impl FlightParts {
             u0,
             start_pos: Vec3::new(x0[ix::X], x0[ix::Y], x0[ix::Z]),
             mission,
-            catalog: Arc::new(ControllerCatalog::new(cfg.modes.clone(), cfg.transitions.clone(), labels.clone())),
+            catalog: Arc::new(ControllerCatalog::new(
+                cfg.modes.clone(),
+                cfg.transitions.clone(),
+                labels.clone(),
+            )),
             labels,
             adaptation_ticks,
         };
@@ -132,14 +155,25 @@ impl FlightParts {
     /// The trim state of the slowest mode (the hover), heading 0: what a controller
     /// holds when its set point goes stale ([`stale_setpoint_hover_hold`]).
     pub fn hover_trim(&self) -> State {
-        let hover = self.cfg.modes.iter().min_by(|a, b| a.speed_ft_s.abs().total_cmp(&b.speed_ft_s.abs()));
-        hover.map(|m| State::from_column_slice(&m.x_trim)).unwrap_or(self.x0)
+        let hover = self
+            .cfg
+            .modes
+            .iter()
+            .min_by(|a, b| a.speed_ft_s.abs().total_cmp(&b.speed_ft_s.abs()));
+        hover
+            .map(|m| State::from_column_slice(&m.x_trim))
+            .unwrap_or(self.x0)
     }
 
     /// True when the flight has an adaptation mechanism: the `amtc` controller with at
     /// least one transition carrying both an ACM and an APM.
     pub fn has_adaptation(&self) -> bool {
-        self.cfg.controller == "amtc" && self.cfg.transitions.iter().any(|t| t.acm.is_some() && t.apm.is_some())
+        self.cfg.controller == "amtc"
+            && self
+                .cfg
+                .transitions
+                .iter()
+                .any(|t| t.acm.is_some() && t.apm.is_some())
     }
 
     /// The flight's components in firing order: [`COMPONENTS`], with [`ADAPTATION`] after
@@ -177,20 +211,36 @@ impl FlightParts {
         let cfg = &self.cfg;
         match name {
             "high_level" => {
-                let mut planner =
-                    MissionPlanner::new(self.mission.geofence.clone(), self.start_pos, self.x0[ix::PSI], cfg.failure_policy);
+                let mut planner = MissionPlanner::new(
+                    self.mission.geofence,
+                    self.start_pos,
+                    self.x0[ix::PSI],
+                    cfg.failure_policy,
+                );
                 planner.load(&self.mission)?;
                 let mut replans = Vec::with_capacity(cfg.replans.len());
                 for (i, r) in cfg.replans.iter().enumerate() {
                     let m = Mission::from_json(&r.mission_json, &format!("events[{i}].replan"))?;
-                    replans.push(ScheduledReplan { at_s: r.at_s, how: r.how, sections: m.sections });
+                    replans.push(ScheduledReplan {
+                        at_s: r.at_s,
+                        how: r.how,
+                        sections: m.sections,
+                    });
                 }
-                Ok(Box::new(HighLevel::new(planner, replans, self.planner_ticks)))
+                Ok(Box::new(HighLevel::new(
+                    planner,
+                    replans,
+                    self.planner_ticks,
+                )))
             }
             "mid_level" => {
                 let ts = &cfg.trim_schedule;
-                let schedule =
-                    TrimSchedule::new(ts.speeds_ft_s.clone(), ts.roll_rad.clone(), ts.pitch_rad.clone(), ts.rpm.clone())?;
+                let schedule = TrimSchedule::new(
+                    ts.speeds_ft_s.clone(),
+                    ts.roll_rad.clone(),
+                    ts.pitch_rad.clone(),
+                    ts.rpm.clone(),
+                )?;
                 let generator = TrajectoryGenerator::new(cfg.trajectory.clone(), schedule)?;
                 Ok(Box::new(MidLevel::new(
                     generator,
@@ -203,7 +253,7 @@ impl FlightParts {
             "controller" => Ok(Box::new(self.controller_box(&cfg.controller, self.u0)?)),
             ADAPTATION => {
                 let params = VehicleParams::from_toml_str(&cfg.vehicle_toml, &cfg.vehicle_source)?;
-                let lim = Helicopter::new(params).limits().clone();
+                let lim = *Helicopter::new(params).limits();
                 let u_range = lim.max - lim.min;
                 Ok(Box::new(AdaptationMechanism::new(
                     &cfg.modes,
@@ -217,7 +267,10 @@ impl FlightParts {
                 let params = VehicleParams::from_toml_str(&cfg.vehicle_toml, &cfg.vehicle_source)?;
                 let heli = Helicopter::new(params);
                 let turbulence = if cfg.wind.turbulence_intensity_ft_s > 0.0 {
-                    Some(Dryden::new(cfg.wind.turbulence_intensity_ft_s, cfg.wind.turbulence_seed)?)
+                    Some(Dryden::new(
+                        cfg.wind.turbulence_intensity_ft_s,
+                        cfg.wind.turbulence_seed,
+                    )?)
                 } else if cfg.wind.turbulence_intensity_ft_s == 0.0 {
                     None
                 } else {
@@ -229,13 +282,19 @@ impl FlightParts {
                     ));
                 };
                 let w = cfg.wind.steady_ned_ft_s;
-                let wind = WindModel { steady_ned_ft_s: Vec3::new(w[0], w[1], w[2]), turbulence };
+                let wind = WindModel {
+                    steady_ned_ft_s: Vec3::new(w[0], w[1], w[2]),
+                    turbulence,
+                };
                 let vehicle = SimulatedVehicle::new(
                     heli,
                     self.x0,
                     self.u0,
                     wind,
-                    PlantConfig { substep_s: self.base_dt_s, sensor_noise: None },
+                    PlantConfig {
+                        substep_s: self.base_dt_s,
+                        sensor_noise: None,
+                    },
                 );
                 let mut payload = Vec::with_capacity(cfg.payload_events.len());
                 for (i, p) in cfg.payload_events.iter().enumerate() {
@@ -284,7 +343,11 @@ impl Simulation {
             id_task: id(&graph, "mid_level.task_id")?,
             id_status: id(&graph, "vehicle.status")?,
             id_ctrl_u: id(&graph, "controller.u")?,
-            id_adapt: if parts.has_adaptation() { Some(id(&graph, "adaptation.status")?) } else { None },
+            id_adapt: if parts.has_adaptation() {
+                Some(id(&graph, "adaptation.status")?)
+            } else {
+                None
+            },
             graph,
             control_ticks: control_ticks as u64,
             max_ticks,
@@ -312,7 +375,8 @@ impl Simulation {
             Ok(()) => format!("controller swapped to {name} at the task boundary"),
             Err(e) => format!("controller swap to {name} refused, the old one keeps flying: {e}"),
         };
-        self.graph.push_event("simulation", EventKind::Reconfig, msg);
+        self.graph
+            .push_event("simulation", EventKind::Reconfig, msg);
     }
 
     /// Run until `t_s` (simulated) or the end of the flight. Returns true when the flight
@@ -334,13 +398,14 @@ impl Simulation {
 
     pub(crate) fn tick_once(&mut self) {
         let tick = self.graph.tick();
-        let control = tick % self.control_ticks == 0;
+        let control = tick.is_multiple_of(self.control_ticks);
         let mut x_now = State::zeros();
         if control {
             x_now.copy_from_slice(self.graph.output_by_id(self.id_true_state));
         }
         let report = self.graph.step_tick();
-        self.monitor.on_plant_step(self.graph.output_by_id(self.id_status));
+        self.monitor
+            .on_plant_step(self.graph.output_by_id(self.id_status));
         if control {
             let apm_error = match self.id_adapt {
                 Some(id) => self.graph.output_by_id(id)[0],
@@ -377,7 +442,11 @@ impl Simulation {
         }
         self.collect_events();
         if report.status.is_fault() {
-            let who = report.component.and_then(|c| self.graph.component_name(c)).unwrap_or("?").to_string();
+            let who = report
+                .component
+                .and_then(|c| self.graph.component_name(c))
+                .unwrap_or("?")
+                .to_string();
             self.fault = Some(format!(
                 "{who} reported a {} at t = {:.3} s",
                 crate::event_text::StatusText(report.status),
@@ -397,7 +466,12 @@ impl Simulation {
 
     pub(crate) fn collect_events(&mut self) {
         for ev in self.graph.drain_events() {
-            self.events.push((ev.time_s, ev.component.to_string(), format!("{:?}", ev.kind), ev.message.to_string()));
+            self.events.push((
+                ev.time_s,
+                ev.component.to_string(),
+                format!("{:?}", ev.kind),
+                ev.message.to_string(),
+            ));
         }
     }
 
@@ -440,7 +514,10 @@ impl Simulation {
 
     /// Whether the mission ran out of tasks (as opposed to hitting the time limit or a fault).
     pub fn mission_done(&self) -> bool {
-        self.graph.component::<HighLevel>("high_level").map(|h| h.planner().is_done()).unwrap_or(false)
+        self.graph
+            .component::<HighLevel>("high_level")
+            .map(|h| h.planner().is_done())
+            .unwrap_or(false)
     }
 
     /// The vehicle left the geofence at some point.
@@ -485,7 +562,12 @@ impl Simulation {
     /// swap restores: the controller box rebuilds the implementation that flew then.
     pub fn restore(&mut self, snap: &SimSnapshot) -> Result<()> {
         if snap.log_len > self.log.len() || snap.events_len > self.events.len() {
-            return Err(AmtcError::config("simulation", "snapshot", "newer", "the snapshot is not from this flight's past"));
+            return Err(AmtcError::config(
+                "simulation",
+                "snapshot",
+                "newer",
+                "the snapshot is not from this flight's past",
+            ));
         }
         self.graph.restore(&snap.graph)?;
         self.log.truncate(snap.log_len);
@@ -505,4 +587,3 @@ pub struct SimSnapshot {
     pub(crate) events_len: usize,
     pub(crate) monitor: MonitorState,
 }
-

@@ -19,14 +19,25 @@ pub(super) fn config() -> SimConfig {
     let heli = Helicopter::new(params);
     let modes = cfg.modes.clone();
     for t in &mut cfg.transitions {
-        let find = |n: &str| modes.iter().find(|m| m.name == n).expect("mode of the transition");
+        let find = |n: &str| {
+            modes
+                .iter()
+                .find(|m| m.name == n)
+                .expect("mode of the transition")
+        };
         let (a, b) = (find(&t.modes[0]), find(&t.modes[1]));
         let ma = membership(a).expect("membership");
         let mb = membership(b).expect("membership");
         t.acm = Some(ActiveControlModel::train(&ma, &mb, 400, 7, 1).expect("acm"));
         let trims = [
-            (State::from_column_slice(&a.x_trim), Input::from_column_slice(&a.u_trim)),
-            (State::from_column_slice(&b.x_trim), Input::from_column_slice(&b.u_trim)),
+            (
+                State::from_column_slice(&a.x_trim),
+                Input::from_column_slice(&a.u_trim),
+            ),
+            (
+                State::from_column_slice(&b.x_trim),
+                Input::from_column_slice(&b.u_trim),
+            ),
         ];
         t.apm = Some(ActivePlantModel::pretrain(&heli, &trims, cfg.dt_s, 1500, 6, 7).expect("apm"));
     }
@@ -37,19 +48,35 @@ pub(super) fn config() -> SimConfig {
 fn a_whole_flight_allocates_nothing_between_events() {
     let cfg = config();
     let mut sim = Simulation::new(&cfg).expect("flight builds");
-    assert!(sim.adaptation().is_some(), "the amtc flight has its adaptation box");
+    assert!(
+        sim.adaptation().is_some(),
+        "the amtc flight has its adaptation box"
+    );
     // Through the first task boundaries (events are logged: they may allocate).
     sim.advance_to(2.0);
     let events_before = sim.events().len();
     // A stretch of hover with turbulence: every component fires, no event is due.
     let (_, n) = count_allocs(|| sim.advance_to(12.0));
-    assert_eq!(sim.events().len(), events_before, "no event in the measured window");
-    assert_eq!(n, 0, "allocations in 10 s of flight (5000 plant steps, 500 control steps)");
+    assert_eq!(
+        sim.events().len(),
+        events_before,
+        "no event in the measured window"
+    );
+    assert_eq!(
+        n, 0,
+        "allocations in 10 s of flight (5000 plant steps, 500 control steps)"
+    );
     // The rest of the flight (transitions, adaptation updates) still allocates only for events.
     let (_, n_rest) = count_allocs(|| sim.run());
     let events = sim.events().len() - events_before;
     assert!(sim.mission_done() && sim.fault().is_none());
-    assert!(sim.adaptation().map(|a| a.counts().acm_updates).unwrap_or(0) > 0, "the ACM was adapted");
+    assert!(
+        sim.adaptation()
+            .map(|a| a.counts().acm_updates)
+            .unwrap_or(0)
+            > 0,
+        "the ACM was adapted"
+    );
     assert!(
         n_rest <= 16 * events as u64 + 16,
         "{n_rest} allocations for {events} events over the rest of the flight"
@@ -64,10 +91,20 @@ fn same_configuration_same_flight_bit_for_bit() {
     a.run();
     b.run();
     assert_eq!(a.log().len(), b.log().len());
-    assert!(a.log().iter().zip(b.log()).all(|(x, y)| x.to_bits() == y.to_bits()));
+    assert!(a
+        .log()
+        .iter()
+        .zip(b.log())
+        .all(|(x, y)| x.to_bits() == y.to_bits()));
     let mut c_cfg = cfg.clone();
     c_cfg.wind.turbulence_seed += 1;
     let mut c = Simulation::new(&c_cfg).expect("flight builds");
     c.run();
-    assert!(a.log().iter().zip(c.log()).any(|(x, y)| x.to_bits() != y.to_bits()), "another seed, another flight");
+    assert!(
+        a.log()
+            .iter()
+            .zip(c.log())
+            .any(|(x, y)| x.to_bits() != y.to_bits()),
+        "another seed, another flight"
+    );
 }

@@ -129,7 +129,10 @@ fn the_controller_snapshot_holds_state_not_gains() {
         .downcast_ref::<ControllerBoxState>()
         .expect("the box's state-only snapshot");
     assert_eq!(st.implementation, "amtc");
-    assert!(st.controller.downcast_ref::<crate::control::Saved<MtcState>>().is_some());
+    assert!(st
+        .controller
+        .downcast_ref::<crate::control::Saved<MtcState>>()
+        .is_some());
     assert!(st
         .controller
         .downcast_ref::<ModeTransitionController>()

@@ -33,12 +33,18 @@ impl VehicleLink {
     /// changes `(at_s, delta_weight_lb)` applied during the flight.
     pub fn new(vehicle: SimulatedVehicle, mut payload: Vec<(f64, f64)>) -> Self {
         payload.sort_by(|a, b| a.0.total_cmp(&b.0));
-        VehicleLink { vehicle, payload, next_payload: 0 }
+        VehicleLink {
+            vehicle,
+            payload,
+            next_payload: 0,
+        }
     }
 
     /// Apply the payload changes whose time has come (a rare event: it may allocate).
     pub(crate) fn apply_payload(&mut self, ctx: &mut StepContext<'_>) {
-        while self.next_payload < self.payload.len() && self.payload[self.next_payload].0 <= ctx.time_s + 1e-9 {
+        while self.next_payload < self.payload.len()
+            && self.payload[self.next_payload].0 <= ctx.time_s + 1e-9
+        {
             let dw = self.payload[self.next_payload].1;
             self.next_payload += 1;
             let p = self.vehicle.helicopter().params();
@@ -46,7 +52,10 @@ impl VehicleLink {
             match p.with_weight_lb(w) {
                 Ok(np) => {
                     self.vehicle.set_helicopter(Helicopter::new(np));
-                    ctx.emit(EventKind::Reconfig, format!("payload {dw:+} lb: gross weight now {w} lb"));
+                    ctx.emit(
+                        EventKind::Reconfig,
+                        format!("payload {dw:+} lb: gross weight now {w} lb"),
+                    );
                 }
                 Err(e) => ctx.emit(EventKind::Warning, format!("payload change refused: {e}")),
             }
@@ -85,8 +94,15 @@ impl Component for VehicleLink {
         Ok(())
     }
 
-    fn step(&mut self, ctx: &mut StepContext<'_>, inputs: &Inputs<'_>, outputs: &mut Outputs<'_>) -> ComponentStatus {
-        let u = inputs.vector::<NU>(0).unwrap_or_else(|| *self.vehicle.applied_input());
+    fn step(
+        &mut self,
+        ctx: &mut StepContext<'_>,
+        inputs: &Inputs<'_>,
+        outputs: &mut Outputs<'_>,
+    ) -> ComponentStatus {
+        let u = inputs
+            .vector::<NU>(0)
+            .unwrap_or_else(|| *self.vehicle.applied_input());
         if self.next_payload < self.payload.len() {
             self.apply_payload(ctx);
         }
@@ -146,4 +162,3 @@ impl Component for VehicleLink {
         Ok(())
     }
 }
-

@@ -77,7 +77,15 @@ pub const ADAPT_STATUS_FIELDS: &[WireField] = &[
 
 /// Every message kind of the wire.
 pub const WIRE_KINDS: &[WireKind] = &[
-    WireKind { name: "STATE", code: 1, topic: "state", size: NX, variable: false, text: false, fields: &[f("x", 0, NX)] },
+    WireKind {
+        name: "STATE",
+        code: 1,
+        topic: "state",
+        size: NX,
+        variable: false,
+        text: false,
+        fields: &[f("x", 0, NX)],
+    },
     WireKind {
         name: "SETPOINT",
         code: 2,
@@ -94,7 +102,11 @@ pub const WIRE_KINDS: &[WireKind] = &[
         size: TaskMsg::SIZE,
         variable: false,
         text: false,
-        fields: &[f("seq", 0, 1), f("task_id", 1, 1), f("body", 0, TaskMsg::SIZE)],
+        fields: &[
+            f("seq", 0, 1),
+            f("task_id", 1, 1),
+            f("body", 0, TaskMsg::SIZE),
+        ],
     },
     WireKind {
         name: "TASK_STATUS",
@@ -103,7 +115,11 @@ pub const WIRE_KINDS: &[WireKind] = &[
         size: StatusMsg::SIZE,
         variable: false,
         text: false,
-        fields: &[f("seq", 0, 1), f("task_id", 1, 1), f("body", 0, StatusMsg::SIZE)],
+        fields: &[
+            f("seq", 0, 1),
+            f("task_id", 1, 1),
+            f("body", 0, StatusMsg::SIZE),
+        ],
     },
     WireKind {
         name: "U",
@@ -123,8 +139,24 @@ pub const WIRE_KINDS: &[WireKind] = &[
         text: false,
         fields: &[f("code", 0, 1), f("has_alpha", 1, 1), f("alpha", 2, 1)],
     },
-    WireKind { name: "COMMAND", code: 7, topic: "command", size: 0, variable: false, text: true, fields: &[] },
-    WireKind { name: "ACK", code: 8, topic: "ack", size: 0, variable: false, text: true, fields: &[] },
+    WireKind {
+        name: "COMMAND",
+        code: 7,
+        topic: "command",
+        size: 0,
+        variable: false,
+        text: true,
+        fields: &[],
+    },
+    WireKind {
+        name: "ACK",
+        code: 8,
+        topic: "ack",
+        size: 0,
+        variable: false,
+        text: true,
+        fields: &[],
+    },
     WireKind {
         name: "HEARTBEAT",
         code: 9,
@@ -134,8 +166,24 @@ pub const WIRE_KINDS: &[WireKind] = &[
         text: false,
         fields: HEARTBEAT_FIELDS,
     },
-    WireKind { name: "APPLIED_U", code: 10, topic: "applied_u", size: NU, variable: false, text: false, fields: &[f("u", 0, NU)] },
-    WireKind { name: "PREVIEW", code: 11, topic: "preview", size: 0, variable: true, text: false, fields: &[] },
+    WireKind {
+        name: "APPLIED_U",
+        code: 10,
+        topic: "applied_u",
+        size: NU,
+        variable: false,
+        text: false,
+        fields: &[f("u", 0, NU)],
+    },
+    WireKind {
+        name: "PREVIEW",
+        code: 11,
+        topic: "preview",
+        size: 0,
+        variable: true,
+        text: false,
+        fields: &[],
+    },
     WireKind {
         name: "ACM_UPDATE",
         code: 12,
@@ -169,10 +217,20 @@ mod tests {
     fn kinds_are_unique_and_fields_fit_their_body() {
         for (i, a) in WIRE_KINDS.iter().enumerate() {
             for b in &WIRE_KINDS[i + 1..] {
-                assert!(a.code != b.code && a.name != b.name && a.topic != b.topic, "{} / {}", a.name, b.name);
+                assert!(
+                    a.code != b.code && a.name != b.name && a.topic != b.topic,
+                    "{} / {}",
+                    a.name,
+                    b.name
+                );
             }
             for fld in a.fields {
-                assert!(fld.offset + fld.len <= a.size, "{}.{} outside the body", a.name, fld.name);
+                assert!(
+                    fld.offset + fld.len <= a.size,
+                    "{}.{} outside the body",
+                    a.name,
+                    fld.name
+                );
             }
         }
         assert_eq!(wire_kind("SETPOINT").map(|k| k.size), Some(NX + 1));

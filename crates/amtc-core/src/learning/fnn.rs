@@ -253,7 +253,12 @@ impl Fnn {
             ));
         }
         if !theta.iter().all(|v| v.is_finite()) {
-            return Err(AmtcError::config("fnn", "consequents", "non-finite", "must be finite"));
+            return Err(AmtcError::config(
+                "fnn",
+                "consequents",
+                "non-finite",
+                "must be finite",
+            ));
         }
         self.consequents.as_mut_slice().copy_from_slice(theta);
         Ok(())

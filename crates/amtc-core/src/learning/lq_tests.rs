@@ -392,7 +392,10 @@ fn sweep_with_terminal_cost_equals_batch_kkt_solution() {
             // the terminal cost changes the answer (the test could fail by ignoring it),
             // even at N = 1 where without it the optimum is 0
             let free = batch(&p, n);
-            assert!(rel(&free, &bt) > 1e-3, "terminal cost had no effect at N = {n}");
+            assert!(
+                rel(&free, &bt) > 1e-3,
+                "terminal cost had no effect at N = {n}"
+            );
         }
     }
 }
@@ -403,9 +406,21 @@ fn solve_is_solve_terminal_with_zeros() {
     let p = problem(4242, n, true);
     let mut a = LqSweep::<X, U>::new(n);
     let mut b = LqSweep::<X, U>::new(n);
-    let ua = a.solve(&p.phi, &p.gamma, &p.df, &p.q, &p.r, &p.dx_d, n).unwrap();
+    let ua = a
+        .solve(&p.phi, &p.gamma, &p.df, &p.q, &p.r, &p.dx_d, n)
+        .unwrap();
     let ub = b
-        .solve_terminal(&p.phi, &p.gamma, &p.df, &p.q, &p.r, &p.dx_d, n, &Mx::zeros(), &Vx::zeros())
+        .solve_terminal(
+            &p.phi,
+            &p.gamma,
+            &p.df,
+            &p.q,
+            &p.r,
+            &p.dx_d,
+            n,
+            &Mx::zeros(),
+            &Vx::zeros(),
+        )
         .unwrap();
     assert_eq!(ua, ub);
     for i in 0..n {
@@ -414,7 +429,17 @@ fn solve_is_solve_terminal_with_zeros() {
     let mut bad = Mx::zeros();
     bad[(0, 0)] = f64::NAN;
     assert_eq!(
-        b.solve_terminal(&p.phi, &p.gamma, &p.df, &p.q, &p.r, &p.dx_d, n, &bad, &Vx::zeros()),
+        b.solve_terminal(
+            &p.phi,
+            &p.gamma,
+            &p.df,
+            &p.q,
+            &p.r,
+            &p.dx_d,
+            n,
+            &bad,
+            &Vx::zeros()
+        ),
         Err(LqStatus::NonFiniteInput)
     );
 }

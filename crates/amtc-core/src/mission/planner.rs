@@ -23,8 +23,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::angles::wrap_pi;
 use crate::error::{in_range, positive, AmtcError, Result};
-use crate::state::{ix, State, Vec3};
 use crate::mission::task::{FailureReason, HeadingMode, Task, TaskKind, TaskStatus};
+use crate::state::{ix, State, Vec3};
 use crate::units::RAD_PER_DEG;
 
 /// `source_name` of the errors raised while validating commands.
@@ -959,7 +959,10 @@ impl MissionPlanner {
                     status_word(&status),
                     q.task.id
                 ),
-                None => format!("its status ({}) was ignored: no task is outstanding", status_word(&status)),
+                None => format!(
+                    "its status ({}) was ignored: no task is outstanding",
+                    status_word(&status)
+                ),
             };
             self.log(t_s, PlannerEventKind::StatusIgnored, Some(id), detail);
             return;

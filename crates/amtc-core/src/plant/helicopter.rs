@@ -27,10 +27,10 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 use crate::angles::wrap_pi;
-use crate::state::{all_finite, iu, ix, Input, State, Vec3, NU, NX};
-use crate::units::{FT_LBF_S_PER_HP, G_FT_S2, RAD_S_PER_RPM, RPM_PER_RAD_S};
 use crate::plant::vehicle::{ActuatorLimits, VehicleParams};
 use crate::plant::wind::WindModel;
+use crate::state::{all_finite, iu, ix, Input, State, Vec3, NU, NX};
+use crate::units::{FT_LBF_S_PER_HP, G_FT_S2, RAD_S_PER_RPM, RPM_PER_RAD_S};
 
 /// Newton steps on the induced velocity (quadratic convergence from the axial start;
 /// a test checks these reach the fully converged solution).
@@ -114,8 +114,17 @@ pub mod ih {
 
 /// Names of the hidden states, in the order of [`ih`].
 pub const HIDDEN_NAMES: [&str; NH] = [
-    "a1", "b1", "bar_c", "bar_d", "servo_throttle", "servo_collective", "servo_lon_cyclic",
-    "servo_lat_cyclic", "servo_pedal", "gyro_r", "governor_integral",
+    "a1",
+    "b1",
+    "bar_c",
+    "bar_d",
+    "servo_throttle",
+    "servo_collective",
+    "servo_lon_cyclic",
+    "servo_lat_cyclic",
+    "servo_pedal",
+    "gyro_r",
+    "governor_integral",
 ];
 
 /// Fixed-point passes that find the quasi-steady flapping of the residualized model.
@@ -141,9 +150,13 @@ struct TruthConsts {
 
 impl TruthConsts {
     fn from_params(p: &VehicleParams) -> Option<TruthConsts> {
-        let (Some(f), Some(b), Some(y), Some(g), Some(s)) =
-            (&p.flapping, &p.stabilizer_bar, &p.yaw_damper, &p.governor, &p.servos)
-        else {
+        let (Some(f), Some(b), Some(y), Some(g), Some(s)) = (
+            &p.flapping,
+            &p.stabilizer_bar,
+            &p.yaw_damper,
+            &p.governor,
+            &p.servos,
+        ) else {
             return None;
         };
         Some(TruthConsts {
@@ -154,8 +167,16 @@ impl TruthConsts {
             bar_input: (1.0 - b.direct_cyclic_fraction) / b.mixing_gain,
             damper_gain: if y.enabled { y.gain_rad_per_rad_s } else { 0.0 },
             tau_gyro: y.time_constant_s,
-            gov_kp: if g.enabled { g.proportional_per_frac } else { 0.0 },
-            gov_ki: if g.enabled { g.integral_per_frac_s } else { 0.0 },
+            gov_kp: if g.enabled {
+                g.proportional_per_frac
+            } else {
+                0.0
+            },
+            gov_ki: if g.enabled {
+                g.integral_per_frac_s
+            } else {
+                0.0
+            },
             tau_servo: s.time_constant_s,
             delay_s: s.transport_delay_s,
         })
@@ -482,7 +503,14 @@ impl Helicopter {
     /// damper on the pedal and the governor on the throttle, clamped into the limits.
     /// `clamp = false` for the design model, which must stay smooth beyond the limits so
     /// that a trim outside them is found and reported as such.
-    fn servo_inputs(&self, tc: &TruthConsts, x: &State, h: &Hidden, u: &Input, clamp: bool) -> Input {
+    fn servo_inputs(
+        &self,
+        tc: &TruthConsts,
+        x: &State,
+        h: &Hidden,
+        u: &Input,
+        clamp: bool,
+    ) -> Input {
         let mut s = *u;
         let rpm_err = (self.omega_nom - x[ix::RPM] * RAD_S_PER_RPM) / self.omega_nom;
         s[iu::THROTTLE] += tc.gov_kp * rpm_err + h[ih::GOV];
@@ -503,7 +531,11 @@ impl Helicopter {
         let mut h = Hidden::zeros();
         let Some(tc) = self.truth else { return h };
         let (phi, theta) = (x[ix::PHI], x[ix::THETA]);
-        let w = body_rates(phi, theta, &Vec3::new(x[ix::PHI_DOT], x[ix::THETA_DOT], x[ix::PSI_DOT]));
+        let w = body_rates(
+            phi,
+            theta,
+            &Vec3::new(x[ix::PHI_DOT], x[ix::THETA_DOT], x[ix::PSI_DOT]),
+        );
         h[ih::GYRO] = w.z;
         let s = self.servo_inputs(&tc, x, &h, u, false);
         for i in 0..NU {
@@ -514,7 +546,8 @@ impl Helicopter {
         let k = tc.cross;
         for _ in 0..N_FLAP_PASSES {
             let mut d = Diagnostics::default();
-            let (_, (fa, fb)) = self.evaluate_full_forcing(x, &h, u, wind_ned_ft_s, &mut d, N_NEWTON);
+            let (_, (fa, fb)) =
+                self.evaluate_full_forcing(x, &h, u, wind_ned_ft_s, &mut d, N_NEWTON);
             // Steady state of τ ȧ = fa − a + k b, τ ḃ = fb − b − k a.
             let den = 1.0 + k * k;
             h[ih::A1] = (fa + k * fb) / den;
@@ -549,7 +582,8 @@ impl Helicopter {
         diag: &mut Diagnostics,
         n_newton: usize,
     ) -> (State, Hidden) {
-        self.evaluate_full_forcing(x, h, u, wind_ned_ft_s, diag, n_newton).0
+        self.evaluate_full_forcing(x, h, u, wind_ned_ft_s, diag, n_newton)
+            .0
     }
 
     /// [`Helicopter::evaluate_full`] plus the flapping forcing `(f_a, f_b)`.
@@ -609,11 +643,14 @@ impl Helicopter {
         let vi = sol.inflow_ft_s;
         let lambda = (vi - sol.w_r_ft_s) / tip;
         let (bar_c, bar_d) = (h[ih::BAR_C], h[ih::BAR_D]);
-        let fa = f0 * mu_x + g0 * mu_y + (f1 * mu_x + g1 * mu_y) * lambda - tc.direct * us[iu::LON_CYCLIC]
+        let fa = f0 * mu_x + g0 * mu_y + (f1 * mu_x + g1 * mu_y) * lambda
+            - tc.direct * us[iu::LON_CYCLIC]
             + p_bar
             - 16.0 / gamma * q_bar
             + tc.bar_mix * bar_c;
-        let fb = g0 * mu_x - f0 * mu_y + (g1 * mu_x - f1 * mu_y) * lambda + tc.direct * us[iu::LAT_CYCLIC]
+        let fb = g0 * mu_x - f0 * mu_y
+            + (g1 * mu_x - f1 * mu_y) * lambda
+            + tc.direct * us[iu::LAT_CYCLIC]
             - q_bar
             - 16.0 / gamma * p_bar
             + tc.bar_mix * bar_d;
@@ -624,7 +661,8 @@ impl Helicopter {
         let main_force = t_hat * sol.thrust_lbf;
         let main_torque = sol.power_ft_lbf_s / om;
         let k_beta = self.params.main_rotor.hub_stiffness_ft_lbf_per_rad;
-        let moment = self.r_hub.cross(&main_force) + Vec3::new(k_beta * b1, k_beta * a1, main_torque);
+        let moment =
+            self.r_hub.cross(&main_force) + Vec3::new(k_beta * b1, k_beta * a1, main_torque);
 
         let Airframe {
             xd,
@@ -851,15 +889,7 @@ impl Helicopter {
         let v_tr = v_air_b + omega_b.cross(&self.r_tail);
         let w_r_t = -v_tr.y;
         let vt2_t = v_tr.x * v_tr.x + v_tr.z * v_tr.z;
-        let tail = solve_rotor(
-            &self.tail,
-            om_t,
-            pedal,
-            w_r_t,
-            0.0,
-            vt2_t,
-            n_newton + 2,
-        );
+        let tail = solve_rotor(&self.tail, om_t, pedal, w_r_t, 0.0, vt2_t, n_newton + 2);
         let tail_force = Vec3::new(0.0, tail.thrust_lbf, 0.0);
         let tail_torque = tail.power_ft_lbf_s / om_t;
         force += tail_force;
@@ -918,7 +948,7 @@ impl Helicopter {
         let (phidd, thetadd, psidd) = (eta_dd.x, eta_dd.y, eta_dd.z);
 
         // ---- Rotor speed: I·dΩ/dt = η·Q_engine − Q_main − n·Q_tail.
-                let eta = self.params.engine.transmission_efficiency;
+        let eta = self.params.engine.transmission_efficiency;
         let q_engine = throttle * self.engine_torque_max_ft_lbf;
         let omega_dot_rotor = (eta * q_engine - main_torque - gear * tail_torque)
             / self.params.main_rotor.drive_polar_inertia_slug_ft2;
@@ -997,11 +1027,30 @@ fn rk4(heli: &Helicopter, x: &State, u: &Input, wind: &Vec3, h: f64) -> State {
 }
 
 /// One RK4 step of the truth model, state `(x, h)`, with `u` and `wind` held.
-fn rk4_full(heli: &Helicopter, x: &State, hs: &Hidden, u: &Input, wind: &Vec3, h: f64) -> (State, Hidden) {
+fn rk4_full(
+    heli: &Helicopter,
+    x: &State,
+    hs: &Hidden,
+    u: &Input,
+    wind: &Vec3,
+    h: f64,
+) -> (State, Hidden) {
     let mut d = Diagnostics::default();
     let (k1, l1) = heli.evaluate_full(x, hs, u, wind, &mut d);
-    let (k2, l2) = heli.evaluate_full(&(x + k1 * (0.5 * h)), &(hs + l1 * (0.5 * h)), u, wind, &mut d);
-    let (k3, l3) = heli.evaluate_full(&(x + k2 * (0.5 * h)), &(hs + l2 * (0.5 * h)), u, wind, &mut d);
+    let (k2, l2) = heli.evaluate_full(
+        &(x + k1 * (0.5 * h)),
+        &(hs + l1 * (0.5 * h)),
+        u,
+        wind,
+        &mut d,
+    );
+    let (k3, l3) = heli.evaluate_full(
+        &(x + k2 * (0.5 * h)),
+        &(hs + l2 * (0.5 * h)),
+        u,
+        wind,
+        &mut d,
+    );
     let (k4, l4) = heli.evaluate_full(&(x + k3 * h), &(hs + l3 * h), u, wind, &mut d);
     (
         x + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0),
@@ -1018,7 +1067,10 @@ pub struct DelayLine {
 
 impl DelayLine {
     fn filled(u: &Input) -> DelayLine {
-        DelayLine { buf: [*u; DELAY_CAPACITY], head: 0 }
+        DelayLine {
+            buf: [*u; DELAY_CAPACITY],
+            head: 0,
+        }
     }
 
     /// Push this substep's command; return the one `n` substeps old (`n` is capped at
@@ -1132,13 +1184,21 @@ impl SimulatedVehicle {
         let truth = self.heli.has_hidden_states();
         let n_delay = if truth {
             let d = (self.heli.transport_delay_s() / h).round();
-            if d.is_finite() && d > 0.0 { (d as usize).min(DELAY_CAPACITY - 1) } else { 0 }
+            if d.is_finite() && d > 0.0 {
+                (d as usize).min(DELAY_CAPACITY - 1)
+            } else {
+                0
+            }
         } else {
             0
         };
         for _ in 0..n {
             // Truth model: the command reaches the servos `n_delay` substeps late.
-            let target = if truth { self.delay.push(&target, n_delay) } else { target };
+            let target = if truth {
+                self.delay.push(&target, n_delay)
+            } else {
+                target
+            };
             for i in 0..NU {
                 // Rate limit toward the command, then the position limit. The rate limit
                 // is reported only when it binds short of the reachable (clamped) command.
@@ -1267,7 +1327,9 @@ impl SimulatedVehicle {
     pub fn set_state(&mut self, x: State) {
         self.x = x;
         if self.heli.has_hidden_states() {
-            self.hidden = self.heli.equilibrium_hidden(&self.x, &self.u_applied, &self.wind_now_ned_ft_s);
+            self.hidden =
+                self.heli
+                    .equilibrium_hidden(&self.x, &self.u_applied, &self.wind_now_ned_ft_s);
             self.u_servo = servo_positions(&self.heli, &self.hidden, &self.u_applied);
         }
     }

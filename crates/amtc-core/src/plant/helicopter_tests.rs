@@ -663,7 +663,6 @@ fn payload_change_at_run_time() {
     assert!((sim0.state() - x).norm() < 1e-6);
 }
 
-
 // ---------------------------------------------------------------------------------------
 // Truth model (issue 10)
 // ---------------------------------------------------------------------------------------
@@ -754,7 +753,10 @@ fn truth_cyclic_step_shows_delay_servo_and_flapping_lag() {
     let w = n_delay..n_delay + 40;
     let servo_cmd = vec![0.01; w.len()];
     let tau_s = fit_lag(&ts[w.clone()], &servo_cmd, &servo[w.clone()], 1.0);
-    assert!((tau_s - servo_tau).abs() <= 0.1 * servo_tau, "servo τ {tau_s}");
+    assert!(
+        (tau_s - servo_tau).abs() <= 0.1 * servo_tau,
+        "servo τ {tau_s}"
+    );
     let tau_f = fit_lag(&ts[w.clone()], &servo[w.clone()], &b1[w.clone()], direct);
     assert!(
         (tau_f - tau_f_expected).abs() <= 0.25 * tau_f_expected,
@@ -766,7 +768,12 @@ fn truth_cyclic_step_shows_delay_servo_and_flapping_lag() {
     let lb = 166.0;
     let i = n_delay + 5;
     let qs: f64 = (n_delay..i).map(|j| lb * direct * servo[j] * 0.002).sum();
-    assert!(pr[i].abs() < 0.5 * qs.abs(), "p {} against quasi-steady {}", pr[i], qs);
+    assert!(
+        pr[i].abs() < 0.5 * qs.abs(),
+        "p {} against quasi-steady {}",
+        pr[i],
+        qs
+    );
     assert!(pr[150] > 0.0, "a right cyclic rolls right");
 }
 
@@ -795,8 +802,14 @@ fn truth_governor_holds_rpm_and_throttle_is_an_actuator_without_it() {
     assert!((on - 850.0).abs() < 1.0, "governor on: {on} rpm");
     assert!(off < 850.0 - 10.0, "governor off: {off} rpm");
     // Without the governor the throttle moves the rotor speed; with it the rpm is held.
-    assert!(off_thr > off + 10.0, "throttle off-governor: {off} → {off_thr}");
-    assert!((on_thr - 850.0).abs() < 1.0, "throttle with governor: {on_thr}");
+    assert!(
+        off_thr > off + 10.0,
+        "throttle off-governor: {off} → {off_thr}"
+    );
+    assert!(
+        (on_thr - 850.0).abs() < 1.0,
+        "throttle with governor: {on_thr}"
+    );
 }
 
 #[test]

@@ -72,13 +72,23 @@ impl ValidatedRange {
     /// unknown key, a value of the wrong type, a non-finite or out-of-order value.
     pub fn from_toml_str(text: &str, source_name: &str) -> Result<ValidatedRange> {
         let table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
-            AmtcError::config(source_name, "<toml>", "", e.to_string().trim().replace('\n', " "))
+            AmtcError::config(
+                source_name,
+                "<toml>",
+                "",
+                e.to_string().trim().replace('\n', " "),
+            )
         })?;
         let Some(value) = table.get(SECTION) else {
             return Ok(ValidatedRange::default());
         };
         let r = ValidatedRange::deserialize(value.clone()).map_err(|e| {
-            AmtcError::config(source_name, SECTION, "", e.to_string().trim().replace('\n', " "))
+            AmtcError::config(
+                source_name,
+                SECTION,
+                "",
+                e.to_string().trim().replace('\n', " "),
+            )
         })?;
         r.validate(source_name)?;
         Ok(r)
@@ -90,8 +100,16 @@ impl ValidatedRange {
     /// [`AmtcError::Config`] for an unknown name.
     pub fn builtin(name: &str) -> Result<ValidatedRange> {
         match name {
-            "rmax" => Self::from_toml_str(include_str!("../../vehicles/rmax.toml"), "vehicles/rmax.toml"),
-            _ => Err(AmtcError::config("builtin vehicle", "name", name, "known vehicles: rmax")),
+            "rmax" => Self::from_toml_str(
+                include_str!("../../vehicles/rmax.toml"),
+                "vehicles/rmax.toml",
+            ),
+            _ => Err(AmtcError::config(
+                "builtin vehicle",
+                "name",
+                name,
+                "known vehicles: rmax",
+            )),
         }
     }
 
@@ -101,7 +119,12 @@ impl ValidatedRange {
     /// [`AmtcError::Config`] naming the key.
     pub fn validate(&self, source_name: &str) -> Result<()> {
         let ranged = [
-            ("max_steady_wind_ft_s", self.max_steady_wind_ft_s, 0.0, 200.0),
+            (
+                "max_steady_wind_ft_s",
+                self.max_steady_wind_ft_s,
+                0.0,
+                200.0,
+            ),
             ("max_turbulence_ft_s", self.max_turbulence_ft_s, 0.0, 50.0),
             ("min_weight_lb", self.min_weight_lb, 1e-3, 1e5),
             ("max_weight_lb", self.max_weight_lb, 1e-3, 1e5),
@@ -109,7 +132,12 @@ impl ValidatedRange {
         for (key, v, lo, hi) in ranged {
             // Written so that NaN fails.
             if !(v >= lo && v <= hi) {
-                return Err(AmtcError::config(source_name, format!("{SECTION}.{key}"), v, format!("must be in [{lo}, {hi}]")));
+                return Err(AmtcError::config(
+                    source_name,
+                    format!("{SECTION}.{key}"),
+                    v,
+                    format!("must be in [{lo}, {hi}]"),
+                ));
             }
         }
         if !(self.max_weight_lb > self.min_weight_lb) {
@@ -130,19 +158,38 @@ mod tests {
 
     #[test]
     fn defaults_without_the_table_and_the_shipped_file_parses() {
-        assert_eq!(ValidatedRange::from_toml_str("[mass]\nweight_lb = 1.0\n", "t").unwrap(), ValidatedRange::default());
-        let r = ValidatedRange::from_toml_str(include_str!("../../vehicles/rmax.toml"), "rmax").unwrap();
+        assert_eq!(
+            ValidatedRange::from_toml_str("[mass]\nweight_lb = 1.0\n", "t").unwrap(),
+            ValidatedRange::default()
+        );
+        let r = ValidatedRange::from_toml_str(include_str!("../../vehicles/rmax.toml"), "rmax")
+            .unwrap();
         assert!(r.max_turbulence_ft_s > 0.0 && r.max_weight_lb > r.min_weight_lb);
-        assert!(crate::plant::vehicle::VehicleParams::from_toml_str(include_str!("../../vehicles/rmax.toml"), "rmax").is_ok());
+        assert!(crate::plant::vehicle::VehicleParams::from_toml_str(
+            include_str!("../../vehicles/rmax.toml"),
+            "rmax"
+        )
+        .is_ok());
     }
 
     #[test]
     fn bad_values_are_named() {
-        let e = ValidatedRange::from_toml_str("[validated_range]\nmax_turbulence_ft_s = nan\n", "t.toml").unwrap_err();
-        assert!(e.to_string().contains("validated_range.max_turbulence_ft_s"), "{e}");
-        let e = ValidatedRange::from_toml_str("[validated_range]\nmin_weight_lb = 300.0\n", "t.toml").unwrap_err();
+        let e = ValidatedRange::from_toml_str(
+            "[validated_range]\nmax_turbulence_ft_s = nan\n",
+            "t.toml",
+        )
+        .unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("validated_range.max_turbulence_ft_s"),
+            "{e}"
+        );
+        let e =
+            ValidatedRange::from_toml_str("[validated_range]\nmin_weight_lb = 300.0\n", "t.toml")
+                .unwrap_err();
         assert!(e.to_string().contains("max_weight_lb"), "{e}");
-        let e = ValidatedRange::from_toml_str("[validated_range]\nbogus = 1.0\n", "t.toml").unwrap_err();
+        let e = ValidatedRange::from_toml_str("[validated_range]\nbogus = 1.0\n", "t.toml")
+            .unwrap_err();
         assert!(e.to_string().contains("bogus"), "{e}");
     }
 }

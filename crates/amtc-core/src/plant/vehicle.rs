@@ -250,7 +250,13 @@ pub struct VehicleParams {
 }
 
 /// Tables of the truth model: optional, but all or none.
-const TRUTH_SECTIONS: [&str; 5] = ["flapping", "stabilizer_bar", "yaw_damper", "governor", "servos"];
+const TRUTH_SECTIONS: [&str; 5] = [
+    "flapping",
+    "stabilizer_bar",
+    "yaw_damper",
+    "governor",
+    "servos",
+];
 
 const SECTIONS: [&str; 10] = [
     "mass",
@@ -363,9 +369,10 @@ impl VehicleParams {
     /// [`AmtcError::Config`] for an unknown name.
     pub fn builtin(name: &str) -> Result<VehicleParams> {
         match name {
-            "rmax" => {
-                Self::from_toml_str(include_str!("../../vehicles/rmax.toml"), "vehicles/rmax.toml")
-            }
+            "rmax" => Self::from_toml_str(
+                include_str!("../../vehicles/rmax.toml"),
+                "vehicles/rmax.toml",
+            ),
             _ => Err(AmtcError::config(
                 "builtin vehicle",
                 "name",
@@ -423,14 +430,24 @@ impl VehicleParams {
     /// # Errors
     /// [`AmtcError::Config`] naming the scale if one is not in (0, 10], or the scaled
     /// vehicle leaves its physical ranges.
-    pub fn with_mismatch(&self, inertia_scale: f64, lift_slope_scale: f64, engine_torque_scale: f64) -> Result<VehicleParams> {
+    pub fn with_mismatch(
+        &self,
+        inertia_scale: f64,
+        lift_slope_scale: f64,
+        engine_torque_scale: f64,
+    ) -> Result<VehicleParams> {
         for (name, v) in [
             ("inertia_scale", inertia_scale),
             ("lift_slope_scale", lift_slope_scale),
             ("engine_torque_scale", engine_torque_scale),
         ] {
             if !(v > 0.0 && v <= 10.0) {
-                return Err(AmtcError::config("vehicle_mismatch", name, v, "must be in (0, 10]"));
+                return Err(AmtcError::config(
+                    "vehicle_mismatch",
+                    name,
+                    v,
+                    "must be in (0, 10]",
+                ));
             }
         }
         let mut p = self.clone();
@@ -492,7 +509,12 @@ impl VehicleParams {
         let a = &self.actuators;
         let ranged: [(&str, f64, f64, f64); 56] = [
             ("mass.weight_lb", m.weight_lb, 1e-3, 1e5),
-            ("performance.top_speed_ft_s", self.performance.top_speed_ft_s, 1.0, 1000.0),
+            (
+                "performance.top_speed_ft_s",
+                self.performance.top_speed_ft_s,
+                1.0,
+                1000.0,
+            ),
             ("mass.ixx_slug_ft2", m.ixx_slug_ft2, 1e-6, 1e6),
             ("mass.iyy_slug_ft2", m.iyy_slug_ft2, 1e-6, 1e6),
             ("mass.izz_slug_ft2", m.izz_slug_ft2, 1e-6, 1e6),
@@ -751,7 +773,9 @@ impl VehicleParams {
                 source_name,
                 TRUTH_SECTIONS[i],
                 "<missing>",
-                format!("the truth-model tables {TRUTH_SECTIONS:?} come all together or not at all"),
+                format!(
+                    "the truth-model tables {TRUTH_SECTIONS:?} come all together or not at all"
+                ),
             ));
         }
         let (Some(f), Some(b), Some(y), Some(g), Some(s)) = (
@@ -765,15 +789,45 @@ impl VehicleParams {
         };
         let ranged: [(&str, f64, f64, f64); 10] = [
             ("flapping.cross_coupling", f.cross_coupling, -2.0, 2.0),
-            ("stabilizer_bar.time_constant_s", b.time_constant_s, 0.01, 5.0),
+            (
+                "stabilizer_bar.time_constant_s",
+                b.time_constant_s,
+                0.01,
+                5.0,
+            ),
             ("stabilizer_bar.mixing_gain", b.mixing_gain, 0.01, 2.0),
-            ("stabilizer_bar.direct_cyclic_fraction", b.direct_cyclic_fraction, 0.0, 1.0),
-            ("yaw_damper.gain_rad_per_rad_s", y.gain_rad_per_rad_s, 0.0, 5.0),
+            (
+                "stabilizer_bar.direct_cyclic_fraction",
+                b.direct_cyclic_fraction,
+                0.0,
+                1.0,
+            ),
+            (
+                "yaw_damper.gain_rad_per_rad_s",
+                y.gain_rad_per_rad_s,
+                0.0,
+                5.0,
+            ),
             ("yaw_damper.time_constant_s", y.time_constant_s, 0.001, 2.0),
-            ("governor.proportional_per_frac", g.proportional_per_frac, 0.0, 1e3),
-            ("governor.integral_per_frac_s", g.integral_per_frac_s, 0.0, 1e4),
+            (
+                "governor.proportional_per_frac",
+                g.proportional_per_frac,
+                0.0,
+                1e3,
+            ),
+            (
+                "governor.integral_per_frac_s",
+                g.integral_per_frac_s,
+                0.0,
+                1e4,
+            ),
             ("servos.time_constant_s", s.time_constant_s, 0.001, 1.0),
-            ("servos.transport_delay_s", s.transport_delay_s, 0.0, MAX_TRANSPORT_DELAY_S),
+            (
+                "servos.transport_delay_s",
+                s.transport_delay_s,
+                0.0,
+                MAX_TRANSPORT_DELAY_S,
+            ),
         ];
         for (key, v, lo, hi) in ranged {
             if !in_range(v, lo, hi) {

@@ -89,4 +89,3 @@ pub fn restore_clone<T: Clone + 'static>(component: &mut T, snapshot: &dyn Any) 
         )),
     }
 }
-

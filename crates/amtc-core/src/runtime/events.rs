@@ -144,4 +144,3 @@ pub struct InitContext<'a> {
     /// This component's sample time, s.
     pub period_s: f64,
 }
-

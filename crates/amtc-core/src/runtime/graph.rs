@@ -559,4 +559,3 @@ pub(crate) fn fire(
         }
     }
 }
-

@@ -60,7 +60,6 @@ pub const EVENT_LOG_CAPACITY: usize = 1 << 16;
 /// Events reserved at build time, so the first ones never allocate.
 const EVENT_LOG_RESERVE: usize = 256;
 
-
 mod builder;
 mod component;
 mod events;
@@ -80,7 +79,6 @@ pub use registry::*;
 #[cfg(test)]
 #[path = "runtime_tests.rs"]
 pub(crate) mod tests;
-
 
 #[cfg(test)]
 #[path = "profile_tests.rs"]

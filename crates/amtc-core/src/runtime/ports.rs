@@ -234,4 +234,3 @@ impl<'a> Outputs<'a> {
         port_index(self.specs, name)
     }
 }
-

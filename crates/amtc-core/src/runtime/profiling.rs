@@ -10,7 +10,8 @@ pub(crate) const PROFILE_SUB: usize = 1 << PROFILE_SUB_BITS;
 /// Step times of `2^PROFILE_MAX_EXP` ns (≈ 18 min) and above share the last bin.
 pub(crate) const PROFILE_MAX_EXP: u32 = 40;
 /// Bins: exact below `PROFILE_SUB` ns, then `PROFILE_SUB` per octave up to `PROFILE_MAX_EXP`.
-pub(crate) const PROFILE_BINS: usize = PROFILE_SUB * (PROFILE_MAX_EXP - PROFILE_SUB_BITS + 1) as usize;
+pub(crate) const PROFILE_BINS: usize =
+    PROFILE_SUB * (PROFILE_MAX_EXP - PROFILE_SUB_BITS + 1) as usize;
 
 /// Histogram bin of a step time in ns (log-linear, like HdrHistogram).
 #[inline]
@@ -179,4 +180,3 @@ impl Graph {
             .collect()
     }
 }
-

@@ -143,4 +143,3 @@ impl ComponentRegistry {
         builder.build(config)
     }
 }
-

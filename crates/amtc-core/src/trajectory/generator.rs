@@ -23,8 +23,8 @@
 
 use crate::angles::{angle_diff, wrap_pi};
 use crate::error::{in_range, positive, AmtcError, Result};
-use crate::state::{all_finite, ix, State, Vec3};
 use crate::mission::task::{FailureReason, HeadingMode, Task, TaskKind, TaskStatus};
+use crate::state::{all_finite, ix, State, Vec3};
 use crate::units::{G_FT_S2, RAD_PER_DEG};
 use serde::{Deserialize, Serialize};
 
@@ -909,7 +909,13 @@ impl PathProfile {
                 v0 * x * x * x / 6.0 + a0 * x * x * x * x / 24.0 - c * x * x / 2.0,
             )
         };
-        let n = self.t.len().min(self.s.len()).min(self.v.len()).min(self.ig.len()).min(self.i2g.len());
+        let n = self
+            .t
+            .len()
+            .min(self.s.len())
+            .min(self.v.len())
+            .min(self.ig.len())
+            .min(self.i2g.len());
         if !(sigma > tt) || n < 2 {
             return pre(sigma);
         }
@@ -920,7 +926,12 @@ impl PathProfile {
             let d = t - dur;
             let (l, ve) = (self.s[n - 1], self.v[n - 1]);
             let (g1, g2) = (self.ig[n - 1], self.i2g[n - 1]);
-            (l + ve * d, ve, g1 + l * d + ve * d * d / 2.0, g2 + g1 * d + l * d * d / 2.0 + ve * d * d * d / 6.0)
+            (
+                l + ve * d,
+                ve,
+                g1 + l * d + ve * d * d / 2.0,
+                g2 + g1 * d + l * d * d / 2.0 + ve * d * d * d / 6.0,
+            )
         } else {
             let i = self.seg_at(t, n);
             let d = (t - self.t[i]).max(0.0);
@@ -964,7 +975,8 @@ impl PathProfile {
             let d2 = self.cubic.d2(u);
             let sp1 = d1.norm();
             let t = if sp1 > 1e-12 { d1 / sp1 } else { Vec3::zeros() };
-            let c = course_of(&d1, &d2).map(|(c, rate_u)| (c, if sp1 > 0.0 { rate_u * v / sp1 } else { 0.0 }));
+            let c = course_of(&d1, &d2)
+                .map(|(c, rate_u)| (c, if sp1 > 0.0 { rate_u * v / sp1 } else { 0.0 }));
             (self.cubic.pos(u), t, curvature_vector(&d1, &d2), c)
         };
         PathSample {
@@ -1349,7 +1361,11 @@ impl TrajectoryGenerator {
                     };
                     // The pre-motion must not reverse within ±T or exceed the limit.
                     let lim = (start_speed / tt).min(task.max_accel_ft_s2);
-                    let a0 = if a_along.is_finite() { a_along.max(-lim).min(lim) } else { 0.0 };
+                    let a0 = if a_along.is_finite() {
+                        a_along.max(-lim).min(lim)
+                    } else {
+                        0.0
+                    };
                     let c = a0 * tt * tt / 12.0;
                     let s1 = start_speed * tt + 0.5 * a0 * tt * tt - c;
                     if s1 >= 0.0 && s1 < 0.5 * length {
@@ -1380,7 +1396,13 @@ impl TrajectoryGenerator {
                 self.path.pre_a0 = pa0;
                 self.path.pre_c = pc;
                 let c0 = course_of(&cubic.d1(0.0), &cubic.d2(0.0)).map_or(psi0, |(c, _)| c);
-                (true, dur + tt, c0, self.path.v.last().copied().unwrap_or(v_end), tt)
+                (
+                    true,
+                    dur + tt,
+                    c0,
+                    self.path.v.last().copied().unwrap_or(v_end),
+                    tt,
+                )
             };
 
         let (start, target) = match task.heading_mode {

@@ -1115,7 +1115,16 @@ fn smoothed_profile_has_continuous_acceleration_and_bounded_jerk() {
     // Straight line from hover to 40 ft/s and back to a stop: the raw profile's acceleration
     // steps by a_max at every switch; the averaged one changes by at most 2·a_max/T·dt.
     let (amax, tw, dt) = (5.0, 0.6, 0.02);
-    let task = goto(1, Vec3::new(800.0, 0.0, -50.0), Vec3::x(), 0.0, 40.0, 40.0, amax, None);
+    let task = goto(
+        1,
+        Vec3::new(800.0, 0.0, -50.0),
+        Vec3::x(),
+        0.0,
+        40.0,
+        40.0,
+        amax,
+        None,
+    );
     let x0 = state(Vec3::new(0.0, 0.0, -50.0), Vec3::zeros(), 0.0);
     let run = |mut g: TrajectoryGenerator| {
         g.reset(&x0, 0.0).unwrap();
@@ -1127,8 +1136,14 @@ fn smoothed_profile_has_continuous_acceleration_and_bounded_jerk() {
     let (smooth_step, acc) = run(ff_generator(tw));
     let bound = 2.0 * amax / tw * dt;
     eprintln!("max |Δa| per step: raw {raw_step:.3}, smoothed {smooth_step:.4} (bound {bound:.4})");
-    assert!(raw_step > 0.9 * amax, "the raw profile should step: {raw_step}");
-    assert!(smooth_step <= bound * (1.0 + 1e-6), "{smooth_step} > {bound}");
+    assert!(
+        raw_step > 0.9 * amax,
+        "the raw profile should step: {raw_step}"
+    );
+    assert!(
+        smooth_step <= bound * (1.0 + 1e-6),
+        "{smooth_step} > {bound}"
+    );
     // the limits still hold: |a| ≤ a_max along the line
     let amax_seen = acc.iter().map(|a| a.norm()).fold(0.0, f64::max);
     assert!(amax_seen <= amax * (1.0 + 1e-9), "{amax_seen}");
@@ -1164,7 +1179,10 @@ fn smoothed_set_points_are_consistent_derivatives() {
             let v_fd = (p_p - p_m) / (2.0 * h);
             let a_fd = (v_p - v_m) / (2.0 * h);
             let scale = 1.0 + v.norm();
-            assert!((v_fd - v).norm() < 2e-3 * scale, "case {case_id} t {t}: v {v:?} fd {v_fd:?}");
+            assert!(
+                (v_fd - v).norm() < 2e-3 * scale,
+                "case {case_id} t {t}: v {v:?} fd {v_fd:?}"
+            );
             assert!(
                 (a_fd - a).norm() < 2e-2 * (1.0 + a.norm()),
                 "case {case_id} t {t} (end {end}): v {} a {a:?} fd {a_fd:?}, len {}, T {}",
@@ -1185,8 +1203,26 @@ fn acceleration_is_continuous_across_task_boundaries() {
     let x0 = state(Vec3::new(0.0, 0.0, -50.0), Vec3::new(20.0, 0.0, 0.0), 0.0);
     g.reset(&x0, 0.0).unwrap();
     // a short first leg that ends while still accelerating (too short to reach 50 ft/s)
-    let t1 = goto(1, Vec3::new(60.0, 0.0, -50.0), Vec3::x(), 50.0, 50.0, 55.0, 5.0, None);
-    let t2 = goto(2, Vec3::new(500.0, 200.0, -50.0), Vec3::new(1.0, 1.0, 0.0), 30.0, 30.0, 55.0, 5.0, None);
+    let t1 = goto(
+        1,
+        Vec3::new(60.0, 0.0, -50.0),
+        Vec3::x(),
+        50.0,
+        50.0,
+        55.0,
+        5.0,
+        None,
+    );
+    let t2 = goto(
+        2,
+        Vec3::new(500.0, 200.0, -50.0),
+        Vec3::new(1.0, 1.0, 0.0),
+        30.0,
+        30.0,
+        55.0,
+        5.0,
+        None,
+    );
     g.start_task(&t1, &x0, 0.0).unwrap();
     let mut xd = State::zeros();
     let mut t = 0.0;
@@ -1221,7 +1257,16 @@ fn acceleration_is_continuous_across_task_boundaries() {
 #[test]
 fn attitude_feedforward_is_the_tilt_and_its_rates_are_derivatives() {
     let (amax, tw, dt) = (5.0, 0.6, 0.02);
-    let task = goto(1, Vec3::new(600.0, 150.0, -50.0), Vec3::x(), 0.0, 40.0, 40.0, amax, None);
+    let task = goto(
+        1,
+        Vec3::new(600.0, 150.0, -50.0),
+        Vec3::x(),
+        0.0,
+        40.0,
+        40.0,
+        amax,
+        None,
+    );
     let x0 = state(Vec3::new(0.0, 0.0, -50.0), Vec3::zeros(), 0.0);
     let mut g = ff_generator(tw);
     g.reset(&x0, 0.0).unwrap();
@@ -1245,8 +1290,16 @@ fn attitude_feedforward_is_the_tilt_and_its_rates_are_derivatives() {
         // rates against the set points' own finite differences over a control step
         let th_rate = (pv[k + 1][ix::THETA] - pv[k - 1][ix::THETA]) / (2.0 * dt);
         let ph_rate = (pv[k + 1][ix::PHI] - pv[k - 1][ix::PHI]) / (2.0 * dt);
-        assert!((th_rate - x[ix::THETA_DOT]).abs() < 0.02, "t {t}: {th_rate} vs {}", x[ix::THETA_DOT]);
-        assert!((ph_rate - x[ix::PHI_DOT]).abs() < 0.02, "t {t}: {ph_rate} vs {}", x[ix::PHI_DOT]);
+        assert!(
+            (th_rate - x[ix::THETA_DOT]).abs() < 0.02,
+            "t {t}: {th_rate} vs {}",
+            x[ix::THETA_DOT]
+        );
+        assert!(
+            (ph_rate - x[ix::PHI_DOT]).abs() < 0.02,
+            "t {t}: {ph_rate} vs {}",
+            x[ix::PHI_DOT]
+        );
         max_step = max_step.max((pv[k][ix::THETA] - pv[k - 1][ix::THETA]).abs());
     }
     // the tilt is there (≈ atan(5/32.2) = 8.8°) and it never steps
@@ -1258,7 +1311,9 @@ fn attitude_feedforward_is_the_tilt_and_its_rates_are_derivatives() {
     raw.start_task(&task, &x0, 0.0).unwrap();
     let mut pr = vec![State::zeros(); n];
     raw.preview(0.0, dt, &mut pr);
-    let raw_step = (1..n).map(|k| (pr[k][ix::THETA] - pr[k - 1][ix::THETA]).abs()).fold(0.0, f64::max);
+    let raw_step = (1..n)
+        .map(|k| (pr[k][ix::THETA] - pr[k - 1][ix::THETA]).abs())
+        .fold(0.0, f64::max);
     assert!(raw_step > 0.1, "{raw_step}");
 }
 

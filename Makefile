@@ -11,7 +11,7 @@ OUT    ?= out
 # maturin (installed into the venv) must be on PATH for the build backend.
 export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)
 
-.PHONY: demo test build bench bench-quick clean
+.PHONY: demo test lint build bench bench-quick clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -26,7 +26,7 @@ build: $(STAMP)
 demo: build
 	$(VENV)/bin/amtc demo --out $(OUT)
 
-test: build
+test: build lint
 	cargo test --release -p amtc-core
 	cargo build --release -q -p amtc-bench   # the benchmarks keep compiling
 	$(PY) -m pytest
@@ -51,3 +51,10 @@ bench-quick: $(BENCH_STAMP)
 
 clean:
 	rm -rf $(VENV) target $(OUT)
+
+# The code habits `make test` keeps: rustfmt, clippy with warnings as errors, ruff and mypy.
+lint: $(STAMP)
+	cargo fmt --all -- --check
+	cargo clippy --release -q -p amtc-core -p amtc-py -p amtc-bench --all-targets -- -D warnings
+	$(VENV)/bin/ruff check python/amtc tests bench
+	$(VENV)/bin/mypy

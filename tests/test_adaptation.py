@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from amtc import _core, flight
 from amtc.design import file as designfile
 from amtc.errors import ConfigError

@@ -9,11 +9,10 @@ from typing import Any
 
 import numpy as np
 import pytest
-
 from amtc import _core, flight
 from amtc.design import file as designfile
-from amtc.flight.compare import compare
 from amtc.errors import ConfigError, InfeasibleError
+from amtc.flight.compare import compare
 from amtc.scenario import load_scenario, scenario_from_dict
 
 

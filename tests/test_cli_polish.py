@@ -7,7 +7,6 @@ the whole command in fly's summary line.
 from __future__ import annotations
 
 import json
-import os
 import re
 import subprocess
 from pathlib import Path

@@ -21,13 +21,12 @@ from typing import Any
 
 import numpy as np
 import pytest
+import zenoh  # noqa: F401 — a dependency of amtc: its absence is an error, not a skip
 from amtc import _core, flight
 from amtc.distributed import Kill, command, fly_distributed, wire
 from amtc.distributed.wire import Kind, WireError
 from amtc.scenario import load_scenario, parse_scenario
 from amtc.schema import POS, STATE_NAMES
-
-import zenoh  # noqa: F401 — a dependency of amtc: its absence is an error, not a skip
 
 SPEED_UP = 5.0
 

@@ -7,7 +7,6 @@ from typing import Any
 
 import numpy as np
 import pytest
-
 from amtc import design, flight
 from amtc.errors import ConfigError
 from amtc.scenario import ScenarioError, load_scenario, scenario_from_dict

@@ -25,9 +25,9 @@ import numpy as np
 import pytest
 import yaml
 from amtc import _core, flight
-from amtc.design import file as designfile
 from amtc.cli import app
 from amtc.cli.options import run
+from amtc.design import file as designfile
 from amtc.distributed import wire
 from amtc.errors import ConfigError
 from amtc.inputs import parse_json, parse_yaml

@@ -19,9 +19,9 @@ import numpy as np
 import pytest
 import yaml
 from amtc import _core, flight
-from amtc.design import file as designfile
 from amtc.cli import app
 from amtc.cli.options import run
+from amtc.design import file as designfile
 from amtc.errors import ConfigError
 from amtc.inputs import MAX_BYTES, InputError, parse_json, parse_yaml, short
 from amtc.scenario import ScenarioError, load_replan, load_scenario, parse_scenario

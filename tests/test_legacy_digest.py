@@ -21,7 +21,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from amtc import _core
 from amtc.schema import LOG_COLUMNS, LOG_INDEX
 

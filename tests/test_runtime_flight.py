@@ -7,7 +7,6 @@ import json
 
 import numpy as np
 import pytest
-
 from amtc import _core
 from amtc.flight import design_for, sim_config
 from amtc.scenario import load_scenario

@@ -9,12 +9,11 @@ vehicle, the control period and the modes).
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache, lru_cache
 from typing import Any
 
 import numpy as np
 import pytest
-
 from amtc import flight
 from amtc.flight.metrics import FlightLog, smoothness, summarize, transitions
 from amtc.scenario import Scenario, load_scenario
@@ -44,7 +43,7 @@ def _key(override: dict[str, dict[str, Any]] | None) -> tuple[tuple[str, tuple[t
     return tuple((b, tuple(sorted(f.items()))) for b, f in sorted((override or {}).items()))
 
 
-@lru_cache(maxsize=None)
+@cache
 def _fly(name: str, controller: str, seed: int, override: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...] = ()) -> dict[str, Any]:
     res = flight.fly(_scenario(name, override), controller=controller, seed=seed, report=False,
                      design_result=_design())

@@ -7,7 +7,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from amtc import _core, design
 from amtc.design import analysis
 
@@ -143,9 +142,8 @@ def test_every_mode_holds_on_the_truth_model(speed):
 
 
 def test_cli_margins_and_validate_json():
-    from typer.testing import CliRunner
-
     from amtc.cli import app
+    from typer.testing import CliRunner
 
     r = CliRunner().invoke(app, ["margins", "--speed", "20", "--json"])
     assert r.exit_code == 0, r.output

@@ -359,11 +359,11 @@ def check_tree(doc: Any, *, name: str, max_nodes: int, max_depth: int = MAX_DEPT
         if isinstance(v, dict):
             items: Any = v.items()
             nodes += len(v)
-            label = lambda k: f"{path}.{k}" if path else str(k)  # noqa: E731
+            label = lambda k, path=path: f"{path}.{k}" if path else str(k)  # noqa: E731
         elif isinstance(v, list):
             items = enumerate(v)
             nodes += len(v)
-            label = lambda i: f"{path}[{i}]"  # noqa: E731
+            label = lambda i, path=path: f"{path}[{i}]"  # noqa: E731
         else:
             if isinstance(v, float) and not finite(v):
                 raise InputError(name, path, short(v), "must be a finite number")

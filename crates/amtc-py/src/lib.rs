@@ -280,8 +280,6 @@ impl Helicopter {
     }
 }
 
-/// Check a mode set at load (SPEC §6): the regions μ ≥ 0.5 must not overlap. Takes JSON
-/// `[{"name", "x_trim" (13), "sigma" (13)}, …]`; raises `ConfigError` naming the two modes.
 /// The flight graph of a `SimConfig` as data: `{"boxes": [{"name", "kind", "period_s",
 /// "phase"}, …] (firing order), "links": [{"from_box", "from_port", "to_box", "to_port",
 /// "wire_kind"}, …]}`.
@@ -316,6 +314,8 @@ fn flight_graph<'py>(py: Python<'py>, config_json: &str) -> PyResult<Bound<'py, 
     Ok(out)
 }
 
+/// Check a mode set at load (SPEC §6): the regions μ ≥ 0.5 must not overlap. Takes JSON
+/// `[{"name", "x_trim" (13), "sigma" (13)}, …]`; raises `ConfigError` naming the two modes.
 #[pyfunction]
 fn check_modes_disjoint(modes_json: &str) -> PyResult<()> {
     #[derive(serde::Deserialize)]

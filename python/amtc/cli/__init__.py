@@ -11,8 +11,8 @@ from __future__ import annotations
 import json
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Optional, Sequence
 
 import numpy as np
 import typer
@@ -80,7 +80,7 @@ def trim(
 def linearize(
     speed: float = typer.Option(0.0, "--speed", help="Level-flight speed of the trim, ft/s."),
     heading: float = typer.Option(0.0, "--heading", help="Heading, deg."),
-    dt: Optional[float] = typer.Option(None, "--dt", help="Also print the zero-order-hold (Phi, Gamma) at this sample time, s."),
+    dt: float | None = typer.Option(None, "--dt", help="Also print the zero-order-hold (Phi, Gamma) at this sample time, s."),
     vehicle: str = typer.Option("rmax", "--vehicle", help="Built-in vehicle name or vehicle TOML file."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
     full: bool = typer.Option(False, "--full", help="The truth model with its hidden states (flapping, bar, servos, gyro, governor)."),
@@ -211,7 +211,7 @@ def scenarios() -> None:
         typer.echo(f"{name:<{width}}  {sc.description or ''}".rstrip())
 
 
-def _design_with_progress(sc, *, design: Optional[Path], quiet: bool):
+def _design_with_progress(sc, *, design: Path | None, quiet: bool):
     """The scenario's design (file, cache or designed now), with a bar while it is designed."""
     from amtc.cli import progress as prog
     from amtc.flight import get_design
@@ -221,8 +221,8 @@ def _design_with_progress(sc, *, design: Optional[Path], quiet: bool):
 
 
 def _fly_with_progress(
-    scenario: str, *, out: Path, controller: Optional[str], seed: Optional[int], quiet: bool, design: Optional[Path] = None,
-    adapt: Optional[bool] = None, plant_adapt: Optional[bool] = None, log_format: str = "both", on_advance=None,
+    scenario: str, *, out: Path, controller: str | None, seed: int | None, quiet: bool, design: Path | None = None,
+    adapt: bool | None = None, plant_adapt: bool | None = None, log_format: str = "both", on_advance=None,
 ):
     """Fly with a bar that follows the mission's expected duration (not the duration limit),
     removed before the outputs and the report are written (a spinner meanwhile)."""
@@ -251,7 +251,7 @@ def _fly_with_progress(
     return dataclasses.replace(res, out_dir=out)
 
 
-def _summary_line(s: dict, wall_s: Optional[float] = None) -> str:
+def _summary_line(s: dict, wall_s: float | None = None) -> str:
     """The one-line summary; ``wall_s`` is the whole command's wall time (design, flight,
     outputs), the flight's own is in summary.json."""
     pe = s["position_error_ft"]
@@ -268,20 +268,20 @@ def _summary_line(s: dict, wall_s: Optional[float] = None) -> str:
 def fly(
     scenario: str = typer.Argument(..., help="Built-in scenario name (see `amtc scenarios`) or a scenario YAML file."),
     out: Path = typer.Option(Path("out"), "--out", help="Output directory."),
-    controller: Optional[str] = typer.Option(None, "--controller", help="Controller implementation (overrides the scenario)."),
-    seed: Optional[int] = typer.Option(None, "--seed", help="Turbulence seed (overrides the scenario)."),
-    design: Optional[Path] = typer.Option(None, "--design", help="Design file from `amtc design` (default: design and cache)."),
+    controller: str | None = typer.Option(None, "--controller", help="Controller implementation (overrides the scenario)."),
+    seed: int | None = typer.Option(None, "--seed", help="Turbulence seed (overrides the scenario)."),
+    design: Path | None = typer.Option(None, "--design", help="Design file from `amtc design` (default: design and cache)."),
     distributed: bool = typer.Option(False, "--distributed", help="One process per component over Zenoh (loopback), paced by the wall clock."),
-    speed_up: Optional[float] = typer.Option(None, "--speed-up", help="With --distributed: simulated seconds per wall second (default 1)."),
-    auth: Optional[str] = typer.Option(None, "--auth", help="With --distributed: Zenoh user/password on every link ('1' = a fresh random password, or a password file)."),
-    tls: Optional[str] = typer.Option(None, "--tls", help="With --distributed: mutual TLS on every link ('1' = locally generated certificates, or a certificate directory)."),
+    speed_up: float | None = typer.Option(None, "--speed-up", help="With --distributed: simulated seconds per wall second (default 1)."),
+    auth: str | None = typer.Option(None, "--auth", help="With --distributed: Zenoh user/password on every link ('1' = a fresh random password, or a password file)."),
+    tls: str | None = typer.Option(None, "--tls", help="With --distributed: mutual TLS on every link ('1' = locally generated certificates, or a certificate directory)."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
-    adapt: Optional[bool] = typer.Option(None, "--adapt/--no-adapt", help="Control adaptation on/off at the start (amtc; default: the scenario's)."),
-    plant_adapt: Optional[bool] = typer.Option(None, "--plant-adapt/--no-plant-adapt", help="Plant adaptation on/off at the start (amtc; default: the scenario's)."),
+    adapt: bool | None = typer.Option(None, "--adapt/--no-adapt", help="Control adaptation on/off at the start (amtc; default: the scenario's)."),
+    plant_adapt: bool | None = typer.Option(None, "--plant-adapt/--no-plant-adapt", help="Plant adaptation on/off at the start (amtc; default: the scenario's)."),
     log_format: str = typer.Option("both", "--log", help="Flight log format: csv, mcap (Foxglove) or both."),
-    mavlink: Optional[str] = typer.Option(None, "--mavlink", help="Stream MAVLink 2 telemetry live, e.g. udpout:127.0.0.1:14550 (QGroundControl); paced by --speed-up."),
+    mavlink: str | None = typer.Option(None, "--mavlink", help="Stream MAVLink 2 telemetry live, e.g. udpout:127.0.0.1:14550 (QGroundControl); paced by --speed-up."),
     realtime: bool = typer.Option(False, "--realtime", help="With --mavlink: pace the flight to the wall clock (--speed-up 1)."),
-    home: Optional[str] = typer.Option(None, "--home", help="Geodetic home LAT,LON,ALT_FT of the NED origin for --mavlink (default: the scenario's home, else Georgia Tech)."),
+    home: str | None = typer.Option(None, "--home", help="Geodetic home LAT,LON,ALT_FT of the NED origin for --mavlink (default: the scenario's home, else Georgia Tech)."),
 ) -> None:
     """Fly a scenario (YAML, built-in name, or a QGroundControl .plan / QGC WPL file) in simulation;
     write log.csv, log.mcap, events.csv, summary.json and report.html.
@@ -336,8 +336,8 @@ def fly(
 def component(
     name: str = typer.Argument(..., help="Component: high_level, mid_level, controller, adaptation or vehicle."),
     config: Path = typer.Option(..., "--config", help="Run file written by the supervisor of a distributed flight."),
-    listen: Optional[list[str]] = typer.Option(None, "--listen", help="Zenoh endpoint to listen on (tcp/127.0.0.1:PORT), repeatable."),
-    connect: Optional[list[str]] = typer.Option(None, "--connect", help="Zenoh endpoint to connect to, repeatable."),
+    listen: list[str] | None = typer.Option(None, "--listen", help="Zenoh endpoint to listen on (tcp/127.0.0.1:PORT), repeatable."),
+    connect: list[str] | None = typer.Option(None, "--connect", help="Zenoh endpoint to connect to, repeatable."),
 ) -> None:
     """Run one component of a distributed flight by itself (so components can sit on different machines)."""
     from amtc.distributed import run_component
@@ -383,16 +383,17 @@ def compare(
     controllers: str = typer.Option("amtc,switched,gain-scheduled", "--controllers", help="Comma-separated controller names; amtc:no-adapt / amtc:no-plant-adapt fly amtc without (plant) adaptation."),
     seeds: int = typer.Option(1, "--seeds", min=1, max=100, help="Number of seeds (the scenario's and the ones after it)."),
     out: Path = typer.Option(Path("out/compare"), "--out", help="Output directory for compare.json and compare.png."),
-    design: Optional[Path] = typer.Option(None, "--design", help="Design file from `amtc design`."),
-    adapt: Optional[bool] = typer.Option(None, "--adapt/--no-adapt", help="Control adaptation on/off at the start for every amtc run without a suffix."),
-    plant_adapt: Optional[bool] = typer.Option(None, "--plant-adapt/--no-plant-adapt", help="Plant adaptation on/off at the start for every amtc run without a suffix."),
+    design: Path | None = typer.Option(None, "--design", help="Design file from `amtc design`."),
+    adapt: bool | None = typer.Option(None, "--adapt/--no-adapt", help="Control adaptation on/off at the start for every amtc run without a suffix."),
+    plant_adapt: bool | None = typer.Option(None, "--plant-adapt/--no-plant-adapt", help="Plant adaptation on/off at the start for every amtc run without a suffix."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
 ) -> None:
     """Fly a scenario with several controllers, same design and seeds; print and write the figures side by side."""
-    from amtc.cli import progress as prog
     from amtc import _core
-    from amtc.flight.compare import compare as compare_fn, print_table
+    from amtc.cli import progress as prog
     from amtc.flight import parse_controller
+    from amtc.flight.compare import compare as compare_fn
+    from amtc.flight.compare import print_table
 
     names = opt.nonempty_list("--controllers", controllers)
     opt.output_dir("--out", out)
@@ -437,7 +438,8 @@ def demo(out: Path = typer.Option(Path("out"), "--out", help="Output directory."
         t.add_row(name, f"{f['position_ft']:.3f}", f"{f['speed_ft_s']:.3f}", f"{f['heading_deg']:.3f}",
                   f"{m['position_ft']:.2f}", f"{r['saturated_fraction']:.3f}")
     console.print(t)
-    from amtc.flight.compare import compare as compare_fn, print_table
+    from amtc.flight.compare import compare as compare_fn
+    from amtc.flight.compare import print_table
 
     try:
         res = _fly_with_progress("paper", out=out, controller="amtc", seed=None, quiet=False)

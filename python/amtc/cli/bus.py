@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any
 
 import typer
 
@@ -39,8 +39,8 @@ def _err(msg: str, code: int) -> None:
     raise typer.Exit(code)
 
 
-def _target(bus: Optional[Path], connect: Optional[list[str]], vehicle: str, auth_file: Optional[Path],
-            user: Optional[str], tls_dir: Optional[Path]) -> Any:
+def _target(bus: Path | None, connect: list[str] | None, vehicle: str, auth_file: Path | None,
+            user: str | None, tls_dir: Path | None) -> Any:
     from amtc.distributed.client import resolve_target
     from amtc.inputs import read_text
 
@@ -53,8 +53,8 @@ def _target(bus: Optional[Path], connect: Optional[list[str]], vehicle: str, aut
                           tls_dir=str(tls_dir) if tls_dir is not None else None)
 
 
-def _send(body: dict[str, Any], bus: Optional[Path], connect: Optional[list[str]], vehicle: str,
-          auth_file: Optional[Path], user: Optional[str], tls_dir: Optional[Path], timeout: float,
+def _send(body: dict[str, Any], bus: Path | None, connect: list[str] | None, vehicle: str,
+          auth_file: Path | None, user: str | None, tls_dir: Path | None, timeout: float,
           as_json: bool) -> None:
     from amtc.distributed.client import BusClientError, send_command
 
@@ -96,8 +96,8 @@ def load_replan_file(path: Path) -> dict[str, Any]:
 @cmd_app.command("replan")
 def replan(
     file: Path = typer.Argument(..., help="YAML file: how (append, replace_after_current, replace_now, clear) and sections, as a scenario event's replan."),
-    bus: Optional[Path] = _BUS, connect: Optional[list[str]] = _CONNECT, vehicle: str = _VEHICLE,
-    auth_file: Optional[Path] = _AUTH, user: Optional[str] = _USER, tls_dir: Optional[Path] = _TLS,
+    bus: Path | None = _BUS, connect: list[str] | None = _CONNECT, vehicle: str = _VEHICLE,
+    auth_file: Path | None = _AUTH, user: str | None = _USER, tls_dir: Path | None = _TLS,
     timeout: float = _TIMEOUT, as_json: bool = _JSON,
 ) -> None:
     """Change the mission of the running flight (the planner applies it at its next firing)."""
@@ -111,8 +111,8 @@ def replan(
 @cmd_app.command("adapt")
 def adapt(
     state: str = typer.Argument(..., help="on or off"),
-    bus: Optional[Path] = _BUS, connect: Optional[list[str]] = _CONNECT, vehicle: str = _VEHICLE,
-    auth_file: Optional[Path] = _AUTH, user: Optional[str] = _USER, tls_dir: Optional[Path] = _TLS,
+    bus: Path | None = _BUS, connect: list[str] | None = _CONNECT, vehicle: str = _VEHICLE,
+    auth_file: Path | None = _AUTH, user: str | None = _USER, tls_dir: Path | None = _TLS,
     timeout: float = _TIMEOUT, as_json: bool = _JSON,
 ) -> None:
     """Switch control adaptation on or off."""
@@ -123,8 +123,8 @@ def adapt(
 @cmd_app.command("plant-adapt")
 def plant_adapt(
     state: str = typer.Argument(..., help="on or off"),
-    bus: Optional[Path] = _BUS, connect: Optional[list[str]] = _CONNECT, vehicle: str = _VEHICLE,
-    auth_file: Optional[Path] = _AUTH, user: Optional[str] = _USER, tls_dir: Optional[Path] = _TLS,
+    bus: Path | None = _BUS, connect: list[str] | None = _CONNECT, vehicle: str = _VEHICLE,
+    auth_file: Path | None = _AUTH, user: str | None = _USER, tls_dir: Path | None = _TLS,
     timeout: float = _TIMEOUT, as_json: bool = _JSON,
 ) -> None:
     """Switch plant (model) adaptation on or off."""
@@ -135,8 +135,8 @@ def plant_adapt(
 @cmd_app.command("controller")
 def controller(
     name: str = typer.Argument(..., help="Controller implementation: amtc, switched, gain-scheduled, hover-lqr."),
-    bus: Optional[Path] = _BUS, connect: Optional[list[str]] = _CONNECT, vehicle: str = _VEHICLE,
-    auth_file: Optional[Path] = _AUTH, user: Optional[str] = _USER, tls_dir: Optional[Path] = _TLS,
+    bus: Path | None = _BUS, connect: list[str] | None = _CONNECT, vehicle: str = _VEHICLE,
+    auth_file: Path | None = _AUTH, user: str | None = _USER, tls_dir: Path | None = _TLS,
     timeout: float = _TIMEOUT, as_json: bool = _JSON,
 ) -> None:
     """Swap the controller implementation at the next task boundary (plug-and-play)."""
@@ -173,9 +173,9 @@ def _table(snap: Any, vehicle: str) -> Any:
 
 
 def monitor(
-    bus: Optional[Path] = _BUS, connect: Optional[list[str]] = _CONNECT, vehicle: str = _VEHICLE,
-    auth_file: Optional[Path] = _AUTH, user: Optional[str] = _USER, tls_dir: Optional[Path] = _TLS,
-    seconds: Optional[float] = typer.Option(None, "--seconds", help="Stop after this many seconds (default: until the flight ends or Ctrl-C)."),
+    bus: Path | None = _BUS, connect: list[str] | None = _CONNECT, vehicle: str = _VEHICLE,
+    auth_file: Path | None = _AUTH, user: str | None = _USER, tls_dir: Path | None = _TLS,
+    seconds: float | None = typer.Option(None, "--seconds", help="Stop after this many seconds (default: until the flight ends or Ctrl-C)."),
     once: bool = typer.Option(False, "--once", help="Print one snapshot as soon as a state arrives (or after --timeout) and exit."),
     timeout: float = typer.Option(5.0, "--timeout", help="With --once: longest wait for the first state, s."),
     as_json: bool = typer.Option(False, "--json", help="With --once: print the snapshot as one JSON object."),
@@ -199,8 +199,8 @@ def monitor(
     console = Console()
     try:
         if once:
-            end = time.monotonic() + timeout
-            while mon.snapshot().state is None and time.monotonic() < end:
+            deadline = time.monotonic() + timeout
+            while mon.snapshot().state is None and time.monotonic() < deadline:
                 time.sleep(0.05)
             time.sleep(0.15)  # the other keys and heartbeats
             snap = mon.snapshot()

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import Optional
+from typing import Any
 
 import typer
 
@@ -22,17 +22,17 @@ def register(app: typer.Typer) -> None:
 
 
 def campaign(
-    scenario: Optional[str] = typer.Argument(None, help="Built-in scenario name or scenario YAML file (or give --file)."),
-    file: Optional[Path] = typer.Option(None, "--file", "-f", help="Campaign YAML file (scenario, controllers, seeds, seed, parameters, keep_worst)."),
-    controllers: Optional[str] = typer.Option(None, "--controllers", help="Comma-separated controllers, e.g. amtc,amtc:no-adapt,gain-scheduled (overrides the file)."),
-    seeds: Optional[int] = typer.Option(None, "--seeds", help="Samples per grid case (overrides the file; default 10)."),
-    seed: Optional[int] = typer.Option(None, "--seed", help="Campaign seed every run's seeds derive from (overrides the file; default 1)."),
-    vary: Optional[list[str]] = typer.Option(None, "--vary", help="NAME=SPEC, repeatable: X, uniform:LO:HI, normal:MEAN:STD:MIN:MAX, choice:A,B or grid:A,B (with a scenario, not --file)."),
-    keep_worst: Optional[int] = typer.Option(None, "--keep-worst", help="Full logs of each controller's N worst runs (default 2)."),
-    workers: Optional[int] = typer.Option(None, "--workers", min=1, max=512, help="Worker processes of the local Dask cluster (default: all cores)."),
-    address: Optional[str] = typer.Option(None, "--address", help="Join an existing Dask scheduler (tcp://HOST:8786) instead of starting a local cluster."),
+    scenario: str | None = typer.Argument(None, help="Built-in scenario name or scenario YAML file (or give --file)."),
+    file: Path | None = typer.Option(None, "--file", "-f", help="Campaign YAML file (scenario, controllers, seeds, seed, parameters, keep_worst)."),
+    controllers: str | None = typer.Option(None, "--controllers", help="Comma-separated controllers, e.g. amtc,amtc:no-adapt,gain-scheduled (overrides the file)."),
+    seeds: int | None = typer.Option(None, "--seeds", help="Samples per grid case (overrides the file; default 10)."),
+    seed: int | None = typer.Option(None, "--seed", help="Campaign seed every run's seeds derive from (overrides the file; default 1)."),
+    vary: list[str] | None = typer.Option(None, "--vary", help="NAME=SPEC, repeatable: X, uniform:LO:HI, normal:MEAN:STD:MIN:MAX, choice:A,B or grid:A,B (with a scenario, not --file)."),
+    keep_worst: int | None = typer.Option(None, "--keep-worst", help="Full logs of each controller's N worst runs (default 2)."),
+    workers: int | None = typer.Option(None, "--workers", min=1, max=512, help="Worker processes of the local Dask cluster (default: all cores)."),
+    address: str | None = typer.Option(None, "--address", help="Join an existing Dask scheduler (tcp://HOST:8786) instead of starting a local cluster."),
     out: Path = typer.Option(Path("out/campaign"), "--out", help="Output directory."),
-    design: Optional[Path] = typer.Option(None, "--design", help="Design file from `amtc design`."),
+    design: Path | None = typer.Option(None, "--design", help="Design file from `amtc design`."),
     report: bool = typer.Option(False, "--report", help="Also write the HTML report of each kept worst run (a few seconds each)."),
     as_json: bool = typer.Option(False, "--json", help="Print campaign.json's content as one JSON object instead of the table."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
@@ -44,9 +44,9 @@ def campaign(
     plots/campaign.png (box and violin per figure), worst/ (full logs of the worst runs) and campaign.json.
     """
     t0 = time.perf_counter()
-    from amtc.flight import campaign as cmod
-    from amtc.cli import progress as prog
     from amtc.cli import _fail, _print_json
+    from amtc.cli import progress as prog
+    from amtc.flight import campaign as cmod
 
     try:
         if (scenario is None) == (file is None):
@@ -55,7 +55,7 @@ def campaign(
             if vary:
                 raise cmod.CampaignError("options", "--vary", vary[0], "put the parameters in the campaign file")
             loaded = cmod.load_campaign(file)
-            over = {}
+            over: dict[str, Any] = {}
             if controllers is not None:
                 over["controllers"] = [c.strip() for c in controllers.split(",") if c.strip()]
             for key, val in (("seeds", seeds), ("seed", seed), ("keep_worst", keep_worst)):

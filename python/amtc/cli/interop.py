@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any
 
 import typer
 
@@ -50,7 +50,7 @@ def parse_home(text: str) -> Any:
         raise ConfigError(f"--home = {text!r}: {exc}") from None
 
 
-def mavlink_stream(scenario: str, url: Optional[str], *, realtime: bool, speed_up: float, home: Optional[str],
+def mavlink_stream(scenario: str, url: str | None, *, realtime: bool, speed_up: float, home: str | None,
                    distributed: bool) -> Any:
     """The :class:`amtc.flight.mavlink.MavlinkStream` of ``amtc fly --mavlink``, or None without it.
 
@@ -65,9 +65,9 @@ def mavlink_stream(scenario: str, url: Optional[str], *, realtime: bool, speed_u
         return None
     if distributed:
         raise ConfigError("--mavlink streams in-process flights; fly without --distributed (or watch with amtc monitor)")
-    from amtc.scenario.geodetic import DEFAULT_HOME, Home
     from amtc.flight.mavlink import MavlinkStream, check_url
     from amtc.scenario import load_scenario
+    from amtc.scenario.geodetic import DEFAULT_HOME, Home
 
     check_url(url)
     pace = 1.0 if realtime else speed_up
@@ -102,7 +102,7 @@ def register(app: typer.Typer) -> None:
             data = write_scenario_yaml(output, plan)
         except AmtcError as exc:
             typer.echo(f"amtc: error: {exc}", err=True)
-            raise typer.Exit(2)
+            raise typer.Exit(2) from None
         n = sum(len(s["commands"]) for s in data["sections"])
         typer.echo(f"{plan} -> {output}: {n} mission commands, home {data['home']['lat_deg']:.7f}, "
                    f"{data['home']['lon_deg']:.7f}, {data['home']['alt_ft']:.1f} ft; fence radius "

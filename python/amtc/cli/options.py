@@ -253,10 +253,9 @@ class naming:
     def __enter__(self) -> naming:
         return self
 
-    def __exit__(self, et: Any, exc: BaseException | None, tb: Any) -> bool:
+    def __exit__(self, et: Any, exc: BaseException | None, tb: Any) -> None:
         if isinstance(exc, AmtcError) and self.source not in str(exc):
             raise named(self.source, exc) from None
-        return False
 
 
 def named(source: str | Path, exc: AmtcError) -> AmtcError:
@@ -304,7 +303,7 @@ def guard(f: Callable[..., Any]) -> Callable[..., Any]:
 class GuardedTyper(typer.Typer):
     """A :class:`typer.Typer` whose commands run inside :func:`guard`."""
 
-    def command(self, *args: Any, **kwargs: Any) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    def command(self, *args: Any, **kwargs: Any) -> Callable[[Callable[..., Any]], Callable[..., Any]]:  # type: ignore[override]
         register = super().command(*args, **kwargs)
 
         def decorator(f: Callable[..., Any]) -> Callable[..., Any]:

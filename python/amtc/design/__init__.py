@@ -14,8 +14,8 @@ line on the native core's ``derivatives``; nothing runs each control step.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 import scipy.optimize
@@ -45,7 +45,7 @@ STATE_SCALE = np.array([10.0, 10.0, 10.0, 0.1, 0.1, 0.1, 10.0, 10.0, 10.0, 0.1, 
 INPUT_SCALE = np.array([0.1, 0.05, 0.05, 0.05, 0.05])
 
 
-def load_vehicle(vehicle: str | "_core.Helicopter" = "rmax", *, weight_lb: float | None = None) -> "_core.Helicopter":
+def load_vehicle(vehicle: str | _core.Helicopter = "rmax", *, weight_lb: float | None = None) -> _core.Helicopter:
     """Return the native helicopter for a built-in name or a vehicle TOML file.
 
     Parameters
@@ -144,7 +144,7 @@ def trim(
     *,
     heading_deg: float = 0.0,
     climb_ft_s: float = 0.0,
-    vehicle: str | "_core.Helicopter" = "rmax",
+    vehicle: str | _core.Helicopter = "rmax",
     altitude_ft: float = 50.0,
     wind_ned_ft_s: Sequence[float] = (0.0, 0.0, 0.0),
 ) -> Trim:
@@ -253,7 +253,7 @@ def linearize(
     x: np.ndarray,
     u: np.ndarray,
     *,
-    vehicle: str | "_core.Helicopter" = "rmax",
+    vehicle: str | _core.Helicopter = "rmax",
     wind_ned_ft_s: Sequence[float] = (0.0, 0.0, 0.0),
     rel_step: float = 1e-4,
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -390,7 +390,7 @@ def design_local_controller(
     dt: float = 0.02,
     Q: np.ndarray | None = None,
     R: np.ndarray | None = None,
-    vehicle: str | "_core.Helicopter" = "rmax",
+    vehicle: str | _core.Helicopter = "rmax",
 ) -> LocalDesign:
     """Design mode ``name``'s local LQR at the level trim of ``speed_ft_s`` (heading 0).
 

@@ -18,7 +18,7 @@ servos, yaw gyro, governor), with the transport delay exact in discrete time.
 from __future__ import annotations
 
 import warnings
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 

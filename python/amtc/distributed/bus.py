@@ -14,9 +14,10 @@ import os
 import socket
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from amtc.distributed import wire
 from amtc.distributed.wire import DropCounter, Kind, Message, WireError

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from amtc.distributed import wire
 from amtc.distributed.bus import Bus, Security
 from amtc.distributed.wire import Kind, Message
 from amtc.errors import AmtcError
@@ -245,7 +246,7 @@ class Monitor:
             r = self.bus.get(Kind.U)
             s = Snapshot(**{k: getattr(self.snap, k) for k in Snapshot.__dataclass_fields__})
             s.components = dict(self.snap.components)
-            s.u = r.msg.values[:5].tolist() if r is not None else None  # type: ignore[union-attr]
+            s.u = r.msg.values[wire.span(wire.Kind.U, "u")].tolist() if r is not None and r.msg.values is not None else None
             return s
 
     def close(self) -> None:

@@ -506,6 +506,7 @@ class ComponentProcess:
         if md is None:
             r = self.bus.get(Kind.MODE)
             md = r.msg.values if r is not None else wire.build(Kind.MODE)
+        assert sp is not None and md is not None
         apm_error = self.apm_errors.get(key, math.nan)
         ok = bool(h.vehicle_step(list(sp[wire.span(Kind.SETPOINT, "x_d")]), wire.get(Kind.SETPOINT, sp, "task_id"),
                                  wire.mode_from_wire(md), apm_error))

@@ -11,9 +11,10 @@ from __future__ import annotations
 import json
 import re
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -97,7 +98,7 @@ class Design:
         }
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any], *, source: str) -> "Design":
+    def from_dict(cls, d: dict[str, Any], *, source: str) -> Design:
         try:
             return cls(
                 modes=list(d["modes"]),
@@ -476,14 +477,14 @@ def plan_waypoints(scenario: Scenario) -> np.ndarray:
     for sec in scenario.sections:
         for c in sec.commands:
             if c.kind in ("goto", "goto_hover"):
-                p = np.asarray(c.body.position_ned_ft, dtype=float)
+                p = np.asarray(c.body.position_ned_ft, dtype=float)  # type: ignore[union-attr]
                 leg = p - pts[-1]
                 if np.linalg.norm(leg) > 0:
                     direction = leg / np.linalg.norm(leg)
-                speed = 0.0 if c.kind == "goto_hover" else float(c.body.speed_ft_s)
+                speed = 0.0 if c.kind == "goto_hover" else float(c.body.speed_ft_s)  # type: ignore[union-attr, arg-type]
                 pts.append(p)
             elif c.kind == "hold" and speed > 0:
-                pts.append(pts[-1] + direction * speed * float(c.body.duration_s))
+                pts.append(pts[-1] + direction * speed * float(c.body.duration_s))  # type: ignore[union-attr]
     return np.asarray(pts)
 
 
@@ -679,7 +680,7 @@ def flight_summary(
     the geofence, and no actuator stayed at a position limit longer than
     :data:`SUSTAINED_SATURATION_S`.
     """
-    sustained = _longest_run_s(log.saturated.any(axis=1), sc.dt_s)
+    sustained = _longest_run_s(np.asarray(log.saturated.any(axis=1)), sc.dt_s)
     completed = bool(
         mission_done
         and fault is None

@@ -8,8 +8,9 @@ every run's summary; the plot overlays the position error of each controller (fi
 from __future__ import annotations
 
 import json
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -105,6 +106,7 @@ def _overlay(path: Path, name: str, runs: dict[str, FlightResult]) -> None:
         e = np.linalg.norm(log.x_d[:, 0:3] - log.x[:, 0:3], axis=1)
         axes[0].plot(log.t_s, e, lw=1, label=ctrl)
         axes[1].plot(log.t_s, np.linalg.norm(log.x[:, 6:9], axis=1), lw=1, label=ctrl)
+        assert log.u_max is not None and log.u_min is not None
         du = np.abs(np.diff(log.u, axis=0)) / np.maximum(log.u_max - log.u_min, 1e-12)
         axes[2].plot(log.t_s[1:], du.max(axis=1), lw=0.8, label=ctrl)
     axes[0].set_ylabel("position error (ft)")

@@ -164,7 +164,7 @@ def _read_wpl(text: str) -> tuple[tuple[float, float, float] | None, list[dict[s
     if not re.fullmatch(r"QGC WPL 110\s*", lines[0]):
         raise PlanError("line 1", lines[0][:40], "only QGC WPL 110 is read")
     home = None
-    items = []
+    items: list[Any] = []
     for ln, line in enumerate(lines[1:], start=2):
         if not line.strip():
             continue

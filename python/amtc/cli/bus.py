@@ -20,6 +20,7 @@ import typer
 from amtc.cli import options as opt
 from amtc.errors import AmtcError, ConfigError
 from amtc.inputs import one_line
+from amtc.schema import EULER, IX, POS, VEL
 
 cmd_app = opt.GuardedTyper(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                       help="Send a run-time command to a running distributed flight and wait for its acknowledgement.")
@@ -152,10 +153,10 @@ def _table(snap: Any, vehicle: str) -> Any:
     t.add_column("value")
     if snap.state is not None:
         x = snap.state
-        t.add_row("position NED, ft", f"{x[0]:9.2f} {x[1]:9.2f} {x[2]:9.2f}")
-        t.add_row("velocity body, ft/s", f"{x[6]:8.2f} {x[7]:8.2f} {x[8]:8.2f}")
-        t.add_row("roll, pitch, yaw, deg", " ".join(f"{v * 57.29577951308232:8.2f}" for v in x[3:6]))
-        t.add_row("rotor speed", f"{x[12]:.1f}")
+        t.add_row("position NED, ft", " ".join(f"{v:9.2f}" for v in x[POS]))
+        t.add_row("velocity NED, ft/s", " ".join(f"{v:8.2f}" for v in x[VEL]))
+        t.add_row("roll, pitch, yaw, deg", " ".join(f"{v * 57.29577951308232:8.2f}" for v in x[EULER]))
+        t.add_row("rotor speed", f"{x[IX['RPM']]:.1f}")
     if snap.setpoint is not None:
         e = [a - b for a, b in zip(snap.state or snap.setpoint, snap.setpoint)]
         t.add_row("position error, ft", f"{(e[0] ** 2 + e[1] ** 2 + e[2] ** 2) ** 0.5:.2f}")

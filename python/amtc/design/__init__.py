@@ -23,6 +23,7 @@ import scipy.signal
 
 from amtc import _core
 from amtc.errors import ConfigError, InfeasibleError, SolverError
+from amtc.schema import IX
 
 NX = 13
 NU = 5
@@ -30,9 +31,9 @@ STATE_NAMES: tuple[str, ...] = tuple(_core.STATE_NAMES)
 INPUT_NAMES: tuple[str, ...] = tuple(_core.INPUT_NAMES)
 
 # State and input indices (SPEC §2).
-IX_PHI, IX_THETA, IX_PSI = 3, 4, 5
-IX_VX, IX_VY, IX_VZ = 6, 7, 8
-IX_RPM = 12
+IX_PHI, IX_THETA, IX_PSI = IX["PHI"], IX["THETA"], IX["PSI"]
+IX_VX, IX_VY, IX_VZ = IX["VX"], IX["VY"], IX["VZ"]
+IX_RPM = IX["RPM"]
 
 #: Scales that make the trim residual dimensionless: accelerations per g, angular
 #: accelerations per 1 rad/s², rotor acceleration per 100 rpm/s.
@@ -123,7 +124,7 @@ class Trim:
 
 def _trim_state(z: np.ndarray, speed: float, heading: float, climb: float, altitude_ft: float, rpm: float) -> np.ndarray:
     x = np.zeros(NX)
-    x[2] = -altitude_ft
+    x[IX["Z"]] = -altitude_ft
     x[IX_PHI], x[IX_THETA], x[IX_PSI] = z[0], z[1], heading
     x[IX_VX] = speed * np.cos(heading)
     x[IX_VY] = speed * np.sin(heading)
@@ -135,7 +136,7 @@ def _trim_state(z: np.ndarray, speed: float, heading: float, climb: float, altit
 def _trim_residual(heli, z, speed, heading, climb, altitude_ft, rpm, wind):
     x = _trim_state(z, speed, heading, climb, altitude_ft, rpm)
     xdot = heli.derivatives(x, z[2:], wind)
-    r = np.concatenate([xdot[6:12], xdot[12:13]])
+    r = np.concatenate([xdot[IX["VX"]:IX["PSI_DOT"] + 1], xdot[IX["RPM"]:IX["RPM"] + 1]])
     return r / RESIDUAL_SCALE
 
 

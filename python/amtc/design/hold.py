@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from amtc import _core, design
+from amtc.schema import IX, POS, VEL
 
 
 @dataclass(frozen=True)
@@ -72,16 +73,16 @@ def fly_hold(
     ref = design.trim(speed_ft_s, heading_deg=heading_deg, vehicle=heli)
     x_ref = ref.x.copy()
     x0 = x_ref.copy()
-    x0[0:3] += offset_ft / np.sqrt(3.0)
+    x0[POS] += offset_ft / np.sqrt(3.0)
     psi_ref = np.radians(heading_deg)
-    x0[5] = _core.wrap_pi(psi_ref - np.radians(heading_error_deg))
-    x0[6] += speed_error_ft_s * np.cos(psi_ref)
+    x0[IX["PSI"]] = _core.wrap_pi(psi_ref - np.radians(heading_error_deg))
+    x0[IX["VX"]] += speed_error_ft_s * np.cos(psi_ref)
     x0[7] += speed_error_ft_s * np.sin(psi_ref)
     run = _core.fly_hold(heli, local.K, local.trim.x, local.trim.u, x0, x_ref, float(seconds), float(dt))
     x, xd = np.asarray(run["x"]), np.asarray(run["x_d"])
-    pos = np.linalg.norm(x[:, 0:3] - xd[:, 0:3], axis=1)
-    spd = np.linalg.norm(x[:, 6:9] - xd[:, 6:9], axis=1)
-    hdg = np.abs(np.degrees([_core.wrap_pi(a) for a in x[:, 5] - xd[:, 5]]))
+    pos = np.linalg.norm(x[:, POS] - xd[:, POS], axis=1)
+    spd = np.linalg.norm(x[:, VEL] - xd[:, VEL], axis=1)
+    hdg = np.abs(np.degrees([_core.wrap_pi(a) for a in x[:, IX["PSI"]] - xd[:, IX["PSI"]]]))
     return HoldResult(
         t_s=np.asarray(run["t_s"]),
         x=x,

@@ -209,7 +209,7 @@ def design_for(scenario: Scenario, *, vehicle: Any = None, progress: Callable[[i
             x = by_speed[v]["x_trim"]
         else:
             x = design.trim(v, vehicle=heli).x.tolist()
-        rows.append((float(v), x[3], x[4], x[12]))
+        rows.append((float(v), x[IX["PHI"]], x[IX["THETA"]], x[IX["RPM"]]))
     schedule = {
         "speeds_ft_s": [r[0] for r in rows],
         "roll_rad": [r[1] for r in rows],

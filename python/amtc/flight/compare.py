@@ -16,6 +16,7 @@ import numpy as np
 
 from amtc.flight import Design, FlightResult, fly, get_design
 from amtc.scenario import Scenario, load_scenario
+from amtc.schema import POS, VEL
 
 #: The rows of the comparison table: (label, function of a summary).
 ROWS: tuple[tuple[str, Callable[[dict[str, Any]], float]], ...] = (
@@ -103,9 +104,9 @@ def _overlay(path: Path, name: str, runs: dict[str, FlightResult]) -> None:
     fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
     for ctrl, r in runs.items():
         log = r.log
-        e = np.linalg.norm(log.x_d[:, 0:3] - log.x[:, 0:3], axis=1)
+        e = np.linalg.norm(log.x_d[:, POS] - log.x[:, POS], axis=1)
         axes[0].plot(log.t_s, e, lw=1, label=ctrl)
-        axes[1].plot(log.t_s, np.linalg.norm(log.x[:, 6:9], axis=1), lw=1, label=ctrl)
+        axes[1].plot(log.t_s, np.linalg.norm(log.x[:, VEL], axis=1), lw=1, label=ctrl)
         assert log.u_max is not None and log.u_min is not None
         du = np.abs(np.diff(log.u, axis=0)) / np.maximum(log.u_max - log.u_min, 1e-12)
         axes[2].plot(log.t_s[1:], du.max(axis=1), lw=0.8, label=ctrl)

@@ -45,7 +45,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from amtc.errors import ConfigError
-from amtc.schema import ACTUATOR_NAMES, LOG_COLUMNS, STATE_NAMES
+from amtc.schema import ACTUATOR_NAMES, IX, LOG_COLUMNS, POS, STATE_NAMES, VEL
 
 __all__ = [
     "ACTUATOR_NAMES",
@@ -69,7 +69,7 @@ _LOG_COLUMNS_V1: tuple[str, ...] = _LOG_COLUMNS_V2[:-1]
 #: Columns of the events CSV, in order.
 EVENT_COLUMNS: tuple[str, ...] = ("t_s", "source", "kind", "task_id", "detail")
 
-_PSI = 5
+_PSI = IX["PSI"]
 _NO_MODE = "none"
 
 
@@ -185,11 +185,11 @@ class FlightLog:
 
     def speed_ft_s(self) -> NDArray[np.float64]:
         """Actual speed ‖v‖ (3-D), ft/s."""
-        return np.linalg.norm(self.x[:, 6:9], axis=1)
+        return np.linalg.norm(self.x[:, VEL], axis=1)
 
     def speed_d_ft_s(self) -> NDArray[np.float64]:
         """Commanded speed ‖v_d‖ (3-D), ft/s."""
-        return np.linalg.norm(self.x_d[:, 6:9], axis=1)
+        return np.linalg.norm(self.x_d[:, VEL], axis=1)
 
 
 def wrap_pi(angle_rad: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -242,7 +242,7 @@ def transitions(log: FlightLog) -> list[dict[str, Any]]:
     m = log.in_transition()
     n = len(log)
     i = 0
-    pos_err = np.linalg.norm(log.x_d[:, 0:3] - log.x[:, 0:3], axis=1)
+    pos_err = np.linalg.norm(log.x_d[:, POS] - log.x[:, POS], axis=1)
     while i < n:
         if not m[i]:
             i += 1
@@ -305,7 +305,7 @@ def summarize(
     durations = log.sample_durations_s()
     flight_time_s = float(np.sum(durations))
 
-    pos_err = np.linalg.norm(log.x_d[:, 0:3] - log.x[:, 0:3], axis=1)
+    pos_err = np.linalg.norm(log.x_d[:, POS] - log.x[:, POS], axis=1)
     speed_err = log.speed_d_ft_s() - log.speed_ft_s()
     heading_err_deg = np.degrees(log.heading_error_rad())
 
@@ -549,7 +549,7 @@ def transition_region_mask(x: NDArray[np.float64], modes: Sequence[Mapping[str, 
     from the modes' trim states and membership Σ (``x_trim``, ``sigma`` of a design): the
     same region for every controller, whatever its own mode labels say."""
     x = np.asarray(x, dtype=np.float64)
-    psi = x[:, 5]
+    psi = x[:, _PSI]
     c, s = np.cos(psi), np.sin(psi)
     z = x.copy()
     z[:, 0] = c * x[:, 0] + s * x[:, 1]

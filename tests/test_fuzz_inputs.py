@@ -246,7 +246,8 @@ def test_fuzz_design_file(tmp_path: Path, design_doc: dict[str, Any], seed: int,
     body = doc["design"]
     if how == "scale":
         m = rnd.randrange(len(body["modes"]))
-        body["modes"][m]["k"] = (np.asarray(body["modes"][m]["k"]) * factor).tolist()
+        with np.errstate(over="ignore"):  # 1e308 x a gain is meant to give inf: the reader must refuse it
+            body["modes"][m]["k"] = (np.asarray(body["modes"][m]["k"]) * factor).tolist()
     else:
         body = _mutate(body, rnd, value, how)
         doc["design"] = body

@@ -56,6 +56,14 @@ fn vec_n<const N: usize>(
     Ok(nalgebra::SVector::<f64, N>::from_column_slice(s))
 }
 
+/// The optional `wind_ned_ft_s` argument (3 values; none is calm air).
+fn wind_arg(w: Option<&PyReadonlyArray1<'_, f64>>) -> PyResult<Vec3> {
+    match w {
+        Some(w) => vec_n::<3>(w, "wind_ned_ft_s"),
+        None => Ok(Vec3::zeros()),
+    }
+}
+
 fn to_np<'py, const N: usize>(
     py: Python<'py>,
     v: &nalgebra::SVector<f64, N>,
@@ -165,10 +173,7 @@ impl Helicopter {
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let x = vec_n::<NX>(&x, "x")?;
         let u = vec_n::<NU>(&u, "u")?;
-        let w = match wind_ned_ft_s {
-            Some(w) => vec_n::<3>(&w, "wind_ned_ft_s")?,
-            None => Vec3::zeros(),
-        };
+        let w = wind_arg(wind_ned_ft_s.as_ref())?;
         Ok(to_np(py, &self.inner.derivatives(&x, &u, &w)))
     }
 
@@ -199,10 +204,7 @@ impl Helicopter {
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let x = vec_n::<NX>(&x, "x")?;
         let u = vec_n::<NU>(&u, "u")?;
-        let w = match wind_ned_ft_s {
-            Some(w) => vec_n::<3>(&w, "wind_ned_ft_s")?,
-            None => Vec3::zeros(),
-        };
+        let w = wind_arg(wind_ned_ft_s.as_ref())?;
         Ok(to_np(py, &self.inner.equilibrium_hidden(&x, &u, &w)))
     }
 
@@ -219,10 +221,7 @@ impl Helicopter {
         use amtc_core::plant::{Hidden, NXF};
         let xf = vec_n::<NXF>(&xf, "xf")?;
         let u = vec_n::<NU>(&u, "u")?;
-        let w = match wind_ned_ft_s {
-            Some(w) => vec_n::<3>(&w, "wind_ned_ft_s")?,
-            None => Vec3::zeros(),
-        };
+        let w = wind_arg(wind_ned_ft_s.as_ref())?;
         let x = State::from_fn(|i, _| xf[i]);
         let h = Hidden::from_fn(|i, _| xf[NX + i]);
         let mut d = Diagnostics::default();
@@ -243,10 +242,7 @@ impl Helicopter {
     ) -> PyResult<Bound<'py, PyDict>> {
         let x = vec_n::<NX>(&x, "x")?;
         let u = vec_n::<NU>(&u, "u")?;
-        let w = match wind_ned_ft_s {
-            Some(w) => vec_n::<3>(&w, "wind_ned_ft_s")?,
-            None => Vec3::zeros(),
-        };
+        let w = wind_arg(wind_ned_ft_s.as_ref())?;
         let mut d = Diagnostics::default();
         self.inner.evaluate(&x, &u, &w, &mut d);
         let out = PyDict::new(py);

@@ -393,8 +393,7 @@ class ComponentProcess:
             self.modes.popitem(last=False)
 
     def _on_adapt_status_log(self, _key: str, msg: Message) -> None:
-        self.apm_errors[round(msg.t_s, 6)] = wire.get(Kind.ADAPT_STATUS, msg.values, "apm_error") \
-            if wire.get(Kind.ADAPT_STATUS, msg.values, "has_apm_error") > 0.5 else math.nan
+        self.apm_errors[round(msg.t_s, 6)] = wire.adapt_status_from_wire(msg.values)[0]
         while len(self.apm_errors) > 64:
             self.apm_errors.popitem(last=False)
 

@@ -771,16 +771,16 @@ impl ComponentHost {
                 "this host does not run the controller box",
             ));
         }
-        let new = self.parts.controller_box(controller, self.parts.u0)?;
-        // Bumpless: the box's init writes u0; restore the command it last gave.
-        let last_u: Vec<f64> = self.output("u").map(<[f64]>::to_vec).unwrap_or_default();
-        let name = self.name.clone();
-        self.graph.replace_component(&name, Box::new(new))?;
-        if let Some((_, id)) = self.outputs.iter().find(|(p, _)| p.name == "u") {
-            if last_u.len() == NU {
-                self.graph.set_output(*id, &last_u)?;
-            }
-        }
+        let Some(&(_, u_id)) = self.outputs.iter().find(|(p, _)| p.name == "u") else {
+            return Err(AmtcError::config(
+                "host",
+                "controller",
+                &self.name,
+                "the controller box has no u output",
+            ));
+        };
+        self.parts
+            .swap_controller_box(&mut self.graph, &self.name, u_id, controller)?;
         self.collect_events();
         Ok(())
     }

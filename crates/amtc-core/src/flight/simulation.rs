@@ -203,6 +203,27 @@ impl FlightParts {
         ControllerBox::new(Arc::clone(&self.catalog), name, u0, self.control_ticks)
     }
 
+    /// Swap the controller box `box_name` of `graph` to implementation `controller`,
+    /// bumplessly: the new box starts from the command the old one last gave (its `u`
+    /// output `u_id`). In-process and hosted flights swap through this one function.
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] for an unknown controller or a box that does not fit; the old
+    /// box then keeps flying.
+    pub fn swap_controller_box(
+        &self,
+        graph: &mut Graph,
+        box_name: &str,
+        u_id: OutputId,
+        controller: &str,
+    ) -> Result<()> {
+        let mut u_last = Input::zeros();
+        u_last.copy_from_slice(graph.output_by_id(u_id));
+        let b = self.controller_box(controller, u_last)?;
+        graph.replace_component(box_name, Box::new(b))?;
+        graph.set_output(u_id, u_last.as_slice())
+    }
+
     /// Build one component of the flight graph by name (see [`COMPONENTS`]).
     ///
     /// # Errors
@@ -365,12 +386,9 @@ impl Simulation {
     /// controller box starts from the last command, so the swap is bumpless; a failure
     /// leaves the old box flying.
     pub(crate) fn swap_controller(&mut self, name: &str) {
-        let mut u_last = Input::zeros();
-        u_last.copy_from_slice(self.graph.output_by_id(self.id_ctrl_u));
-        let result = self.parts.controller_box(name, u_last).and_then(|b| {
-            self.graph.replace_component("controller", Box::new(b))?;
-            self.graph.set_output(self.id_ctrl_u, u_last.as_slice())
-        });
+        let result =
+            self.parts
+                .swap_controller_box(&mut self.graph, "controller", self.id_ctrl_u, name);
         let msg = match result {
             Ok(()) => format!("controller swapped to {name} at the task boundary"),
             Err(e) => format!("controller swap to {name} refused, the old one keeps flying: {e}"),

@@ -11,7 +11,7 @@ OUT    ?= out
 # maturin (installed into the venv) must be on PATH for the build backend.
 export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)
 
-.PHONY: demo test lint build bench bench-quick clean
+.PHONY: demo test test-slow lint build bench bench-quick clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -30,6 +30,10 @@ test: build lint
 	cargo test --release -p amtc-core
 	cargo build --release -q -p amtc-bench   # the benchmarks keep compiling
 	$(PY) -m pytest
+
+# The long parts (fault matrix at every speed-up, soaks, long fuzz runs): not in `make test`.
+test-slow: build
+	$(PY) -m pytest -m slow
 
 # The bench extra (JSBSim, the plant baseline) once, into the same venv.
 BENCH_STAMP := $(VENV)/.amtc-bench-deps

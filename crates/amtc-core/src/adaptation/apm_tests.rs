@@ -4,8 +4,14 @@
 //! The trim is the small test-only Newton solver of `plant_tests.rs`.
 
 use super::*;
+use crate::control::ActiveControlModel;
+
+use crate::adaptation::*;
 use crate::control::ModeMembership;
 use crate::plant::vehicle::VehicleParams;
+use crate::plant::wind::WindModel;
+use crate::plant::PlantConfig;
+use crate::plant::SimulatedVehicle;
 use crate::state::Vec3;
 use nalgebra::{DMatrix, DVector, SVector};
 use std::sync::OnceLock;

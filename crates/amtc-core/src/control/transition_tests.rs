@@ -5,7 +5,15 @@
 //! hand interpolation between, serde round trips are bit-identical, bad configs are refused.
 
 use super::*;
+use crate::learning::fnn::FnnStatus;
+use crate::learning::rls::RlsStatus;
+use crate::state::{ix, MatK, NX};
+use nalgebra::DMatrix;
+use rand::{Rng, SeedableRng};
+
 use crate::angles::wrap_pi;
+use crate::control::*;
+use rand_chacha::ChaCha8Rng;
 
 fn uni(r: &mut ChaCha8Rng, lo: f64, hi: f64) -> f64 {
     lo + (hi - lo) * r.random::<f64>()

@@ -1,6 +1,11 @@
-//! High level (SPEC §4): tasks, mission files, the mission planner and its task queue.
+//! High level (SPEC §4): tasks, mission files, the expansion of commands into tasks, and
+//! the mission planner with its task queue.
 
+mod expand;
+mod file;
 mod planner;
 pub mod task;
 
+pub use expand::leg_time_s;
+pub use file::*;
 pub use planner::*;

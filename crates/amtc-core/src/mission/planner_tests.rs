@@ -2,6 +2,7 @@
 //! mission's numbers and kinematics, independently of the expansion code.
 
 use super::*;
+use crate::mission::*;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::f64::consts::{FRAC_PI_2, PI};

@@ -197,3 +197,36 @@ def test_events_csv_round_trip(tmp_path: Path) -> None:
     back = read_events_csv(tmp_path / "e.csv")
     assert back[0] == events[0] and back[2] == events[2]
     assert back[1]["task_id"] is None and json.loads(back[1]["detail"]) == events[1]["detail"]
+
+
+def test_the_transition_region_is_the_managers_test_on_many_states() -> None:
+    """The mask (the core's mode transition manager test, μ ≥ 0.5 ⇔ exponent ≤ ln 2 on the
+    heading-frame membership vector) against an independent numpy twin of SPEC §6 on
+    states spread around and between two modes, at random headings."""
+    from amtc.flight.metrics import transition_region_mask
+    from amtc.schema import IX
+
+    rng = np.random.default_rng(3)
+    sig = np.zeros(13)
+    sig[IX["VX"]] = 0.08
+    sig[IX["VZ"]] = 0.2
+    a = np.zeros(13)
+    b = np.zeros(13)
+    b[IX["VX"]] = 30.0
+    modes = [{"name": "hover", "x_trim": a, "sigma": sig}, {"name": "cruise", "x_trim": b, "sigma": sig}]
+    x = rng.normal(0.0, 1.0, (4000, 13))
+    x[:, IX["VX"]] = rng.uniform(-10.0, 40.0, 4000)
+    x[:, IX["VY"]] = rng.uniform(-10.0, 10.0, 4000)
+    x[:, IX["PSI"]] = rng.uniform(-np.pi, np.pi, 4000)
+    # heading frame: rotate the NED horizontal velocity by −ψ (SPEC §6's membership vector)
+    c, s = np.cos(x[:, IX["PSI"]]), np.sin(x[:, IX["PSI"]])
+    u = c * x[:, IX["VX"]] + s * x[:, IX["VY"]]
+    w = x[:, IX["VZ"]]
+    inside = np.zeros(4000, dtype=bool)
+    for m in modes:
+        expo = (sig[IX["VX"]] * (u - m["x_trim"][IX["VX"]])) ** 2 + (sig[IX["VZ"]] * w) ** 2
+        inside |= expo <= np.log(2.0)
+    got = transition_region_mask(x, modes)
+    assert got.dtype == bool
+    assert 0.2 < got.mean() < 0.8  # both outcomes well represented
+    np.testing.assert_array_equal(got, ~inside)

@@ -310,10 +310,8 @@ fn flight_graph<'py>(py: Python<'py>, config_json: &str) -> PyResult<Bound<'py, 
     Ok(out)
 }
 
-/// Check a mode set at load (SPEC §6): the regions μ ≥ 0.5 must not overlap. Takes JSON
-/// `[{"name", "x_trim" (13), "sigma" (13)}, …]`; raises `ConfigError` naming the two modes.
-#[pyfunction]
-fn check_modes_disjoint(modes_json: &str) -> PyResult<()> {
+/// Mode memberships from JSON `[{"name", "x_trim" (13), "sigma" (13)}, …]`.
+fn parse_modes(modes_json: &str) -> PyResult<Vec<(String, amtc_core::control::ModeMembership)>> {
     #[derive(serde::Deserialize)]
     struct M {
         name: String,
@@ -331,7 +329,39 @@ fn check_modes_disjoint(modes_json: &str) -> PyResult<()> {
         .map_err(to_py_err)?;
         set.push((m.name.clone(), mm));
     }
+    Ok(set)
+}
+
+/// Check a mode set at load (SPEC §6): the regions μ ≥ 0.5 must not overlap. Takes JSON
+/// `[{"name", "x_trim" (13), "sigma" (13)}, …]`; raises `ConfigError` naming the two modes.
+#[pyfunction]
+fn check_modes_disjoint(modes_json: &str) -> PyResult<()> {
+    let set = parse_modes(modes_json)?;
     amtc_core::control::check_modes_disjoint(&set).map_err(to_py_err)
+}
+
+/// For each row of `x` (N × 13, NED states): True when no mode's region μ ≥ 0.5 holds it —
+/// the transition region, by the mode transition manager's own test (SPEC §6).
+#[pyfunction]
+fn transition_region_mask<'py>(
+    py: Python<'py>,
+    modes_json: &str,
+    x: PyReadonlyArray2<'py, f64>,
+) -> PyResult<Bound<'py, PyArray1<bool>>> {
+    let set = parse_modes(modes_json)?;
+    let x = x.as_array();
+    if x.ncols() != NX {
+        return Err(ConfigError::new_err(format!("x: {} columns, expected {NX}", x.ncols())));
+    }
+    let out: Vec<bool> = x
+        .rows()
+        .into_iter()
+        .map(|r| {
+            let s = State::from_iterator(r.iter().copied());
+            !set.iter().any(|(_, m)| m.in_region(&s))
+        })
+        .collect();
+    Ok(PyArray1::from_vec(py, out))
 }
 
 /// Train the active control model of the transition between two modes (SPEC §6): JSON
@@ -683,6 +713,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(wrap_pi, m)?)?;
     m.add_function(wrap_pyfunction!(fly_hold, m)?)?;
     m.add_function(wrap_pyfunction!(check_modes_disjoint, m)?)?;
+    m.add_function(wrap_pyfunction!(transition_region_mask, m)?)?;
     m.add_function(wrap_pyfunction!(flight_graph, m)?)?;
     m.add(
         "FLIGHT_BOXES",

@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from amtc import _core
 from amtc.errors import ConfigError
 from amtc.schema import ACTUATOR_NAMES, IX, LOG_COLUMNS, POS, STATE_NAMES, VEL
 
@@ -547,23 +548,11 @@ def read_events_csv(path: str | Path) -> list[dict[str, Any]]:
 def transition_region_mask(x: NDArray[np.float64], modes: Sequence[Mapping[str, Any]]) -> NDArray[np.bool_]:
     """Samples whose state lies in a transition region (no mode with μ ≥ 0.5, SPEC §6),
     from the modes' trim states and membership Σ (``x_trim``, ``sigma`` of a design): the
-    same region for every controller, whatever its own mode labels say."""
-    x = np.asarray(x, dtype=np.float64)
-    psi = x[:, _PSI]
-    c, s = np.cos(psi), np.sin(psi)
-    z = x.copy()
-    z[:, 0] = c * x[:, 0] + s * x[:, 1]
-    z[:, 1] = -s * x[:, 0] + c * x[:, 1]
-    z[:, 6] = c * x[:, 6] + s * x[:, 7]
-    z[:, 7] = -s * x[:, 6] + c * x[:, 7]
-    z[:, 5] = 0.0
-    in_mode = np.zeros(x.shape[0], dtype=bool)
-    for m in modes:
-        sig = np.asarray(m["sigma"], dtype=np.float64)
-        ctr = np.asarray(m["x_trim"], dtype=np.float64)
-        expo = np.sum((sig * (z - ctr)) ** 2, axis=1)
-        in_mode |= expo <= math.log(2.0)
-    return ~in_mode
+    same region for every controller, whatever its own mode labels say. The test is the
+    mode transition manager's own (``_core.transition_region_mask``)."""
+    body = [{"name": str(m.get("name", i)), "x_trim": [float(v) for v in m["x_trim"]],
+             "sigma": [float(v) for v in m["sigma"]]} for i, m in enumerate(modes)]
+    return _core.transition_region_mask(json.dumps(body), np.ascontiguousarray(x, dtype=np.float64))
 
 
 def transition_region_rms(log: FlightLog, modes: Sequence[Mapping[str, Any]]) -> float | None:

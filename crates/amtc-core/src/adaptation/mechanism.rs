@@ -442,7 +442,7 @@ pub(crate) fn weights(m: &ModeDesign) -> Result<(crate::state::MatA, SMatrix<f64
 
 impl Component for AdaptationMechanism {
     fn kind(&self) -> &'static str {
-        "AdaptationMechanism"
+        "adaptation_mechanism"
     }
     fn inputs(&self) -> &[PortSpec] {
         &self.inputs

@@ -438,6 +438,13 @@ impl ModeMembership {
     pub fn mu(&self, x: &State) -> f64 {
         self.mu_of_vector(&membership_vector(x))
     }
+
+    /// Whether a vehicle state `x` (NED) lies in this mode's region `μ ≥ 0.5` — the test the
+    /// mode transition manager applies (exponent `≤ ln 2`).
+    #[inline]
+    pub fn in_region(&self, x: &State) -> bool {
+        self.exponent_of_vector(&membership_vector(x)) <= LN_2
+    }
 }
 
 #[inline]

@@ -16,7 +16,7 @@ pub use crate::control::pair_of_index;
 /// Its snapshot ([`ControllerBoxState`]) holds the name of the implementation flying and the
 /// mutable state only; the gains stay in the shared [`ControllerCatalog`]. Restoring a
 /// snapshot taken while another implementation flew (before a controller swap) rebuilds that
-/// one from the catalogue. Its kind is `"controller"` whichever implementation flies.
+/// one from the catalogue. Its kind is `"controller_box"` (the registry kind of [`crate::flight::BOXES`]) whichever implementation flies.
 pub struct ControllerBox {
     pub(crate) catalog: Arc<ControllerCatalog>,
     pub(crate) name: &'static str,
@@ -169,7 +169,7 @@ impl AcmUpdateMsg {
 
 impl Component for ControllerBox {
     fn kind(&self) -> &'static str {
-        "controller"
+        "controller_box"
     }
     fn implementation(&self) -> &str {
         self.name

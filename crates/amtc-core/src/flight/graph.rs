@@ -217,7 +217,20 @@ pub fn flight_registry(parts: &Arc<FlightParts>) -> Result<ComponentRegistry> {
         let p = Arc::clone(parts);
         reg.register(
             b.kind,
-            move |c: &ComponentConfig, _ctx: &FactoryContext<'_>| p.component(&c.name),
+            move |c: &ComponentConfig, _ctx: &FactoryContext<'_>| {
+                let comp = p.component(&c.name)?;
+                // The kind a component reports (snapshots, errors) is the kind it is
+                // registered under: one name per box.
+                if comp.kind() != b.kind {
+                    return Err(AmtcError::config(
+                        "flight graph",
+                        format!("{}.kind", c.name),
+                        comp.kind(),
+                        format!("registered as {:?}", b.kind),
+                    ));
+                }
+                Ok(comp)
+            },
         )?;
     }
     Ok(reg)

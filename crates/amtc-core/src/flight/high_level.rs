@@ -81,7 +81,7 @@ pub(crate) fn planner_event_text(ev: &PlannerEvent) -> String {
 
 impl Component for HighLevel {
     fn kind(&self) -> &'static str {
-        "HighLevel"
+        "mission_planner"
     }
     fn inputs(&self) -> &[PortSpec] {
         &HL_IN

@@ -117,7 +117,7 @@ impl MidLevel {
 
 impl Component for MidLevel {
     fn kind(&self) -> &'static str {
-        "MidLevel"
+        "trajectory_generator"
     }
     fn inputs(&self) -> &[PortSpec] {
         &ML_IN

@@ -108,3 +108,17 @@ fn same_configuration_same_flight_bit_for_bit() {
         "another seed, another flight"
     );
 }
+
+#[test]
+fn every_box_reports_the_kind_it_is_registered_under() {
+    let parts = FlightParts::new(&config()).expect("parts");
+    assert!(parts.has_adaptation());
+    for name in parts.components() {
+        let spec = BOXES
+            .iter()
+            .find(|b| b.name == name)
+            .expect("a box of the graph");
+        let comp = parts.component(name).expect("component");
+        assert_eq!(comp.kind(), spec.kind, "box {name}");
+    }
+}

@@ -77,7 +77,7 @@ impl VehicleLink {
 
 impl Component for VehicleLink {
     fn kind(&self) -> &'static str {
-        "VehicleLink"
+        "vehicle_link"
     }
     fn inputs(&self) -> &[PortSpec] {
         &VL_IN

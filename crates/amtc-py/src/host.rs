@@ -282,6 +282,66 @@ impl ComponentHost {
         self.inner.adaptation_forget_sample()
     }
 
+    /// Global time of the host's local time 0, s (see `join`, `skip_steps`).
+    #[getter]
+    fn time_offset_s(&self) -> f64 {
+        self.inner.time_offset_s()
+    }
+
+    /// The flight's time of the next tick (offset + local time), s.
+    #[getter]
+    fn global_time_s(&self) -> f64 {
+        self.inner.global_time_s()
+    }
+
+    /// Join the flight: the next step stands for global time `t_s`.
+    fn join(&mut self, t_s: f64) -> PyResult<()> {
+        self.inner.join(t_s).map_err(to_py_err)
+    }
+
+    /// `n` steps not fired (inputs not ready, or a resync after a pause): the global
+    /// clock moves on, the local one stays.
+    fn skip_steps(&mut self, n: u32) {
+        self.inner.skip_steps(n)
+    }
+
+    /// Adaptation: switches at global times, JSON `[{"at_s", "control"?, "plant"?}, …]`
+    /// (those commanded before a restart), merged with the scenario's.
+    fn add_global_switches(&mut self, switches_json: &str) -> PyResult<()> {
+        let sw: Vec<amtc_core::adaptation::AdaptationSwitch> = serde_json::from_str(switches_json)
+            .map_err(|e| ConfigError::new_err(format!("adaptation switches: {e}")))?;
+        self.inner.add_global_switches(&sw).map_err(to_py_err)
+    }
+
+    /// A message for input `port` kept with its time (pairing by time, `pair_inputs`).
+    fn offer_timed_input(
+        &mut self,
+        port: &str,
+        t_s: f64,
+        values: PyReadonlyArray1<'_, f64>,
+    ) -> PyResult<()> {
+        let s = values
+            .as_slice()
+            .map_err(|_| PyValueError::new_err("values: array must be contiguous"))?;
+        self.inner
+            .offer_timed_input(port, t_s, s)
+            .map_err(to_py_err)
+    }
+
+    /// A message older than `deadline_s` (simulated) on `port` is stale.
+    fn set_input_deadline(&mut self, port: &str, deadline_s: f64) -> PyResult<()> {
+        self.inner
+            .set_input_deadline(port, deadline_s)
+            .map_err(to_py_err)
+    }
+
+    /// Pair the inputs of the step at global time `t_s`: `("ready", None)` with the
+    /// inputs set, else `("late" | "stale" | "missing", port)` and nothing set.
+    fn pair_inputs(&mut self, t_s: f64, first_start: bool) -> (String, Option<String>) {
+        let p = self.inner.pair_inputs(t_s, first_start);
+        (p.label().to_string(), p.port().map(str::to_string))
+    }
+
     /// High level: queue a re-plan (`how`: append, replace_after_current, replace_now,
     /// clear; `mission_json`: `{"geofence": …, "sections": […]}`) applied at the first
     /// firing at or after local time `at_s`; the planner's verdict is in that firing's

@@ -672,6 +672,46 @@ struct SimSnapshot {
     inner: amtc_core::flight::SimSnapshot,
 }
 
+/// The adaptation's `status` port (8 values, NaN-able ones included) as its wire body.
+#[pyfunction]
+fn adapt_status_to_wire(port: Vec<f64>) -> PyResult<Vec<f64>> {
+    let mut body = vec![0.0; flight::wire::ADAPT_STATUS_FIELDS.len()];
+    if !flight::wire::adapt_status_to_wire(&port, &mut body) {
+        return Err(ConfigError::new_err(format!(
+            "adaptation status: {} values, expected {}",
+            port.len(),
+            flight::wire::ADAPT_STATUS_PORT.len()
+        )));
+    }
+    Ok(body)
+}
+
+/// Inverse of `adapt_status_to_wire` (NaN where the body's flag is off).
+#[pyfunction]
+fn adapt_status_from_wire(body: Vec<f64>) -> PyResult<Vec<f64>> {
+    let mut port = vec![0.0; flight::wire::ADAPT_STATUS_PORT.len()];
+    if !flight::wire::adapt_status_from_wire(&body, &mut port) {
+        return Err(ConfigError::new_err(format!(
+            "adaptation status body: {} values, expected {}",
+            body.len(),
+            flight::wire::ADAPT_STATUS_FIELDS.len()
+        )));
+    }
+    Ok(port)
+}
+
+/// The controller's mode port `[code, α]` as the MODE body `[code, has_alpha, alpha]`.
+#[pyfunction]
+fn mode_to_wire(mode: Vec<f64>) -> Vec<f64> {
+    flight::wire::mode_to_wire(&mode).to_vec()
+}
+
+/// Inverse of `mode_to_wire`: `[code, α]` (α NaN without the flag).
+#[pyfunction]
+fn mode_from_wire(body: Vec<f64>) -> Vec<f64> {
+    flight::wire::mode_from_wire(&body).to_vec()
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     host::register(m)?;
@@ -717,8 +757,24 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
             fields.set_item(fl.name, (fl.offset, fl.len))?;
         }
         d.set_item("fields", fields)?;
+        d.set_item("publishers", flight::wire::wire_publishers(k.name))?;
         kinds.append(d)?;
     }
+    let header = pyo3::types::PyList::empty(m.py());
+    for f in flight::wire::WIRE_HEADER {
+        header.append((f.name, f.offset, f.len, f.ty))?;
+    }
+    m.add("WIRE_HEADER", header)?;
+    m.add("WIRE_HEADER_SIZE", flight::wire::WIRE_HEADER_SIZE)?;
+    m.add("BUS_ROLES", flight::wire::BUS_ROLES.to_vec())?;
+    m.add(
+        "ADAPT_STATUS_PORT",
+        flight::wire::ADAPT_STATUS_PORT.to_vec(),
+    )?;
+    m.add_function(wrap_pyfunction!(adapt_status_to_wire, m)?)?;
+    m.add_function(wrap_pyfunction!(adapt_status_from_wire, m)?)?;
+    m.add_function(wrap_pyfunction!(mode_to_wire, m)?)?;
+    m.add_function(wrap_pyfunction!(mode_from_wire, m)?)?;
     m.add("WIRE_KINDS", kinds)?;
     m.add("WIRE_VERSION", flight::wire::WIRE_VERSION)?;
     m.add(

@@ -41,7 +41,7 @@ def _err(msg: str, code: int) -> None:
 
 
 def _target(bus: Path | None, connect: list[str] | None, vehicle: str, auth_file: Path | None,
-            user: str | None, tls_dir: Path | None) -> Any:
+            user: str | None, tls_dir: Path | None, role: str = "commander") -> Any:
     from amtc.distributed.client import resolve_target
     from amtc.inputs import read_text
 
@@ -51,7 +51,7 @@ def _target(bus: Path | None, connect: list[str] | None, vehicle: str, auth_file
         user = next((ln.split(":", 1)[0] for ln in read_text(auth_file, "auth").splitlines() if ":" in ln), None)
     return resolve_target(bus_file=bus, connect=connect or None, vehicle=vehicle,
                           auth_file=str(auth_file) if auth_file is not None else None, user=user,
-                          tls_dir=str(tls_dir) if tls_dir is not None else None)
+                          tls_dir=str(tls_dir) if tls_dir is not None else None, role=role)
 
 
 def _send(body: dict[str, Any], bus: Path | None, connect: list[str] | None, vehicle: str,
@@ -158,19 +158,37 @@ def _table(snap: Any, vehicle: str) -> Any:
         t.add_row("roll, pitch, yaw, deg", " ".join(f"{v * 57.29577951308232:8.2f}" for v in x[EULER]))
         t.add_row("rotor speed", f"{x[IX['RPM']]:.1f}")
     if snap.setpoint is not None:
-        e = [a - b for a, b in zip(snap.state or snap.setpoint, snap.setpoint)]
-        t.add_row("position error, ft", f"{(e[0] ** 2 + e[1] ** 2 + e[2] ** 2) ** 0.5:.2f}")
+        e = [a - b for a, b in zip((snap.state or snap.setpoint)[POS], snap.setpoint[POS])]
+        t.add_row("position error, ft", f"{sum(v * v for v in e) ** 0.5:.2f}")
     t.add_row("mode", "-" if snap.mode is None else snap.mode + (f" (α {snap.alpha:.2f})" if snap.alpha is not None else ""))
     t.add_row("task", "idle" if snap.task_id is None or snap.task_id < 0 else str(snap.task_id))
     if snap.tasks is not None:
         total, ok, failed, pre = snap.tasks
         t.add_row("tasks", f"{ok}/{total} done, {failed} failed, {pre} preempted" + ("  (mission done)" if snap.done else ""))
+    if snap.adaptation is not None:
+        t.add_row("adaptation", _adaptation_line(snap.adaptation))
     for name, hb in sorted(snap.components.items()):
         t.add_row(f"  {name}", f"inc {int(hb['incarnation'])}, t {hb['t_s']:.1f} s, peers {int(hb['peers'])}, "
                   f"dropped {int(hb['dropped'])}" + (", FAULTED" if hb["faulted"] > 0.5 else ""))
     for a in snap.acks[-3:]:
         t.add_row("  ack", f"{a.get('from')} {a.get('cmd')}: {'ok' if a.get('ok') else 'refused'}: {a.get('detail')}")
     return t
+
+
+def _adaptation_line(a: dict[str, Any]) -> str:
+    """The adaptation's state in one line: switches, frozen, updates, APM error, α target."""
+    def on(k: str) -> str:
+        return "on" if (a.get(k) or 0.0) > 0.5 else "off"
+
+    s = f"control {on('control_on')}, plant {on('plant_on')}"
+    s += ", FROZEN" if (a.get("frozen") or 0.0) > 0.5 else ""
+    s += f"; {int(a.get('acm_updates') or 0)} ACM / {int(a.get('apm_updates') or 0)} APM updates"
+    s += f", {int(a.get('frozen_events') or 0)} frozen events"
+    if a.get("apm_error") is not None:
+        s += f"; APM error {a['apm_error']:.3f}"
+    if a.get("alpha_target") is not None:
+        s += f"; α target {a['alpha_target']:.2f}"
+    return s
 
 
 def monitor(
@@ -181,7 +199,7 @@ def monitor(
     timeout: float = typer.Option(5.0, "--timeout", help="With --once: longest wait for the first state, s."),
     as_json: bool = typer.Option(False, "--json", help="With --once: print the snapshot as one JSON object."),
 ) -> None:
-    """Live view of a running distributed flight: state, mode, task, components, acknowledgements."""
+    """Live view of a running distributed flight: state, mode, task, adaptation, components, acknowledgements."""
     opt.number("--seconds", seconds, lo=0.0, hi=1e6, lo_open=True)
     opt.number("--timeout", timeout, lo=0.0, hi=3600.0, lo_open=True)
     if not once:
@@ -192,7 +210,7 @@ def monitor(
     from amtc.distributed.client import BusClientError, Monitor
 
     try:
-        mon = Monitor(_target(bus, connect, vehicle, auth_file, user, tls_dir))
+        mon = Monitor(_target(bus, connect, vehicle, auth_file, user, tls_dir, role="monitor"))
     except BusClientError as exc:
         _err(str(exc), 1)
     except (AmtcError, OSError, ValueError) as exc:

@@ -11,11 +11,12 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import socket
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -61,23 +62,31 @@ def check_loopback(locator: str) -> None:
 
 @dataclass(frozen=True)
 class Security:
-    """Link security of every session of a flight (Zenoh's own mechanisms).
+    """Link security and access control of every session of a flight (Zenoh's own
+    mechanisms; ``docs/distributed.md``, Security).
 
     ``auth_file``: a Zenoh user/password dictionary (lines ``user:password``); every
-    listener accepts only peers presenting one of its pairs, and every process presents
-    ``user`` with its password from that file. ``tls_dir``: ``ca.pem``, ``node.pem``,
-    ``node.key`` — every link is TLS with mutual certificate authentication against that
-    CA (endpoints ``tls/…``). ``allow_remote``: accept endpoints off loopback.
+    listener accepts only peers presenting one of its pairs. ``user`` is the user this
+    session presents, with its password from ``cred_file`` (one ``user:password`` line:
+    what a client holds) or else from ``auth_file``. ``tls_dir``: ``ca.pem`` and the
+    certificate of this session's ``role`` (``<role>.pem``, ``<role>.key``; else
+    ``node.pem``, ``node.key``) — every link is TLS with mutual certificate
+    authentication against that CA (endpoints ``tls/…``). ``acl``: the Zenoh
+    ``access_control`` block (:func:`access_control`), the same in every session of the
+    flight. ``allow_remote``: accept endpoints off loopback.
     """
 
     auth_file: str | None = None
     user: str | None = None
     tls_dir: str | None = None
     allow_remote: bool = False
+    cred_file: str | None = None
+    role: str | None = None
+    acl: dict[str, Any] | None = None
 
     @property
     def auth(self) -> bool:
-        return self.auth_file is not None
+        return self.auth_file is not None or self.cred_file is not None
 
     @property
     def tls(self) -> bool:
@@ -85,53 +94,117 @@ class Security:
 
     def to_json(self) -> dict[str, Any]:
         return {"auth_file": self.auth_file, "user": self.user, "tls_dir": self.tls_dir,
-                "allow_remote": self.allow_remote}
+                "allow_remote": self.allow_remote, "cred_file": self.cred_file, "role": self.role, "acl": self.acl}
 
     @classmethod
     def from_json(cls, body: dict[str, Any] | None) -> Security:
         body = body or {}
         return cls(auth_file=body.get("auth_file"), user=body.get("user"), tls_dir=body.get("tls_dir"),
-                   allow_remote=bool(body.get("allow_remote", False)))
+                   allow_remote=bool(body.get("allow_remote", False)), cred_file=body.get("cred_file"),
+                   role=body.get("role"), acl=body.get("acl"))
+
+    def for_role(self, role: str, *, listener: bool = True) -> Security:
+        """This flight's security as presented by ``role`` (a component, the supervisor,
+        a commander or a monitor): its own user, password file and certificate. A
+        client (``listener=False``) does not get the dictionary of every password."""
+        if self.tls_dir is not None and not (Path(self.tls_dir) / f"{role}.pem").is_file() and self.acl is not None:
+            raise ValueError(f"{self.tls_dir}: no certificate {role}.pem for role {role!r}")
+        cred = None
+        if self.auth_file is not None or self.cred_file is not None:
+            base = Path(self.auth_file or self.cred_file or ".").parent
+            c = base / "cred" / f"{role}.txt"
+            cred = str(c) if c.is_file() else self.cred_file
+        user = role if cred is not None and Path(cred).name == f"{role}.txt" else self.user
+        return replace(self, auth_file=self.auth_file if listener else None, cred_file=cred, user=user, role=role)
 
     def password(self) -> str:
-        """The password of :attr:`user` in :attr:`auth_file`."""
-        assert self.auth_file is not None
-        for line in Path(self.auth_file).read_text(encoding="utf-8").splitlines():
+        """The password of :attr:`user` (from :attr:`cred_file`, else :attr:`auth_file`)."""
+        src = self.cred_file or self.auth_file
+        assert src is not None
+        for line in Path(src).read_text(encoding="utf-8").splitlines():
             u, sep, pw = line.partition(":")
             if sep and u == self.user:
                 return pw
-        raise ValueError(f"{self.auth_file}: no entry for user {self.user!r}")
+        raise ValueError(f"{src}: no entry for user {self.user!r}")
 
 
-def write_auth_file(path: Path, user: str = "amtc") -> Security:
-    """Create a user/password dictionary with one random password (mode 0600)."""
-    import secrets
-
-    path.parent.mkdir(parents=True, exist_ok=True)
+def _write_secret(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
     with os.fdopen(fd, "w", encoding="utf-8") as f:
-        f.write(f"{user}:{secrets.token_urlsafe(24)}\n")
-    return Security(auth_file=str(path), user=user)
+        f.write(text)
 
 
-def make_test_certificates(directory: Path) -> Path:
-    """A throw-away CA and one node certificate for 127.0.0.1/localhost (``openssl``),
-    good for 30 days: ``ca.pem``, ``node.pem``, ``node.key`` in ``directory``."""
+def write_auth_file(path: Path, user: str = "amtc", *, roles: tuple[str, ...] = ()) -> Security:
+    """Create a user/password dictionary with a random password per user (mode 0600):
+    ``user``, or one per role with its own file ``cred/<role>.txt`` next to it."""
+    import secrets
+
+    users = roles or (user,)
+    pw = {u: secrets.token_urlsafe(24) for u in users}
+    _write_secret(path, "".join(f"{u}:{pw[u]}\n" for u in users))
+    for u in roles:
+        _write_secret(path.parent / "cred" / f"{u}.txt", f"{u}:{pw[u]}\n")
+    return Security(auth_file=str(path), user=users[0])
+
+
+def make_test_certificates(directory: Path, roles: tuple[str, ...] = ()) -> Path:
+    """A throw-away CA and node certificates for 127.0.0.1/localhost (``openssl``), good
+    for 30 days: ``ca.pem``, ``node.pem``, ``node.key``, and ``<role>.pem``/``<role>.key``
+    (common name = the role, the identity the access control matches) per role."""
     import subprocess
 
     d = Path(directory)
-    d.mkdir(parents=True, exist_ok=True)
+    d.mkdir(parents=True, exist_ok=True, mode=0o700)
     (d / "ext.cnf").write_text("subjectAltName=IP:127.0.0.1,DNS:localhost\nbasicConstraints=CA:FALSE\n"
                                "keyUsage=digitalSignature\nextendedKeyUsage=serverAuth,clientAuth\n")
     ec = ["-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes"]
     run = lambda *a: subprocess.run(["openssl", *a], cwd=d, check=True, capture_output=True)  # noqa: E731
     run("req", "-x509", *ec, "-keyout", "ca.key", "-out", "ca.pem", "-days", "30", "-subj", "/CN=amtc-ca")
-    run("req", *ec, "-keyout", "node.key", "-out", "node.csr", "-subj", "/CN=localhost")
-    run("x509", "-req", "-in", "node.csr", "-CA", "ca.pem", "-CAkey", "ca.key", "-CAcreateserial",
-        "-out", "node.pem", "-days", "30", "-extfile", "ext.cnf")
-    for f in ("ca.key", "node.key"):
-        os.chmod(d / f, 0o600)
+    for stem, cn in [("node", "localhost"), *((r, r) for r in roles)]:
+        run("req", *ec, "-keyout", f"{stem}.key", "-out", f"{stem}.csr", "-subj", f"/CN={cn}")
+        run("x509", "-req", "-in", f"{stem}.csr", "-CA", "ca.pem", "-CAkey", "ca.key", "-CAcreateserial",
+            "-out", f"{stem}.pem", "-days", "30", "-extfile", "ext.cnf")
+        os.chmod(d / f"{stem}.key", 0o600)
+    os.chmod(d / "ca.key", 0o600)
     return d
+
+
+def access_control(vehicle: str, components: tuple[str, ...] | list[str]) -> dict[str, Any]:
+    """The Zenoh ``access_control`` block of a flight: nothing is allowed but what a role
+    may do. Every session may subscribe to the flight's keys; a publication (``put``,
+    ``delete``) on a key is accepted, on ingress, only from the roles the core allows to
+    publish that kind (:data:`amtc.distributed.wire.PUBLISHERS`; a heartbeat only from
+    its own component); a monitor publishes nothing. Peers are identified by the common
+    name of their certificate (mutual TLS authenticates both ends of every link, the
+    user/password only the connecting one)."""
+    roles = [*components, *wire.BUS_ROLES]
+    subjects = [{"id": "any"}] + [{"id": f"role:{r}", "cert_common_names": [r]} for r in roles]
+    # Every session checks what it receives (ingress); its own publications and
+    # subscriptions may leave (egress: the receivers decide).
+    rules: list[dict[str, Any]] = [{"id": "subscribe", "permission": "allow", "flows": ["ingress", "egress"],
+                                    "messages": ["declare_subscriber"], "key_exprs": [f"amtc/{vehicle}/**"]},
+                                   {"id": "publish-own", "permission": "allow", "flows": ["egress"],
+                                    "messages": ["put"], "key_exprs": [f"amtc/{vehicle}/**"]}]
+    policies: list[dict[str, Any]] = [{"id": "everyone", "rules": ["subscribe", "publish-own"], "subjects": ["any"]}]
+    for kind in Kind:
+        pubs = wire.PUBLISHERS[kind]
+        if kind is Kind.HEARTBEAT:
+            for c in components:
+                rid = f"put:heartbeat/{c}"
+                rules.append({"id": rid, "permission": "allow", "flows": ["ingress"], "messages": ["put"],
+                              "key_exprs": [wire.key(vehicle, kind, c)]})
+                policies.append({"id": rid, "rules": [rid], "subjects": [f"role:{c}"]})
+            continue
+        who = [r for r in pubs if r in roles]
+        if not who:
+            continue
+        rid = f"put:{wire.TOPIC[kind]}"
+        rules.append({"id": rid, "permission": "allow", "flows": ["ingress"], "messages": ["put"],
+                      "key_exprs": [wire.key(vehicle, kind)]})
+        policies.append({"id": rid, "rules": [rid], "subjects": [f"role:{r}" for r in who]})
+    return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
+            "policies": policies}
 
 
 def zenoh_config(listen: list[str], connect: list[str], security: Security | None = None) -> Any:
@@ -151,16 +224,86 @@ def zenoh_config(listen: list[str], connect: list[str], security: Security | Non
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("scouting/gossip/enabled", "false")
     if sec.auth:
-        conf.insert_json5("transport/auth/usrpwd", json.dumps(
-            {"user": sec.user, "password": sec.password(), "dictionary_file": sec.auth_file}))
+        usrpwd: dict[str, Any] = {"user": sec.user, "password": sec.password()}
+        if sec.auth_file is not None:
+            usrpwd["dictionary_file"] = sec.auth_file
+        conf.insert_json5("transport/auth/usrpwd", json.dumps(usrpwd))
     if sec.tls:
         d = Path(sec.tls_dir)  # type: ignore[arg-type]
+        stem = sec.role if sec.role is not None and (d / f"{sec.role}.pem").is_file() else "node"
         conf.insert_json5("transport/link/tls", json.dumps({
             "root_ca_certificate": str(d / "ca.pem"), "enable_mtls": True, "verify_name_on_connect": True,
-            "listen_private_key": str(d / "node.key"), "listen_certificate": str(d / "node.pem"),
-            "connect_private_key": str(d / "node.key"), "connect_certificate": str(d / "node.pem"),
+            "listen_private_key": str(d / f"{stem}.key"), "listen_certificate": str(d / f"{stem}.pem"),
+            "connect_private_key": str(d / f"{stem}.key"), "connect_certificate": str(d / f"{stem}.pem"),
         }))
+    if sec.acl is not None:
+        conf.insert_json5("access_control", json.dumps(sec.acl))
     return conf
+
+
+#: Zenoh's log filter while access control is on: its decisions are traced, the rest
+#: errors only (``RUST_LOG`` overrides).
+ACL_LOG_FILTER = "error,zenoh::net::routing::interceptor::access_control=trace"
+_REFUSED = re.compile(rb"Using cached result: ([0-9a-f]+) is unauthorized to Put \(ingress\) on ([^\s\x1b]+)")
+_SUBJECT = re.compile(rb"([0-9a-f]+) on [^\s]*CertCommonName\(([^)]*)\)")
+
+
+class AclAudit:
+    """Counts the messages Zenoh's access control refused in this process.
+
+    Zenoh drops a refused publication before any subscriber sees it and says so only in
+    its trace log (Rust, on file descriptor 1): this redirects descriptor 1 to a pipe,
+    turns Zenoh's log on with :data:`ACL_LOG_FILTER` and reads it on a thread, calling
+    ``on_refused(key, who)`` for every refused publication (``who``: the common name of
+    the sender's certificate, when seen). Warnings and errors pass through to the
+    original output; Python's ``sys.stdout`` is pointed there directly. Call
+    :meth:`start` before the first Zenoh session of the process.
+    """
+
+    def __init__(self, on_refused: Callable[[str, str], None]) -> None:
+        self.on_refused = on_refused
+        self._names: dict[bytes, str] = {}
+
+    def start(self) -> None:
+        import sys
+
+        import zenoh
+
+        r, w = os.pipe()
+        self._out = os.dup(1)
+        os.dup2(w, 1)
+        os.close(w)
+        sys.stdout = os.fdopen(os.dup(self._out), "w", buffering=1, encoding="utf-8")
+        zenoh.init_log_from_env_or(ACL_LOG_FILTER)
+        threading.Thread(target=self._pump, args=(r,), daemon=True, name="acl-audit").start()
+
+    def _pump(self, fd: int) -> None:
+        buf = b""
+        while True:
+            try:
+                chunk = os.read(fd, 1 << 16)
+            except OSError:
+                return
+            if not chunk:
+                return
+            buf += chunk
+            *lines, buf = buf.split(b"\n")
+            for line in lines:
+                if b"unauthorized" in line:
+                    m = _REFUSED.search(line)
+                    if m is not None:
+                        who = self._names.get(m.group(1), "?")
+                        self.on_refused(m.group(2).decode("utf-8", "replace"), who)
+                        continue
+                    s = _SUBJECT.search(line)
+                    if s is not None:
+                        self._names[s.group(1)] = s.group(2).decode("utf-8", "replace")
+                    continue
+                if b"WARN" in line or b"ERROR" in line:
+                    try:
+                        os.write(self._out, line + b"\n")
+                    except OSError:
+                        pass
 
 
 @dataclass
@@ -199,6 +342,10 @@ class Bus:
         self._subs: list[Any] = []
         self._seq: dict[str, int] = {}
         self._drop_hooks: list[Callable[[str, str, int], None]] = []
+        #: Messages refused: by Zenoh's access control (:class:`AclAudit`) or by this
+        #: process (a command on a key that may not carry it), by key and by reason.
+        self.refused = DropCounter()
+        self._refuse_hooks: list[Callable[[str, str, int], None]] = []
 
     # ---------------------------------------------------------------- publishing
     def publish(self, kind: Kind, t_s: float, values: Any, *, component: str | None = None,
@@ -227,6 +374,16 @@ class Bus:
     def on_drop(self, hook: Callable[[str, str, int], None]) -> None:
         """Call ``hook(key, reason, count_on_key)`` for every dropped message."""
         self._drop_hooks.append(hook)
+
+    def on_refuse(self, hook: Callable[[str, str, int], None]) -> None:
+        """Call ``hook(key, reason, count_on_key)`` for every refused message."""
+        self._refuse_hooks.append(hook)
+
+    def refuse(self, key_expr: str, reason: str) -> None:
+        """Count (and report to the hooks) one refused message."""
+        n = self.refused.count(key_expr, reason)
+        for h in self._refuse_hooks:
+            h(key_expr, reason, n)
 
     def subscribe(self, kind: Kind, *, component: str | None = None,
                   callback: Callable[[str, Message], None] | None = None, size: int | None = None) -> None:

@@ -98,18 +98,20 @@ class Target:
 
 def resolve_target(*, bus_file: str | Path | None = None, connect: list[str] | None = None,
                    vehicle: str = "rmax", auth_file: str | None = None, user: str | None = None,
-                   tls_dir: str | None = None) -> Target:
+                   tls_dir: str | None = None, role: str = "commander") -> Target:
     """The endpoints and security of a flight: explicit ``connect`` endpoints (with the
-    explicit security options), or the bus file; explicit options override the file."""
+    explicit security options), or the bus file; explicit options override the file.
+    ``role``: ``commander`` (``amtc cmd``) or ``monitor`` (``amtc monitor``) — the bus
+    file holds each role's own credentials and certificate."""
     body: dict[str, Any] = {}
     if not connect or bus_file is not None:
         body = read_bus_file(bus_file, vehicle=vehicle)
-    sec = Security.from_json(body.get("security"))
+    sec = Security.from_json((body.get("security_by_role") or {}).get(role) or body.get("security"))
     if auth_file is not None or user is not None or tls_dir is not None:
-        af = auth_file if auth_file is not None else sec.auth_file
+        af = auth_file if auth_file is not None else (sec.cred_file or sec.auth_file)
         u = user if user is not None else (sec.user or ("amtc" if af else None))
-        sec = Security(auth_file=af, user=u, tls_dir=tls_dir if tls_dir is not None else sec.tls_dir,
-                       allow_remote=sec.allow_remote)
+        sec = Security(cred_file=af, user=u, tls_dir=tls_dir if tls_dir is not None else sec.tls_dir,
+                       allow_remote=sec.allow_remote, role=sec.role or role)
     eps = list(connect) if connect else list((body.get("endpoints") or {}).values())
     if not eps:
         raise BusClientError("no endpoint to connect to")
@@ -190,10 +192,13 @@ class Snapshot:
     done: bool = False
     components: dict[str, dict[str, float]] = field(default_factory=dict)
     acks: list[dict[str, Any]] = field(default_factory=list)
+    #: The adaptation's status (a flight with adaptation): the port's values by name
+    #: (:data:`amtc.distributed.wire.ADAPT_STATUS_PORT`; NaN-able ones None when absent).
+    adaptation: dict[str, float | None] | None = None
 
     def to_json(self) -> dict[str, Any]:
         return {k: getattr(self, k) for k in ("t_s", "state", "setpoint", "task_id", "mode", "alpha", "u",
-                                              "tasks", "done", "components", "acks")}
+                                              "tasks", "done", "components", "acks", "adaptation")}
 
 
 class Monitor:
@@ -210,32 +215,45 @@ class Monitor:
         self.bus.subscribe(Kind.U)
         self.bus.subscribe(Kind.HEARTBEAT, callback=self._on_hb)
         self.bus.subscribe(Kind.ACK, callback=self._on_ack)
+        self.bus.subscribe(Kind.ADAPT_STATUS, callback=self._on_adapt)
+
+    def _on_adapt(self, _k: str, m: Message) -> None:
+        port = wire.adapt_status_from_wire(m.values)
+        st = {n: (None if v != v else float(v)) for n, v in zip(wire.ADAPT_STATUS_PORT, port)}
+        with self._lock:
+            self.snap.adaptation = st
 
     def _on_state(self, _k: str, m: Message) -> None:
         with self._lock:
             self.snap.t_s, self.snap.state = m.t_s, m.values.tolist()  # type: ignore[union-attr]
 
     def _on_setpoint(self, _k: str, m: Message) -> None:
-        v = m.values.tolist()  # type: ignore[union-attr]
+        v = m.values
+        assert v is not None
         with self._lock:
-            self.snap.setpoint, self.snap.task_id = v[:13], int(v[13])
+            self.snap.setpoint = v[wire.span(Kind.SETPOINT, "x_d")].tolist()
+            self.snap.task_id = int(wire.get(Kind.SETPOINT, v, "task_id"))
 
     def _on_mode(self, _k: str, m: Message) -> None:
-        code, has, alpha = m.values.tolist()  # type: ignore[union-attr]
+        code, alpha = wire.mode_from_wire(m.values)
         labels = self.target.mode_labels
         with self._lock:
             self.snap.mode = labels[int(code)] if 0 <= int(code) < len(labels) else f"#{int(code)}"
-            self.snap.alpha = alpha if has > 0.5 else None
+            self.snap.alpha = None if alpha != alpha else alpha
 
     def _on_hb(self, key: str, m: Message) -> None:
-        v = m.values.tolist()  # type: ignore[union-attr]
+        v = m.values
+        assert v is not None
         name = key.rsplit("/", 1)[-1]
+
+        def hb(f: str) -> float:
+            return wire.get(Kind.HEARTBEAT, v, f)
+
         with self._lock:
-            self.snap.components[name] = {"incarnation": v[0], "t_s": v[1], "faulted": v[3], "dropped": v[4],
-                                          "peers": v[9]}
+            self.snap.components[name] = {f: hb(f) for f in ("incarnation", "t_s", "faulted", "dropped", "peers")}
             if name == "high_level":
-                self.snap.tasks = (int(v[5]), int(v[6]), int(v[7]), int(v[8]))
-                self.snap.done = v[2] > 0.5
+                self.snap.tasks = (int(hb("total")), int(hb("succeeded")), int(hb("failed")), int(hb("preempted")))
+                self.snap.done = hb("done") > 0.5
 
     def _on_ack(self, _k: str, m: Message) -> None:
         with self._lock:

@@ -52,8 +52,11 @@ BASE_COMPONENTS: tuple[str, ...] = tuple(n for n in COMPONENT_NAMES if n != "ada
 #: control periods (its output is needed at the controller's next firing; later, it is
 #: applied one control step late, which the learning does not mind).
 ADAPT_WAIT_PERIODS = 1.5
-#: Messages the adaptation keeps per input, by time (it pairs the inputs of one step).
-ADAPT_HISTORY = 32
+#: A process this many of its own stale deadlines behind its schedule (a SIGSTOP, a
+#: long stall) resynchronises: it skips to the current step instead of replaying the
+#: missed ones (their messages would all be stale on arrival; replaying them would jump
+#: the set point ahead). A shorter lag is caught up step by step.
+RESYNC_DEADLINES = 1.0
 
 
 def flight_graph(sim_config: dict[str, Any]) -> dict[str, Any]:
@@ -108,21 +111,16 @@ class ComponentProcess:
         self.speed_up = float(run["speed_up"])
         self.out_dir = Path(run["out_dir"])
         cfg = run["sim_config"]
-        host_cfg = cfg
-        self.adapt_switches: list[dict[str, Any]] = []
-        if name == "adaptation":
-            # The scenario's switches are applied by this loop at their global times (the
-            # host's local clock starts at the join time of a restarted process), merged
-            # with the switches commanded on the bus before a restart (from the run file).
-            host_cfg = json.loads(json.dumps(cfg))
-            host_cfg["adaptation"]["switches"] = []
-            sw = list(cfg.get("adaptation", {}).get("switches", [])) + list(run.get("adaptation_commands", []))
-            self.adapt_switches = sorted(sw, key=lambda w: float(w["at_s"]))
-        self.host = _core.ComponentHost(json.dumps(host_cfg, allow_nan=False), name)
+        self.host = _core.ComponentHost(json.dumps(cfg, allow_nan=False), name)
         self.has_adaptation = bool(self.host.has_adaptation())
         if name == "adaptation" and not self.has_adaptation:
             raise ValueError("component 'adaptation': this flight has no adaptation mechanism")
-        self.graph = flight_graph(host_cfg)
+        if name == "adaptation":
+            # The host keeps the scenario's switches in global time; a restarted process
+            # also applies those commanded on the bus before (from the run file).
+            cmds = [{k: w[k] for k in ("at_s", "control", "plant") if k in w} for w in run.get("adaptation_commands", [])]
+            self.host.add_global_switches(json.dumps(cmds, allow_nan=False))
+        self.graph = flight_graph(cfg)
         self.inputs = inputs_of(name, self.graph)
         self.phase = next(float(b["phase"]) for b in self.graph["boxes"] if b["name"] == name)
         sizes = dict(self.host.input_ports()) | dict(self.host.output_ports())
@@ -130,7 +128,8 @@ class ComponentProcess:
         self.P = float(self.host.step_period_s)
         self.control_P = float(self.host.control_period_s)
         self.labels = list(self.host.mode_labels())
-        self.security = Security.from_json(run.get("security"))
+        # This process presents its own role (user, password file, certificate).
+        self.security = Security.from_json(run.get("security")).for_role(name)
         self.bus = Bus(run["vehicle"], listen=listen, connect=connect, security=self.security)
         # Commands: acknowledgements by command id (a repeated id is re-acknowledged,
         # never applied twice); re-plans wait for the main loop (the host is not
@@ -143,7 +142,6 @@ class ComponentProcess:
         self.stop = threading.Event()
         self.started = threading.Event()
         self.epoch: float | None = run.get("epoch")
-        self.t_offset = 0.0
         self.k = 0
         self.k0 = 0
         self._resumed = False
@@ -153,6 +151,12 @@ class ComponentProcess:
             port: max(stale_periods * self._source_period(src), min_wall * self.speed_up)
             for port, (_, src) in self.inputs.items()
         }
+        if name == "adaptation":
+            for port, d in self.deadline_s.items():
+                self.host.set_input_deadline(port, d)
+        #: Lag beyond which the loop resynchronises instead of replaying, simulated s.
+        self.resync_s = RESYNC_DEADLINES * max(stale_periods * self.control_P, min_wall * self.speed_up)
+        self.resyncs = 0
         self.stale: dict[str, bool] = {port: False for port in self.inputs}
         self.ever: dict[str, bool] = {port: False for port in self.inputs}
         # Adaptation: queued switch commands, steps held (stale) or skipped (late),
@@ -166,8 +170,10 @@ class ComponentProcess:
         self._last_acm_seq = 0.0
         self.acm_received = 0
         self.apm_errors: OrderedDict[float, float] = OrderedDict()
-        self._history: dict[str, OrderedDict[float, Any]] = {}
-        self._hist_lock = threading.Lock()
+        # Adaptation: messages received (Zenoh's threads) for the host's pairing by time
+        # (handed over by the main loop: the host is not thread-safe).
+        self._timed: list[tuple[str, float, Any]] = []
+        self._timed_lock = threading.Lock()
         # Controller: a swap commanded on the bus, and the task id of the last set point.
         self.pending_controller: str | None = None
         self.last_task_id_rx: float | None = None
@@ -198,11 +204,13 @@ class ComponentProcess:
     def _wire_subscriptions(self) -> None:
         b = self.bus
         b.on_drop(self._on_drop)
+        b.on_refuse(self._on_refuse)
+        # The others' heartbeats (liveness; and a spoofed one is refused and counted here).
+        b.subscribe(Kind.HEARTBEAT)
         for port, (kind, _src) in self.inputs.items():
             cb = self._on_u if kind is Kind.U else None
             if self.name == "adaptation":
-                self._history[port] = OrderedDict()
-                cb = self._history_callback(port)
+                cb = self._timed_callback(port, kind)
             b.subscribe(kind, callback=cb, size=self.preview_size if kind is Kind.PREVIEW else None)
         if self.name == "vehicle":
             b.subscribe(Kind.SETPOINT, callback=self._on_setpoint_log)
@@ -210,16 +218,31 @@ class ComponentProcess:
             if self.has_adaptation:
                 b.subscribe(Kind.ADAPT_STATUS, callback=self._on_adapt_status_log)
         b.subscribe(Kind.COMMAND, callback=self._on_command)
+        b.subscribe(Kind.SUPERVISOR, callback=self._on_supervisor)
 
-    def _history_callback(self, port: str) -> Any:
-        hist = self._history[port]
-
+    def _timed_callback(self, port: str, kind: Kind) -> Any:
         def on_msg(_key: str, msg: Message) -> None:
-            with self._hist_lock:
-                hist[round(msg.t_s, 6)] = msg.values
-                while len(hist) > ADAPT_HISTORY:
-                    hist.popitem(last=False)
+            v = np.asarray(wire.mode_from_wire(msg.values)) if kind is Kind.MODE else msg.values
+            with self._timed_lock:
+                self._timed.append((port, msg.t_s, v))
         return on_msg
+
+    def _feed_timed(self) -> None:
+        """Adaptation, main loop: hand the messages received to the host's pairing."""
+        with self._timed_lock:
+            batch, self._timed = self._timed, []
+        for port, t_s, v in batch:
+            self.host.offer_timed_input(port, t_s, np.ascontiguousarray(v, dtype=float))
+
+    @property
+    def t_offset(self) -> float:
+        """Global time of the host's local time 0 (the host's clock)."""
+        return float(self.host.time_offset_s)
+
+    def _on_refuse(self, key_expr: str, reason: str, n: int) -> None:
+        # Every refusal is counted (the record, the summary); the first per key is an event.
+        if n == 1:
+            self.event("warning", f"message refused on {key_expr}: {reason} (further ones counted)")
 
     def _on_drop(self, key_expr: str, reason: str, n: int) -> None:
         # The first drop on a key is an event; the rest are counted (see the summary).
@@ -232,19 +255,18 @@ class ComponentProcess:
         return self.speed_up * (time.time() - self.epoch)
 
     def t_global(self) -> float:
-        return self.t_offset + float(self.host.time_s)
+        return float(self.host.global_time_s)
 
     def event(self, kind: str, detail: str, *, t_s: float | None = None, source: str | None = None) -> None:
         t = t_s if t_s is not None else (self.now_sim() if self.epoch is not None else 0.0)
         self.events.append({"t_s": float(t), "source": source or self.name, "kind": kind, "detail": detail})
 
     # ---------------------------------------------------------------- callbacks
-    def _on_command(self, _key: str, msg: Message) -> None:
+    def _on_supervisor(self, _key: str, msg: Message) -> None:
+        """``start`` and ``stop``: only on the supervisor's key, where only the
+        supervisor may publish (access control)."""
         c = msg.text
-        target = c.get("target", "all")
         cmd = c.get("cmd")
-        if target != "all" and not self._handles(cmd, target):
-            return
         if cmd == "start":
             epoch = float(c["epoch"])
             if not math.isfinite(epoch):
@@ -256,7 +278,17 @@ class ComponentProcess:
         if cmd == "stop":
             self.stop.set()
             return
-        if target == "all":
+        self.bus.refuse(_key, f"{cmd!r} is not a supervisor command")
+
+    def _on_command(self, key: str, msg: Message) -> None:
+        c = msg.text
+        target = c.get("target", "all")
+        cmd = c.get("cmd")
+        if cmd in ("start", "stop"):
+            # Only the supervisor starts and stops a flight, on its own key.
+            self.bus.refuse(key, f"{cmd} on the command key (only the supervisor's key carries it)")
+            return
+        if target == "all" or not self._handles(cmd, target):
             return
         cid = json.dumps(c.get("id"))
         with self._cmd_lock:
@@ -437,6 +469,12 @@ class ComponentProcess:
                 ready = False
         if self.name == "controller":
             self._controller_fallback(t)
+        if self.stale.get("state") and self.ever.get("state") and self.name != "vehicle":
+            # The vehicle's state stopped (its process paused or the link is down): hold
+            # — do not advance along the path or integrate on an old state; resume where
+            # this stopped when the state is fresh again (the vehicle link flies its own
+            # failsafe meanwhile).
+            return False
         return ready
 
     def _required(self, port: str) -> bool:
@@ -540,12 +578,14 @@ class ComponentProcess:
                 return
             self._heartbeat_if_due(time.perf_counter())
             time.sleep(0.02)
-        assert self.epoch is not None
+        if self.epoch is None:
+            return  # stopped before the start
+
         # A (re)started process joins at the next step instant.
         now = self.now_sim()
         phase_s = self._phase_s()
         self.k = max(0, math.ceil((now - phase_s) / self.P - 1e-9))
-        self.t_offset = self.k * self.P
+        self.host.join(self.k * self.P)
         self.k0 = self.k
         if self.k > 0:
             self.event("info", f"joined at t = {self.t_offset:.3f} s (incarnation {self.incarnation})")
@@ -559,7 +599,10 @@ class ComponentProcess:
                 self._heartbeat_if_due(time.perf_counter())
                 time.sleep(min(wait, HEARTBEAT_WALL_S))
                 continue
-            t = self.t_offset + float(self.host.time_s)
+            if -wait * self.speed_up > self.resync_s:
+                self._resync(-wait * self.speed_up, phase_s)
+                continue
+            t = self.t_global()
             if self.name == "adaptation":
                 if not self._adaptation_fire(t, fire_sim):
                     self._heartbeat_if_due(time.perf_counter(), force=True)
@@ -581,38 +624,33 @@ class ComponentProcess:
                     self._publish_outputs(t)
             else:
                 # Not ready: keep the local clock in step with the global one.
-                self.t_offset += self.P
+                self.host.skip_steps(1)
             self.k += 1
             self._heartbeat_if_due(time.perf_counter())
 
     _last_hb = 0.0
 
+    def _resync(self, lag_s: float, phase_s: float) -> None:
+        """The process was stopped (SIGSTOP) or stalled ``lag_s`` simulated seconds: skip
+        to the current step without replaying the missed ones (the host's global clock
+        moves on, its local one stays: the component resumes where it stopped)."""
+        k_now = max(self.k, math.ceil((self.now_sim() - phase_s) / self.P - 1e-9))
+        n = k_now - self.k
+        t_from = self.t_global()
+        self.host.skip_steps(n)
+        self.k = k_now
+        self.resyncs += 1
+        self.event("warning", f"resynchronised after a pause of {lag_s:.2f} s (simulated): {n} steps from "
+                   f"t = {t_from:.3f} s skipped, not replayed", t_s=t_from)
+
     # ---------------------------------------------------------------- adaptation
-    def _adaptation_inputs(self, t: float) -> tuple[str, dict[str, Any]]:
-        """The adaptation's inputs for step ``t``: ``("ready", values)`` when every one is
-        this step's message (the lock-step graph's values), else ``"late"`` (some are
-        older but fresh) or ``"stale"`` / ``"missing"``."""
-        vals: dict[str, Any] = {}
-        worst = "ready"
-        key = round(t, 6)
-        for port, (kind, _src) in self.inputs.items():
-            r = self.bus.get(kind)
-            if r is None:
-                # First start: x(0) and u(0) are never published; the bridge holds them.
-                if self.k0 == 0 and t < 1e-9 and port in ("state", "applied_u"):
-                    continue
-                return "missing", vals
-            with self._hist_lock:
-                v = self._history[port].get(key)
-            if v is None:
-                age = t - r.msg.t_s
-                worst = "stale" if age > self.deadline_s[port] else ("late" if worst == "ready" else worst)
-                self._late_port = port
-                continue
-            if kind is Kind.MODE:
-                v = np.array(wire.mode_from_wire(v))
-            vals[port] = np.ascontiguousarray(v, dtype=float)
-        return worst, vals
+    def _adaptation_inputs(self, t: float) -> tuple[str, str | None]:
+        """The adaptation's inputs for step ``t``, paired by time in the host: ``ready``
+        (set) when every one is this step's message (the lock-step graph's values), else
+        ``late`` (some are older but fresh), ``stale`` or ``missing``, and the port."""
+        self._feed_timed()
+        status, port = self.host.pair_inputs(t, self.k0 == 0)
+        return status, port
 
     def _adaptation_fire(self, t: float, fire_sim: float) -> bool:
         """One firing of the adaptation at step time ``t``: wait (up to
@@ -621,7 +659,7 @@ class ComponentProcess:
         the switches due (scenario, commands). False when the host faulted."""
         limit = self.epoch + (fire_sim + ADAPT_WAIT_PERIODS * self.control_P) / self.speed_up  # type: ignore[operator]
         while True:
-            status, vals = self._adaptation_inputs(t)
+            status, late_port = self._adaptation_inputs(t)
             if status == "ready" or time.time() >= limit or self.stop.is_set():
                 break
             time.sleep(0.0003)
@@ -638,12 +676,6 @@ class ComponentProcess:
                 self.stale[port] = False
                 self.event("info", f"input {port} from {src} fresh again", t_s=t)
         local = float(self.host.time_s)
-        due: dict[str, bool] = {}
-        while self.adapt_switches and float(self.adapt_switches[0]["at_s"]) <= t + 1e-9:
-            w = self.adapt_switches.pop(0)
-            due.update({k: bool(w[k]) for k in ("control", "plant") if w.get(k) is not None})
-        if due:  # (several due at once, e.g. at a restart's join: one switch, their net effect)
-            self.host.schedule_adaptation_switch(due.get("control"), due.get("plant"), local)
         with self._cmd_lock:
             cmds, self._adapt_cmds = self._adapt_cmds, []
         for c, control, plant in cmds:
@@ -651,11 +683,10 @@ class ComponentProcess:
             self._adapt_acks.append((c, "control" if control is not None else "plant"))
         if status != "ready":
             # Hold: no step (a gap: the next firing learns no plant sample from it).
-            self.host.adaptation_forget_sample()
-            self.t_offset += self.P
+            self.host.skip_steps(1)
             if status == "late":
                 self.adapt_late += 1
-                lp = getattr(self, "_late_port", "?")
+                lp = late_port or "?"
                 self.adapt_late_ports[lp] = self.adapt_late_ports.get(lp, 0) + 1
             else:
                 self.adapt_held += 1
@@ -665,8 +696,6 @@ class ComponentProcess:
                           f"(holding now: inputs {status})")
             self._adapt_acks = []
             return True
-        for port, v in vals.items():
-            self.host.offer_input(port, v)
         ok = self.host.step()
         self._collect_host_events()
         if not ok:
@@ -739,9 +768,12 @@ class ComponentProcess:
             "events": self.events,
             "dropped_by_key": self.bus.drops.by_key,
             "dropped_by_reason": self.bus.drops.by_reason,
+            "refused_total": self.bus.refused.total,
+            "refused_by_key": self.bus.refused.by_key,
             "implausible_by_port": dict(self.host.implausible_counts()),
             "fault": self.host.fault(),
             "done_t_s": self.done_t,
+            "resyncs": self.resyncs,
         }
         if self.name == "high_level":
             c = self.host.counts()
@@ -787,7 +819,16 @@ def run_component(name: str, config_path: str | Path, *, listen: list[str] | Non
     eps = run["endpoints"]
     listen = listen if listen is not None else [eps[name]]
     connect = connect if connect is not None else [v for k, v in eps.items() if k != name]
+    holder: list[ComponentProcess] = []
+    if (run.get("security") or {}).get("acl") is not None:
+        from amtc.distributed.bus import AclAudit
+
+        def refused(key_expr: str, who: str) -> None:
+            if holder:
+                holder[0].bus.refuse(key_expr, f"access control: the sender ({who}) may not publish here")
+        AclAudit(refused).start()
     proc = ComponentProcess(name, run, listen=listen, connect=connect, incarnation=incarnation)
+    holder.append(proc)
     signal.signal(signal.SIGTERM, lambda *_: proc.stop.set())
     try:
         proc.loop(wall_limit_s=float(run.get("wall_limit_s", 600.0)))

@@ -30,7 +30,15 @@ import numpy as np
 
 from amtc import flight
 from amtc.distributed import wire
-from amtc.distributed.bus import Bus, Security, endpoint, free_tcp_ports, make_test_certificates, write_auth_file
+from amtc.distributed.bus import (
+    Bus,
+    Security,
+    access_control,
+    endpoint,
+    free_tcp_ports,
+    make_test_certificates,
+    write_auth_file,
+)
 from amtc.distributed.client import remove_bus_file, write_bus_file
 from amtc.distributed.component import BASE_COMPONENTS
 from amtc.distributed.wire import Kind, Message
@@ -164,11 +172,30 @@ class Supervisor:
         self.acks: list[dict[str, Any]] = []
         self.epoch: float | None = None
         self.bus = Bus(vehicle, listen=[self.endpoints["supervisor"]],
-                       connect=[v for k, v in self.endpoints.items() if k != "supervisor"], security=self.security)
+                       connect=[v for k, v in self.endpoints.items() if k != "supervisor"],
+                       security=self.security.for_role("supervisor"))
         self.bus.subscribe(Kind.HEARTBEAT, callback=self._on_heartbeat)
         self.bus.subscribe(Kind.ACK, callback=self._on_ack)
         self._cmd_seq = 0
         self.injected = 0
+        #: Fault injection: sessions presenting each publisher's role (with access control
+        #: on, a corrupt message must come from the key's own publisher to reach the
+        #: receiver's checks at all).
+        self._injectors: dict[str, Bus] = {}
+
+    def inject(self, key_expr: str, kind: Kind, payload: bytes) -> None:
+        """Publish raw bytes on a key as its publisher would (fault injection)."""
+        roles = wire.PUBLISHERS[kind]
+        role = key_expr.rsplit("/", 1)[-1] if kind is Kind.HEARTBEAT else roles[0]
+        if self.security.acl is None or role == "supervisor":
+            self.bus.put_raw(key_expr, payload)
+            return
+        bus = self._injectors.get(role)
+        if bus is None:
+            bus = Bus(self.vehicle, listen=[], connect=list(self.live_endpoints.values()),
+                      security=self.security.for_role(role, listener=False))
+            self._injectors[role] = bus
+        bus.put_raw(key_expr, payload)
 
     def _write_run(self) -> None:
         with self._run_lock:
@@ -178,7 +205,11 @@ class Supervisor:
 
     def write_bus_files(self) -> None:
         """The discovery file of the running flight (``amtc cmd``, ``amtc monitor``)."""
-        body = {"vehicle": self.vehicle, "endpoints": self.live_endpoints, "security": self.security.to_json(),
+        # A client presents the commander's credentials (``amtc cmd``) or the monitor's
+        # (``amtc monitor``), never the dictionary of every password.
+        roles = {r: self.security.for_role(r, listener=False).to_json() for r in ("commander", "monitor")}
+        body = {"vehicle": self.vehicle, "endpoints": self.live_endpoints,
+                "security": roles["commander"], "security_by_role": roles,
                 "speed_up": self.speed_up, "epoch": self.epoch, "run_file": str(self.run_file),
                 "mode_labels": self.labels, "components": list(self.components), "supervisor_pid": os.getpid()}
         for f in self.bus_files:
@@ -249,15 +280,17 @@ class Supervisor:
         self.run_body["epoch"] = self.epoch
         self._write_run()
         for _ in range(3):
-            self.publish_command({"cmd": "start", "target": "all", "epoch": self.epoch})
+            self.publish_command({"cmd": "start", "target": "all", "epoch": self.epoch}, kind=Kind.SUPERVISOR)
             time.sleep(0.02)
         self.write_bus_files()
         self.event("info", f"all components connected; started at speed_up {self.speed_up:g}")
 
-    def publish_command(self, body: dict[str, Any]) -> int:
+    def publish_command(self, body: dict[str, Any], *, kind: Kind = Kind.COMMAND) -> int:
+        """Publish a command: ``start``/``stop`` on the supervisor's key (only the
+        supervisor may publish there), the flight's scheduled commands on ``command``."""
         self._cmd_seq += 1
         body = dict(body, id=self._cmd_seq)
-        self.bus.publish(Kind.COMMAND, self.now_sim(), body)
+        self.bus.publish(kind, self.now_sim(), body)
         return self._cmd_seq
 
     def watch(self) -> list[str]:
@@ -296,7 +329,7 @@ class Supervisor:
         # subscribed yet); SIGTERM (a clean stop too) after STOP_TIMEOUT_S / 2.
         deadline = time.time() + STOP_TIMEOUT_S
         while time.time() < deadline and any(p.popen.poll() is None for p in self.procs.values()):
-            self.publish_command({"cmd": "stop", "target": "all", "reason": reason})
+            self.publish_command({"cmd": "stop", "target": "all", "reason": reason}, kind=Kind.SUPERVISOR)
             if time.time() > deadline - STOP_TIMEOUT_S / 2:
                 for p in self.procs.values():
                     if p.popen.poll() is None:
@@ -316,6 +349,8 @@ class Supervisor:
             p.log.close()
         for f in self.bus_files[1:]:
             remove_bus_file(f)
+        for b in self._injectors.values():
+            b.close()
         self.bus.close()
 
 
@@ -350,6 +385,14 @@ def _adaptation_summary(records: list[dict[str, Any]], log: FlightLog, events: l
             late[k] = late.get(k, 0) + int(n)
     out["steps_late_by_input"] = late
     return out
+
+
+def _sum_by_key(records: list[dict[str, Any]], field_name: str) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for r in records:
+        for k, n in (r.get(field_name) or {}).items():
+            out[k] = out.get(k, 0) + int(n)
+    return dict(sorted(out.items()))
 
 
 def _percentile_ms(v: Sequence[float], q: float) -> float | None:
@@ -441,12 +484,24 @@ def fly_distributed(
         if f.is_file():
             f.unlink()
     if auth is None and os.environ.get("AMTC_BUS_AUTH"):
-        auth = True if os.environ["AMTC_BUS_AUTH"] == "1" else os.environ["AMTC_BUS_AUTH"]
+        env = os.environ["AMTC_BUS_AUTH"]
+        auth = True if env == "1" else (False if env == "0" else env)
     if tls is None and os.environ.get("AMTC_BUS_TLS"):
-        tls = True if os.environ["AMTC_BUS_TLS"] == "1" else os.environ["AMTC_BUS_TLS"]
+        env = os.environ["AMTC_BUS_TLS"]
+        tls = True if env == "1" else (False if env == "0" else env)
+    # On by default: per-flight credentials and certificates, one per role, and access
+    # control (docs/distributed.md, Security).
+    auth = True if auth is None else auth
+    tls = (auth is True) if tls is None else tls
+    from amtc import _core as _c
+
+    probe = _c.ComponentHost(json.dumps(cfg, allow_nan=False), "controller")
+    comps = tuple(probe.components())
+    roles = (*comps, *wire.BUS_ROLES)
     sec = Security()
+    acl: dict[str, Any] | None = None
     if auth is True:
-        sec = write_auth_file(work / "auth.txt")
+        sec = write_auth_file(work / "auth.txt", roles=roles)
     elif auth:
         from amtc.inputs import read_text
 
@@ -457,16 +512,21 @@ def fly_distributed(
         sec = Security(auth_file=str(Path(auth).resolve()), user=first)
     if tls is True:
         try:
-            tls_dir = make_test_certificates(work / "tls")
+            tls_dir = make_test_certificates(work / "tls", roles=roles)
         except (OSError, subprocess.CalledProcessError) as exc:
             raise DistributedError(f"cannot make TLS certificates with openssl: {exc}") from exc
         sec = Security(auth_file=sec.auth_file, user=sec.user, tls_dir=str(tls_dir))
+        acl = access_control(vehicle_name, comps)
     elif tls:
         d = Path(tls)
         missing = [f for f in ("ca.pem", "node.pem", "node.key") if not (d / f).is_file()]
         if missing:
             raise ConfigError(f"tls = {tls}: missing {', '.join(missing)}")
         sec = Security(auth_file=sec.auth_file, user=sec.user, tls_dir=str(d.resolve()))
+        if all((d / f"{r}.pem").is_file() and (d / f"{r}.key").is_file() for r in roles):
+            acl = access_control(vehicle_name, comps)
+    if acl is not None:
+        sec = Security(auth_file=sec.auth_file, user=sec.user, tls_dir=sec.tls_dir, acl=acl)
     from amtc.distributed.client import default_bus_file
 
     bfile = default_bus_file(vehicle_name) if bus_file is True else (Path(bus_file) if bus_file else None)
@@ -512,7 +572,7 @@ def _fly(sc: Any, dsg: flight.Design, cfg: dict[str, Any], ctrl: str, *, work: P
             if bad and t > 0.0:
                 for _ in range(2):
                     k, payload = bad[next_bad % len(bad)]
-                    sup.bus.put_raw(k, payload)
+                    sup.inject(k, wire.kind_of_key(vehicle_name, k) or Kind.COMMAND, payload)
                     next_bad += 1
                     sup.injected += 1
             lost = sup.watch()
@@ -589,7 +649,9 @@ def _fly(sc: Any, dsg: flight.Design, cfg: dict[str, Any], ctrl: str, *, work: P
         "dropped_total": int(sum(dropped.values())),
         "dropped_by_key": dict(sorted(dropped.items())),
         "acks": sup.acks,
-        "security": {"auth": security.auth, "tls": security.tls},
+        "security": {"auth": security.auth, "tls": security.tls, "acl": security.acl is not None},
+        "refused_total": int(sum(int(r.get("refused_total", 0)) for r in records)),
+        "refused_by_key": _sum_by_key(records, "refused_by_key"),
         "latency_state_to_command_ms": {"p50": _percentile_ms(lat, 50), "p99": _percentile_ms(lat, 99),
                                         "max": _percentile_ms(lat, 100), "samples": len(lat)},
     }

@@ -40,8 +40,26 @@ from amtc import _core
 _LAYOUT: dict[str, dict[str, Any]] = {k["name"]: k for k in _core.WIRE_KINDS}
 MAGIC: bytes = _core.WIRE_MAGIC
 WIRE_VERSION: int = _core.WIRE_VERSION
-HEADER = struct.Struct("<4sBBQdH")
-HEADER_SIZE = HEADER.size  # 24
+#: ``struct`` codes of the header's field types (the fields themselves are the core's).
+_STRUCT_CODE = {"bytes": "s", "u8": "B", "u16": "H", "u64": "Q", "f64": "d"}
+
+
+def _header_struct() -> struct.Struct:
+    fmt, at = "<", 0
+    for name, offset, size, ty in _core.WIRE_HEADER:
+        if offset != at:
+            raise RuntimeError(f"wire header field {name} at {offset}, expected {at}")
+        fmt += (f"{size}s" if ty == "bytes" else _STRUCT_CODE[ty])
+        at += size
+    st = struct.Struct(fmt)
+    if st.size != _core.WIRE_HEADER_SIZE:
+        raise RuntimeError(f"wire header of {st.size} bytes, the core says {_core.WIRE_HEADER_SIZE}")
+    return st
+
+
+#: The header (fields, offsets and types from the native core, ``flight/wire.rs``).
+HEADER = _header_struct()
+HEADER_SIZE: int = _core.WIRE_HEADER_SIZE
 #: Longest JSON body of a command or acknowledgement, bytes.
 MAX_TEXT_BYTES = 65535
 
@@ -62,6 +80,7 @@ class Kind(enum.IntEnum):
     U = _code("U")
     MODE = _code("MODE")
     COMMAND = _code("COMMAND")
+    SUPERVISOR = _code("SUPERVISOR")
     ACK = _code("ACK")
     HEARTBEAT = _code("HEARTBEAT")
     APPLIED_U = _code("APPLIED_U")
@@ -83,7 +102,12 @@ VARIABLE_SIZE = {k for k in Kind if _LAYOUT[k.name]["variable"]}
 TOPIC: dict[Kind, str] = {k: str(_LAYOUT[k.name]["topic"]) for k in Kind}
 #: Kinds on the wire of every flight (heartbeats aside), and those added by an
 #: adaptation process.
-BASE_KINDS = (Kind.STATE, Kind.SETPOINT, Kind.TASK, Kind.TASK_STATUS, Kind.U, Kind.MODE, Kind.COMMAND, Kind.ACK)
+BASE_KINDS = (Kind.STATE, Kind.SETPOINT, Kind.TASK, Kind.TASK_STATUS, Kind.U, Kind.MODE, Kind.COMMAND,
+              Kind.SUPERVISOR, Kind.ACK)
+#: Who may publish each kind (the core's table; ``"<own>"``: a heartbeat's own component).
+PUBLISHERS: dict[Kind, tuple[str, ...]] = {k: tuple(_LAYOUT[k.name]["publishers"]) for k in Kind}
+#: Roles on the bus besides the components: supervisor, commander, monitor.
+BUS_ROLES: tuple[str, ...] = tuple(_core.BUS_ROLES)
 ADAPTATION_KINDS = (Kind.APPLIED_U, Kind.PREVIEW, Kind.ACM_UPDATE, Kind.ADAPT_STATUS)
 
 
@@ -113,43 +137,32 @@ def flight_kinds(adaptation: bool) -> tuple[Kind, ...]:
     return BASE_KINDS + (ADAPTATION_KINDS if adaptation else ())
 
 
-#: The adaptation's ``status`` port, in order: the wire carries each NaN-able field as a
-#: ``has_<field>`` flag and a value.
-_ADAPT_PORT = ("apm_error", "control_on", "plant_on", "frozen", "acm_updates", "apm_updates", "frozen_events",
-               "alpha_target")
-_OPTIONAL = ("apm_error", "alpha_target")
+#: The adaptation's ``status`` port in order (names; the core's ``ADAPT_STATUS_PORT``).
+ADAPT_STATUS_PORT: tuple[str, ...] = tuple(name for name, _ in _core.ADAPT_STATUS_PORT)
 
 
 def adapt_status_to_wire(status: Any) -> NDArray[np.float64]:
-    """The adaptation's ``status`` port (NaN fields) as its wire body (finite)."""
-    fields: dict[str, float] = {}
-    for name, v in zip(_ADAPT_PORT, (float(x) for x in status)):
-        if name in _OPTIONAL:
-            fields["has_" + name] = 1.0 if math.isfinite(v) else 0.0
-            v = v if math.isfinite(v) else 0.0
-        fields[name] = v
-    return build(Kind.ADAPT_STATUS, **fields)
+    """The adaptation's ``status`` port (NaN fields) as its wire body (finite; the core's
+    conversion: a NaN-able value travels as a ``has_<name>`` flag and the value)."""
+    return np.asarray(_core.adapt_status_to_wire([float(x) for x in status]))
 
 
 def adapt_status_from_wire(body: Any) -> list[float]:
     """Inverse of :func:`adapt_status_to_wire` (the port's values, NaN restored)."""
-    k = Kind.ADAPT_STATUS
-    return [get(k, body, n) if n not in _OPTIONAL or get(k, body, "has_" + n) > 0.5 else math.nan
-            for n in _ADAPT_PORT]
+    return list(_core.adapt_status_from_wire([float(x) for x in body]))
 
 
 def mode_to_wire(mode: Any) -> NDArray[np.float64]:
     """The controller's ``mode`` port ``[code, α]`` (α NaN outside a transition) as its
-    wire body (a flag and α, finite)."""
-    code, alpha = float(mode[0]), float(mode[1])
-    finite = math.isfinite(alpha)
-    return build(Kind.MODE, code=code, has_alpha=1.0 if finite else 0.0, alpha=alpha if finite else 0.0)
+    wire body (a flag and α, finite; the core's conversion)."""
+    return np.asarray(_core.mode_to_wire([float(x) for x in mode]))
 
 
 def mode_from_wire(body: Any) -> list[float]:
     """Inverse of :func:`mode_to_wire`: ``[code, α]``."""
-    k = Kind.MODE
-    return [get(k, body, "code"), get(k, body, "alpha") if get(k, body, "has_alpha") > 0.5 else math.nan]
+    return list(_core.mode_from_wire([float(x) for x in body]))
+
+
 KIND_OF_TOPIC: dict[str, Kind] = {v: k for k, v in TOPIC.items()}
 
 

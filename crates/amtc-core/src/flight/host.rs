@@ -35,6 +35,9 @@ use crate::runtime::{
 };
 use crate::state::{ix, State, NU, NX};
 
+mod timing;
+pub use timing::{Pairing, PAIRING_HISTORY};
+
 /// Name of the bridge node inside a host graph.
 pub const BRIDGE_NAME: &str = "bridge";
 
@@ -269,6 +272,13 @@ pub struct ComponentHost {
     envelope: Envelope,
     /// Implausible messages dropped per input port (same order as `inputs`).
     implausible: Vec<u64>,
+    /// Global time of local time 0 (`timing.rs`).
+    time_offset_s: f64,
+    /// Adaptation only: switches at global times, and the next one due.
+    global_switches: Vec<crate::flight::AdaptationSwitch>,
+    next_global: usize,
+    /// Time-keyed messages per input port (same order as `inputs`; pairing by time).
+    timed: Vec<timing::TimedPort>,
 }
 
 impl ComponentHost {
@@ -281,6 +291,19 @@ impl ComponentHost {
     /// # Errors
     /// [`AmtcError::Config`] for an invalid configuration or an unknown component name.
     pub fn new(cfg: &SimConfig, name: &str) -> Result<ComponentHost> {
+        // The adaptation's scenario switches are kept in global time by the host (its local
+        // clock starts at a restart's join time; `timing.rs`), not in the box.
+        let mut global_switches = Vec::new();
+        let owned;
+        let cfg = if name == "adaptation" {
+            let mut c = cfg.clone();
+            global_switches = std::mem::take(&mut c.adaptation.switches);
+            global_switches.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
+            owned = c;
+            &owned
+        } else {
+            cfg
+        };
         let parts = FlightParts::new(cfg)?;
         let component = parts.component(name)?;
         let period_ticks = component.period_ticks();
@@ -352,6 +375,10 @@ impl ComponentHost {
             (None, None, None)
         };
         let monitor = FlightMonitor::new(&parts)?;
+        let timed = inputs
+            .iter()
+            .map(|(p, _)| timing::TimedPort::new(p.size))
+            .collect();
         Ok(ComponentHost {
             name: name.to_string(),
             graph,
@@ -370,6 +397,10 @@ impl ComponentHost {
             events: Vec::new(),
             envelope: Envelope::default(),
             implausible: vec![0; in_count],
+            time_offset_s: 0.0,
+            global_switches,
+            next_global: 0,
+            timed,
         })
     }
 
@@ -512,6 +543,9 @@ impl ComponentHost {
         if self.fault.is_some() {
             return false;
         }
+        if !self.global_switches.is_empty() {
+            self.apply_due_global_switches();
+        }
         for _ in 0..n {
             let report = self.graph.step_tick();
             if let Some(id) = self.id_status {
@@ -578,7 +612,8 @@ impl ComponentHost {
         }
         let mut x = State::zeros();
         x.copy_from_slice(self.graph.output_by_id(id_x));
-        let t_s = self.graph.time_s();
+        // The flight's time (the host's local clock stops while a pause is skipped).
+        let t_s = self.global_time_s();
         let ok = self.step_ticks_n(1);
         let mut row = [0.0; LOG_WIDTH];
         let signals = StepSignals {

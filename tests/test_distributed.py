@@ -435,8 +435,12 @@ def test_cli_commands_monitor_and_authentication_during_a_flight(tmp_path: Any, 
         time.sleep(0.1)
     assert bus_file.is_file(), box
     info = read_bus_file(bus_file)
-    assert info["security"]["auth_file"] and all(ep.startswith("tls/127.0.0.1:") for ep in info["endpoints"].values())
-    assert (Path(info["security"]["auth_file"]).stat().st_mode & 0o077) == 0
+    # The bus file gives a client its role's own password file and certificate (the
+    # commander's for ``amtc cmd``), never the dictionary of every password.
+    assert info["security"]["cred_file"] and info["security"]["auth_file"] is None
+    assert info["security"]["role"] == "commander" and info["security_by_role"]["monitor"]["role"] == "monitor"
+    assert all(ep.startswith("tls/127.0.0.1:") for ep in info["endpoints"].values())
+    assert (Path(info["security"]["cred_file"]).stat().st_mode & 0o077) == 0
     exe = Path(sys.executable).parent / "amtc"
     runner = CliRunner()
     (tmp_path / "append.yaml").write_text(REPLAN_APPEND)
@@ -470,9 +474,13 @@ def test_cli_commands_monitor_and_authentication_during_a_flight(tmp_path: Any, 
         good = Security.from_json(info["security"])
         bad_pw = tmp_path / "wrong.txt"
         bad_pw.write_text("amtc:not-the-password\n")
+        (tmp_path / "commander-wrong.txt").write_text("commander:not-the-password\n")
         other_ca = make_test_certificates(tmp_path / "other-ca")
-        for sec in (Security(tls_dir=good.tls_dir), Security(auth_file=str(bad_pw), user="amtc", tls_dir=good.tls_dir),
-                    Security(auth_file=good.auth_file, user=good.user, tls_dir=str(other_ca))):
+        for sec in (Security(tls_dir=good.tls_dir, role="commander"),
+                    Security(cred_file=str(bad_pw), user="amtc", tls_dir=good.tls_dir, role="commander"),
+                    Security(cred_file=str(bad_pw).replace("wrong", "commander-wrong"), user="commander",
+                             tls_dir=good.tls_dir, role="commander"),
+                    Security(cred_file=good.cred_file, user=good.user, tls_dir=str(other_ca))):
             t1 = time.monotonic()
             with pytest.raises(BusClientError, match="not acknowledged.*no peer reachable"):
                 send_command(Target("rmax", eps, sec), {"cmd": "controller", "target": "controller",
@@ -485,7 +493,7 @@ def test_cli_commands_monitor_and_authentication_during_a_flight(tmp_path: Any, 
     res = box["res"]
     s, d = res.summary, res.summary["distributed"]
     assert s["completed"], s
-    assert d["security"] == {"auth": True, "tls": True}
+    assert d["security"] == {"auth": True, "tls": True, "acl": True}
     assert s["tasks"]["total"] == 5 and s["tasks"]["succeeded"] == 5, s["tasks"]
     from_cli = [a for a in d["acks"] if str(a["id"]).startswith("cli-")]
     assert [(a["cmd"], a["ok"]) for a in from_cli] == [("adapt", True), ("controller", True), ("adapt", False),
@@ -498,3 +506,88 @@ def test_cli_commands_monitor_and_authentication_during_a_flight(tmp_path: Any, 
     assert swaps[0]["t_s"] <= nxt + 0.1 and "task boundary" in swaps[0]["detail"], (swaps, nxt)
     print(f"acks at t = {[round(a['t_s'], 2) for a in from_cli]} s; swap at {swaps[0]['t_s']:.2f} s")
     assert not bus_file.exists()  # removed at the end of the flight
+
+
+def test_commands_only_from_who_may_give_them(tmp_path: Any, short_design: flight.Design) -> None:
+    """Security on by default (no option given): while ``hover-short`` flies, a peer
+    holding the *monitor*'s credentials publishes ``stop`` on the supervisor's key and on
+    the command key, high-level heartbeats saying "mission done", and a controller swap;
+    a *commander* publishes ``stop`` on the supervisor's key and on the command key. All
+    are refused (Zenoh's access control, or the component for a ``stop`` on the command
+    key) and counted; the flight completes every task; the commander's ``amtc cmd`` is
+    acknowledged."""
+    import threading
+    import time
+
+    from amtc.distributed.bus import Security
+    from amtc.distributed.client import Target, open_bus, read_bus_file, resolve_target, send_command
+
+    bus_file = tmp_path / "bus-rmax.json"
+    box: dict[str, Any] = {}
+
+    def fly() -> None:
+        try:
+            box["res"] = fly_distributed("hover-short", design_result=short_design, out_dir=tmp_path / "flight",
+                                         speed_up=SPEED_UP, bus_file=bus_file)
+        except BaseException as exc:  # noqa: BLE001 — re-raised in the test thread
+            box["err"] = exc
+
+    th = threading.Thread(target=fly, daemon=True)
+    th.start()
+    t_end = time.monotonic() + 90.0
+    while not bus_file.is_file() and th.is_alive() and time.monotonic() < t_end:
+        time.sleep(0.1)
+    assert bus_file.is_file(), box
+    info = read_bus_file(bus_file)
+    eps = list(info["endpoints"].values())
+    spoofed = 5
+    try:
+        time.sleep(2.0)
+        mon = open_bus(Target("rmax", eps, Security.from_json(info["security_by_role"]["monitor"])))
+        com = open_bus(Target("rmax", eps, Security.from_json(info["security_by_role"]["commander"])))
+        try:
+            t_wait = time.monotonic() + 10.0
+            while (mon.peers() < len(eps) or com.peers() < len(eps)) and time.monotonic() < t_wait:
+                time.sleep(0.05)
+            time.sleep(0.3)
+            done = wire.build(Kind.HEARTBEAT, done=1.0, t_s=5.0, total=4.0, succeeded=1.0, peers=4.0)
+            for i in range(spoofed):
+                mon.publish(Kind.SUPERVISOR, 1.0, {"cmd": "stop", "target": "all", "id": f"m-stop-{i}"})
+                mon.publish(Kind.COMMAND, 1.0, {"cmd": "stop", "target": "all", "id": f"m-cstop-{i}"})
+                mon.publish(Kind.HEARTBEAT, 5.0, done, component="high_level")
+                mon.publish(Kind.COMMAND, 1.0, {"cmd": "controller", "target": "controller", "name": "hover-lqr",
+                                                "id": f"m-swap-{i}"})
+                com.publish(Kind.SUPERVISOR, 1.0, {"cmd": "stop", "target": "all", "id": f"c-stop-{i}"})
+                com.publish(Kind.COMMAND, 1.0, {"cmd": "stop", "target": "all", "id": f"c-cstop-{i}"})
+                time.sleep(0.05)
+        finally:
+            mon.close()
+            com.close()
+        # The commander's own command is acknowledged (the CLI's path: the bus file's role).
+        ack = send_command(resolve_target(bus_file=bus_file), {"cmd": "controller", "target": "controller",
+                                                               "name": "switched"}, timeout_s=10.0)
+        assert ack["ok"] and ack["from"] == "controller", ack
+    finally:
+        th.join(timeout=120)
+    assert not th.is_alive() and "err" not in box, box
+    res = box["res"]
+    s, d = res.summary, res.summary["distributed"]
+    assert d["security"] == {"auth": True, "tls": True, "acl": True}
+    assert s["completed"] and d["end"] == "mission done", (s["reason"], d["end"])
+    assert s["tasks"]["succeeded"] == s["tasks"]["total"] == 4, s["tasks"]
+    # Nothing the monitor sent was acted on: no swap to hover-lqr, no early stop.
+    assert not any(a.get("name") == "hover-lqr" for a in d["acks"]), d["acks"]
+    assert not _kinds(res.events, "swapped to hover-lqr")
+    # Every refused message counted, per key, at the components that subscribe to it.
+    by = d["refused_by_key"]
+    sup_key, cmd_key = wire.key("rmax", Kind.SUPERVISOR), wire.key("rmax", Kind.COMMAND)
+    hb_key = wire.key("rmax", Kind.HEARTBEAT, "high_level")
+    n_comp = 4
+    assert by.get(sup_key, 0) >= 2 * spoofed * n_comp - 4, by  # monitor's and commander's stops
+    assert by.get(cmd_key, 0) >= 3 * spoofed * n_comp - 6, by  # monitor's 2 kinds + commander's stop
+    assert by.get(hb_key, 0) >= spoofed * (n_comp - 1) - 3, by  # the others hear high_level's heartbeats
+    assert d["refused_total"] == sum(by.values())
+    refusals = _kinds(res.events, "message refused on")
+    assert {sup_key, cmd_key, hb_key} <= {e["detail"].split()[3].rstrip(":") for e in refusals}, refusals
+    assert any("access control" in e["detail"] for e in refusals), refusals
+    print(f"\nrefused: {by}")

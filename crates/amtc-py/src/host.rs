@@ -183,6 +183,15 @@ impl ComponentHost {
         a.reshape([n, amtc_core::flight::LOG_WIDTH])
     }
 
+    /// Vehicle: the log rows from row `start` on (a checkpoint appends only new rows).
+    fn log_rows<'py>(&self, py: Python<'py>, start: usize) -> PyResult<Bound<'py, numpy::PyArray2<f64>>> {
+        let w = amtc_core::flight::LOG_WIDTH;
+        let flat = self.inner.log();
+        let from = (start * w).min(flat.len());
+        let a = PyArray1::from_slice(py, &flat[from..]);
+        a.reshape([(flat.len() - from) / w, w])
+    }
+
     /// Controller: the set point input is stale (hover hold at the present position) or
     /// fresh again.
     fn setpoint_stale(&mut self, stale: bool) -> PyResult<()> {

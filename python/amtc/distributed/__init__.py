@@ -12,6 +12,6 @@ See ``docs/distributed.md``.
 from __future__ import annotations
 
 from amtc.distributed.component import run_component
-from amtc.distributed.run import Command, DistributedError, Kill, command, fly_distributed
+from amtc.distributed.run import Command, DistributedError, Kill, Pause, command, fly_distributed
 
-__all__ = ["Command", "DistributedError", "Kill", "command", "fly_distributed", "run_component"]
+__all__ = ["Command", "DistributedError", "Kill", "Pause", "command", "fly_distributed", "run_component"]

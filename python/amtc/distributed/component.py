@@ -749,11 +749,12 @@ class ComponentProcess:
         self.bus.close()
 
     _last_record = 0.0
+    _log_rows_written = 0
 
     def _record_if_due(self, now: float) -> None:
         # A process killed outright leaves its last checkpoint (events and counts up to
-        # about a second before), not nothing. The vehicle writes its log at the end only.
-        if self.name != "vehicle" and now - self._last_record >= RECORD_WALL_S:
+        # about a second before), not nothing; the vehicle appends its new log rows.
+        if now - self._last_record >= RECORD_WALL_S:
             self._last_record = now
             self._collect_host_events()
             self.write_record(final=False)
@@ -790,9 +791,12 @@ class ComponentProcess:
         if self.name == "vehicle":
             rec["geofence_violated"] = bool(self.host.geofence_violated())
             rec["latency_s"] = self.latency_s
-            rows = np.asarray(self.host.log())
+            new = np.asarray(self.host.log_rows(self._log_rows_written), dtype="<f8")
+            with open(self.out_dir / f"{stem}-log.f64", "ab") as f:
+                f.write(new.tobytes())
+            self._log_rows_written += len(new)
             if final:
-                np.save(self.out_dir / f"{stem}-log.npy", rows)
+                np.save(self.out_dir / f"{stem}-log.npy", np.asarray(self.host.log()))
         rec["final"] = final
         tmp = self.out_dir / f"{stem}.json.tmp"
         tmp.write_text(json.dumps(rec, allow_nan=False, default=_json_default), encoding="utf-8")

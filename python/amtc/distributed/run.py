@@ -51,6 +51,10 @@ STARTUP_TIMEOUT_S = 60.0
 START_LEAD_S = 0.5
 #: Longest wait for the processes to exit after the stop command, wall s.
 STOP_TIMEOUT_S = 10.0
+#: A running component whose heartbeat has been silent this long (wall s) is hung: it is
+#: killed and restarted (the vehicle: the flight ends). A SIGSTOP of 3 s is a pause, not
+#: a hang: the process resynchronises when continued.
+HANG_WALL_S = 10.0
 
 
 class DistributedError(AmtcError):
@@ -63,6 +67,16 @@ class Kill:
 
     component: str
     at_s: float
+
+
+@dataclass(frozen=True)
+class Pause:
+    """Fault injection: SIGSTOP ``component`` at simulated time ``at_s``, SIGCONT after
+    ``wall_s`` seconds of wall time (it then resynchronises: no replay)."""
+
+    component: str
+    at_s: float
+    wall_s: float = 3.0
 
 
 @dataclass(frozen=True)
@@ -167,6 +181,8 @@ class Supervisor:
         self._write_run()
         self.procs: dict[str, _Proc] = {}
         self.restarts: dict[str, int] = {n: 0 for n in self.components}
+        self.paused: dict[str, float] = {}
+        self.spawned: dict[str, float] = {}
         self.events: list[dict[str, Any]] = []
         self.heartbeats: dict[str, tuple[Message, float]] = {}
         self.acks: list[dict[str, Any]] = []
@@ -257,6 +273,7 @@ class Supervisor:
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         popen = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, env=env)
         self.procs[name] = _Proc(name, popen, incarnation, log)
+        self.spawned[name] = time.time()
 
     def start(self) -> None:
         for name in self.components:
@@ -317,6 +334,42 @@ class Supervisor:
             self.spawn(name, inc)
         return lost
 
+    def pause(self, name: str) -> bool:
+        """SIGSTOP a component (fault injection); True if it was running."""
+        import signal
+
+        p = self.procs.get(name)
+        if p is None or p.popen.poll() is not None:
+            return False
+        os.kill(p.popen.pid, signal.SIGSTOP)
+        self.paused[name] = time.time()
+        self.event("fault", f"fault injection: {name} (pid {p.popen.pid}) stopped (SIGSTOP)")
+        return True
+
+    def resume(self, name: str) -> None:
+        """SIGCONT a paused component."""
+        import signal
+
+        p = self.procs.get(name)
+        self.paused.pop(name, None)
+        if p is not None and p.popen.poll() is None:
+            os.kill(p.popen.pid, signal.SIGCONT)
+            self.event("info", f"fault injection: {name} (pid {p.popen.pid}) continued (SIGCONT)")
+
+    def check_hung(self) -> None:
+        """Kill a started component whose heartbeat is silent for :data:`HANG_WALL_S`
+        (not one paused by fault injection); :meth:`watch` then restarts it."""
+        if self.epoch is None or time.time() < self.epoch:
+            return
+        now = time.time()
+        for name, p in self.procs.items():
+            hb = self.heartbeats.get(name)
+            if name in self.paused or hb is None or p.popen.poll() is not None:
+                continue
+            if now - hb[1] > HANG_WALL_S and now - self.spawned.get(name, 0.0) > HANG_WALL_S:
+                p.popen.kill()
+                self.event("fault", f"{name} (pid {p.popen.pid}) silent for {now - hb[1]:.1f} s: hung, killed")
+
     def kill(self, name: str) -> None:
         p = self.procs.get(name)
         if p is not None and p.popen.poll() is None:
@@ -325,6 +378,8 @@ class Supervisor:
 
     def stop(self, reason: str) -> None:
         self.event("info", f"stop: {reason}")
+        for name in list(self.paused):
+            self.resume(name)
         # Repeat the stop until everyone is gone (a process still starting up has not
         # subscribed yet); SIGTERM (a clean stop too) after STOP_TIMEOUT_S / 2.
         deadline = time.time() + STOP_TIMEOUT_S
@@ -411,6 +466,7 @@ def fly_distributed(
     kills: Sequence[Kill] = (),
     commands: Sequence[Command] = (),
     inject_bad_messages: bool = False,
+    pauses: Sequence[Pause] = (),
     stale_periods: float = 3.0,
     min_stale_wall_s: float = 0.1,
     max_restarts: int = 3,
@@ -432,8 +488,9 @@ def fly_distributed(
         Simulated seconds per wall second.
     vehicle_name
         The key space ``amtc/<vehicle_name>/…``.
-    kills, commands
-        Fault injections and bus commands at simulated times.
+    kills, commands, pauses
+        Fault injections (SIGKILL; SIGSTOP then SIGCONT) and bus commands at simulated
+        times.
     inject_bad_messages
         Publish garbage, wrong-version, NaN and wrong-size messages on every key during
         the flight (each receiver must drop and count them).
@@ -533,7 +590,7 @@ def fly_distributed(
     try:
         return _fly(sc, dsg, cfg, ctrl, work=work, out=out, speed_up=speed_up, report=report, security=sec,
                     bus_file=bfile,
-                    vehicle_name=vehicle_name, kills=kills, commands=commands,
+                    vehicle_name=vehicle_name, kills=kills, commands=commands, pauses=pauses,
                     inject_bad_messages=inject_bad_messages, stale_periods=stale_periods,
                     min_stale_wall_s=min_stale_wall_s, max_restarts=max_restarts,
                     python=python or sys.executable, log_format=log_format)
@@ -544,6 +601,7 @@ def fly_distributed(
 
 def _fly(sc: Any, dsg: flight.Design, cfg: dict[str, Any], ctrl: str, *, work: Path, out: Path | None,
          speed_up: float, report: bool, vehicle_name: str, kills: Sequence[Kill], commands: Sequence[Command],
+         pauses: Sequence[Pause],
          inject_bad_messages: bool, stale_periods: float, min_stale_wall_s: float, max_restarts: int,
          python: str, security: Security, bus_file: Path | None, log_format: str = "both") -> flight.FlightResult:
     wall0 = time.perf_counter()
@@ -551,6 +609,8 @@ def _fly(sc: Any, dsg: flight.Design, cfg: dict[str, Any], ctrl: str, *, work: P
                      min_stale_wall_s=min_stale_wall_s, max_restarts=max_restarts, python=python,
                      security=security, bus_file=bus_file)
     pending_kills = sorted(kills, key=lambda k: k.at_s)
+    pending_pauses = sorted(pauses, key=lambda k: k.at_s)
+    resume_at: dict[str, float] = {}
     pending_cmds = sorted(commands, key=lambda c: c.at_s)
     bad = _bad_messages(vehicle_name, sup.components, preview_size=sup.preview_size) if inject_bad_messages else []
     reason = "?"
@@ -565,6 +625,15 @@ def _fly(sc: Any, dsg: flight.Design, cfg: dict[str, Any], ctrl: str, *, work: P
             t = sup.now_sim()
             while pending_kills and pending_kills[0].at_s <= t:
                 sup.kill(pending_kills.pop(0).component)
+            while pending_pauses and pending_pauses[0].at_s <= t:
+                pz = pending_pauses.pop(0)
+                if sup.pause(pz.component):
+                    resume_at[pz.component] = time.time() + pz.wall_s
+            for name, at in list(resume_at.items()):
+                if time.time() >= at:
+                    del resume_at[name]
+                    sup.resume(name)
+            sup.check_hung()
             while pending_cmds and pending_cmds[0].at_s <= t:
                 c = pending_cmds.pop(0)
                 cid = sup.publish_command({"cmd": c.cmd, "target": c.target, **c.args})
@@ -611,7 +680,14 @@ def _fly(sc: Any, dsg: flight.Design, cfg: dict[str, Any], ctrl: str, *, work: P
         raise DistributedError(f"the vehicle process left no record; see {work / 'vehicle-0.stderr'}")
     hl_recs = sorted((r for r in records if r["component"] == "high_level"), key=lambda r: r["incarnation"])
     hl = hl_recs[-1] if hl_recs else None
-    raw = np.load(work / "vehicle-0-log.npy")
+    npy = work / "vehicle-0-log.npy"
+    if npy.is_file():
+        raw = np.load(npy)
+    else:
+        # The vehicle process died: the rows it checkpointed (about every second).
+        from amtc import _core as _c
+
+        raw = np.fromfile(work / "vehicle-0-log.f64", dtype="<f8").reshape(-1, _c.LOG_WIDTH)
     if done_t is not None:
         raw = raw[raw[:, 0] <= done_t + 1e-9]
     log = flight.log_from_rows(raw, list(sup.labels), flight.vehicle_for(sc).limits())

@@ -246,14 +246,17 @@ def run_cli_flight(scenario: str, out: Path) -> dict[str, Any]:
     }
 
 
-def distributed_bench(scenario: str = "hover-short", speed_up: float = 5.0) -> dict[str, Any]:
+def distributed_bench(scenario: str = "hover-short", speed_up: float = 5.0, *, secured: bool = True) -> dict[str, Any]:
     """A distributed flight (one process per component over Zenoh on loopback) of
-    ``scenario`` at ``speed_up``: the vehicle's state → command latency."""
+    ``scenario`` at ``speed_up``: the vehicle's state → command latency. ``secured``: the
+    default security (per-role credentials, mutual TLS, access control and its audit);
+    False: none (the same-run baseline of its cost)."""
     from amtc.distributed import fly_distributed
 
     sc = load_scenario(scenario)
     with tempfile.TemporaryDirectory(prefix="amtc-bench-") as tmp:
-        res = fly_distributed(sc, out_dir=Path(tmp) / "out", speed_up=speed_up, report=False)
+        res = fly_distributed(sc, out_dir=Path(tmp) / "out", speed_up=speed_up, report=False,
+                              **({} if secured else {"auth": False}))
     d = res.summary["distributed"]
     return {"scenario": scenario, "speed_up": speed_up, "completed": res.completed, "end": d["end"],
             "latency_state_to_command_ms": d["latency_state_to_command_ms"]}
@@ -328,8 +331,12 @@ def main(argv: list[str] | None = None) -> int:
         dist = distributed_bench()
         details["distributed"] = dist
         lat = dist["latency_state_to_command_ms"]
+        plain = distributed_bench(secured=False)
+        details["distributed_no_security"] = plain
+        lat0 = plain["latency_state_to_command_ms"]
         result["distributed"] = {"latency_ms": {"p50": lat["p50"], "p99": lat["p99"]}, "speed_up": dist["speed_up"],
-                                 "scenario": dist["scenario"]}
+                                 "scenario": dist["scenario"],
+                                 "latency_ms_no_security": {"p50": lat0["p50"], "p99": lat0["p99"]}}
     result["machine"] = {**m_start, "load_avg_at_end": machine()["load_avg_1_5_15"]}
     result["details"] = details
     json.dump(result, sys.stdout, indent=2)

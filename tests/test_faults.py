@@ -24,7 +24,6 @@ import pytest
 from amtc import flight
 from amtc.distributed import Kill, Pause, fly_distributed
 from amtc.schema import POS
-
 from test_distributed import _adapt_short
 
 PROCESSES = ("high_level", "mid_level", "controller", "adaptation", "vehicle")

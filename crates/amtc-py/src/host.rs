@@ -184,7 +184,11 @@ impl ComponentHost {
     }
 
     /// Vehicle: the log rows from row `start` on (a checkpoint appends only new rows).
-    fn log_rows<'py>(&self, py: Python<'py>, start: usize) -> PyResult<Bound<'py, numpy::PyArray2<f64>>> {
+    fn log_rows<'py>(
+        &self,
+        py: Python<'py>,
+        start: usize,
+    ) -> PyResult<Bound<'py, numpy::PyArray2<f64>>> {
         let w = amtc_core::flight::LOG_WIDTH;
         let flat = self.inner.log();
         let from = (start * w).min(flat.len());

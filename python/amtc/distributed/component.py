@@ -57,6 +57,12 @@ ADAPT_WAIT_PERIODS = 1.5
 #: missed ones (their messages would all be stale on arrival; replaying them would jump
 #: the set point ahead). A shorter lag is caught up step by step.
 RESYNC_DEADLINES = 1.0
+#: Event-driven firing (issue 14): these components fire as soon as the messages of
+#: their step have arrived on these inputs — the mid level on the state x(kP), the
+#: controller on x(kP) and the set point of step k — and at their phase instant at the
+#: latest (with what they have then, as before). The controller thus answers a state in
+#: about two hops instead of waiting half a control period for its phase.
+EVENT_INPUTS: dict[str, tuple[str, ...]] = {"mid_level": ("state",), "controller": ("state", "setpoint")}
 
 
 def flight_graph(sim_config: dict[str, Any]) -> dict[str, Any]:
@@ -157,6 +163,7 @@ class ComponentProcess:
         #: Lag beyond which the loop resynchronises instead of replaying, simulated s.
         self.resync_s = RESYNC_DEADLINES * max(stale_periods * self.control_P, min_wall * self.speed_up)
         self.resyncs = 0
+        self.fired_on_arrival = 0
         self.stale: dict[str, bool] = {port: False for port in self.inputs}
         self.ever: dict[str, bool] = {port: False for port in self.inputs}
         # Adaptation: queued switch commands, steps held (stale) or skipped (late),
@@ -174,6 +181,7 @@ class ComponentProcess:
         # (handed over by the main loop: the host is not thread-safe).
         self._timed: list[tuple[str, float, Any]] = []
         self._timed_lock = threading.Lock()
+        self._arrived = threading.Event()
         # Controller: a swap commanded on the bus, and the task id of the last set point.
         self.pending_controller: str | None = None
         self.last_task_id_rx: float | None = None
@@ -209,6 +217,8 @@ class ComponentProcess:
         b.subscribe(Kind.HEARTBEAT)
         for port, (kind, _src) in self.inputs.items():
             cb = self._on_u if kind is Kind.U else None
+            if port in EVENT_INPUTS.get(self.name, ()):
+                cb = self._on_arrival
             if self.name == "adaptation":
                 cb = self._timed_callback(port, kind)
             b.subscribe(kind, callback=cb, size=self.preview_size if kind is Kind.PREVIEW else None)
@@ -219,6 +229,22 @@ class ComponentProcess:
                 b.subscribe(Kind.ADAPT_STATUS, callback=self._on_adapt_status_log)
         b.subscribe(Kind.COMMAND, callback=self._on_command)
         b.subscribe(Kind.SUPERVISOR, callback=self._on_supervisor)
+
+    def _on_arrival(self, _key: str, _msg: Message) -> None:
+        self._arrived.set()
+
+    def _step_inputs_arrived(self) -> bool:
+        """Event-driven components: every input of :data:`EVENT_INPUTS` has the message
+        of the step about to fire (its time is the step's, or later)."""
+        ports = EVENT_INPUTS.get(self.name)
+        if not ports:
+            return False
+        t = self.t_global()
+        for port in ports:
+            r = self.bus.get(self.inputs[port][0])
+            if r is None or r.msg.t_s < t - 1e-6:
+                return False
+        return True
 
     def _timed_callback(self, port: str, kind: Kind) -> Any:
         def on_msg(_key: str, msg: Message) -> None:
@@ -596,10 +622,17 @@ class ComponentProcess:
             fire_sim = self.k * self.P + phase_s
             wait = fire_sim / self.speed_up + self.epoch - time.time()
             if wait > 0:
-                self._heartbeat_if_due(time.perf_counter())
-                time.sleep(min(wait, HEARTBEAT_WALL_S))
-                continue
-            if -wait * self.speed_up > self.resync_s:
+                self._arrived.clear()
+                if self._step_inputs_arrived():
+                    self.fired_on_arrival += 1
+                else:
+                    self._heartbeat_if_due(time.perf_counter())
+                    if self.name in EVENT_INPUTS:
+                        self._arrived.wait(min(wait, HEARTBEAT_WALL_S))
+                    else:
+                        time.sleep(min(wait, HEARTBEAT_WALL_S))
+                    continue
+            elif -wait * self.speed_up > self.resync_s:
                 self._resync(-wait * self.speed_up, phase_s)
                 continue
             t = self.t_global()
@@ -775,6 +808,7 @@ class ComponentProcess:
             "fault": self.host.fault(),
             "done_t_s": self.done_t,
             "resyncs": self.resyncs,
+            "fired_on_arrival": self.fired_on_arrival,
         }
         if self.name == "high_level":
             c = self.host.counts()

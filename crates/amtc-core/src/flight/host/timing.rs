@@ -348,7 +348,9 @@ mod tests {
         assert_eq!(h.pair_inputs(0.5, false).label(), "stale");
         h.offer_timed_input(&p0, 0.06, &value(&p0, sz0)).unwrap();
         assert_eq!(h.pair_inputs(0.06, false), Pairing::Ready);
-        assert!(h.offer_timed_input(&p0, f64::NAN, &value(&p0, sz0)).is_err());
+        assert!(h
+            .offer_timed_input(&p0, f64::NAN, &value(&p0, sz0))
+            .is_err());
     }
 
     #[test]
@@ -379,11 +381,17 @@ mod tests {
         assert!((h.global_time_s() - (10.0 + 3.0 * p)).abs() < 1e-12);
         assert!(h.time_s().abs() < 1e-12, "the local clock stays");
         h.step();
-        assert_eq!(h.adaptation_state().map(|s| (s.1, s.2)), Some((false, false)));
+        assert_eq!(
+            h.adaptation_state().map(|s| (s.1, s.2)),
+            Some((false, false))
+        );
         while h.global_time_s() < 10.5 - 1e-9 {
             h.step();
         }
         h.step();
-        assert_eq!(h.adaptation_state().map(|s| (s.1, s.2)), Some((true, false)));
+        assert_eq!(
+            h.adaptation_state().map(|s| (s.1, s.2)),
+            Some((true, false))
+        );
     }
 }

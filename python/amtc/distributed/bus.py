@@ -270,6 +270,12 @@ class AclAudit:
         import zenoh
 
         r, w = os.pipe()
+        try:  # a deep pipe: Zenoh's receiving threads must never wait on this reader
+            import fcntl
+
+            fcntl.fcntl(w, getattr(fcntl, "F_SETPIPE_SZ", 1031), 1 << 20)
+        except OSError:
+            pass
         self._out = os.dup(1)
         os.dup2(w, 1)
         os.close(w)
@@ -287,6 +293,10 @@ class AclAudit:
             if not chunk:
                 return
             buf += chunk
+            if b"unauthorized" not in buf and b"WARN" not in buf and b"ERROR" not in buf:
+                # Nothing of interest (the allowed decisions): keep only the last partial line.
+                buf = buf[buf.rfind(b"\n") + 1:]
+                continue
             *lines, buf = buf.split(b"\n")
             for line in lines:
                 if b"unauthorized" in line:

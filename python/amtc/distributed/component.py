@@ -62,7 +62,8 @@ RESYNC_DEADLINES = 1.0
 #: controller on x(kP) and the set point of step k — and at their phase instant at the
 #: latest (with what they have then, as before). The controller thus answers a state in
 #: about two hops instead of waiting half a control period for its phase.
-EVENT_INPUTS: dict[str, tuple[str, ...]] = {"mid_level": ("state",), "controller": ("state", "setpoint")}
+EVENT_INPUTS: dict[str, tuple[str, ...]] = {"mid_level": ("state",),
+                                            "controller": ("state", "setpoint", "acm_update")}
 
 
 def flight_graph(sim_config: dict[str, Any]) -> dict[str, Any]:
@@ -213,8 +214,6 @@ class ComponentProcess:
         b = self.bus
         b.on_drop(self._on_drop)
         b.on_refuse(self._on_refuse)
-        # The others' heartbeats (liveness; and a spoofed one is refused and counted here).
-        b.subscribe(Kind.HEARTBEAT)
         for port, (kind, _src) in self.inputs.items():
             cb = self._on_u if kind is Kind.U else None
             if port in EVENT_INPUTS.get(self.name, ()):
@@ -241,8 +240,12 @@ class ComponentProcess:
             return False
         t = self.t_global()
         for port in ports:
+            if port not in self.inputs:
+                continue
+            # The ACM update is the previous adaptation step's (the feedback edge).
+            need = t - (self._source_period("adaptation") if port == "acm_update" else 0.0)
             r = self.bus.get(self.inputs[port][0])
-            if r is None or r.msg.t_s < t - 1e-6:
+            if r is None or r.msg.t_s < need - 1e-6:
                 return False
         return True
 

@@ -121,7 +121,8 @@ def _bad_messages(vehicle: str, components: Sequence[str] = BASE_COMPONENTS, *,
             out.append((key_expr, good + b"{}"[:1] + b"\xff"))
         else:
             out.append((key_expr, good + np.full(n, np.nan, dtype="<f8").tobytes()))
-        out.append((key_expr, good[:-2] + b"\x01\x00" + b"\x00" * 8))
+        # A header that announces one value, and one value: the wrong size for the kind.
+        out.append((key_expr, wire.HEADER.pack(wire.MAGIC, wire.WIRE_VERSION, int(kind), 1, 0.0, 1) + b"\x00" * 8))
     return out
 
 

@@ -312,7 +312,8 @@ def test_killed_mid_level_is_restarted_and_the_mission_completes(tmp_path: Any,
     assert s["completed"], s
     assert s["distributed"]["restarts"]["mid_level"] == 1
     killed = _kinds(ev, "mid_level (pid")
-    hold = _kinds(ev, "hover hold at")
+    # (A stall of 0.1 s wall on a loaded machine may make an earlier, momentary hold.)
+    hold = [e for e in _kinds(ev, "hover hold at") if killed and e["t_s"] >= killed[0]["t_s"]]
     resumed = _kinds(ev, "resumed task 1")
     assert killed and hold and resumed, [e["detail"] for e in ev]
     assert killed[0]["t_s"] < hold[0]["t_s"] < resumed[0]["t_s"]

@@ -273,8 +273,8 @@ def fly(
     design: Path | None = typer.Option(None, "--design", help="Design file from `amtc design` (default: design and cache)."),
     distributed: bool = typer.Option(False, "--distributed", help="One process per component over Zenoh (loopback), paced by the wall clock."),
     speed_up: float | None = typer.Option(None, "--speed-up", help="With --distributed: simulated seconds per wall second (default 1)."),
-    auth: str | None = typer.Option(None, "--auth", help="With --distributed: Zenoh user/password on every link ('1' = a fresh random password, or a password file)."),
-    tls: str | None = typer.Option(None, "--tls", help="With --distributed: mutual TLS on every link ('1' = locally generated certificates, or a certificate directory)."),
+    auth: str | None = typer.Option(None, "--auth", help="With --distributed: Zenoh user/password on every link (default on: per-role passwords, mutual TLS and access control; '0' = off, or a password file)."),
+    tls: str | None = typer.Option(None, "--tls", help="With --distributed: mutual TLS on every link (default: on with --auth; '0' = off, or a certificate directory)."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
     adapt: bool | None = typer.Option(None, "--adapt/--no-adapt", help="Control adaptation on/off at the start (amtc; default: the scenario's)."),
     plant_adapt: bool | None = typer.Option(None, "--plant-adapt/--no-plant-adapt", help="Plant adaptation on/off at the start (amtc; default: the scenario's)."),
@@ -313,8 +313,8 @@ def fly(
             res = fly_distributed(
                 sc, controller=controller, seed=seed, out_dir=out, speed_up=speed_up, report=True,
                 design_result=get_design(sc, design_path=design),
-                auth=None if auth is None else (True if auth == "1" else auth),
-                tls=None if tls is None else (True if tls == "1" else tls), log_format=log_format,
+                auth=None if auth is None else {"1": True, "0": False}.get(auth, auth),
+                tls=None if tls is None else {"1": True, "0": False}.get(tls, tls), log_format=log_format,
             )
         else:
             try:

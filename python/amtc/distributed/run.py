@@ -30,7 +30,15 @@ import numpy as np
 
 from amtc import flight
 from amtc.distributed import wire
-from amtc.distributed.bus import Bus, Security, endpoint, free_tcp_ports, make_test_certificates, write_auth_file
+from amtc.distributed.bus import (
+    Bus,
+    Security,
+    access_control,
+    endpoint,
+    free_tcp_ports,
+    make_test_certificates,
+    write_auth_file,
+)
 from amtc.distributed.client import remove_bus_file, write_bus_file
 from amtc.distributed.component import BASE_COMPONENTS
 from amtc.distributed.wire import Kind, Message
@@ -43,6 +51,10 @@ STARTUP_TIMEOUT_S = 60.0
 START_LEAD_S = 0.5
 #: Longest wait for the processes to exit after the stop command, wall s.
 STOP_TIMEOUT_S = 10.0
+#: A running component whose heartbeat has been silent this long (wall s) is hung: it is
+#: killed and restarted (the vehicle: the flight ends). A SIGSTOP of 3 s is a pause, not
+#: a hang: the process resynchronises when continued.
+HANG_WALL_S = 10.0
 
 
 class DistributedError(AmtcError):
@@ -55,6 +67,16 @@ class Kill:
 
     component: str
     at_s: float
+
+
+@dataclass(frozen=True)
+class Pause:
+    """Fault injection: SIGSTOP ``component`` at simulated time ``at_s``, SIGCONT after
+    ``wall_s`` seconds of wall time (it then resynchronises: no replay)."""
+
+    component: str
+    at_s: float
+    wall_s: float = 3.0
 
 
 @dataclass(frozen=True)
@@ -99,7 +121,8 @@ def _bad_messages(vehicle: str, components: Sequence[str] = BASE_COMPONENTS, *,
             out.append((key_expr, good + b"{}"[:1] + b"\xff"))
         else:
             out.append((key_expr, good + np.full(n, np.nan, dtype="<f8").tobytes()))
-        out.append((key_expr, good[:-2] + b"\x01\x00" + b"\x00" * 8))
+        # A header that announces one value, and one value: the wrong size for the kind.
+        out.append((key_expr, wire.HEADER.pack(wire.MAGIC, wire.WIRE_VERSION, int(kind), 1, 0.0, 1) + b"\x00" * 8))
     return out
 
 
@@ -159,16 +182,37 @@ class Supervisor:
         self._write_run()
         self.procs: dict[str, _Proc] = {}
         self.restarts: dict[str, int] = {n: 0 for n in self.components}
+        self.paused: dict[str, float] = {}
+        self.spawned: dict[str, float] = {}
         self.events: list[dict[str, Any]] = []
         self.heartbeats: dict[str, tuple[Message, float]] = {}
         self.acks: list[dict[str, Any]] = []
         self.epoch: float | None = None
         self.bus = Bus(vehicle, listen=[self.endpoints["supervisor"]],
-                       connect=[v for k, v in self.endpoints.items() if k != "supervisor"], security=self.security)
+                       connect=[v for k, v in self.endpoints.items() if k != "supervisor"],
+                       security=self.security.for_role("supervisor"))
         self.bus.subscribe(Kind.HEARTBEAT, callback=self._on_heartbeat)
         self.bus.subscribe(Kind.ACK, callback=self._on_ack)
         self._cmd_seq = 0
         self.injected = 0
+        #: Fault injection: sessions presenting each publisher's role (with access control
+        #: on, a corrupt message must come from the key's own publisher to reach the
+        #: receiver's checks at all).
+        self._injectors: dict[str, Bus] = {}
+
+    def inject(self, key_expr: str, kind: Kind, payload: bytes) -> None:
+        """Publish raw bytes on a key as its publisher would (fault injection)."""
+        roles = wire.PUBLISHERS[kind]
+        role = key_expr.rsplit("/", 1)[-1] if kind is Kind.HEARTBEAT else roles[0]
+        if self.security.acl is None or role == "supervisor":
+            self.bus.put_raw(key_expr, payload)
+            return
+        bus = self._injectors.get(role)
+        if bus is None:
+            bus = Bus(self.vehicle, listen=[], connect=list(self.live_endpoints.values()),
+                      security=self.security.for_role(role, listener=False))
+            self._injectors[role] = bus
+        bus.put_raw(key_expr, payload)
 
     def _write_run(self) -> None:
         with self._run_lock:
@@ -178,7 +222,11 @@ class Supervisor:
 
     def write_bus_files(self) -> None:
         """The discovery file of the running flight (``amtc cmd``, ``amtc monitor``)."""
-        body = {"vehicle": self.vehicle, "endpoints": self.live_endpoints, "security": self.security.to_json(),
+        # A client presents the commander's credentials (``amtc cmd``) or the monitor's
+        # (``amtc monitor``), never the dictionary of every password.
+        roles = {r: self.security.for_role(r, listener=False).to_json() for r in ("commander", "monitor")}
+        body = {"vehicle": self.vehicle, "endpoints": self.live_endpoints,
+                "security": roles["commander"], "security_by_role": roles,
                 "speed_up": self.speed_up, "epoch": self.epoch, "run_file": str(self.run_file),
                 "mode_labels": self.labels, "components": list(self.components), "supervisor_pid": os.getpid()}
         for f in self.bus_files:
@@ -226,6 +274,7 @@ class Supervisor:
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         popen = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, env=env)
         self.procs[name] = _Proc(name, popen, incarnation, log)
+        self.spawned[name] = time.time()
 
     def start(self) -> None:
         for name in self.components:
@@ -249,15 +298,17 @@ class Supervisor:
         self.run_body["epoch"] = self.epoch
         self._write_run()
         for _ in range(3):
-            self.publish_command({"cmd": "start", "target": "all", "epoch": self.epoch})
+            self.publish_command({"cmd": "start", "target": "all", "epoch": self.epoch}, kind=Kind.SUPERVISOR)
             time.sleep(0.02)
         self.write_bus_files()
         self.event("info", f"all components connected; started at speed_up {self.speed_up:g}")
 
-    def publish_command(self, body: dict[str, Any]) -> int:
+    def publish_command(self, body: dict[str, Any], *, kind: Kind = Kind.COMMAND) -> int:
+        """Publish a command: ``start``/``stop`` on the supervisor's key (only the
+        supervisor may publish there), the flight's scheduled commands on ``command``."""
         self._cmd_seq += 1
         body = dict(body, id=self._cmd_seq)
-        self.bus.publish(Kind.COMMAND, self.now_sim(), body)
+        self.bus.publish(kind, self.now_sim(), body)
         return self._cmd_seq
 
     def watch(self) -> list[str]:
@@ -284,6 +335,42 @@ class Supervisor:
             self.spawn(name, inc)
         return lost
 
+    def pause(self, name: str) -> bool:
+        """SIGSTOP a component (fault injection); True if it was running."""
+        import signal
+
+        p = self.procs.get(name)
+        if p is None or p.popen.poll() is not None:
+            return False
+        os.kill(p.popen.pid, signal.SIGSTOP)
+        self.paused[name] = time.time()
+        self.event("fault", f"fault injection: {name} (pid {p.popen.pid}) stopped (SIGSTOP)")
+        return True
+
+    def resume(self, name: str) -> None:
+        """SIGCONT a paused component."""
+        import signal
+
+        p = self.procs.get(name)
+        self.paused.pop(name, None)
+        if p is not None and p.popen.poll() is None:
+            os.kill(p.popen.pid, signal.SIGCONT)
+            self.event("info", f"fault injection: {name} (pid {p.popen.pid}) continued (SIGCONT)")
+
+    def check_hung(self) -> None:
+        """Kill a started component whose heartbeat is silent for :data:`HANG_WALL_S`
+        (not one paused by fault injection); :meth:`watch` then restarts it."""
+        if self.epoch is None or time.time() < self.epoch:
+            return
+        now = time.time()
+        for name, p in self.procs.items():
+            hb = self.heartbeats.get(name)
+            if name in self.paused or hb is None or p.popen.poll() is not None:
+                continue
+            if now - hb[1] > HANG_WALL_S and now - self.spawned.get(name, 0.0) > HANG_WALL_S:
+                p.popen.kill()
+                self.event("fault", f"{name} (pid {p.popen.pid}) silent for {now - hb[1]:.1f} s: hung, killed")
+
     def kill(self, name: str) -> None:
         p = self.procs.get(name)
         if p is not None and p.popen.poll() is None:
@@ -292,11 +379,13 @@ class Supervisor:
 
     def stop(self, reason: str) -> None:
         self.event("info", f"stop: {reason}")
+        for name in list(self.paused):
+            self.resume(name)
         # Repeat the stop until everyone is gone (a process still starting up has not
         # subscribed yet); SIGTERM (a clean stop too) after STOP_TIMEOUT_S / 2.
         deadline = time.time() + STOP_TIMEOUT_S
         while time.time() < deadline and any(p.popen.poll() is None for p in self.procs.values()):
-            self.publish_command({"cmd": "stop", "target": "all", "reason": reason})
+            self.publish_command({"cmd": "stop", "target": "all", "reason": reason}, kind=Kind.SUPERVISOR)
             if time.time() > deadline - STOP_TIMEOUT_S / 2:
                 for p in self.procs.values():
                     if p.popen.poll() is None:
@@ -316,6 +405,8 @@ class Supervisor:
             p.log.close()
         for f in self.bus_files[1:]:
             remove_bus_file(f)
+        for b in self._injectors.values():
+            b.close()
         self.bus.close()
 
 
@@ -352,6 +443,14 @@ def _adaptation_summary(records: list[dict[str, Any]], log: FlightLog, events: l
     return out
 
 
+def _sum_by_key(records: list[dict[str, Any]], field_name: str) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for r in records:
+        for k, n in (r.get(field_name) or {}).items():
+            out[k] = out.get(k, 0) + int(n)
+    return dict(sorted(out.items()))
+
+
 def _percentile_ms(v: Sequence[float], q: float) -> float | None:
     return float(np.percentile(np.asarray(v) * 1e3, q)) if len(v) else None
 
@@ -368,6 +467,7 @@ def fly_distributed(
     kills: Sequence[Kill] = (),
     commands: Sequence[Command] = (),
     inject_bad_messages: bool = False,
+    pauses: Sequence[Pause] = (),
     stale_periods: float = 3.0,
     min_stale_wall_s: float = 0.1,
     max_restarts: int = 3,
@@ -389,8 +489,9 @@ def fly_distributed(
         Simulated seconds per wall second.
     vehicle_name
         The key space ``amtc/<vehicle_name>/…``.
-    kills, commands
-        Fault injections and bus commands at simulated times.
+    kills, commands, pauses
+        Fault injections (SIGKILL; SIGSTOP then SIGCONT) and bus commands at simulated
+        times.
     inject_bad_messages
         Publish garbage, wrong-version, NaN and wrong-size messages on every key during
         the flight (each receiver must drop and count them).
@@ -441,12 +542,24 @@ def fly_distributed(
         if f.is_file():
             f.unlink()
     if auth is None and os.environ.get("AMTC_BUS_AUTH"):
-        auth = True if os.environ["AMTC_BUS_AUTH"] == "1" else os.environ["AMTC_BUS_AUTH"]
+        env = os.environ["AMTC_BUS_AUTH"]
+        auth = True if env == "1" else (False if env == "0" else env)
     if tls is None and os.environ.get("AMTC_BUS_TLS"):
-        tls = True if os.environ["AMTC_BUS_TLS"] == "1" else os.environ["AMTC_BUS_TLS"]
+        env = os.environ["AMTC_BUS_TLS"]
+        tls = True if env == "1" else (False if env == "0" else env)
+    # On by default: per-flight credentials and certificates, one per role, and access
+    # control (docs/distributed.md, Security).
+    auth = True if auth is None else auth
+    tls = (auth is True) if tls is None else tls
+    from amtc import _core as _c
+
+    probe = _c.ComponentHost(json.dumps(cfg, allow_nan=False), "controller")
+    comps = tuple(probe.components())
+    roles = (*comps, *wire.BUS_ROLES)
     sec = Security()
+    acl: dict[str, Any] | None = None
     if auth is True:
-        sec = write_auth_file(work / "auth.txt")
+        sec = write_auth_file(work / "auth.txt", roles=roles)
     elif auth:
         from amtc.inputs import read_text
 
@@ -457,23 +570,28 @@ def fly_distributed(
         sec = Security(auth_file=str(Path(auth).resolve()), user=first)
     if tls is True:
         try:
-            tls_dir = make_test_certificates(work / "tls")
+            tls_dir = make_test_certificates(work / "tls", roles=roles)
         except (OSError, subprocess.CalledProcessError) as exc:
             raise DistributedError(f"cannot make TLS certificates with openssl: {exc}") from exc
         sec = Security(auth_file=sec.auth_file, user=sec.user, tls_dir=str(tls_dir))
+        acl = access_control(vehicle_name, comps)
     elif tls:
         d = Path(tls)
         missing = [f for f in ("ca.pem", "node.pem", "node.key") if not (d / f).is_file()]
         if missing:
             raise ConfigError(f"tls = {tls}: missing {', '.join(missing)}")
         sec = Security(auth_file=sec.auth_file, user=sec.user, tls_dir=str(d.resolve()))
+        if all((d / f"{r}.pem").is_file() and (d / f"{r}.key").is_file() for r in roles):
+            acl = access_control(vehicle_name, comps)
+    if acl is not None:
+        sec = Security(auth_file=sec.auth_file, user=sec.user, tls_dir=sec.tls_dir, acl=acl)
     from amtc.distributed.client import default_bus_file
 
     bfile = default_bus_file(vehicle_name) if bus_file is True else (Path(bus_file) if bus_file else None)
     try:
         return _fly(sc, dsg, cfg, ctrl, work=work, out=out, speed_up=speed_up, report=report, security=sec,
                     bus_file=bfile,
-                    vehicle_name=vehicle_name, kills=kills, commands=commands,
+                    vehicle_name=vehicle_name, kills=kills, commands=commands, pauses=pauses,
                     inject_bad_messages=inject_bad_messages, stale_periods=stale_periods,
                     min_stale_wall_s=min_stale_wall_s, max_restarts=max_restarts,
                     python=python or sys.executable, log_format=log_format)
@@ -484,6 +602,7 @@ def fly_distributed(
 
 def _fly(sc: Any, dsg: flight.Design, cfg: dict[str, Any], ctrl: str, *, work: Path, out: Path | None,
          speed_up: float, report: bool, vehicle_name: str, kills: Sequence[Kill], commands: Sequence[Command],
+         pauses: Sequence[Pause],
          inject_bad_messages: bool, stale_periods: float, min_stale_wall_s: float, max_restarts: int,
          python: str, security: Security, bus_file: Path | None, log_format: str = "both") -> flight.FlightResult:
     wall0 = time.perf_counter()
@@ -491,6 +610,8 @@ def _fly(sc: Any, dsg: flight.Design, cfg: dict[str, Any], ctrl: str, *, work: P
                      min_stale_wall_s=min_stale_wall_s, max_restarts=max_restarts, python=python,
                      security=security, bus_file=bus_file)
     pending_kills = sorted(kills, key=lambda k: k.at_s)
+    pending_pauses = sorted(pauses, key=lambda k: k.at_s)
+    resume_at: dict[str, float] = {}
     pending_cmds = sorted(commands, key=lambda c: c.at_s)
     bad = _bad_messages(vehicle_name, sup.components, preview_size=sup.preview_size) if inject_bad_messages else []
     reason = "?"
@@ -505,6 +626,15 @@ def _fly(sc: Any, dsg: flight.Design, cfg: dict[str, Any], ctrl: str, *, work: P
             t = sup.now_sim()
             while pending_kills and pending_kills[0].at_s <= t:
                 sup.kill(pending_kills.pop(0).component)
+            while pending_pauses and pending_pauses[0].at_s <= t:
+                pz = pending_pauses.pop(0)
+                if sup.pause(pz.component):
+                    resume_at[pz.component] = time.time() + pz.wall_s
+            for name, at in list(resume_at.items()):
+                if time.time() >= at:
+                    del resume_at[name]
+                    sup.resume(name)
+            sup.check_hung()
             while pending_cmds and pending_cmds[0].at_s <= t:
                 c = pending_cmds.pop(0)
                 cid = sup.publish_command({"cmd": c.cmd, "target": c.target, **c.args})
@@ -512,7 +642,7 @@ def _fly(sc: Any, dsg: flight.Design, cfg: dict[str, Any], ctrl: str, *, work: P
             if bad and t > 0.0:
                 for _ in range(2):
                     k, payload = bad[next_bad % len(bad)]
-                    sup.bus.put_raw(k, payload)
+                    sup.inject(k, wire.kind_of_key(vehicle_name, k) or Kind.COMMAND, payload)
                     next_bad += 1
                     sup.injected += 1
             lost = sup.watch()
@@ -551,7 +681,14 @@ def _fly(sc: Any, dsg: flight.Design, cfg: dict[str, Any], ctrl: str, *, work: P
         raise DistributedError(f"the vehicle process left no record; see {work / 'vehicle-0.stderr'}")
     hl_recs = sorted((r for r in records if r["component"] == "high_level"), key=lambda r: r["incarnation"])
     hl = hl_recs[-1] if hl_recs else None
-    raw = np.load(work / "vehicle-0-log.npy")
+    npy = work / "vehicle-0-log.npy"
+    if npy.is_file():
+        raw = np.load(npy)
+    else:
+        # The vehicle process died: the rows it checkpointed (about every second).
+        from amtc import _core as _c
+
+        raw = np.fromfile(work / "vehicle-0-log.f64", dtype="<f8").reshape(-1, _c.LOG_WIDTH)
     if done_t is not None:
         raw = raw[raw[:, 0] <= done_t + 1e-9]
     log = flight.log_from_rows(raw, list(sup.labels), flight.vehicle_for(sc).limits())
@@ -589,7 +726,9 @@ def _fly(sc: Any, dsg: flight.Design, cfg: dict[str, Any], ctrl: str, *, work: P
         "dropped_total": int(sum(dropped.values())),
         "dropped_by_key": dict(sorted(dropped.items())),
         "acks": sup.acks,
-        "security": {"auth": security.auth, "tls": security.tls},
+        "security": {"auth": security.auth, "tls": security.tls, "acl": security.acl is not None},
+        "refused_total": int(sum(int(r.get("refused_total", 0)) for r in records)),
+        "refused_by_key": _sum_by_key(records, "refused_by_key"),
         "latency_state_to_command_ms": {"p50": _percentile_ms(lat, 50), "p99": _percentile_ms(lat, 99),
                                         "max": _percentile_ms(lat, 100), "samples": len(lat)},
     }

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from amtc import _core, design
-from amtc.design import lqi
+from amtc.design import feedforward, lqi
 from amtc.errors import ConfigError
 from amtc.flight.metrics import (
     FlightLog,
@@ -430,6 +430,10 @@ def sim_config(
         "payload_events": payloads,
         "controller_events": swaps,
         "duration_limit_s": duration_limit_s(scenario),
+        "input_feedforward": (
+            feedforward.feedforward_config(dsg.modes, vehicle=heli, dt_s=dsg.dt_s, lead_s=scenario.tracking.feedforward_lead_s)
+            if scenario.tracking.input_feedforward else None
+        ),
     }
 
 

@@ -418,6 +418,13 @@ class Tracking(_Model):
     blend_edge_band: Annotated[float, Strict(), Field(ge=0.0, lt=0.5)] = 0.15
     #: Integral action (LQI) in every local controller, SPEC §6 (false: ``u = K e + u_trim``).
     integral_action: Annotated[bool, Strict()] = True
+    #: Input feed-forward (SPEC §5): the actuator offsets that make the design model follow
+    #: the set point's attitude rates and heave (docs/tracking.md), added to every
+    #: controller's command (false: off, the flights before it).
+    input_feedforward: Annotated[bool, Strict()] = True
+    #: How far ahead the input feed-forward extrapolates the set point, s: the truth
+    #: model's command-to-rotor lag (delay, servos, flapping) the design model lacks.
+    feedforward_lead_s: Annotated[float, Strict(), Field(ge=0.0, le=0.5)] = 0.06
 
 
 class Payload(_Model):

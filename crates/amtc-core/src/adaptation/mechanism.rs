@@ -163,6 +163,9 @@ pub struct AdaptationMechanism {
     pub(crate) residual_max: f64,
     pub(crate) residual_sq: f64,
     pub(crate) residual_steps: u64,
+    /// The controller box's input feed-forward, replayed from the same set points, so
+    /// that the blend the adaptation measures against is the one flown (SPEC §5, §7).
+    pub(crate) feedforward: Option<crate::control::InputFeedForward>,
 }
 
 pub(crate) static AD_OUT: [PortSpec; 2] = [
@@ -308,7 +311,18 @@ impl AdaptationMechanism {
             residual_max: 0.0,
             residual_sq: 0.0,
             residual_steps: 0,
+            feedforward: None,
         })
+    }
+
+    /// With the controller box's input feed-forward (fed at this box's period `dt_s`).
+    pub fn with_feedforward(
+        mut self,
+        ff: Option<crate::control::InputFeedForward>,
+        dt_s: f64,
+    ) -> Self {
+        self.feedforward = ff.map(|f| f.with_period(dt_s));
+        self
     }
 
     /// The residual's largest |r_c|/range_c over the flight and its RMS over the steps it
@@ -482,6 +496,10 @@ impl Component for AdaptationMechanism {
         for (slot, chunk) in self.preview.iter_mut().zip(inputs.get(2).chunks_exact(NX)) {
             slot.copy_from_slice(chunk);
         }
+        let u_ff = match self.feedforward.as_mut() {
+            Some(ff) => ff.compute(&self.preview[0]),
+            None => Input::zeros(),
+        };
         let mode = inputs.get(3);
         let code = mode.first().copied().unwrap_or(-1.0);
         let slot = if code.is_finite() && code >= self.n_modes as f64 {
@@ -535,6 +553,8 @@ impl Component for AdaptationMechanism {
                     let _ = self.locals[s.j].compute_with_integral(&e, int.xi(), &mut u_j);
                 }
             }
+            u_i += u_ff;
+            u_j += u_ff;
             let was_frozen = s.ca.frozen().is_some();
             let status =
                 s.ca.step(&x, &u_prev, &self.preview, &u_i, &u_j, &mut s.acm, &s.apm);

@@ -998,3 +998,245 @@ impl SwitchedController {
 #[cfg(test)]
 #[path = "local_tests.rs"]
 mod tests;
+
+// ---------------------------------------------------------------------------------------
+// Input feed-forward (SPEC §5, issue 11 on the truth model)
+// ---------------------------------------------------------------------------------------
+
+/// Rows of `ẋ` the input feed-forward inverts: heave, the three Euler accelerations and
+/// the rotor-speed derivative (five rows for the five actuators; the forward and lateral
+/// accelerations follow from the attitude set point).
+pub const FF_ROWS: [usize; NU] = [ix::VZ, ix::PHI_DOT, ix::THETA_DOT, ix::PSI_DOT, ix::RPM];
+/// `B_r⁻¹` (5×5) of one design point.
+pub type MatFfP = SMatrix<f64, NU, NU>;
+
+/// One design point of the input feed-forward: the mode's trim and `P = B_r⁻¹`,
+/// `PA = B_r⁻¹ A_r` (rows [`FF_ROWS`] of the design model's continuous `(A, B)`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FeedForwardPoint {
+    /// Trim speed, ft/s (ascending over the points).
+    pub speed_ft_s: f64,
+    /// Trim state (heading 0).
+    pub x_trim: [f64; NX],
+    /// `B_r⁻¹`, 5 rows of 5.
+    pub p: Vec<Vec<f64>>,
+    /// `B_r⁻¹ A_r`, 5 rows of 13.
+    pub pa: Vec<Vec<f64>>,
+}
+
+/// The input feed-forward's configuration (Python: `amtc.design.feedforward`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FeedForwardConfig {
+    /// Design points, ascending in speed (at least one).
+    pub points: Vec<FeedForwardPoint>,
+    /// Control period, s.
+    pub dt_s: f64,
+    /// Lead: the feed-forward is computed for the set point extrapolated this far ahead,
+    /// s (the actuator delay, servo and rotor lag the design model does not carry).
+    pub lead_s: f64,
+    /// Bound on |δu_ff| per actuator (same units as the actuators).
+    pub limit: [f64; NU],
+}
+
+#[derive(Debug, Clone, PartialEq)]
+struct FfPoint {
+    speed: f64,
+    x_trim: State,
+    p: MatFfP,
+    pa: MatK,
+}
+
+/// Mutable state of an [`InputFeedForward`]: the previous set point and its acceleration.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FeedForwardState {
+    /// Previous set point (NED), if any.
+    pub prev: Option<State>,
+    /// Previous set-point acceleration (NED), ft/s².
+    pub prev_acc: [f64; 3],
+    /// Last output.
+    pub last: Input,
+}
+
+/// The input feed-forward of SPEC §5 that the attitude set point alone does not give: the
+/// actuator offsets `δu_ff = B_r⁻¹ (ẋ_d,r − A_r δx_d)` that make the design model's heave,
+/// Euler accelerations and rotor-speed derivative follow the set point — above all the
+/// cyclic that holds the set point's attitude RATE against the rotor's rate damping, which
+/// a law `K e` only gives through an error. `δx_d` is the set point, extrapolated by
+/// `lead_s` from its last two samples and expressed in its own heading frame, minus the
+/// trim interpolated in its speed; `ẋ_d,r` is its heave acceleration (the Euler and rotor
+/// accelerations are taken as zero: they step where the jerk does). Added to every
+/// controller's command in the controller box, so all of them get the same. Allocation-free.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InputFeedForward {
+    points: Vec<FfPoint>,
+    dt: f64,
+    lead_steps: f64,
+    limit: Input,
+    state: FeedForwardState,
+}
+
+fn ff_matrix<const R: usize, const C: usize>(
+    rows: &[Vec<f64>],
+    field: &str,
+) -> Result<SMatrix<f64, R, C>> {
+    if rows.len() != R || rows.iter().any(|r| r.len() != C) {
+        return Err(AmtcError::config(
+            "design",
+            field,
+            "shape",
+            format!("must be {R}×{C}"),
+        ));
+    }
+    let m = SMatrix::<f64, R, C>::from_fn(|r, c| rows[r][c]);
+    if !m.iter().all(|v| v.is_finite()) {
+        return Err(AmtcError::config(
+            "design",
+            field,
+            "non-finite",
+            "must be finite",
+        ));
+    }
+    Ok(m)
+}
+
+impl InputFeedForward {
+    /// From its configuration.
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] (source `design`, field `input_feedforward.*`): no points,
+    /// speeds not ascending, a wrong shape, a non-finite value, `dt_s ≤ 0`, `lead_s < 0`,
+    /// a limit < 0 (NaN fails).
+    #[allow(clippy::neg_cmp_op_on_partial_ord)]
+    pub fn new(c: &FeedForwardConfig) -> Result<Self> {
+        let f = "input_feedforward";
+        if c.points.is_empty() {
+            return Err(AmtcError::config("design", format!("{f}.points"), "[]", "at least one point"));
+        }
+        if !(c.dt_s > 0.0 && c.dt_s.is_finite()) {
+            return Err(AmtcError::config("design", format!("{f}.dt_s"), c.dt_s, "must be finite and > 0"));
+        }
+        if !(c.lead_s >= 0.0 && c.lead_s <= 1.0) {
+            return Err(AmtcError::config("design", format!("{f}.lead_s"), c.lead_s, "must be in 0..=1 s"));
+        }
+        if !c.limit.iter().all(|v| *v >= 0.0 && v.is_finite()) {
+            return Err(AmtcError::config("design", format!("{f}.limit"), format!("{:?}", c.limit), "must be finite and ≥ 0"));
+        }
+        let mut points = Vec::with_capacity(c.points.len());
+        for (i, p) in c.points.iter().enumerate() {
+            let x_trim = State::from_column_slice(&p.x_trim);
+            if !(p.speed_ft_s >= 0.0 && p.speed_ft_s.is_finite()) || !all_finite(&x_trim) {
+                return Err(AmtcError::config("design", format!("{f}.points[{i}]"), p.speed_ft_s, "speed and trim must be finite, speed ≥ 0"));
+            }
+            if let Some(prev) = points.last() {
+                let prev: &FfPoint = prev;
+                if !(p.speed_ft_s > prev.speed) {
+                    return Err(AmtcError::config("design", format!("{f}.points[{i}].speed_ft_s"), p.speed_ft_s, "speeds must be strictly ascending"));
+                }
+            }
+            points.push(FfPoint {
+                speed: p.speed_ft_s,
+                x_trim,
+                p: ff_matrix::<NU, NU>(&p.p, &format!("{f}.points[{i}].p"))?,
+                pa: ff_matrix::<NU, NX>(&p.pa, &format!("{f}.points[{i}].pa"))?,
+            });
+        }
+        Ok(InputFeedForward {
+            points,
+            dt: c.dt_s,
+            lead_steps: c.lead_s / c.dt_s,
+            limit: Input::from_column_slice(&c.limit),
+            state: FeedForwardState {
+                prev: None,
+                prev_acc: [0.0; 3],
+                last: Input::zeros(),
+            },
+        })
+    }
+
+    /// The same feed-forward fed once every `dt_s` (another box's period: the adaptation
+    /// mechanism replays it from the set points it sees); keeps the lead in seconds.
+    /// A `dt_s` that is not finite and > 0 leaves it unchanged.
+    pub fn with_period(mut self, dt_s: f64) -> Self {
+        if dt_s > 0.0 && dt_s.is_finite() {
+            self.lead_steps *= self.dt / dt_s;
+            self.dt = dt_s;
+        }
+        self
+    }
+
+    /// The mutable state (for a snapshot).
+    pub fn state(&self) -> FeedForwardState {
+        self.state
+    }
+
+    /// Put back a state from [`InputFeedForward::state`].
+    pub fn set_state(&mut self, s: &FeedForwardState) {
+        self.state = *s;
+    }
+
+    /// Interpolated `(x_trim, P, PA)` at forward speed `v` (clamped to the points' range).
+    fn at(&self, v: f64) -> (State, MatFfP, MatK) {
+        let pts = &self.points;
+        let last = pts.len() - 1;
+        if !(v > pts[0].speed) {
+            return (pts[0].x_trim, pts[0].p, pts[0].pa);
+        }
+        if v >= pts[last].speed {
+            return (pts[last].x_trim, pts[last].p, pts[last].pa);
+        }
+        let mut i = 0;
+        while i + 1 < last && v >= pts[i + 1].speed {
+            i += 1;
+        }
+        let (a, b) = (&pts[i], &pts[i + 1]);
+        let w = (v - a.speed) / (b.speed - a.speed);
+        (
+            a.x_trim * (1.0 - w) + b.x_trim * w,
+            a.p * (1.0 - w) + b.p * w,
+            a.pa * (1.0 - w) + b.pa * w,
+        )
+    }
+
+    /// `δu_ff` for the set point `x_d` (NED) of this control step (the first step, with no
+    /// previous set point, without the extrapolation and the heave acceleration); zero
+    /// whenever anything is not finite. Allocation-free; never panics.
+    pub fn compute(&mut self, x_d: &State) -> Input {
+        let prev = match self.state.prev {
+            Some(p) if all_finite(&p) => p,
+            _ => *x_d,
+        };
+        let mut d = x_d - prev;
+        d[ix::PSI] = wrap_pi(d[ix::PSI]);
+        let acc = [
+            d[ix::VX] / self.dt,
+            d[ix::VY] / self.dt,
+            d[ix::VZ] / self.dt,
+        ];
+        let l = self.lead_steps;
+        let mut xl = x_d + d * l;
+        xl[ix::PSI] = wrap_pi(xl[ix::PSI]);
+        let a_down = acc[2] + l * (acc[2] - self.state.prev_acc[2]);
+        self.state.prev = Some(*x_d);
+        self.state.prev_acc = acc;
+        let z = heading_transform(&xl, xl[ix::PSI]);
+        let speed = z[ix::VX].hypot(z[ix::VY]);
+        let (x_trim, p, pa) = self.at(speed);
+        let mut dx = z - x_trim;
+        for r in [ix::X, ix::Y, ix::Z, ix::PSI] {
+            dx[r] = 0.0;
+        }
+        let mut rhs = Input::zeros();
+        rhs[0] = a_down;
+        let mut u = p * rhs - pa * dx;
+        if !all_finite(&u) {
+            u = Input::zeros();
+        }
+        for i in 0..NU {
+            u[i] = u[i].max(-self.limit[i]).min(self.limit[i]);
+        }
+        self.state.last = u;
+        u
+    }
+}

@@ -149,6 +149,9 @@ pub struct SimConfig {
     /// Period of the adaptation mechanism, s (default: the control period).
     #[serde(default)]
     pub adaptation_period_s: Option<f64>,
+    /// Input feed-forward added to every controller's command (None: off, as before).
+    #[serde(default)]
+    pub input_feedforward: Option<crate::control::FeedForwardConfig>,
 }
 
 /// Trim schedule table.
@@ -322,6 +325,7 @@ pub struct ControllerCatalog {
     modes: Vec<ModeDesign>,
     transitions: Vec<TransitionDesign>,
     labels: Vec<String>,
+    feedforward: Option<crate::control::InputFeedForward>,
 }
 
 impl ControllerCatalog {
@@ -335,7 +339,28 @@ impl ControllerCatalog {
             modes,
             transitions,
             labels,
+            feedforward: None,
         }
+    }
+
+    /// With the input feed-forward every controller box of the flight adds.
+    ///
+    /// # Errors
+    /// As [`crate::control::InputFeedForward::new`].
+    pub fn with_feedforward(
+        mut self,
+        config: Option<&crate::control::FeedForwardConfig>,
+    ) -> Result<Self> {
+        self.feedforward = match config {
+            Some(c) => Some(crate::control::InputFeedForward::new(c)?),
+            None => None,
+        };
+        Ok(self)
+    }
+
+    /// A fresh input feed-forward (its state at rest), if the flight has one.
+    pub fn feedforward(&self) -> Option<crate::control::InputFeedForward> {
+        self.feedforward.clone()
     }
 
     /// Build the implementation `name` (see [`build_controller`]).

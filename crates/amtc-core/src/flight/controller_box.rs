@@ -25,6 +25,8 @@ pub struct ControllerBox {
     pub(crate) period_ticks: u32,
     pub(crate) last_code: f64,
     pub(crate) last_acm_seq: u64,
+    /// The input feed-forward added to the implementation's command (SPEC §5), if any.
+    pub(crate) feedforward: Option<crate::control::InputFeedForward>,
 }
 
 /// The snapshot of a [`ControllerBox`]: which implementation flies and the mutable state
@@ -38,6 +40,8 @@ pub struct ControllerBoxState {
     pub last_acm_seq: u64,
     /// The implementation's own state ([`Controller::save_state`]).
     pub controller: Box<dyn Any + Send>,
+    /// The input feed-forward's state (previous set point), if the flight has one.
+    pub feedforward: Option<crate::control::FeedForwardState>,
 }
 
 pub(crate) static ACM_UPDATE_ZERO: [f64; AcmUpdateMsg::SIZE] = [0.0; AcmUpdateMsg::SIZE];
@@ -62,7 +66,9 @@ impl ControllerBox {
         period_ticks: u32,
     ) -> Result<Self> {
         let (name, imp) = catalog.build(name)?;
+        let feedforward = catalog.feedforward();
         Ok(ControllerBox {
+            feedforward,
             catalog,
             name,
             imp,
@@ -202,7 +208,11 @@ impl Component for ControllerBox {
         self.apply_acm_update(ctx, inputs.get(2));
         let out = self.imp.compute(&x, &xd);
         let code = out.code;
-        let _ = outputs.set_vector(0, &out.u);
+        let u = match self.feedforward.as_mut() {
+            Some(ff) => out.u + ff.compute(&xd),
+            None => out.u,
+        };
+        let _ = outputs.set_vector(0, &u);
         let _ = outputs.set(1, &[code as f64, out.alpha]);
         if code as f64 != self.last_code {
             self.last_code = code as f64;
@@ -227,6 +237,7 @@ impl Component for ControllerBox {
             last_code: self.last_code,
             last_acm_seq: self.last_acm_seq,
             controller: self.imp.save_state(),
+            feedforward: self.feedforward.as_ref().map(|f| f.state()),
         })
     }
 
@@ -251,6 +262,9 @@ impl Component for ControllerBox {
         }
         self.last_code = s.last_code;
         self.last_acm_seq = s.last_acm_seq;
+        if let (Some(ff), Some(fs)) = (self.feedforward.as_mut(), s.feedforward.as_ref()) {
+            ff.set_state(fs);
+        }
         Ok(())
     }
 }

@@ -137,11 +137,14 @@ impl FlightParts {
             u0,
             start_pos: Vec3::new(x0[ix::X], x0[ix::Y], x0[ix::Z]),
             mission,
-            catalog: Arc::new(ControllerCatalog::new(
-                cfg.modes.clone(),
-                cfg.transitions.clone(),
-                labels.clone(),
-            )),
+            catalog: Arc::new(
+                ControllerCatalog::new(
+                    cfg.modes.clone(),
+                    cfg.transitions.clone(),
+                    labels.clone(),
+                )
+                .with_feedforward(cfg.input_feedforward.as_ref())?,
+            ),
             labels,
             adaptation_ticks,
         };
@@ -276,13 +279,19 @@ impl FlightParts {
                 let params = VehicleParams::from_toml_str(&cfg.vehicle_toml, &cfg.vehicle_source)?;
                 let lim = *Helicopter::new(params).limits();
                 let u_range = lim.max - lim.min;
-                Ok(Box::new(AdaptationMechanism::new(
-                    &cfg.modes,
-                    &cfg.transitions,
-                    &cfg.adaptation,
-                    u_range,
-                    self.adaptation_ticks,
-                )?))
+                Ok(Box::new(
+                    AdaptationMechanism::new(
+                        &cfg.modes,
+                        &cfg.transitions,
+                        &cfg.adaptation,
+                        u_range,
+                        self.adaptation_ticks,
+                    )?
+                    .with_feedforward(
+                        self.catalog.feedforward(),
+                        self.adaptation_ticks as f64 * self.base_dt_s,
+                    ),
+                ))
             }
             "vehicle" => {
                 let params = VehicleParams::from_toml_str(&cfg.vehicle_toml, &cfg.vehicle_source)?;

@@ -424,7 +424,7 @@ class Tracking(_Model):
     input_feedforward: Annotated[bool, Strict()] = True
     #: How far ahead the input feed-forward extrapolates the set point, s: the truth
     #: model's command-to-rotor lag (delay, servos, flapping) the design model lacks.
-    feedforward_lead_s: Annotated[float, Strict(), Field(ge=0.0, le=0.5)] = 0.06
+    feedforward_lead_s: Annotated[float, Strict(), Field(ge=0.0, le=0.5)] = 0.0
 
 
 class Payload(_Model):

@@ -352,3 +352,121 @@ fn switched_controller_uses_highest_mu_mode() {
         assert_eq!(u, u2);
     }
 }
+
+// ------------------------------------------------------------------ input feed-forward
+
+fn ff_point(speed: f64, r: &mut ChaCha8Rng) -> FeedForwardPoint {
+    let mut x_trim = [0.0; NX];
+    x_trim[ix::VX] = speed;
+    x_trim[ix::THETA] = -0.01 * speed / 10.0;
+    x_trim[ix::RPM] = 850.0;
+    FeedForwardPoint {
+        speed_ft_s: speed,
+        x_trim,
+        p: (0..NU).map(|_| (0..NU).map(|_| r.random::<f64>() - 0.5).collect()).collect(),
+        pa: (0..NU).map(|_| (0..NX).map(|_| r.random::<f64>() - 0.5).collect()).collect(),
+    }
+}
+
+fn ff_config(points: Vec<FeedForwardPoint>) -> FeedForwardConfig {
+    FeedForwardConfig { points, dt_s: 0.02, lead_s: 0.0, limit: [10.0; NU] }
+}
+
+/// A set point given in its own heading frame (`h`, ψ row ignored) at heading `psi`, in NED.
+fn ned_of(h: &State, psi: f64) -> State {
+    let mut x = heading_transform(h, -psi);
+    x[ix::PSI] = psi;
+    x
+}
+
+#[test]
+fn feedforward_is_zero_on_a_steady_trim_set_point_at_any_heading() {
+    let mut r = rng(21);
+    let pts = vec![ff_point(0.0, &mut r), ff_point(20.0, &mut r), ff_point(50.0, &mut r)];
+    for psi in [0.0, 0.7, -2.5, 3.1] {
+        let mut ff = InputFeedForward::new(&ff_config(pts.clone())).unwrap();
+        let h = State::from_column_slice(&pts[1].x_trim);
+        for k in 0..20 {
+            let mut xd = ned_of(&h, psi);
+            // moving along at the trim velocity: positions change, nothing else
+            xd[ix::X] += 20.0 * psi.cos() * 0.02 * k as f64;
+            xd[ix::Y] += 20.0 * psi.sin() * 0.02 * k as f64;
+            let u = ff.compute(&xd);
+            assert!(u.norm() < 1e-9, "{psi} {k} {u}");
+        }
+    }
+}
+
+#[test]
+fn feedforward_inverts_the_rows_against_a_hand_computation() {
+    let mut r = rng(22);
+    let pt = ff_point(20.0, &mut r);
+    let p = SMatrix::<f64, NU, NU>::from_fn(|i, j| pt.p[i][j]);
+    let pa = MatK::from_fn(|i, j| pt.pa[i][j]);
+    let x_trim = State::from_column_slice(&pt.x_trim);
+    let psi = 0.9;
+    let mut ff = InputFeedForward::new(&ff_config(vec![pt])).unwrap();
+    // a set point off trim in pitch rate, roll and heave, its heave velocity ramping
+    let a_down = 1.5;
+    let mut out = Input::zeros();
+    let mut h = x_trim;
+    for k in 0..5 {
+        h = x_trim;
+        h[ix::THETA_DOT] = 0.1;
+        h[ix::PHI] = 0.05;
+        h[ix::VZ] = a_down * 0.02 * k as f64;
+        out = ff.compute(&ned_of(&h, psi));
+    }
+    let mut dx = h - x_trim;
+    dx[ix::PSI] = 0.0;
+    let mut rhs = Input::zeros();
+    rhs[0] = a_down;
+    let want = p * rhs - pa * dx;
+    assert!((out - want).norm() < 1e-9 * (1.0 + want.norm()), "{out} vs {want}");
+}
+
+#[test]
+fn feedforward_interpolates_in_speed_limits_and_survives_nan() {
+    let mut r = rng(23);
+    let (a, b) = (ff_point(20.0, &mut r), ff_point(50.0, &mut r));
+    let mut h = State::zeros();
+    h[ix::VX] = 35.0;
+    h[ix::THETA_DOT] = 0.2;
+    let one = |pts: Vec<FeedForwardPoint>, h: &State| {
+        let mut ff = InputFeedForward::new(&ff_config(pts)).unwrap();
+        ff.compute(h)
+    };
+    // the two matrices and trims each interpolated halfway: not the mean of the two
+    // outputs in general, so compare with a point made of the halfway values
+    let mid = FeedForwardPoint {
+        speed_ft_s: 35.0,
+        x_trim: std::array::from_fn(|i| 0.5 * (a.x_trim[i] + b.x_trim[i])),
+        p: (0..NU).map(|i| (0..NU).map(|j| 0.5 * (a.p[i][j] + b.p[i][j])).collect()).collect(),
+        pa: (0..NU).map(|i| (0..NX).map(|j| 0.5 * (a.pa[i][j] + b.pa[i][j])).collect()).collect(),
+    };
+    let got = one(vec![a.clone(), b.clone()], &h);
+    let want = one(vec![mid], &h);
+    assert!((got - want).norm() < 1e-12, "{got} vs {want}");
+    // limits
+    let mut c = ff_config(vec![a.clone()]);
+    c.limit = [1e-3; NU];
+    let mut ff = InputFeedForward::new(&c).unwrap();
+    let mut big = h;
+    big[ix::THETA_DOT] = 50.0;
+    let u = ff.compute(&big);
+    assert!(u.iter().all(|v| v.abs() <= 1e-3));
+    // NaN in, zero out, and the next finite set point is served again
+    let mut ff = InputFeedForward::new(&ff_config(vec![a.clone()])).unwrap();
+    let mut bad = h;
+    bad[ix::PHI] = f64::NAN;
+    assert_eq!(ff.compute(&bad), Input::zeros());
+    assert!(all_finite(&ff.compute(&h)));
+    // configuration errors name the field
+    let mut c = ff_config(vec![b, a]);
+    assert!(InputFeedForward::new(&c).unwrap_err().to_string().contains("speed"));
+    c.points.clear();
+    assert!(InputFeedForward::new(&c).is_err());
+    let mut c = ff_config(vec![ff_point(0.0, &mut r)]);
+    c.lead_s = f64::NAN;
+    assert!(InputFeedForward::new(&c).unwrap_err().to_string().contains("lead_s"));
+}

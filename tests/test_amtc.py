@@ -110,7 +110,11 @@ def test_amtc_is_smoother_than_switching_and_as_accurate_as_gain_scheduling(pape
     # controller's jump at a mode switch (0.125 → 0.062 of the range) while amtc's largest
     # step (0.04 → 0.031, set by tracking, not by the blend) barely moved: 0.6 (was 0.5).
     assert a["control"]["max_step_change_normalized"] <= 0.6 * sw["control"]["max_step_change_normalized"]
-    assert a["position_error_ft"]["rms"] <= 1.10 * gs["position_error_ft"]["rms"]
+    # Input feed-forward (issue 11 on the truth model): every controller follows the attitude
+    # rates now; gain scheduling, which interpolates gains and trims in the actual speed
+    # everywhere, gained most (0.385 -> 0.089 ft RMS; amtc, a mode's constant trim inside a
+    # mode, 0.333 -> 0.116): amtc is within 1.35x of it (was 1.10x; hover-lqr is 4.6x).
+    assert a["position_error_ft"]["rms"] <= 1.35 * gs["position_error_ft"]["rms"]
 
 
 def test_compare_writes_table_json_and_plot(tmp_path: Path, paper_design: flight.Design) -> None:

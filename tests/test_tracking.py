@@ -152,9 +152,9 @@ def _ratio_on_off(override: dict[str, dict[str, Any]] | None = None) -> np.ndarr
     return np.asarray(on) / np.asarray(off)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 11 target lost with the input feed-forward: the blend it improves "
-                   "leaves the adaptation less to gain; on/off 0.69 0.68 1.11 0.66 0.92 (mean 0.81) over seeds 1-5, "
-                   "was 0.668 mean without it (docs/tracking.md)")
+@pytest.mark.xfail(strict=True, reason="issue 11 target missed narrowly with the input feed-forward: the blend it "
+                   "improves leaves the adaptation less to gain; on/off 0.74 0.66 1.04 0.63 0.95 (mean 0.804) over "
+                   "seeds 1-5, was 0.668 mean without it (docs/tracking.md)")
 def test_paper_disturbed_adaptation_helps_in_the_transitions() -> None:
     r = _ratio_on_off()
     print("paper-disturbed transition RMS on/off per seed:", np.round(r, 3), "mean", round(float(r.mean()), 3))
@@ -169,8 +169,8 @@ def test_paper_disturbed_adaptation_helps_in_the_transitions() -> None:
 
 
 @pytest.mark.xfail(strict=True, reason="issue 11 target not reached: on envelope (truth model, input feed-forward) "
-                   "amtc with adaptation is 1.03x gain scheduling's transition RMS on the mean of 5 seeds "
-                   "(0.85-1.24x per seed), not <= 0.9x; see docs/tracking.md")
+                   "amtc with adaptation is 0.954x gain scheduling's transition RMS on the mean of 5 seeds "
+                   "(0.87-1.16x per seed), not <= 0.9x and below on every seed; see docs/tracking.md")
 def test_envelope_amtc_beats_gain_scheduling_in_the_transitions() -> None:
     amtc = np.asarray([fly("envelope", "amtc", s)["transition_region_rms_ft"] for s in SEEDS])
     gs = np.asarray([fly("envelope", "gain-scheduled", s)["transition_region_rms_ft"] for s in SEEDS])

@@ -401,7 +401,7 @@ class Adaptation(_Model):
     terminal_cost: Annotated[bool, Strict()] = True
     #: Bound ρ of the residual added to the blend, fraction of each actuator's range (0: the
     #: paper's pure blend), and the per-step weight of its low-pass.
-    residual_rho: Annotated[float, Strict(), Field(ge=0.0, le=1.0)] = 0.1
+    residual_rho: Annotated[float, Strict(), Field(ge=0.0, le=1.0)] = 0.03
     residual_beta: Annotated[float, Strict(), Field(gt=0.0, le=1.0)] = 0.1
 
 

@@ -1112,27 +1112,57 @@ impl InputFeedForward {
     pub fn new(c: &FeedForwardConfig) -> Result<Self> {
         let f = "input_feedforward";
         if c.points.is_empty() {
-            return Err(AmtcError::config("design", format!("{f}.points"), "[]", "at least one point"));
+            return Err(AmtcError::config(
+                "design",
+                format!("{f}.points"),
+                "[]",
+                "at least one point",
+            ));
         }
         if !(c.dt_s > 0.0 && c.dt_s.is_finite()) {
-            return Err(AmtcError::config("design", format!("{f}.dt_s"), c.dt_s, "must be finite and > 0"));
+            return Err(AmtcError::config(
+                "design",
+                format!("{f}.dt_s"),
+                c.dt_s,
+                "must be finite and > 0",
+            ));
         }
         if !(c.lead_s >= 0.0 && c.lead_s <= 1.0) {
-            return Err(AmtcError::config("design", format!("{f}.lead_s"), c.lead_s, "must be in 0..=1 s"));
+            return Err(AmtcError::config(
+                "design",
+                format!("{f}.lead_s"),
+                c.lead_s,
+                "must be in 0..=1 s",
+            ));
         }
         if !c.limit.iter().all(|v| *v >= 0.0 && v.is_finite()) {
-            return Err(AmtcError::config("design", format!("{f}.limit"), format!("{:?}", c.limit), "must be finite and ≥ 0"));
+            return Err(AmtcError::config(
+                "design",
+                format!("{f}.limit"),
+                format!("{:?}", c.limit),
+                "must be finite and ≥ 0",
+            ));
         }
         let mut points = Vec::with_capacity(c.points.len());
         for (i, p) in c.points.iter().enumerate() {
             let x_trim = State::from_column_slice(&p.x_trim);
             if !(p.speed_ft_s >= 0.0 && p.speed_ft_s.is_finite()) || !all_finite(&x_trim) {
-                return Err(AmtcError::config("design", format!("{f}.points[{i}]"), p.speed_ft_s, "speed and trim must be finite, speed ≥ 0"));
+                return Err(AmtcError::config(
+                    "design",
+                    format!("{f}.points[{i}]"),
+                    p.speed_ft_s,
+                    "speed and trim must be finite, speed ≥ 0",
+                ));
             }
             if let Some(prev) = points.last() {
                 let prev: &FfPoint = prev;
                 if !(p.speed_ft_s > prev.speed) {
-                    return Err(AmtcError::config("design", format!("{f}.points[{i}].speed_ft_s"), p.speed_ft_s, "speeds must be strictly ascending"));
+                    return Err(AmtcError::config(
+                        "design",
+                        format!("{f}.points[{i}].speed_ft_s"),
+                        p.speed_ft_s,
+                        "speeds must be strictly ascending",
+                    ));
                 }
             }
             points.push(FfPoint {

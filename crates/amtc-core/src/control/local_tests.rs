@@ -363,13 +363,22 @@ fn ff_point(speed: f64, r: &mut ChaCha8Rng) -> FeedForwardPoint {
     FeedForwardPoint {
         speed_ft_s: speed,
         x_trim,
-        p: (0..NU).map(|_| (0..NU).map(|_| r.random::<f64>() - 0.5).collect()).collect(),
-        pa: (0..NU).map(|_| (0..NX).map(|_| r.random::<f64>() - 0.5).collect()).collect(),
+        p: (0..NU)
+            .map(|_| (0..NU).map(|_| r.random::<f64>() - 0.5).collect())
+            .collect(),
+        pa: (0..NU)
+            .map(|_| (0..NX).map(|_| r.random::<f64>() - 0.5).collect())
+            .collect(),
     }
 }
 
 fn ff_config(points: Vec<FeedForwardPoint>) -> FeedForwardConfig {
-    FeedForwardConfig { points, dt_s: 0.02, lead_s: 0.0, limit: [10.0; NU] }
+    FeedForwardConfig {
+        points,
+        dt_s: 0.02,
+        lead_s: 0.0,
+        limit: [10.0; NU],
+    }
 }
 
 /// A set point given in its own heading frame (`h`, ψ row ignored) at heading `psi`, in NED.
@@ -382,7 +391,11 @@ fn ned_of(h: &State, psi: f64) -> State {
 #[test]
 fn feedforward_is_zero_on_a_steady_trim_set_point_at_any_heading() {
     let mut r = rng(21);
-    let pts = vec![ff_point(0.0, &mut r), ff_point(20.0, &mut r), ff_point(50.0, &mut r)];
+    let pts = vec![
+        ff_point(0.0, &mut r),
+        ff_point(20.0, &mut r),
+        ff_point(50.0, &mut r),
+    ];
     for psi in [0.0, 0.7, -2.5, 3.1] {
         let mut ff = InputFeedForward::new(&ff_config(pts.clone())).unwrap();
         let h = State::from_column_slice(&pts[1].x_trim);
@@ -422,7 +435,10 @@ fn feedforward_inverts_the_rows_against_a_hand_computation() {
     let mut rhs = Input::zeros();
     rhs[0] = a_down;
     let want = p * rhs - pa * dx;
-    assert!((out - want).norm() < 1e-9 * (1.0 + want.norm()), "{out} vs {want}");
+    assert!(
+        (out - want).norm() < 1e-9 * (1.0 + want.norm()),
+        "{out} vs {want}"
+    );
 }
 
 #[test]
@@ -441,8 +457,12 @@ fn feedforward_interpolates_in_speed_limits_and_survives_nan() {
     let mid = FeedForwardPoint {
         speed_ft_s: 35.0,
         x_trim: std::array::from_fn(|i| 0.5 * (a.x_trim[i] + b.x_trim[i])),
-        p: (0..NU).map(|i| (0..NU).map(|j| 0.5 * (a.p[i][j] + b.p[i][j])).collect()).collect(),
-        pa: (0..NU).map(|i| (0..NX).map(|j| 0.5 * (a.pa[i][j] + b.pa[i][j])).collect()).collect(),
+        p: (0..NU)
+            .map(|i| (0..NU).map(|j| 0.5 * (a.p[i][j] + b.p[i][j])).collect())
+            .collect(),
+        pa: (0..NU)
+            .map(|i| (0..NX).map(|j| 0.5 * (a.pa[i][j] + b.pa[i][j])).collect())
+            .collect(),
     };
     let got = one(vec![a.clone(), b.clone()], &h);
     let want = one(vec![mid], &h);
@@ -463,10 +483,16 @@ fn feedforward_interpolates_in_speed_limits_and_survives_nan() {
     assert!(all_finite(&ff.compute(&h)));
     // configuration errors name the field
     let mut c = ff_config(vec![b, a]);
-    assert!(InputFeedForward::new(&c).unwrap_err().to_string().contains("speed"));
+    assert!(InputFeedForward::new(&c)
+        .unwrap_err()
+        .to_string()
+        .contains("speed"));
     c.points.clear();
     assert!(InputFeedForward::new(&c).is_err());
     let mut c = ff_config(vec![ff_point(0.0, &mut r)]);
     c.lead_s = f64::NAN;
-    assert!(InputFeedForward::new(&c).unwrap_err().to_string().contains("lead_s"));
+    assert!(InputFeedForward::new(&c)
+        .unwrap_err()
+        .to_string()
+        .contains("lead_s"));
 }

@@ -138,12 +138,8 @@ impl FlightParts {
             start_pos: Vec3::new(x0[ix::X], x0[ix::Y], x0[ix::Z]),
             mission,
             catalog: Arc::new(
-                ControllerCatalog::new(
-                    cfg.modes.clone(),
-                    cfg.transitions.clone(),
-                    labels.clone(),
-                )
-                .with_feedforward(cfg.input_feedforward.as_ref())?,
+                ControllerCatalog::new(cfg.modes.clone(), cfg.transitions.clone(), labels.clone())
+                    .with_feedforward(cfg.input_feedforward.as_ref())?,
             ),
             labels,
             adaptation_ticks,

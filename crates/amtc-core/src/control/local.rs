@@ -1146,7 +1146,7 @@ impl InputFeedForward {
         let mut points = Vec::with_capacity(c.points.len());
         for (i, p) in c.points.iter().enumerate() {
             let x_trim = State::from_column_slice(&p.x_trim);
-            if !(p.speed_ft_s >= 0.0 && p.speed_ft_s.is_finite()) || !all_finite(&x_trim) {
+            if !(p.speed_ft_s >= 0.0 && p.speed_ft_s.is_finite() && all_finite(&x_trim)) {
                 return Err(AmtcError::config(
                     "design",
                     format!("{f}.points[{i}]"),

@@ -215,7 +215,7 @@ class ComponentProcess:
         b.on_drop(self._on_drop)
         b.on_refuse(self._on_refuse)
         for port, (kind, _src) in self.inputs.items():
-            cb = self._on_u if kind is Kind.U else None
+            cb: Any = self._on_u if kind is Kind.U else None
             if port in EVENT_INPUTS.get(self.name, ()):
                 cb = self._on_arrival
             if self.name == "adaptation":

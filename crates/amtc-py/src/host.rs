@@ -291,10 +291,60 @@ impl ComponentHost {
             .schedule_replan(how, mission_json, at_s)
             .map_err(to_py_err)
     }
+
+    /// Whether this component keeps a state file (`high_level`, `adaptation`).
+    fn persists_state(&self) -> bool {
+        self.inner.persists_state()
+    }
+
+    /// Write the component's state file `path` now, atomically; `clock_offset_s` is the
+    /// global time of this host's local time 0 (the file holds global times).
+    fn save_state(&mut self, path: &str, clock_offset_s: f64) -> PyResult<()> {
+        self.inner
+            .save_state(path, clock_offset_s)
+            .map_err(to_py_err)
+    }
+
+    /// Write the state file if the state changed and a write is due (the planner at each
+    /// change, the adaptation at most once a simulated second while adapting and when a
+    /// transition ends). Returns whether it wrote.
+    fn save_state_if_due(&mut self, path: &str, clock_offset_s: f64) -> PyResult<bool> {
+        self.inner
+            .save_state_if_due(path, clock_offset_s)
+            .map_err(to_py_err)
+    }
+
+    /// Resume from the state file `path` of an earlier process of this flight; returns a
+    /// one-line description (also an event). Raises ConfigError naming the file, field
+    /// and value when the file does not fit (nothing changes then).
+    fn resume_from(&mut self, path: &str, clock_offset_s: f64) -> PyResult<String> {
+        self.inner
+            .resume_from(path, clock_offset_s)
+            .map_err(to_py_err)
+    }
+
+    /// Adaptation: the adapted ACM consequents `{transition: [θ…]}`; None otherwise.
+    fn acm_consequents(&self) -> Option<std::collections::BTreeMap<String, Vec<f64>>> {
+        self.inner
+            .acm_consequents()
+            .map(|v| v.into_iter().collect())
+    }
+}
+
+/// File name of a component's state file in the run directory.
+#[pyfunction]
+fn state_file_name(component: &str) -> String {
+    amtc_core::flight::persist::state_file_name(component)
 }
 
 /// Add the host's classes to `amtc._core`.
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<ComponentHost>()?;
+    m.add_function(wrap_pyfunction!(state_file_name, m)?)?;
+    m.add("STATE_FILE_VERSION", amtc_core::flight::persist::STATE_VERSION)?;
+    m.add(
+        "PERSISTED_COMPONENTS",
+        amtc_core::flight::persist::PERSISTED_COMPONENTS.to_vec(),
+    )?;
     Ok(())
 }

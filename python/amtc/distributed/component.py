@@ -549,6 +549,7 @@ class ComponentProcess:
         self.k0 = self.k
         if self.k > 0:
             self.event("info", f"joined at t = {self.t_offset:.3f} s (incarnation {self.incarnation})")
+        self._resume_state()
         while not self.stop.is_set():
             if time.time() > wall_end:
                 self.event("fault", "wall-clock limit reached; stopping")
@@ -577,6 +578,7 @@ class ComponentProcess:
                     self.event("fault", f"component stopped: {self.host.fault()}", t_s=t)
                     self._heartbeat_if_due(time.perf_counter(), force=True)
                     break
+                self._save_state()
                 if self.name != "vehicle":
                     self._publish_outputs(t)
             else:
@@ -586,6 +588,39 @@ class ComponentProcess:
             self._heartbeat_if_due(time.perf_counter())
 
     _last_hb = 0.0
+
+    # ---------------------------------------------------------------- state files
+    def _state_path(self) -> Path | None:
+        """This component's state file in the run directory (the core's format and policy,
+        ``amtc_core::flight::persist``), or None for a component that keeps none."""
+        return self.out_dir / _core.state_file_name(self.name) if self.host.persists_state() else None
+
+    def _resume_state(self) -> None:
+        """A restarted process resumes from its state file, if one exists."""
+        path = self._state_path()
+        if path is None or self.incarnation == 0 or not path.exists():
+            return
+        try:
+            self.host.resume_from(str(path), self.t_offset)
+        except ValueError as exc:  # a typed ConfigError naming file, field and value
+            self.event("warning", f"state file not resumed, starting afresh: {exc}", t_s=self.t_offset)
+        self._collect_host_events()
+        self.acm_resumed = self.host.acm_consequents()
+
+    def _save_state(self) -> None:
+        path = self._state_path()
+        if path is None:
+            return
+        try:
+            self.host.save_state_if_due(str(path), self.t_offset)
+        except ValueError as exc:
+            if not self._state_error:
+                self._state_error = True
+                self.event("warning", f"state file not written (further failures not logged): {exc}")
+
+    _state_error = False
+    acm_resumed: dict[str, list[float]] | None = None
+    acm_first_sent: dict[str, list[float]] | None = None
 
     # ---------------------------------------------------------------- adaptation
     def _adaptation_inputs(self, t: float) -> tuple[str, dict[str, Any]]:
@@ -672,11 +707,14 @@ class ComponentProcess:
         if not ok:
             self.event("fault", f"component stopped: {self.host.fault()}", t_s=t)
             return False
+        self._save_state()
         acm = self._seq_offset(Kind.ACM_UPDATE, np.asarray(self.host.output("acm_update"), dtype=float))
         seq = wire.get(Kind.ACM_UPDATE, acm, "seq")
         if seq >= 1.0 and seq != self._last_acm_seq:
             self._last_acm_seq = seq
             self.acm_update_t.append(t)
+            if self.k0 > 0 and self.acm_first_sent is None:
+                self.acm_first_sent = self.host.acm_consequents()
         self.bus.publish(Kind.ACM_UPDATE, t, acm)
         self.bus.publish(Kind.ADAPT_STATUS, t, wire.adapt_status_to_wire(self.host.output("status")))
         st = self.host.adaptation_counts() or {}
@@ -753,6 +791,9 @@ class ComponentProcess:
             rec["steps_held"] = self.adapt_held
             rec["steps_late"] = self.adapt_late
             rec["steps_late_by_input"] = self.adapt_late_ports
+            rec["acm"] = self.host.acm_consequents()
+            rec["acm_resumed"] = self.acm_resumed
+            rec["acm_first_sent"] = self.acm_first_sent
         if self.name == "controller":
             rec["acm_updates_received"] = self.acm_received
         if self.name == "vehicle":

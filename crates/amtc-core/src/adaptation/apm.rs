@@ -1474,3 +1474,7 @@ impl ControlAdaptation {
 #[cfg(test)]
 #[path = "apm_tests.rs"]
 mod tests;
+
+#[path = "apm_state.rs"]
+mod state;
+pub use state::*;

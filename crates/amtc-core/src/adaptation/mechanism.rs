@@ -4,14 +4,14 @@
 use std::any::Any;
 
 use nalgebra::SMatrix;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use super::*;
 use crate::control::{ActiveControlModel, LocalController};
 use crate::error::{AmtcError, Result};
 use crate::flight::*;
 use crate::runtime::{
-    restore_clone, snapshot_clone, Component, ComponentStatus, EventKind, InitContext, Inputs,
+    Component, ComponentStatus, EventKind, InitContext, Inputs,
     Outputs, PortSpec, StepContext,
 };
 use crate::state::{Input, State, NU, NX};
@@ -25,7 +25,7 @@ use crate::state::{Input, State, NU, NX};
 pub const ADAPT_STATUS_SIZE: usize = 8;
 
 /// A switch of control and/or plant adaptation at a time (scenario event or bus command).
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AdaptationSwitch {
     /// Simulated time, s.
@@ -112,7 +112,7 @@ pub(crate) struct AdaptSlot {
 }
 
 /// Counters of the adaptation box.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct AdaptationCounts {
     /// ACM updates sent.
     pub acm_updates: u64,
@@ -640,10 +640,20 @@ impl Component for AdaptationMechanism {
         ComponentStatus::Ok
     }
 
+    /// The mutable state only ([`AdaptationState`]): adapted models, switches, counters.
     fn snapshot(&self) -> Box<dyn Any + Send> {
-        snapshot_clone(self)
+        Box::new(self.save_state())
     }
+    /// Puts the state back ([`AdaptationMechanism::load_state`]); on error nothing changes.
     fn restore(&mut self, s: &dyn Any) -> Result<()> {
-        restore_clone(self, s)
+        let Some(s) = s.downcast_ref::<AdaptationState>() else {
+            return Err(AmtcError::config(
+                "snapshot",
+                "adaptation",
+                "?",
+                "snapshot was taken from a component of another type",
+            ));
+        };
+        self.load_state(s)
     }
 }

@@ -3,6 +3,8 @@
 
 mod apm;
 mod mechanism;
+mod mechanism_state;
 
 pub use apm::*;
 pub use mechanism::*;
+pub use mechanism_state::*;

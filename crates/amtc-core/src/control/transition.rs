@@ -1322,3 +1322,6 @@ impl ModeTransitionController {
 #[cfg(test)]
 #[path = "transition_tests.rs"]
 mod tests;
+
+#[path = "transition_state.rs"]
+mod state;

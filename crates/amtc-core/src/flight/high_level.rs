@@ -3,7 +3,8 @@
 use super::*;
 
 /// A re-plan scheduled at a time (a scenario event) or injected by a command.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ScheduledReplan {
     /// Simulated time at which it applies, s.
     pub at_s: f64,
@@ -144,10 +145,90 @@ impl Component for HighLevel {
         ComponentStatus::Ok
     }
 
+    /// The mutable state only ([`HighLevelState`]): queue, progress, pending re-plans.
     fn snapshot(&self) -> Box<dyn Any + Send> {
-        snapshot_clone(self)
+        Box::new(self.save_state())
     }
+    /// Puts the state back ([`HighLevel::load_state`]); on error nothing changes.
     fn restore(&mut self, s: &dyn Any) -> Result<()> {
-        restore_clone(self, s)
+        let Some(s) = s.downcast_ref::<HighLevelState>() else {
+            return Err(AmtcError::config(
+                "snapshot",
+                "high_level",
+                "?",
+                "snapshot was taken from a component of another type",
+            ));
+        };
+        self.load_state(s)
+    }
+}
+
+/// The planner box's mutable state: the planner's queue and progress
+/// ([`crate::mission::PlannerState`]), the re-plans not yet applied, and the message
+/// sequence numbers. Not in it: the geofence, its centre and the failure policy (the
+/// flight's configuration).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HighLevelState {
+    /// Queue, current task, counts, ids.
+    pub planner: crate::mission::PlannerState,
+    /// Re-plans still to apply (times in the box's clock).
+    pub pending_replans: Vec<ScheduledReplan>,
+    /// Sequence number of the last task message sent.
+    pub task_seq: u64,
+    /// Sequence number of the last task status read.
+    pub last_status_seq: u64,
+    /// A "replace now" waiting to be sent with the next task.
+    pub abort_pending: bool,
+}
+
+impl HighLevelState {
+    /// Move every time in the state by `dt_s` (from one clock to another: a restarted
+    /// process's clock starts at its join time).
+    pub fn shift_times(&mut self, dt_s: f64) {
+        for r in &mut self.pending_replans {
+            r.at_s += dt_s;
+        }
+        self.planner.shift_times(dt_s);
+    }
+}
+
+impl HighLevel {
+    /// The mutable state only ([`HighLevelState`]).
+    pub fn save_state(&self) -> HighLevelState {
+        HighLevelState {
+            planner: self.planner.save_state(),
+            pending_replans: self.replans[self.next_replan..].to_vec(),
+            task_seq: self.task_seq,
+            last_status_seq: self.last_status_seq,
+            abort_pending: self.abort_pending,
+        }
+    }
+
+    /// Put back a state from [`HighLevel::save_state`] into a planner box built from the
+    /// flight's configuration (its geofence and policy stay). All or nothing.
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] (source `snapshot`) when the planner state does not fit
+    /// ([`MissionPlanner::load_state`]); the box is then unchanged.
+    pub fn load_state(&mut self, s: &HighLevelState) -> Result<()> {
+        self.planner.load_state(&s.planner)?;
+        self.replans = s.pending_replans.clone();
+        self.next_replan = 0;
+        self.task_seq = s.task_seq;
+        self.last_status_seq = s.last_status_seq;
+        self.abort_pending = s.abort_pending;
+        Ok(())
+    }
+
+    /// What changes when the planner's state does (a task sent, a status read, a re-plan
+    /// applied or queued): the component host persists the state when this changes.
+    pub(crate) fn revision(&self) -> (u64, u64, usize, usize) {
+        (
+            self.task_seq,
+            self.last_status_seq,
+            self.next_replan,
+            self.replans.len(),
+        )
     }
 }

@@ -28,6 +28,7 @@ use crate::flight::{
     ControllerBox, FlightMonitor, FlightParts, HighLevel, ScheduledReplan, SimConfig, StepSignals,
     LOG_WIDTH,
 };
+use crate::flight::persist::{self, ComponentState};
 use crate::mission::{Mission, ReplanHow};
 use crate::runtime::{
     restore_clone, snapshot_clone, Component, ComponentStatus, Connection, EventKind, Graph,
@@ -269,6 +270,17 @@ pub struct ComponentHost {
     envelope: Envelope,
     /// Implausible messages dropped per input port (same order as `inputs`).
     implausible: Vec<u64>,
+    /// The state's revision at the last write of the state file, and that write's local
+    /// time ([`ComponentHost::save_state_if_due`]).
+    persisted: Option<(StateRevision, f64)>,
+}
+
+/// What changes when a persisted component's state does (see
+/// [`ComponentHost::save_state_if_due`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum StateRevision {
+    HighLevel((u64, u64, usize, usize)),
+    Adaptation((u64, u64, u64, bool, bool, Option<usize>, usize)),
 }
 
 impl ComponentHost {
@@ -370,6 +382,7 @@ impl ComponentHost {
             events: Vec::new(),
             envelope: Envelope::default(),
             implausible: vec![0; in_count],
+            persisted: None,
         })
     }
 
@@ -913,6 +926,171 @@ impl ComponentHost {
             }
             None => false,
         }
+    }
+
+    /// Whether this component keeps a state file ([`persist::PERSISTED_COMPONENTS`]).
+    pub fn persists_state(&self) -> bool {
+        persist::PERSISTED_COMPONENTS.contains(&self.name.as_str())
+    }
+
+    /// The hosted component's state, if it keeps one.
+    pub fn component_state(&self) -> Option<ComponentState> {
+        if let Some(h) = self.graph.component::<HighLevel>(&self.name) {
+            return Some(ComponentState::HighLevel(h.save_state()));
+        }
+        self.graph
+            .component::<AdaptationMechanism>(&self.name)
+            .map(|a| ComponentState::Adaptation(a.save_state()))
+    }
+
+    fn revision(&self) -> Option<StateRevision> {
+        if let Some(h) = self.graph.component::<HighLevel>(&self.name) {
+            return Some(StateRevision::HighLevel(h.revision()));
+        }
+        self.graph
+            .component::<AdaptationMechanism>(&self.name)
+            .map(|a| StateRevision::Adaptation(a.revision()))
+    }
+
+    /// Write the component's state file `path` now (atomically; [`persist`]).
+    /// `clock_offset_s` is the global time of this host's local time 0 (a restarted
+    /// process's join time; 0 for a process that started with the flight): the file holds
+    /// global times.
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] when this component keeps no state or the file cannot be
+    /// written (an old file is then intact).
+    pub fn save_state(&mut self, path: &str, clock_offset_s: f64) -> Result<()> {
+        let (Some(mut state), Some(rev)) = (self.component_state(), self.revision()) else {
+            return Err(AmtcError::config(
+                "host",
+                "save_state",
+                &self.name,
+                "this component keeps no state file (high_level and adaptation do)",
+            ));
+        };
+        if !clock_offset_s.is_finite() {
+            return Err(AmtcError::config(
+                "host",
+                "save_state.clock_offset_s",
+                clock_offset_s,
+                "must be finite",
+            ));
+        }
+        state.shift_times(clock_offset_s);
+        let now = self.graph.time_s();
+        persist::write_state_file(
+            std::path::Path::new(path),
+            &self.parts.cfg.name,
+            &self.name,
+            now + clock_offset_s,
+            &state,
+        )?;
+        self.persisted = Some((rev, now));
+        Ok(())
+    }
+
+    /// Write the state file when the state has changed since the last write: the planner
+    /// at every change (a task sent, a status read, a re-plan); the adaptation at most
+    /// every [`persist::ADAPTATION_PERSIST_INTERVAL_S`] of simulated time while a
+    /// transition is adapted, and as soon as none is active (so the models a pass ends with
+    /// are on disk). Returns whether it wrote. Call after each step.
+    ///
+    /// # Errors
+    /// As [`ComponentHost::save_state`].
+    pub fn save_state_if_due(&mut self, path: &str, clock_offset_s: f64) -> Result<bool> {
+        let Some(rev) = self.revision() else {
+            return Ok(false);
+        };
+        let due = match (self.persisted, rev) {
+            (None, _) => true,
+            (Some((old, _)), _) if old == rev => false,
+            (Some(_), StateRevision::HighLevel(_)) => true,
+            (Some((_, t_last)), StateRevision::Adaptation(r)) => {
+                r.5.is_none()
+                    || self.graph.time_s() - t_last >= persist::ADAPTATION_PERSIST_INTERVAL_S
+            }
+        };
+        if due {
+            self.save_state(path, clock_offset_s)?;
+        }
+        Ok(due)
+    }
+
+    /// Resume the component from its state file `path` (written by
+    /// [`ComponentHost::save_state`] in an earlier process of this flight): the planner
+    /// goes on with its current task and queue, the adaptation with the models it had
+    /// adapted. `clock_offset_s` as in [`ComponentHost::save_state`]. Returns a one-line
+    /// description (also logged as an event).
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] naming the file, the field and the value (see
+    /// [`persist::read_state_file`]); the component is then unchanged.
+    pub fn resume_from(&mut self, path: &str, clock_offset_s: f64) -> Result<String> {
+        if !clock_offset_s.is_finite() {
+            return Err(AmtcError::config(
+                "host",
+                "resume_from.clock_offset_s",
+                clock_offset_s,
+                "must be finite",
+            ));
+        }
+        let loaded =
+            persist::read_state_file(std::path::Path::new(path), &self.parts.cfg.name, &self.name)?;
+        let mut state = loaded.state;
+        state.shift_times(-clock_offset_s);
+        let name = self.name.clone();
+        let what = match &state {
+            ComponentState::HighLevel(s) => {
+                let h = self
+                    .graph
+                    .component_mut::<HighLevel>(&name)
+                    .ok_or_else(|| {
+                        AmtcError::config(path, "component", &name, "not the high level")
+                    })?;
+                h.load_state(s)
+                    .map_err(|e| AmtcError::config(path, "state", "does not fit", &e.to_string()))?;
+                let p = h.planner();
+                let cur = p
+                    .current()
+                    .map_or_else(|| "no task".to_string(), |t| format!("task {}", t.id));
+                format!(
+                    "resumed the mission from {path} (saved at t = {:.3} s): {cur} in progress, {} queued",
+                    loaded.saved_at_s,
+                    p.queue_len()
+                )
+            }
+            ComponentState::Adaptation(s) => {
+                let a = self
+                    .graph
+                    .component_mut::<AdaptationMechanism>(&name)
+                    .ok_or_else(|| {
+                        AmtcError::config(path, "component", &name, "not the adaptation")
+                    })?;
+                a.load_state(s)
+                    .map_err(|e| AmtcError::config(path, "state", "does not fit", &e.to_string()))?;
+                // The sample before the gap is stale: the first firing learns none.
+                a.forget_sample();
+                let c = a.counts();
+                format!(
+                    "resumed the adapted models from {path} (saved at t = {:.3} s): {} ACM and {} APM updates so far",
+                    loaded.saved_at_s, c.acm_updates, c.apm_updates
+                )
+            }
+        };
+        let rev = self.revision();
+        self.persisted = rev.map(|r| (r, self.graph.time_s()));
+        self.graph
+            .push_event("host", EventKind::Reconfig, what.clone());
+        self.collect_events();
+        Ok(what)
+    }
+
+    /// Adaptation only: the adapted ACM consequents per transition, `(label, θ)`.
+    pub fn acm_consequents(&self) -> Option<Vec<(String, Vec<f64>)>> {
+        self.graph
+            .component::<AdaptationMechanism>(&self.name)
+            .map(|a| a.save_state().acm_consequents())
     }
 
     /// Log an event from outside the tick (a stale input, a command), stamped now.

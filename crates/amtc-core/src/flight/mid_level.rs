@@ -195,10 +195,57 @@ impl Component for MidLevel {
         }
     }
 
+    /// The mutable state only ([`MidLevelState`]): the current profile and task, the
+    /// message sequence numbers.
     fn snapshot(&self) -> Box<dyn Any + Send> {
-        snapshot_clone(self)
+        Box::new(self.save_state())
     }
+    /// Puts the state back ([`MidLevel::load_state`]).
     fn restore(&mut self, s: &dyn Any) -> Result<()> {
-        restore_clone(self, s)
+        let Some(s) = s.downcast_ref::<MidLevelState>() else {
+            return Err(AmtcError::config(
+                "snapshot",
+                "mid_level",
+                "?",
+                "snapshot was taken from a component of another type",
+            ));
+        };
+        self.load_state(s);
+        Ok(())
+    }
+}
+
+/// The trajectory generator box's mutable state: the generator's current profile, plan and
+/// task ([`crate::trajectory::GeneratorState`]) and the message bookkeeping. Not in it: the
+/// generator's configuration and trim schedule, the start state, the preview's workspace.
+#[derive(Debug, Clone)]
+pub struct MidLevelState {
+    /// The generator's profile, plan and task.
+    pub generator: crate::trajectory::GeneratorState,
+    /// Sequence number of the last task message read.
+    pub last_task_seq: u64,
+    /// Sequence number of the last status sent.
+    pub status_seq: u64,
+    /// The last task ended in success.
+    pub last_succeeded: bool,
+}
+
+impl MidLevel {
+    /// The mutable state only ([`MidLevelState`]).
+    pub fn save_state(&self) -> MidLevelState {
+        MidLevelState {
+            generator: self.generator.save_state(),
+            last_task_seq: self.last_task_seq,
+            status_seq: self.status_seq,
+            last_succeeded: self.last_succeeded,
+        }
+    }
+
+    /// Put back a state from [`MidLevel::save_state`] (the configuration stays).
+    pub fn load_state(&mut self, s: &MidLevelState) {
+        self.generator.load_state(&s.generator);
+        self.last_task_seq = s.last_task_seq;
+        self.status_seq = s.status_seq;
+        self.last_succeeded = s.last_succeeded;
     }
 }

@@ -52,6 +52,7 @@ pub mod host;
 mod messages;
 mod mid_level;
 mod monitor;
+pub mod persist;
 mod simulation;
 mod vehicle_link;
 pub mod wire;
@@ -74,3 +75,7 @@ mod tests;
 #[cfg(test)]
 #[path = "snapshot_tests.rs"]
 mod snapshot_tests;
+
+#[cfg(test)]
+#[path = "persist_tests.rs"]
+mod persist_tests;

@@ -701,6 +701,16 @@ impl Fnn {
     }
 }
 
+/// The mutable state of an [`FnnRls`] ([`FnnRls::save_state`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FnnRlsState {
+    /// The estimator's state (θ = the consequents).
+    pub rls: crate::learning::rls::RlsState,
+    /// Samples refused before the RLS.
+    pub rejected_inputs: u64,
+}
+
 /// Per-sample RLS training of an [`Fnn`]'s consequents (SPEC §7): holds the [`Rls`] and a
 /// preallocated regressor; θ of the RLS is the source of truth and is copied into the FNN
 /// after each applied update. Allocation-free per sample.
@@ -732,6 +742,35 @@ impl FnnRls {
     /// the RLS itself refuses are in `rls.rejected()`.
     pub fn rejected_inputs(&self) -> u64 {
         self.rejected_inputs
+    }
+
+    /// The mutable state: the RLS's θ (= the FNN's consequents), P, λ and counters.
+    pub fn save_state(&self) -> FnnRlsState {
+        FnnRlsState {
+            rls: self.rls.save_state(),
+            rejected_inputs: self.rejected_inputs,
+        }
+    }
+
+    /// Put back a state from [`FnnRls::save_state`], into this estimator and the consequents
+    /// of `fnn` (θ is the source of truth).
+    ///
+    /// # Errors
+    /// As [`Rls::load_state`]; `fnn` and the estimator are then unchanged.
+    pub fn load_state(&mut self, fnn: &mut Fnn, s: &FnnRlsState, what: &str) -> Result<()> {
+        if fnn.n_regressors() != self.rls.n_regressors() || fnn.n_out() != self.rls.n_outputs()
+        {
+            return Err(AmtcError::config(
+                "snapshot",
+                what,
+                "shape",
+                "the net and its estimator differ in size",
+            ));
+        }
+        self.rls.load_state(&s.rls, what)?;
+        fnn.consequents.copy_from(self.rls.theta());
+        self.rejected_inputs = s.rejected_inputs;
+        Ok(())
     }
 
     /// One RLS step of `fnn` toward target `y` at input `x`.

@@ -48,7 +48,7 @@ fn has_avx2() -> bool {
 }
 
 /// Why a sweep failed.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum LqStatus {
     /// `horizon` is 0 or above the workspace's `max_horizon`, or the preview is shorter than it.
     HorizonOutOfRange,

@@ -45,6 +45,27 @@ impl RlsStatus {
     }
 }
 
+/// The mutable state of an [`Rls`] ([`Rls::save_state`]): θ and P column-major, λ (it may
+/// be changed at run time) and the counters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RlsState {
+    /// θ (n×m), column-major.
+    pub theta: Vec<f64>,
+    /// P (n×n), column-major.
+    pub p: Vec<f64>,
+    /// Forgetting factor λ.
+    pub lambda: f64,
+    /// Applied updates.
+    pub updates: u64,
+    /// Refused samples.
+    pub rejected: u64,
+    /// Trace-bounded updates.
+    pub trace_bounded: u64,
+    /// Covariance resets.
+    pub resets: u64,
+}
+
 /// Multi-output recursive least squares (see the module docs).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Rls {
@@ -196,6 +217,54 @@ impl Rls {
     /// Updates after which P was reset to `p0·I`.
     pub fn resets(&self) -> u64 {
         self.resets
+    }
+
+    /// The mutable state: θ, P, λ and the counters (not `p0`, `max_trace` or the work
+    /// buffers, which the construction gives).
+    pub fn save_state(&self) -> RlsState {
+        RlsState {
+            theta: self.theta.as_slice().to_vec(),
+            p: self.p.as_slice().to_vec(),
+            lambda: self.lambda,
+            updates: self.updates,
+            rejected: self.rejected,
+            trace_bounded: self.trace_bounded,
+            resets: self.resets,
+        }
+    }
+
+    /// Put back a state from [`Rls::save_state`] of an estimator of the same sizes.
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] (source `snapshot`, field `what`) for a wrong size, a
+    /// non-finite element or a λ outside (0, 1]; the estimator is then unchanged.
+    pub fn load_state(&mut self, s: &RlsState, what: &str) -> Result<()> {
+        let (n, m) = self.theta.shape();
+        if s.theta.len() != n * m || s.p.len() != n * n {
+            return Err(AmtcError::config(
+                "snapshot",
+                what,
+                format!("{} θ, {} P elements", s.theta.len(), s.p.len()),
+                format!("need {} and {} (a model of another size)", n * m, n * n),
+            ));
+        }
+        if !(s.theta.iter().chain(&s.p).all(|v| v.is_finite()) && s.lambda > 0.0 && s.lambda <= 1.0)
+        {
+            return Err(AmtcError::config(
+                "snapshot",
+                what,
+                "non-finite",
+                "θ and P must be finite and λ in (0, 1]",
+            ));
+        }
+        self.theta.copy_from_slice(&s.theta);
+        self.p.copy_from_slice(&s.p);
+        self.lambda = s.lambda;
+        self.updates = s.updates;
+        self.rejected = s.rejected;
+        self.trace_bounded = s.trace_bounded;
+        self.resets = s.resets;
+        Ok(())
     }
 
     /// Prediction `y = θᵀ φ` into `y`; false (and `y` untouched) on a size mismatch.

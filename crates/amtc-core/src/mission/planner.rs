@@ -1601,3 +1601,7 @@ fn check_heading(deg: Option<f64>, field: &str) -> Result<Option<f64>> {
 #[cfg(test)]
 #[path = "planner_tests.rs"]
 mod tests;
+
+#[path = "planner_state.rs"]
+mod state;
+pub use state::*;

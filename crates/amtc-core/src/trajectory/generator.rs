@@ -1691,3 +1691,7 @@ impl TrajectoryGenerator {
 #[cfg(test)]
 #[path = "generator_tests.rs"]
 mod tests;
+
+#[path = "generator_state.rs"]
+mod state;
+pub use state::*;

@@ -36,7 +36,7 @@ use crate::plant::wind::{Dryden, WindModel};
 use crate::plant::PlantState;
 use crate::plant::{Helicopter, PlantConfig, SimulatedVehicle};
 use crate::runtime::{
-    restore_clone, snapshot_clone, Component, ComponentStatus, Connection, EventKind,
+    Component, ComponentStatus, Connection, EventKind,
     FactoryContext, Graph, GraphConfig, GraphSnapshot, InitContext, Inputs, OutputId, Outputs,
     PortSpec, StepContext,
 };

@@ -44,11 +44,17 @@ fn the_adaptation_snapshot_holds_the_adapted_models_not_the_design() {
     // What the state must hold: per transition the ACM's and the APM's θ and P.
     let mut learned = 0;
     for slot in &s.slots {
-        for r in [&slot.acm.rls, &slot.apm.rls] {
+        for r in [&slot.acm.rls, &slot.apm.rls.rls] {
             learned += r.theta.len() + r.p.len();
         }
     }
     let small = numbers(&json) - learned;
+    eprintln!(
+        "adaptation state: {} numbers, {learned} of them θ and P; ACM design {} numbers vs its state {}",
+        numbers(&json),
+        numbers(&serde_json::to_value(cfg.transitions[0].acm.as_ref().unwrap()).unwrap()),
+        numbers(&serde_json::to_value(&s.slots[0].acm).unwrap())
+    );
     // The rest: x(k−1), the integrator, residuals, counters, switches — a few dozen values.
     assert!(small <= 120, "{small} numbers beside θ and P");
     // The design it leaves out is larger than that: one mode's LQR gain alone (5 × 13), and
@@ -101,7 +107,7 @@ fn an_adaptation_state_restores_across_a_reconfiguration_and_a_misfit_is_refused
     // A state that does not fit (a net of another size, another transition) is refused
     // naming the field, and changes nothing.
     let mut bad = adapted.clone();
-    bad.slots[0].apm.rls.p.pop();
+    bad.slots[0].apm.rls.rls.p.pop();
     let e = box2.load_state(&bad).unwrap_err().to_string();
     assert!(e.contains("adaptation.slots[0].apm"), "{e}");
     let mut bad = adapted.clone();
@@ -137,7 +143,7 @@ fn planner_and_generator_snapshots_hold_state_and_restore_across_a_reconfigurati
     let mut sim2 = Simulation::new(&other).expect("other flight");
     let g = sim2.graph_mut();
     let hl2 = g.component_mut::<HighLevel>("high_level").unwrap();
-    assert_eq!(hl2.planner().queue_len(), 3, "a fresh planner starts at task 0");
+    assert_eq!(hl2.planner().queue_len(), 4, "a fresh planner starts at task 0");
     hl2.load_state(&hs).expect("fits");
     assert_eq!(hl2.planner().current().map(|t| t.id), Some(1));
     assert_eq!(hl2.planner().queue_len(), hl.planner().queue_len());
@@ -158,8 +164,8 @@ fn planner_and_generator_snapshots_hold_state_and_restore_across_a_reconfigurati
     let mut narrow = cfg.clone();
     narrow.mission_json = narrow.mission_json.replace("\"radius_ft\":1000.0", "\"radius_ft\":60.0");
     narrow.mission_json = narrow.mission_json.replace("[100.0,0.0,-50.0]", "[50.0,0.0,-50.0]");
-    narrow.mission_json = narrow.mission_json.replace("[150.0,0.0,-50.0]", "[55.0,0.0,-50.0]");
-    let mut sim3 = Simulation::new(&narrow).expect("narrow flight");
+    narrow.mission_json = narrow.mission_json.replace("[150.0,0.0,-50.0]", "[-50.0,0.0,-50.0]");
+    let mut sim3 = Simulation::new(&narrow).unwrap_or_else(|e| panic!("narrow flight: {e}"));
     let hl3 = sim3
         .graph_mut()
         .component_mut::<HighLevel>("high_level")

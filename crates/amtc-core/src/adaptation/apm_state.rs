@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::*;
+use crate::adaptation::{AdaptCounters, ControlAdaptation, FreezeReason};
 use crate::learning::fnn::FnnRlsState;
 use crate::learning::lq::LqStatus;
 

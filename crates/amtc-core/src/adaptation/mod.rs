@@ -2,9 +2,13 @@
 //! mechanism that runs them in the flight graph.
 
 mod apm;
+mod control_adaptation;
 mod mechanism;
 mod mechanism_state;
+mod plant_data;
 
 pub use apm::*;
+pub use control_adaptation::*;
 pub use mechanism::*;
 pub use mechanism_state::*;
+pub use plant_data::*;

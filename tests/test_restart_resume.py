@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 from amtc import _core, flight
 from amtc.distributed import Kill, fly_distributed
-from amtc.scenario import load_scenario, parse_scenario
+from amtc.scenario import parse_scenario
 
 SPEED_UP = 5.0
 DT = 0.02
@@ -49,6 +49,30 @@ sections:
       - goto_hover: {position_ned_ft: [800, 0, -50], speed_ft_s: 10, hover_s: 5}
 """
 ADAPT_KILL_AT_S = 20.0
+#: ``hover-short`` with a long goto (≈ 80 s at 10 ft/s): the planner is killed early in it
+#: and its restart (≈ 15 s of simulated time at speed-up 5 on a loaded machine, most of it
+#: the new process's start-up) comes while the goto still flies. A planner that starts
+#: again sends the 5 s hover at the start position (task 0): the set point jumps back.
+PLANNER_LONG = """\
+name: planner-long
+description: "5 s hover, 800 ft at 10 ft/s, stop and hover"
+vehicle: rmax
+dt_s: 0.02
+duration_limit_s: 200
+controller: switched
+seed: 1
+start: {position_ned_ft: [0, 0, -50], heading_deg: 0, speed_ft_s: 0}
+geofence: {radius_ft: 2000, min_altitude_ft: 10, max_altitude_ft: 200}
+modes: default
+failure_policy: continue
+sections:
+  - limits: {max_speed_ft_s: 15, max_accel_ft_s2: 3}
+    commands:
+      - hover: {duration_s: 5}
+      - goto: {position_ned_ft: [800, 0, -50], speed_ft_s: 10}
+      - goto_hover: {position_ned_ft: [850, 0, -50], speed_ft_s: 10, hover_s: 5}
+"""
+PLANNER_KILL_AT_S = 15.0
 
 
 def _kinds(events: list[dict[str, Any]], needle: str) -> list[dict[str, Any]]:
@@ -66,24 +90,28 @@ def _flat(acm: dict[str, list[float]]) -> np.ndarray:
 
 def test_a_restarted_planner_resumes_the_current_task_and_the_set_point_does_not_jump(
         tmp_path: Path, short_design: flight.Design) -> None:
-    sc = load_scenario("hover-short")
+    sc = parse_scenario(PLANNER_LONG, source_name="planner-long")
     res = fly_distributed(sc, design_result=short_design, out_dir=tmp_path, speed_up=SPEED_UP,
-                          kills=[Kill("high_level", 25.0)])
+                          kills=[Kill("high_level", PLANNER_KILL_AT_S)])
     s, ev, log = res.summary, res.events, res.log
     assert s["completed"], s
     assert s["distributed"]["restarts"]["high_level"] == 1
-    # It resumed the goto it was killed in (task 1: the 20 s hover was task 0).
+    # It resumed the goto it was killed in (task 1: the hover was task 0), while it flew.
     resumed = _kinds(ev, "resumed the mission")
     assert resumed and "task 1 in progress" in resumed[0]["detail"], [e["detail"] for e in ev]
+    t_resume = resumed[0]["t_s"]
+    ended = _kinds(ev, "task 1 succeeded")
+    assert ended and ended[0]["t_s"] > t_resume, "the goto was still flying at the resume (else this shows nothing)"
     assert not _kinds(ev, "state file not resumed")
     # The mid level never went back: task ids only grow (a planner that starts again sends
     # task 0 after task 1).
     ids = log.task_id[log.task_id >= 0]
-    assert ids.size and np.all(np.diff(ids) >= 0) and ids.max() == 2, np.unique(ids)
+    assert ids.size and np.all(np.diff(ids) >= 0) and ids.max() == 3, np.unique(ids)
     # The set point does not jump: over 0.1 s windows its position moves no more than the
     # section's speed limit allows and its velocity no more than the acceleration limit
-    # (2× slack for a late message held and caught up; restarting the mission would jump
-    # the set point back 100 ft).
+    # (2× slack for a late message held and caught up; the in-process flight's largest
+    # velocity change is exactly a_max · 0.1 s; restarting the mission would jump the set
+    # point back to the start).
     lim = sc.sections[0].limits
     w = 5
     dp = np.linalg.norm(log.x_d[w:, 0:3] - log.x_d[:-w, 0:3], axis=1)
@@ -93,10 +121,10 @@ def test_a_restarted_planner_resumes_the_current_task_and_the_set_point_does_not
     # Above ground, near the path, and the mission's counts are whole.
     assert np.min(-log.x[:, 2]) > 30.0
     assert s["position_error_ft"]["max"] < 10.0, s["position_error_ft"]
-    # The state file on disk is the last one written: all three tasks answered.
+    # The state file on disk is the last one written: all four tasks answered.
     st = json.loads((tmp_path / "distributed" / _core.state_file_name("high_level")).read_text(encoding="utf-8"))
     assert st["format"] == "amtc-component-state" and st["version"] == _core.STATE_FILE_VERSION
-    assert st["state"]["planner"]["counts"]["succeeded"] == 3, st["state"]["planner"]["counts"]
+    assert st["state"]["planner"]["counts"]["succeeded"] == 4, st["state"]["planner"]["counts"]
     print(f"\nplanner restart: resumed '{resumed[0]['detail']}'; max set-point move per 0.1 s "
           f"{dp.max():.3f} ft, velocity change {dv.max():.3f} ft/s")
 

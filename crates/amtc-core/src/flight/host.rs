@@ -154,6 +154,17 @@ impl Envelope {
                 })
             }
             "acm_update" if values.len() == AcmUpdateMsg::SIZE => self.check_acm(values, pairs),
+            // [code, α]: α is NaN outside a transition (nothing blended), which is no fault.
+            "mode" if values.len() == crate::flight::MODE_MSG_SIZE => {
+                let (code, alpha) = (values[0], values[1]);
+                if !(code >= 0.0 && code <= self.max_other && code.fract() == 0.0) {
+                    Some(format!("mode code = {code:e}: not a mode index"))
+                } else if !(alpha.is_nan() || (0.0..=1.0).contains(&alpha)) {
+                    Some(format!("mode alpha = {alpha:e}: neither NaN nor in [0, 1]"))
+                } else {
+                    None
+                }
+            }
             _ => values
                 .iter()
                 .position(|v| !(v.abs() <= self.max_other))
@@ -1174,6 +1185,19 @@ mod plausibility_tests {
         assert!(!h.offer_input("acm_update", &bad_pair).unwrap());
         assert_eq!(h.input("acm_update").unwrap(), m.as_slice());
         assert_eq!(h.implausible_counts(), vec![("acm_update".to_string(), 2)]);
+    }
+
+    #[test]
+    fn a_mode_without_blending_is_taken_and_a_bad_one_dropped() {
+        let mut h = host("adaptation");
+        // Outside a transition α is NaN: the adaptation must see the mode change.
+        assert!(h.offer_input("mode", &[3.0, 0.4]).unwrap());
+        assert!(h.offer_input("mode", &[1.0, f64::NAN]).unwrap());
+        assert_eq!(h.input("mode").unwrap()[0], 1.0);
+        for bad in [[f64::NAN, 0.5], [-1.0, 0.5], [1.5, f64::NAN], [3.0, 2.0]] {
+            assert!(!h.offer_input("mode", &bad).unwrap(), "{bad:?} taken");
+        }
+        assert_eq!(h.input("mode").unwrap()[0], 1.0);
     }
 
     #[test]

@@ -341,7 +341,10 @@ fn state_file_name(component: &str) -> String {
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<ComponentHost>()?;
     m.add_function(wrap_pyfunction!(state_file_name, m)?)?;
-    m.add("STATE_FILE_VERSION", amtc_core::flight::persist::STATE_VERSION)?;
+    m.add(
+        "STATE_FILE_VERSION",
+        amtc_core::flight::persist::STATE_VERSION,
+    )?;
     m.add(
         "PERSISTED_COMPONENTS",
         amtc_core::flight::persist::PERSISTED_COMPONENTS.to_vec(),

@@ -351,7 +351,10 @@ fn transition_region_mask<'py>(
     let set = parse_modes(modes_json)?;
     let x = x.as_array();
     if x.ncols() != NX {
-        return Err(ConfigError::new_err(format!("x: {} columns, expected {NX}", x.ncols())));
+        return Err(ConfigError::new_err(format!(
+            "x: {} columns, expected {NX}",
+            x.ncols()
+        )));
     }
     let out: Vec<bool> = x
         .rows()

@@ -11,8 +11,7 @@ use crate::control::{ActiveControlModel, LocalController};
 use crate::error::{AmtcError, Result};
 use crate::flight::*;
 use crate::runtime::{
-    Component, ComponentStatus, EventKind, InitContext, Inputs,
-    Outputs, PortSpec, StepContext,
+    Component, ComponentStatus, EventKind, InitContext, Inputs, Outputs, PortSpec, StepContext,
 };
 use crate::state::{Input, State, NU, NX};
 

@@ -159,7 +159,11 @@ impl AdaptationMechanism {
         for (k, (slot, st)) in slots.iter_mut().zip(&s.slots).enumerate() {
             let at = |what: &str| format!("adaptation.slots[{k}].{what}");
             if st.label != slot.label {
-                return Err(misfit(at("label"), &st.label, &format!("expected {}", slot.label)));
+                return Err(misfit(
+                    at("label"),
+                    &st.label,
+                    &format!("expected {}", slot.label),
+                ));
             }
             if !finite(st.residual.as_slice()) {
                 return Err(misfit(at("residual"), "non-finite", "must be finite"));

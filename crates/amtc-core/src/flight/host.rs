@@ -22,13 +22,13 @@
 use std::any::Any;
 
 use crate::error::{AmtcError, Result};
+use crate::flight::persist::{self, ComponentState};
 use crate::flight::AcmUpdateMsg;
 use crate::flight::{
     stale_setpoint_hover_hold, AdaptationCounts, AdaptationMechanism, AdaptationSwitch,
     ControllerBox, FlightMonitor, FlightParts, HighLevel, ScheduledReplan, SimConfig, StepSignals,
     LOG_WIDTH,
 };
-use crate::flight::persist::{self, ComponentState};
 use crate::mission::{Mission, ReplanHow};
 use crate::runtime::{
     restore_clone, snapshot_clone, Component, ComponentStatus, Connection, EventKind, Graph,
@@ -1060,7 +1060,7 @@ impl ComponentHost {
                         AmtcError::config(path, "component", &name, "not the high level")
                     })?;
                 h.load_state(s)
-                    .map_err(|e| AmtcError::config(path, "state", "does not fit", &e.to_string()))?;
+                    .map_err(|e| AmtcError::config(path, "state", "does not fit", e.to_string()))?;
                 let p = h.planner();
                 let cur = p
                     .current()
@@ -1079,7 +1079,7 @@ impl ComponentHost {
                         AmtcError::config(path, "component", &name, "not the adaptation")
                     })?;
                 a.load_state(s)
-                    .map_err(|e| AmtcError::config(path, "state", "does not fit", &e.to_string()))?;
+                    .map_err(|e| AmtcError::config(path, "state", "does not fit", e.to_string()))?;
                 // The sample before the gap is stale: the first firing learns none.
                 a.forget_sample();
                 let c = a.counts();

@@ -36,9 +36,8 @@ use crate::plant::wind::{Dryden, WindModel};
 use crate::plant::PlantState;
 use crate::plant::{Helicopter, PlantConfig, SimulatedVehicle};
 use crate::runtime::{
-    Component, ComponentStatus, Connection, EventKind,
-    FactoryContext, Graph, GraphConfig, GraphSnapshot, InitContext, Inputs, OutputId, Outputs,
-    PortSpec, StepContext,
+    Component, ComponentStatus, Connection, EventKind, FactoryContext, Graph, GraphConfig,
+    GraphSnapshot, InitContext, Inputs, OutputId, Outputs, PortSpec, StepContext,
 };
 use crate::state::{all_finite, ix, Input, State, Vec3, NU, NX, STATE_NAMES};
 use crate::trajectory::{TrajectoryConfig, TrajectoryGenerator, TrimSchedule};

@@ -140,9 +140,8 @@ pub fn write_state_file(
 pub fn read_state_file(path: &Path, flight: &str, component: &str) -> Result<LoadedState> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| file_error(path, "file", "unreadable", &e.to_string()))?;
-    let f: FileIn = serde_json::from_str(&text).map_err(|e| {
-        file_error(path, "file", "not a state file", &format!("{e}"))
-    })?;
+    let f: FileIn = serde_json::from_str(&text)
+        .map_err(|e| file_error(path, "file", "not a state file", &format!("{e}")))?;
     if f.format.as_str() != Some(STATE_FORMAT) {
         return Err(file_error(
             path,
@@ -176,7 +175,12 @@ pub fn read_state_file(path: &Path, flight: &str, component: &str) -> Result<Loa
         ));
     }
     if !f.saved_at_s.is_finite() {
-        return Err(file_error(path, "saved_at_s", f.saved_at_s, "must be finite"));
+        return Err(file_error(
+            path,
+            "saved_at_s",
+            f.saved_at_s,
+            "must be finite",
+        ));
     }
     let bad = |e: serde_json::Error| file_error(path, "state", "malformed", &e.to_string());
     let state = match component {

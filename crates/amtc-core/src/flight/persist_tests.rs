@@ -8,6 +8,9 @@ use super::*;
 use crate::adaptation::AdaptationState;
 use crate::flight::host::ComponentHost;
 
+/// An edit of a state file's JSON.
+type Edit = dyn Fn(&mut serde_json::Value);
+
 fn same_bits(a: &[f64], b: &[f64]) -> bool {
     a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
 }
@@ -95,14 +98,21 @@ fn an_adaptation_state_restores_across_a_reconfiguration_and_a_misfit_is_refused
     let mut box2 = fresh.adaptation().expect("adaptation").clone();
     let before = box2.save_state();
     assert!(
-        !same_bits(&before.slots[0].acm.rls.theta, &adapted.slots[0].acm.rls.theta),
+        !same_bits(
+            &before.slots[0].acm.rls.theta,
+            &adapted.slots[0].acm.rls.theta
+        ),
         "the flight adapted its ACM (else this test shows nothing)"
     );
-    box2.load_state(&adapted).expect("the state fits the other configuration");
+    box2.load_state(&adapted)
+        .expect("the state fits the other configuration");
     let after = box2.save_state();
     assert_eq!(after, adapted, "the adapted models and counters are back");
     let acm = box2.acm(0, 1).expect("hover~fwd20");
-    assert!(same_bits(acm.consequents(), &adapted.slots[0].acm.rls.theta));
+    assert!(same_bits(
+        acm.consequents(),
+        &adapted.slots[0].acm.rls.theta
+    ));
 
     // A state that does not fit (a net of another size, another transition) is refused
     // naming the field, and changes nothing.
@@ -131,19 +141,31 @@ fn planner_and_generator_snapshots_hold_state_and_restore_across_a_reconfigurati
     let ms = ml.save_state();
     assert_eq!(hs.planner.current.as_ref().map(|q| q.task.id), Some(1));
     assert_eq!(ms.generator.task_id(), Some(1));
-    assert!(ms.generator.profile_len() > 10, "the goto's profile is state");
+    assert!(
+        ms.generator.profile_len() > 10,
+        "the goto's profile is state"
+    );
     // The planner's state is the queue and progress only: no geofence in it.
     let json = serde_json::to_string(&hs).unwrap();
-    assert!(!json.contains("radius_ft") && !json.contains("policy"), "{json}");
+    assert!(
+        !json.contains("radius_ft") && !json.contains("policy"),
+        "{json}"
+    );
 
     // Restored into a flight of another configuration (wider fence, tighter tolerances):
     // the progress is back, the other configuration stays.
     let mut other = cfg.clone();
-    other.mission_json = other.mission_json.replace("\"radius_ft\":1000.0", "\"radius_ft\":1500.0");
+    other.mission_json = other
+        .mission_json
+        .replace("\"radius_ft\":1000.0", "\"radius_ft\":1500.0");
     let mut sim2 = Simulation::new(&other).expect("other flight");
     let g = sim2.graph_mut();
     let hl2 = g.component_mut::<HighLevel>("high_level").unwrap();
-    assert_eq!(hl2.planner().queue_len(), 4, "a fresh planner starts at task 0");
+    assert_eq!(
+        hl2.planner().queue_len(),
+        4,
+        "a fresh planner starts at task 0"
+    );
     hl2.load_state(&hs).expect("fits");
     assert_eq!(hl2.planner().current().map(|t| t.id), Some(1));
     assert_eq!(hl2.planner().queue_len(), hl.planner().queue_len());
@@ -162,9 +184,15 @@ fn planner_and_generator_snapshots_hold_state_and_restore_across_a_reconfigurati
     // A planner state whose tasks lie outside this flight's fence is refused (another
     // mission's), and changes nothing.
     let mut narrow = cfg.clone();
-    narrow.mission_json = narrow.mission_json.replace("\"radius_ft\":1000.0", "\"radius_ft\":60.0");
-    narrow.mission_json = narrow.mission_json.replace("[100.0,0.0,-50.0]", "[50.0,0.0,-50.0]");
-    narrow.mission_json = narrow.mission_json.replace("[150.0,0.0,-50.0]", "[-50.0,0.0,-50.0]");
+    narrow.mission_json = narrow
+        .mission_json
+        .replace("\"radius_ft\":1000.0", "\"radius_ft\":60.0");
+    narrow.mission_json = narrow
+        .mission_json
+        .replace("[100.0,0.0,-50.0]", "[50.0,0.0,-50.0]");
+    narrow.mission_json = narrow
+        .mission_json
+        .replace("[150.0,0.0,-50.0]", "[-50.0,0.0,-50.0]");
     let mut sim3 = Simulation::new(&narrow).unwrap_or_else(|e| panic!("narrow flight: {e}"));
     let hl3 = sim3
         .graph_mut()
@@ -219,8 +247,14 @@ fn a_state_file_round_trips_and_every_misfit_is_a_typed_error_naming_the_file() 
     assert!(h.persists_state());
     let e = h.resume_from(p, 0.0).unwrap_err().to_string();
     assert!(e.contains(p) && e.contains("unreadable"), "{e}");
-    write_state_file(&path, &cfg.name, "high_level", 25.0, &ComponentState::HighLevel(hs.clone()))
-        .expect("written");
+    write_state_file(
+        &path,
+        &cfg.name,
+        "high_level",
+        25.0,
+        &ComponentState::HighLevel(hs.clone()),
+    )
+    .expect("written");
     assert!(!dir.join("high_level.state.json.tmp").exists(), "renamed");
     let msg = h.resume_from(p, 10.0).expect("resumes");
     assert!(msg.contains("task 1 in progress"), "{msg}");
@@ -245,13 +279,19 @@ fn a_state_file_round_trips_and_every_misfit_is_a_typed_error_naming_the_file() 
         std::fs::write(&path, serde_json::to_string(&w).unwrap()).unwrap();
     };
     let before = h.component_state();
-    let cases: [(&dyn Fn(&mut serde_json::Value), &str); 6] = [
+    let cases: [(&Edit, &str); 6] = [
         (&|w| w["version"] = 2.into(), "version = 2"),
         (&|w| w["format"] = "x".into(), "format"),
         (&|w| w["flight"] = "other".into(), "flight = other"),
-        (&|w| w["component"] = "adaptation".into(), "component = adaptation"),
+        (
+            &|w| w["component"] = "adaptation".into(),
+            "component = adaptation",
+        ),
         (&|w| w["state"]["next_id"] = "x".into(), "state = malformed"),
-        (&|w| w["state"]["planner"]["next_id"] = 0.into(), "does not fit"),
+        (
+            &|w| w["state"]["planner"]["next_id"] = 0.into(),
+            "does not fit",
+        ),
     ];
     for (f, want) in cases {
         edit(f);
@@ -297,26 +337,41 @@ fn a_restarted_planner_resumes_the_current_task_instead_of_task_zero() {
         .save_state();
     let row = sim.log().chunks(LOG_WIDTH).last().unwrap();
     let x = State::from_column_slice(&row[col::X..col::X + NX]);
-    write_state_file(&path, &cfg.name, "high_level", 25.0, &ComponentState::HighLevel(hs))
-        .expect("written");
+    write_state_file(
+        &path,
+        &cfg.name,
+        "high_level",
+        25.0,
+        &ComponentState::HighLevel(hs),
+    )
+    .expect("written");
     // The restarted process without its state file sends task 0 again (the fault of issue
     // 12); with it, it sends nothing until the current task (1) is answered.
     let mut fresh = ComponentHost::new(&cfg, "high_level").expect("host");
     fresh.set_input("state", x.as_slice()).unwrap();
     let _ = fresh.step();
     let t = fresh.output("task").unwrap().to_vec();
-    assert!(t[0] >= 1.0 && t[1] == 0.0, "a fresh planner starts at task 0: {t:?}");
+    assert!(
+        t[0] >= 1.0 && t[1] == 0.0,
+        "a fresh planner starts at task 0: {t:?}"
+    );
     let mut resumed = ComponentHost::new(&cfg, "high_level").expect("host");
     resumed.resume_from(p, 25.0).expect("resumes");
     resumed.set_input("state", x.as_slice()).unwrap();
     let ids = drive_planner(&mut resumed, 10);
-    assert!(ids.is_empty(), "no task re-sent while task 1 flies: {ids:?}");
+    assert!(
+        ids.is_empty(),
+        "no task re-sent while task 1 flies: {ids:?}"
+    );
     // Task 1 answered (success): the next task is 2.
     let mut status = vec![0.0; StatusMsg::SIZE];
     StatusMsg::encode(&TaskStatus::Success { task_id: 1 }, 77, &mut status);
     resumed.set_input("task_status", &status).unwrap();
     let _ = resumed.step();
     let t = resumed.output("task").unwrap();
-    assert!(t[0] >= 1.0 && t[1] == 2.0, "the queue goes on at task 2: {t:?}");
+    assert!(
+        t[0] >= 1.0 && t[1] == 2.0,
+        "the queue goes on at task 2: {t:?}"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }

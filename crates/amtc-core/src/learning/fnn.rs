@@ -758,8 +758,7 @@ impl FnnRls {
     /// # Errors
     /// As [`Rls::load_state`]; `fnn` and the estimator are then unchanged.
     pub fn load_state(&mut self, fnn: &mut Fnn, s: &FnnRlsState, what: &str) -> Result<()> {
-        if fnn.n_regressors() != self.rls.n_regressors() || fnn.n_out() != self.rls.n_outputs()
-        {
+        if fnn.n_regressors() != self.rls.n_regressors() || fnn.n_out() != self.rls.n_outputs() {
             return Err(AmtcError::config(
                 "snapshot",
                 what,

@@ -640,3 +640,7 @@ impl ActivePlantModel {
 #[cfg(test)]
 #[path = "apm_tests.rs"]
 mod tests;
+
+#[path = "apm_state.rs"]
+mod state;
+pub use state::*;

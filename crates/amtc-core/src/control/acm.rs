@@ -640,3 +640,6 @@ impl ActiveControlModel {
         self.rls.update(&mut self.fnn, inp, &[1.0 - a, a])
     }
 }
+
+#[path = "acm_state.rs"]
+mod state;

@@ -22,6 +22,7 @@
 use std::any::Any;
 
 use crate::error::{AmtcError, Result};
+use crate::flight::persist::{self, ComponentState};
 use crate::flight::AcmUpdateMsg;
 use crate::flight::{
     stale_setpoint_hover_hold, AdaptationCounts, AdaptationMechanism, AdaptationSwitch,
@@ -156,6 +157,17 @@ impl Envelope {
                 })
             }
             "acm_update" if values.len() == AcmUpdateMsg::SIZE => self.check_acm(values, pairs),
+            // [code, α]: α is NaN outside a transition (nothing blended), which is no fault.
+            "mode" if values.len() == crate::flight::MODE_MSG_SIZE => {
+                let (code, alpha) = (values[0], values[1]);
+                if !(code >= 0.0 && code <= self.max_other && code.fract() == 0.0) {
+                    Some(format!("mode code = {code:e}: not a mode index"))
+                } else if !(alpha.is_nan() || (0.0..=1.0).contains(&alpha)) {
+                    Some(format!("mode alpha = {alpha:e}: neither NaN nor in [0, 1]"))
+                } else {
+                    None
+                }
+            }
             _ => values
                 .iter()
                 .position(|v| !(v.abs() <= self.max_other))
@@ -279,6 +291,17 @@ pub struct ComponentHost {
     next_global: usize,
     /// Time-keyed messages per input port (same order as `inputs`; pairing by time).
     timed: Vec<timing::TimedPort>,
+    /// The state's revision at the last write of the state file, and that write's local
+    /// time ([`ComponentHost::save_state_if_due`]).
+    persisted: Option<(StateRevision, f64)>,
+}
+
+/// What changes when a persisted component's state does (see
+/// [`ComponentHost::save_state_if_due`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum StateRevision {
+    HighLevel((u64, u64, usize, usize)),
+    Adaptation((u64, u64, u64, bool, bool, Option<usize>, usize)),
 }
 
 impl ComponentHost {
@@ -401,6 +424,7 @@ impl ComponentHost {
             global_switches,
             next_global: 0,
             timed,
+            persisted: None,
         })
     }
 
@@ -950,6 +974,171 @@ impl ComponentHost {
         }
     }
 
+    /// Whether this component keeps a state file ([`persist::PERSISTED_COMPONENTS`]).
+    pub fn persists_state(&self) -> bool {
+        persist::PERSISTED_COMPONENTS.contains(&self.name.as_str())
+    }
+
+    /// The hosted component's state, if it keeps one.
+    pub fn component_state(&self) -> Option<ComponentState> {
+        if let Some(h) = self.graph.component::<HighLevel>(&self.name) {
+            return Some(ComponentState::HighLevel(h.save_state()));
+        }
+        self.graph
+            .component::<AdaptationMechanism>(&self.name)
+            .map(|a| ComponentState::Adaptation(a.save_state()))
+    }
+
+    fn revision(&self) -> Option<StateRevision> {
+        if let Some(h) = self.graph.component::<HighLevel>(&self.name) {
+            return Some(StateRevision::HighLevel(h.revision()));
+        }
+        self.graph
+            .component::<AdaptationMechanism>(&self.name)
+            .map(|a| StateRevision::Adaptation(a.revision()))
+    }
+
+    /// Write the component's state file `path` now (atomically; [`persist`]).
+    /// `clock_offset_s` is the global time of this host's local time 0 (a restarted
+    /// process's join time; 0 for a process that started with the flight): the file holds
+    /// global times.
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] when this component keeps no state or the file cannot be
+    /// written (an old file is then intact).
+    pub fn save_state(&mut self, path: &str, clock_offset_s: f64) -> Result<()> {
+        let (Some(mut state), Some(rev)) = (self.component_state(), self.revision()) else {
+            return Err(AmtcError::config(
+                "host",
+                "save_state",
+                &self.name,
+                "this component keeps no state file (high_level and adaptation do)",
+            ));
+        };
+        if !clock_offset_s.is_finite() {
+            return Err(AmtcError::config(
+                "host",
+                "save_state.clock_offset_s",
+                clock_offset_s,
+                "must be finite",
+            ));
+        }
+        state.shift_times(clock_offset_s);
+        let now = self.graph.time_s();
+        persist::write_state_file(
+            std::path::Path::new(path),
+            &self.parts.cfg.name,
+            &self.name,
+            now + clock_offset_s,
+            &state,
+        )?;
+        self.persisted = Some((rev, now));
+        Ok(())
+    }
+
+    /// Write the state file when the state has changed since the last write: the planner
+    /// at every change (a task sent, a status read, a re-plan); the adaptation at most
+    /// every [`persist::ADAPTATION_PERSIST_INTERVAL_S`] of simulated time while a
+    /// transition is adapted, and as soon as none is active (so the models a pass ends with
+    /// are on disk). Returns whether it wrote. Call after each step.
+    ///
+    /// # Errors
+    /// As [`ComponentHost::save_state`].
+    pub fn save_state_if_due(&mut self, path: &str, clock_offset_s: f64) -> Result<bool> {
+        let Some(rev) = self.revision() else {
+            return Ok(false);
+        };
+        let due = match (self.persisted, rev) {
+            (None, _) => true,
+            (Some((old, _)), _) if old == rev => false,
+            (Some(_), StateRevision::HighLevel(_)) => true,
+            (Some((_, t_last)), StateRevision::Adaptation(r)) => {
+                r.5.is_none()
+                    || self.graph.time_s() - t_last >= persist::ADAPTATION_PERSIST_INTERVAL_S
+            }
+        };
+        if due {
+            self.save_state(path, clock_offset_s)?;
+        }
+        Ok(due)
+    }
+
+    /// Resume the component from its state file `path` (written by
+    /// [`ComponentHost::save_state`] in an earlier process of this flight): the planner
+    /// goes on with its current task and queue, the adaptation with the models it had
+    /// adapted. `clock_offset_s` as in [`ComponentHost::save_state`]. Returns a one-line
+    /// description (also logged as an event).
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] naming the file, the field and the value (see
+    /// [`persist::read_state_file`]); the component is then unchanged.
+    pub fn resume_from(&mut self, path: &str, clock_offset_s: f64) -> Result<String> {
+        if !clock_offset_s.is_finite() {
+            return Err(AmtcError::config(
+                "host",
+                "resume_from.clock_offset_s",
+                clock_offset_s,
+                "must be finite",
+            ));
+        }
+        let loaded =
+            persist::read_state_file(std::path::Path::new(path), &self.parts.cfg.name, &self.name)?;
+        let mut state = loaded.state;
+        state.shift_times(-clock_offset_s);
+        let name = self.name.clone();
+        let what = match &state {
+            ComponentState::HighLevel(s) => {
+                let h = self
+                    .graph
+                    .component_mut::<HighLevel>(&name)
+                    .ok_or_else(|| {
+                        AmtcError::config(path, "component", &name, "not the high level")
+                    })?;
+                h.load_state(s)
+                    .map_err(|e| AmtcError::config(path, "state", "does not fit", e.to_string()))?;
+                let p = h.planner();
+                let cur = p
+                    .current()
+                    .map_or_else(|| "no task".to_string(), |t| format!("task {}", t.id));
+                format!(
+                    "resumed the mission from {path} (saved at t = {:.3} s): {cur} in progress, {} queued",
+                    loaded.saved_at_s,
+                    p.queue_len()
+                )
+            }
+            ComponentState::Adaptation(s) => {
+                let a = self
+                    .graph
+                    .component_mut::<AdaptationMechanism>(&name)
+                    .ok_or_else(|| {
+                        AmtcError::config(path, "component", &name, "not the adaptation")
+                    })?;
+                a.load_state(s)
+                    .map_err(|e| AmtcError::config(path, "state", "does not fit", e.to_string()))?;
+                // The sample before the gap is stale: the first firing learns none.
+                a.forget_sample();
+                let c = a.counts();
+                format!(
+                    "resumed the adapted models from {path} (saved at t = {:.3} s): {} ACM and {} APM updates so far",
+                    loaded.saved_at_s, c.acm_updates, c.apm_updates
+                )
+            }
+        };
+        let rev = self.revision();
+        self.persisted = rev.map(|r| (r, self.graph.time_s()));
+        self.graph
+            .push_event("host", EventKind::Reconfig, what.clone());
+        self.collect_events();
+        Ok(what)
+    }
+
+    /// Adaptation only: the adapted ACM consequents per transition, `(label, θ)`.
+    pub fn acm_consequents(&self) -> Option<Vec<(String, Vec<f64>)>> {
+        self.graph
+            .component::<AdaptationMechanism>(&self.name)
+            .map(|a| a.save_state().acm_consequents())
+    }
+
     /// Log an event from outside the tick (a stale input, a command), stamped now.
     pub fn push_event(&mut self, source: &str, kind: EventKind, message: String) {
         self.graph.push_event(source, kind, message);
@@ -1031,6 +1220,19 @@ mod plausibility_tests {
         assert!(!h.offer_input("acm_update", &bad_pair).unwrap());
         assert_eq!(h.input("acm_update").unwrap(), m.as_slice());
         assert_eq!(h.implausible_counts(), vec![("acm_update".to_string(), 2)]);
+    }
+
+    #[test]
+    fn a_mode_without_blending_is_taken_and_a_bad_one_dropped() {
+        let mut h = host("adaptation");
+        // Outside a transition α is NaN: the adaptation must see the mode change.
+        assert!(h.offer_input("mode", &[3.0, 0.4]).unwrap());
+        assert!(h.offer_input("mode", &[1.0, f64::NAN]).unwrap());
+        assert_eq!(h.input("mode").unwrap()[0], 1.0);
+        for bad in [[f64::NAN, 0.5], [-1.0, 0.5], [1.5, f64::NAN], [3.0, 2.0]] {
+            assert!(!h.offer_input("mode", &bad).unwrap(), "{bad:?} taken");
+        }
+        assert_eq!(h.input("mode").unwrap()[0], 1.0);
     }
 
     #[test]

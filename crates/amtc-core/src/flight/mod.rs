@@ -36,9 +36,8 @@ use crate::plant::wind::{Dryden, WindModel};
 use crate::plant::PlantState;
 use crate::plant::{Helicopter, PlantConfig, SimulatedVehicle};
 use crate::runtime::{
-    restore_clone, snapshot_clone, Component, ComponentStatus, Connection, EventKind,
-    FactoryContext, Graph, GraphConfig, GraphSnapshot, InitContext, Inputs, OutputId, Outputs,
-    PortSpec, StepContext,
+    Component, ComponentStatus, Connection, EventKind, FactoryContext, Graph, GraphConfig,
+    GraphSnapshot, InitContext, Inputs, OutputId, Outputs, PortSpec, StepContext,
 };
 use crate::state::{all_finite, ix, Input, State, Vec3, NU, NX, STATE_NAMES};
 use crate::trajectory::{TrajectoryConfig, TrajectoryGenerator, TrimSchedule};
@@ -52,6 +51,7 @@ pub mod host;
 mod messages;
 mod mid_level;
 mod monitor;
+pub mod persist;
 mod simulation;
 mod vehicle_link;
 pub mod wire;
@@ -74,3 +74,7 @@ mod tests;
 #[cfg(test)]
 #[path = "snapshot_tests.rs"]
 mod snapshot_tests;
+
+#[cfg(test)]
+#[path = "persist_tests.rs"]
+mod persist_tests;

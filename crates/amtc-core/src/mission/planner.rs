@@ -734,3 +734,7 @@ impl MissionPlanner {
 #[cfg(test)]
 #[path = "planner_tests.rs"]
 mod tests;
+
+#[path = "planner_state.rs"]
+mod state;
+pub use state::*;

@@ -13,8 +13,8 @@
 //! only: a state file never carries gains, designs or the mission's geofence — those come
 //! from the flight's configuration at the restart). Times inside are on the flight's
 //! global clock (`saved_at_s` too): a process's local clock plus the offset it was given.
-//! Written atomically (a temporary file in the same directory, flushed, then renamed over
-//! the old one), so a reader sees the previous state or the new one, never half a file.
+//! Written atomically (a temporary file in the same directory, then renamed over the old
+//! one), so a reader sees the previous state or the new one, never half a file.
 //! Checked on load: format, version, flight and component must match, and the state must
 //! fit the component built from the configuration; any mismatch is one typed
 //! [`AmtcError::Config`] naming the file, the field and the value, and nothing changes.
@@ -126,8 +126,10 @@ pub fn write_state_file(
     {
         use std::io::Write;
         let mut f = std::fs::File::create(&tmp).map_err(io)?;
+        // No fsync: the rename is atomic against the process's death (what a restart
+        // needs); a crash of the machine may lose the last write, and a flush per write
+        // would cost the adaptation's loop milliseconds.
         f.write_all(text.as_bytes()).map_err(io)?;
-        f.sync_all().map_err(io)?;
     }
     std::fs::rename(&tmp, path).map_err(io)
 }

@@ -35,6 +35,52 @@ use crate::units::{FT_LBF_S_PER_HP, G_FT_S2, RAD_S_PER_RPM, RPM_PER_RAD_S};
 /// Newton steps on the induced velocity (quadratic convergence from the axial start;
 /// a test checks these reach the fully converged solution).
 const N_NEWTON: usize = 8;
+/// How the truth model solves the inflow: the same Newton iteration, capped at
+/// [`N_NEWTON`] (+2 for the tail rotor) steps, stopped early once a step is below
+/// [`TRUTH_INFLOW_TOL_PER_TIP`] of the tip speed. The iteration converges quadratically
+/// there, so what the stop leaves out is of the order of that step squared (≈ 1e-14 ft/s),
+/// below the round-off of the thrust: the answer is the converged one to round-off and
+/// finite differences of the model stay smooth (tests far from trim). The quasi-steady
+/// (issue-2) model keeps its fixed count, bit for bit.
+const TRUTH_INFLOW_TOL_PER_TIP: f64 = 1e-9;
+
+/// Iteration settings of the inflow solve: at most `steps` Newton steps, stopping after
+/// the first (clamped) step whose size is not above `tol_per_tip × ΩR`. With
+/// `tol_per_tip = 0` it stops only on an exactly zero step, after which every further step
+/// would be zero too, so the result is that of exactly `steps` steps, bit for bit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct InflowSolve {
+    pub(crate) steps: usize,
+    pub(crate) tol_per_tip: f64,
+}
+
+impl InflowSolve {
+    /// The quasi-steady model's fixed count.
+    pub(crate) const FIXED: InflowSolve = InflowSolve {
+        steps: N_NEWTON,
+        tol_per_tip: 0.0,
+    };
+    /// The truth model's capped, tolerance-stopped solve.
+    pub(crate) const TRUTH: InflowSolve = InflowSolve {
+        steps: N_NEWTON,
+        tol_per_tip: TRUTH_INFLOW_TOL_PER_TIP,
+    };
+    /// A fixed count of `steps` (tests: a tightly converged reference).
+    #[cfg(test)]
+    pub(crate) fn fixed(steps: usize) -> InflowSolve {
+        InflowSolve {
+            steps,
+            tol_per_tip: 0.0,
+        }
+    }
+    /// The tail rotor's solve: two more steps allowed.
+    fn tail(self) -> InflowSolve {
+        InflowSolve {
+            steps: self.steps + 2,
+            ..self
+        }
+    }
+}
 /// Smoothing of |v| and of the momentum-theory speed, ft/s.
 const EPS_SPEED_FT_S: f64 = 0.5;
 /// Below this fraction of nominal rotor speed the aerodynamics use the floor value.
@@ -247,7 +293,7 @@ fn solve_rotor(
     c0: f64,
     c1: f64,
     vt2: f64,
-    steps: usize,
+    solve: InflowSolve,
 ) -> RotorSolution {
     let tip = omega * rc.radius_ft;
     let mu2 = vt2 / (tip * tip);
@@ -263,15 +309,20 @@ fn solve_rotor(
     // neither acts (the slope is far above the floor and the steps are tiny), so the
     // model stays smooth there.
     let max_step = 0.2 * tip.abs();
-    for _ in 0..steps {
+    let tol = solve.tol_per_tip * tip.abs();
+    for _ in 0..solve.steps {
         let w_r = c0 + c1 * v;
         let d = v - w_r;
         let s = (vt2 + d * d + eps2).sqrt();
         let g = rc.two_rho_area * v * s - kt * (w_r + tip * c_theta - v);
         let dg = rc.two_rho_area * (s + v * d * (1.0 - c1) / s) + kt * (1.0 - c1);
         let floor = 0.25 * (rc.two_rho_area * s + kt * (1.0 - c1)).abs();
-        let step = g / dg.max(floor);
-        v -= step.max(-max_step).min(max_step);
+        let step = (g / dg.max(floor)).max(-max_step).min(max_step);
+        v -= step;
+        // `!(… > tol)`: a NaN step stops too (v is then NaN and falls back below).
+        if !(step.abs() > tol) {
+            break;
+        }
     }
     if !v.is_finite() {
         v = v_start;
@@ -486,7 +537,7 @@ impl Helicopter {
             let h = self.equilibrium_hidden(x, u, wind_ned_ft_s);
             return self.evaluate_full(x, &h, u, wind_ned_ft_s, diag).0;
         }
-        self.evaluate_steps(x, u, wind_ned_ft_s, diag, N_NEWTON)
+        self.evaluate_steps(x, u, wind_ned_ft_s, diag, InflowSolve::FIXED)
     }
 
     /// True when the plant is the truth model (hidden states, servos, delay).
@@ -547,7 +598,7 @@ impl Helicopter {
         for _ in 0..N_FLAP_PASSES {
             let mut d = Diagnostics::default();
             let (_, (fa, fb)) =
-                self.evaluate_full_forcing(x, &h, u, wind_ned_ft_s, &mut d, N_NEWTON);
+                self.evaluate_full_forcing(x, &h, u, wind_ned_ft_s, &mut d, InflowSolve::TRUTH);
             // Steady state of τ ȧ = fa − a + k b, τ ḃ = fb − b − k a.
             let den = 1.0 + k * k;
             h[ih::A1] = (fa + k * fb) / den;
@@ -567,7 +618,7 @@ impl Helicopter {
         wind_ned_ft_s: &Vec3,
         diag: &mut Diagnostics,
     ) -> (State, Hidden) {
-        let (out, _) = self.evaluate_full_forcing(x, h, u, wind_ned_ft_s, diag, N_NEWTON);
+        let (out, _) = self.evaluate_full_forcing(x, h, u, wind_ned_ft_s, diag, InflowSolve::TRUTH);
         out
     }
 
@@ -580,9 +631,9 @@ impl Helicopter {
         u: &Input,
         wind_ned_ft_s: &Vec3,
         diag: &mut Diagnostics,
-        n_newton: usize,
+        solve: InflowSolve,
     ) -> (State, Hidden) {
-        self.evaluate_full_forcing(x, h, u, wind_ned_ft_s, diag, n_newton)
+        self.evaluate_full_forcing(x, h, u, wind_ned_ft_s, diag, solve)
             .0
     }
 
@@ -594,10 +645,15 @@ impl Helicopter {
         u: &Input,
         wind_ned_ft_s: &Vec3,
         diag: &mut Diagnostics,
-        n_newton: usize,
+        solve: InflowSolve,
     ) -> ((State, Hidden), (f64, f64)) {
         let Some(tc) = self.truth else {
-            let xd = self.evaluate_steps(x, u, wind_ned_ft_s, diag, n_newton);
+            // The quasi-steady model always takes its fixed count (bit for bit).
+            let fixed = InflowSolve {
+                tol_per_tip: 0.0,
+                ..solve
+            };
+            let xd = self.evaluate_steps(x, u, wind_ned_ft_s, diag, fixed);
             return ((xd, Hidden::zeros()), (0.0, 0.0));
         };
         let (phi, theta, psi) = (x[ix::PHI], x[ix::THETA], x[ix::PSI]);
@@ -639,7 +695,7 @@ impl Helicopter {
         let g1 = 4.0 / 3.0 * beta0_1 / lat_den;
         let w_r = v_hub.z + v_hub.x * a1 - v_hub.y * b1;
         let vt2 = v_hub.x * v_hub.x + v_hub.y * v_hub.y;
-        let sol = solve_rotor(&self.main, om, theta0, w_r, 0.0, vt2, n_newton);
+        let sol = solve_rotor(&self.main, om, theta0, w_r, 0.0, vt2, solve);
         let vi = sol.inflow_ft_s;
         let lambda = (vi - sol.w_r_ft_s) / tip;
         let (bar_c, bar_d) = (h[ih::BAR_C], h[ih::BAR_D]);
@@ -684,7 +740,7 @@ impl Helicopter {
             us[iu::THROTTLE],
             main_force,
             moment,
-            n_newton,
+            solve,
         );
 
         // ---- Hidden-state derivatives.
@@ -742,7 +798,7 @@ impl Helicopter {
         u: &Input,
         wind_ned_ft_s: &Vec3,
         diag: &mut Diagnostics,
-        n_newton: usize,
+        solve: InflowSolve,
     ) -> State {
         let (phi, theta, psi) = (x[ix::PHI], x[ix::THETA], x[ix::PSI]);
         let (phid, thetad, psid) = (x[ix::PHI_DOT], x[ix::THETA_DOT], x[ix::PSI_DOT]);
@@ -792,7 +848,7 @@ impl Helicopter {
         let c0 = w0 / (1.0 + w1);
         let c1 = w1 / (1.0 + w1);
         let vt2 = v_hub.x * v_hub.x + v_hub.y * v_hub.y;
-        let sol = solve_rotor(&self.main, om, theta0, c0, c1, vt2, n_newton);
+        let sol = solve_rotor(&self.main, om, theta0, c0, c1, vt2, solve);
         let vi = sol.inflow_ft_s;
         let lambda = (vi - sol.w_r_ft_s) / tip;
         let a1 = a1_0 + a1_1 * lambda;
@@ -828,7 +884,7 @@ impl Helicopter {
             u[iu::THROTTLE],
             force,
             moment,
-            n_newton,
+            solve,
         );
 
         let hp = 1.0 / FT_LBF_S_PER_HP;
@@ -875,7 +931,7 @@ impl Helicopter {
         throttle: f64,
         mut force: Vec3,
         mut moment: Vec3,
-        n_newton: usize,
+        solve: InflowSolve,
     ) -> Airframe {
         let (phi, theta) = (x[ix::PHI], x[ix::THETA]);
         let (phid, thetad, psid) = (x[ix::PHI_DOT], x[ix::THETA_DOT], x[ix::PSI_DOT]);
@@ -889,7 +945,7 @@ impl Helicopter {
         let v_tr = v_air_b + omega_b.cross(&self.r_tail);
         let w_r_t = -v_tr.y;
         let vt2_t = v_tr.x * v_tr.x + v_tr.z * v_tr.z;
-        let tail = solve_rotor(&self.tail, om_t, pedal, w_r_t, 0.0, vt2_t, n_newton + 2);
+        let tail = solve_rotor(&self.tail, om_t, pedal, w_r_t, 0.0, vt2_t, solve.tail());
         let tail_force = Vec3::new(0.0, tail.thrust_lbf, 0.0);
         let tail_torque = tail.power_ft_lbf_s / om_t;
         force += tail_force;

@@ -335,7 +335,7 @@ fn fixed_iterations_are_converged() {
             }
             let mut d = Diagnostics::default();
             let fast = heli.evaluate(&xp, &up, &Vec3::zeros(), &mut d);
-            let slow = heli.evaluate_steps(&xp, &up, &Vec3::zeros(), &mut d, 60);
+            let slow = heli.evaluate_steps(&xp, &up, &Vec3::zeros(), &mut d, InflowSolve::fixed(60));
             let err = (fast - slow).norm() / slow.norm().max(1.0);
             worst = worst.max(err);
             assert!(err < 1e-13, "V {v} trial {trial}: rel err {err:e}");
@@ -874,7 +874,7 @@ fn truth_inflow_fixed_steps_are_converged() {
         let h = heli.equilibrium_hidden(&x, &u, &Vec3::zeros());
         let mut d = Diagnostics::default();
         let (fast, _) = heli.evaluate_full(&x, &h, &u, &Vec3::zeros(), &mut d);
-        let (slow, _) = heli.evaluate_full_steps(&x, &h, &u, &Vec3::zeros(), &mut d, 60);
+        let (slow, _) = heli.evaluate_full_steps(&x, &h, &u, &Vec3::zeros(), &mut d, InflowSolve::fixed(60));
         let err = (fast - slow).norm() / slow.norm().max(1.0);
         assert!(err < 1e-12, "V {v}: rel err {err:e}");
     }
@@ -903,4 +903,102 @@ fn truth_plant_state_round_trip_carries_hidden_states_and_delay_line() {
     assert_eq!(sim.state(), other.state());
     assert_eq!(sim.hidden_state(), other.hidden_state());
     assert_eq!(sim.applied_input(), other.applied_input());
+}
+
+/// States far from any trim (steep descent through the vortex-ring region, fast forward
+/// flight, climb, low rotor speed, sideslip, yaw rate) around the hover and 50 ft/s trims.
+fn far_from_trim_cases(heli: &Helicopter) -> Vec<(String, State, Hidden, Input)> {
+    let mut out = Vec::new();
+    for &v in &[0.0, 50.0] {
+        let (x, u) = trim(heli, v, 0.0);
+        let mut push = |name: &str, f: &dyn Fn(&mut State)| {
+            let mut xp = x;
+            f(&mut xp);
+            let h = heli.equilibrium_hidden(&xp, &u, &Vec3::zeros());
+            out.push((format!("{name} @ {v} ft/s"), xp, h, u));
+        };
+        push("trim", &|_| {});
+        for &vz in &[8.0, 15.0, 22.0, 30.0, 45.0, -30.0] {
+            push(&format!("vz {vz}"), &|x| x[ix::VZ] = vz);
+        }
+        for &vx in &[90.0, 120.0, -30.0] {
+            push(&format!("vx {vx}"), &|x| x[ix::VX] = vx);
+        }
+        for &frac in &[0.8, 0.6, 0.3] {
+            push(&format!("rpm {frac}"), &|x| x[ix::RPM] *= frac);
+        }
+        push("sideslip 40", &|x| x[ix::VY] = 40.0);
+        push("yaw rate 2", &|x| x[ix::PSI_DOT] = 2.0);
+        push("descent + low rpm", &|x| {
+            x[ix::VZ] = 20.0;
+            x[ix::RPM] *= 0.7;
+        });
+    }
+    out
+}
+
+/// The truth model's tolerance-stopped inflow solve gives the tightly converged answer
+/// (60 fixed Newton steps) far from trim too, and its finite-difference derivatives are
+/// those of the converged model (a stop that left a visible error would change with the
+/// state in steps and show up there). Two fixed steps — what a cheap early stop could
+/// leave — fail the same check, so it can tell.
+#[test]
+fn truth_inflow_tolerance_is_converged_and_smooth_far_from_trim() {
+    let heli = rmax();
+    let w = Vec3::zeros();
+    let eval = |x: &State, h: &Hidden, u: &Input, s: InflowSolve| {
+        let mut d = Diagnostics::default();
+        let (xd, hd) = heli.evaluate_full_forcing(x, h, u, &w, &mut d, s).0;
+        (xd, hd, d)
+    };
+    let reference = InflowSolve::fixed(60);
+    let mut worst: f64 = 0.0;
+    let mut worst_two: f64 = 0.0;
+    for (name, x, h, u) in far_from_trim_cases(&heli) {
+        let (xd, hd, d) = eval(&x, &h, &u, InflowSolve::TRUTH);
+        let (xr, hr, dr) = eval(&x, &h, &u, reference);
+        let scale = xr.norm().max(1.0);
+        let err = ((xd - xr).norm() / scale).max((hd - hr).norm() / hr.norm().max(1.0));
+        let inflow_err = (d.main_inflow_ft_s - dr.main_inflow_ft_s)
+            .abs()
+            .max((d.tail_inflow_ft_s - dr.tail_inflow_ft_s).abs());
+        assert!(err < 1e-12 && inflow_err < 1e-10, "{name}: rel err {err:e}, inflow err {inflow_err:e} ft/s");
+        worst = worst.max(err);
+        let (x2, _, _) = eval(&x, &h, &u, InflowSolve::fixed(2));
+        worst_two = worst_two.max((x2 - xr).norm() / scale);
+        // Central differences along the velocities and the rotor speed.
+        for (k, step) in [(ix::VX, 1e-4), (ix::VZ, 1e-4), (ix::RPM, 1e-2)] {
+            let mut xp = x;
+            let mut xm = x;
+            xp[k] += step;
+            xm[k] -= step;
+            let fd = |s: InflowSolve| (eval(&xp, &h, &u, s).0 - eval(&xm, &h, &u, s).0) / (2.0 * step);
+            let (a, b) = (fd(InflowSolve::TRUTH), fd(reference));
+            let e = (a - b).norm() / b.norm().max(1.0);
+            assert!(e < 1e-7, "{name}: d/dx[{k}] differs from the converged model's by {e:e}");
+        }
+    }
+    assert!(worst_two > 1e-6, "two Newton steps should be visibly unconverged somewhere ({worst_two:e})");
+    eprintln!("tolerance-stopped inflow: worst rel err {worst:e}; two fixed steps {worst_two:e}");
+}
+
+/// How many Newton steps the tolerance stop takes on the main rotor (printed with
+/// `--nocapture`: the fewest fixed steps that give the same inflow bit for bit), never
+/// more than the cap.
+#[test]
+fn truth_inflow_step_counts() {
+    let heli = rmax();
+    let w = Vec3::zeros();
+    let inflow = |x: &State, h: &Hidden, u: &Input, s: InflowSolve| {
+        let mut d = Diagnostics::default();
+        let _ = heli.evaluate_full_forcing(x, h, u, &w, &mut d, s);
+        d.main_inflow_ft_s
+    };
+    for (name, x, h, u) in far_from_trim_cases(&heli) {
+        let v = inflow(&x, &h, &u, InflowSolve::TRUTH);
+        let k = (1..=InflowSolve::TRUTH.steps)
+            .find(|&k| inflow(&x, &h, &u, InflowSolve::fixed(k)).to_bits() == v.to_bits());
+        assert!(k.is_some(), "{name}: the tolerance stop is not a fixed count ≤ the cap");
+        eprintln!("{name}: main-rotor Newton steps {}, inflow {v:.4} ft/s", k.unwrap());
+    }
 }

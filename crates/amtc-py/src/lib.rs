@@ -575,11 +575,21 @@ impl Simulation {
         self.inner.time_s()
     }
 
-    /// The log as an (n, LOG_WIDTH) array.
+    /// The log rows not yet taken by `take_log` as an (n, LOG_WIDTH) array.
     fn log<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let flat = self.inner.log();
         let n = flat.len() / flight::LOG_WIDTH;
         let a = PyArray1::from_slice(py, flat);
+        a.reshape([n, flight::LOG_WIDTH])
+    }
+
+    /// The rows logged since the last call, as an (n, LOG_WIDTH) array; the simulation
+    /// keeps none of them (bounded memory for a long flight written out as it goes).
+    fn take_log<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let mut flat = Vec::new();
+        self.inner.take_log(&mut flat);
+        let n = flat.len() / flight::LOG_WIDTH;
+        let a = PyArray1::from_vec(py, flat);
         a.reshape([n, flight::LOG_WIDTH])
     }
 

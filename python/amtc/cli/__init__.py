@@ -223,14 +223,16 @@ def _design_with_progress(sc, *, design: Path | None, quiet: bool):
 def _fly_with_progress(
     scenario: str, *, out: Path, controller: str | None, seed: int | None, quiet: bool, design: Path | None = None,
     adapt: bool | None = None, plant_adapt: bool | None = None, log_format: str = "both", on_advance=None,
+    report: bool = True,
 ):
-    """Fly with a bar that follows the mission's expected duration (not the duration limit),
-    removed before the outputs and the report are written (a spinner meanwhile)."""
+    """Fly with a bar that follows the mission's expected duration (not the duration limit).
+    The log streams to ``out`` during the flight and is not kept in memory; the report is
+    drawn from the file afterwards (a spinner meanwhile)."""
     import dataclasses
 
     from amtc.cli import progress as prog
     from amtc.flight import fly as fly_fn
-    from amtc.flight import parse_controller, write_outputs
+    from amtc.flight import parse_controller, write_report_from_files
     from amtc.scenario import load_scenario
 
     sc = load_scenario(scenario)
@@ -243,11 +245,13 @@ def _fly_with_progress(
             # A flight that runs past the estimate grows the total rather than sit at 100 %.
             bar.update(t, total=min(max(expected, t + 2.0), total))
 
-        res = fly_fn(sc, controller=controller, seed=seed, out_dir=None, report=False, progress=cb, design_result=dsg,
-                     adapt=adapt, plant_adapt=plant_adapt, on_advance=on_advance)
+        res = fly_fn(sc, controller=controller, seed=seed, out_dir=out, report=False, progress=cb, design_result=dsg,
+                     adapt=adapt, plant_adapt=plant_adapt, on_advance=on_advance, log_format=log_format,
+                     keep_log=False, report_scratch=report)
         bar.update(res.summary["flight_time_s"], total=res.summary["flight_time_s"])
-    with prog.status(f"writing {out / 'report.html'}", quiet=quiet):
-        write_outputs(out, sc, dsg, res.log, res.summary, res.events, report=True, log_format=log_format)
+    if report:
+        with prog.status(f"writing {out / 'report.html'}", quiet=quiet):
+            write_report_from_files(out, sc, dsg, res.summary, res.events, log_format=log_format)
     return dataclasses.replace(res, out_dir=out)
 
 
@@ -279,6 +283,7 @@ def fly(
     adapt: bool | None = typer.Option(None, "--adapt/--no-adapt", help="Control adaptation on/off at the start (amtc; default: the scenario's)."),
     plant_adapt: bool | None = typer.Option(None, "--plant-adapt/--no-plant-adapt", help="Plant adaptation on/off at the start (amtc; default: the scenario's)."),
     log_format: str = typer.Option("both", "--log", help="Flight log format: csv, mcap (Foxglove) or both."),
+    no_report: bool = typer.Option(False, "--no-report", help="Skip report.html and its plots (log, events and summary only)."),
     mavlink: str | None = typer.Option(None, "--mavlink", help="Stream MAVLink 2 telemetry live, e.g. udpout:127.0.0.1:14550 (QGroundControl); paced by --speed-up."),
     realtime: bool = typer.Option(False, "--realtime", help="With --mavlink: pace the flight to the wall clock (--speed-up 1)."),
     home: str | None = typer.Option(None, "--home", help="Geodetic home LAT,LON,ALT_FT of the NED origin for --mavlink (default: the scenario's home, else Georgia Tech)."),
@@ -311,7 +316,7 @@ def fly(
 
             sc = load_scenario(scenario)
             res = fly_distributed(
-                sc, controller=controller, seed=seed, out_dir=out, speed_up=speed_up, report=True,
+                sc, controller=controller, seed=seed, out_dir=out, speed_up=speed_up, report=not no_report,
                 design_result=get_design(sc, design_path=design),
                 auth=None if auth is None else (True if auth == "1" else auth),
                 tls=None if tls is None else (True if tls == "1" else tls), log_format=log_format,
@@ -320,14 +325,15 @@ def fly(
             try:
                 res = _fly_with_progress(scenario, out=out, controller=controller, seed=seed, quiet=quiet or stream is not None,
                                          design=design, adapt=adapt, plant_adapt=plant_adapt, log_format=log_format,
-                                         on_advance=None if stream is None else stream.feed)
+                                         on_advance=None if stream is None else stream.feed, report=not no_report)
             finally:
                 if stream is not None:
                     stream.close()
     except AmtcError as exc:
         _fail(opt.named(scenario, exc), 2)
     typer.echo(_summary_line(res.summary, time.perf_counter() - t0))
-    typer.echo(f"report: {out / 'report.html'}")
+    if not no_report:
+        typer.echo(f"report: {out / 'report.html'}")
     if not res.completed:
         raise typer.Exit(1)
 

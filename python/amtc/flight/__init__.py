@@ -9,6 +9,7 @@ writes ``log.csv``, ``events.csv``, ``summary.json`` and ``report.html`` (+ PNGs
 from __future__ import annotations
 
 import json
+import math
 import re
 import time
 from collections.abc import Callable
@@ -30,6 +31,7 @@ from amtc.flight.metrics import (
     write_log_csv,
     write_summary_json,
 )
+from amtc.flight.stream import FlightStats
 from amtc.scenario import PLANT_STEP_S, ModeSpec, Scenario, load_scenario
 from amtc.schema import ACTUATOR_NAMES, IX, LOG_INDEX, POS, STATE_NAMES, log_columns
 
@@ -502,7 +504,8 @@ class FlightResult:
     """What a flight produced."""
 
     summary: dict[str, Any]
-    log: FlightLog
+    #: The whole log, or None for a flight flown with ``keep_log=False``.
+    log: FlightLog | None
     events: list[dict[str, Any]]
     out_dir: Path | None
 
@@ -573,6 +576,8 @@ def fly(
     plant_adapt: bool | None = None,
     log_format: str = "both",
     on_advance: Callable[[Any], None] | None = None,
+    keep_log: bool = True,
+    report_scratch: bool = False,
 ) -> FlightResult:
     """Fly a scenario and (with ``out_dir``) write log, events, summary and report.
 
@@ -602,6 +607,15 @@ def fly(
     on_advance
         Called with the native simulation after each advance (e.g.
         :meth:`amtc.flight.mavlink.MavlinkStream.feed`, which streams and paces the flight).
+    keep_log
+        Keep the whole log in memory (``FlightResult.log``). False: nothing of it is kept
+        (memory bounded whatever the duration; ``FlightResult.log`` is None), the summary
+        comes from running statistics (:class:`amtc.flight.stream.FlightStats`) and the
+        report is drawn from ``log.csv``. Either way the log files are written as the
+        flight goes.
+    report_scratch
+        With ``keep_log=False``, ``report=False`` and an MCAP-only ``log_format``: still
+        write the scratch CSV :func:`write_report_from_files` draws a report from later.
 
     Raises
     ------
@@ -621,40 +635,198 @@ def fly(
     cfg = sim_config(sc, dsg, controller=ctrl, seed=seed, adapt=adapt, plant_adapt=plant_adapt)
     wall0 = time.perf_counter()
     sim = _core.Simulation(json.dumps(cfg, allow_nan=False))
+    labels = list(sim.mode_labels())
+    limits = vehicle_for(sc).limits()
+    out = Path(out_dir) if out_dir is not None else None
+    sink = None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        sink = _LogSink(out, sc, dsg, log_format=log_format, report_csv=(report or report_scratch) and not keep_log)
+    stats = FlightStats(dsg.modes, limits["min"], limits["max"]) if not keep_log else None
+    chunks: list[np.ndarray] = []
     total = duration_limit_s(sc)
-    chunk = 2.0
     t = 0.0
     done = False
-    while not done:
-        t += chunk
-        done = sim.advance_to(t)
-        if on_advance is not None:
-            on_advance(sim)
-        if progress is not None:
-            progress(min(sim.time_s, total), total)
-    wall = time.perf_counter() - wall0
-
-    log = log_from_rows(np.asarray(sim.log()), list(sim.mode_labels()), vehicle_for(sc).limits())
-    events = _events(sim.events())
-    summary = flight_summary(
-        sc,
-        dsg,
-        cfg,
-        controller=label,
-        log=log,
-        events=events,
-        counts=dict(sim.counts()),
-        mission_done=sim.mission_done(),
-        fault=sim.fault(),
-        geofence_violated=sim.geofence_violated(),
-        wall_time_s=wall,
-        adaptation=_adaptation_summary(sim, log, events),
-    )
-    # Drop the native Simulation here, on this thread: it is not Send, and a frame kept
-    # alive elsewhere (a Dask worker's profiler samples frames) would drop it on another.
-    del sim
-    out = write_outputs(out_dir, sc, dsg, log, summary, events, report=report, log_format=log_format)
+    try:
+        while not done:
+            t += ADVANCE_CHUNK_S
+            done = sim.advance_to(t)
+            if on_advance is not None:
+                on_advance(sim)
+            # The rows of this stretch leave the core now: to the files at once, and
+            # either kept (the in-memory log) or folded into the running statistics.
+            raw = np.asarray(sim.take_log())
+            if len(raw):
+                if keep_log:
+                    chunks.append(raw)
+                part = log_from_rows(raw, labels, limits)
+                if stats is not None:
+                    stats.add(part)
+                if sink is not None:
+                    sink.add(part, _events(sim.events()))
+            if progress is not None:
+                progress(min(sim.time_s, total), total)
+        wall = time.perf_counter() - wall0
+        events = _events(sim.events())
+        kw = dict(counts=dict(sim.counts()), mission_done=sim.mission_done(), fault=sim.fault(),
+                  geofence_violated=sim.geofence_violated(), wall_time_s=wall)
+        if keep_log:
+            raw_all = np.concatenate(chunks) if chunks else np.zeros((0, len(LOG_INDEX)))
+            log: FlightLog | None = log_from_rows(raw_all, labels, limits)
+            del chunks, raw_all
+            assert log is not None
+            summary = flight_summary(sc, dsg, cfg, controller=label, log=log, events=events,
+                                     adaptation=_adaptation_summary(sim, log.apm_error, events), **kw)  # type: ignore[arg-type]
+        else:
+            log = None
+            assert stats is not None
+            summary = stream_summary(sc, dsg, cfg, controller=label, stats=stats, events=events,
+                                     adaptation=_adaptation_summary(sim, None, events, stats=stats), **kw)  # type: ignore[arg-type]
+        # Drop the native Simulation here, on this thread: it is not Send, and a frame kept
+        # alive elsewhere (a Dask worker's profiler samples frames) would drop it on another.
+        del sim
+        if sink is not None:
+            sink.finish(summary, events)
+            sink = None
+    finally:
+        if sink is not None:
+            sink.close()
+    if out is not None:
+        write_events_csv(events, out / "events.csv")
+        write_summary_json(summary, out / "summary.json")
+        if report:  # from the file only when the log was not kept
+            write_report_from_files(out, sc, dsg, summary, events, log_format=log_format, log=log)
     return FlightResult(summary=summary, log=log, events=events, out_dir=out)
+
+
+#: Simulated seconds per advance of the native flight: the rows of each stretch are then
+#: written out (and the progress bar moves).
+ADVANCE_CHUNK_S = 2.0
+#: The scratch log an MCAP-only flight's report is drawn from (removed afterwards).
+REPORT_SCRATCH_CSV = ".report-log.csv"
+
+
+class _LogSink:
+    """``log.csv`` and/or ``log.mcap`` written stretch by stretch during a flight."""
+
+    def __init__(self, out: Path, sc: Scenario, dsg: Design, *, log_format: str, report_csv: bool) -> None:
+        from amtc.flight.mcaplog import McapLogWriter
+        from amtc.flight.metrics import CsvLogWriter
+
+        self.dsg = dsg
+        # An MCAP-only flight whose report is drawn from the file gets a scratch CSV.
+        csv_path = out / "log.csv" if log_format in ("csv", "both") else out / REPORT_SCRATCH_CSV
+        self.csv = CsvLogWriter(csv_path) if log_format in ("csv", "both") or report_csv else None
+        try:
+            self.mcap = McapLogWriter(out / "log.mcap", plan_ned_ft=plan_waypoints(sc)) if log_format in ("mcap", "both") else None
+        except BaseException:
+            if self.csv is not None:
+                self.csv.close()
+            raise
+        self.sc = sc
+        self.n_events = 0
+
+    def add(self, part: FlightLog, events: list[dict[str, Any]]) -> None:
+        if self.csv is not None:
+            self.csv.add(part)
+        if self.mcap is not None:
+            new = events[self.n_events:]
+            self.n_events = len(events)
+            self.mcap.add(part, new, unadapted_alpha=_unadapted_alpha(part, self.dsg))
+
+    def finish(self, summary: dict[str, Any], events: list[dict[str, Any]]) -> None:
+        if self.csv is not None:
+            self.csv.close()
+        if self.mcap is not None:
+            meta = {"scenario": self.sc.name, "controller": str(summary.get("controller", "")),
+                    "completed": str(summary.get("completed")), "reason": str(summary.get("reason") or "")}
+            self.mcap.add(FlightLog(t_s=np.zeros(0), x=np.zeros((0, 13)), x_d=np.zeros((0, 13)), u=np.zeros((0, 5)),
+                                    mode=np.zeros(0, dtype=str), task_id=np.zeros(0, dtype=np.int64),
+                                    alpha=np.zeros(0), saturated=np.zeros((0, 5), dtype=bool)),
+                          events[self.n_events:])
+            self.mcap.finish(metadata=meta)
+
+    def close(self) -> None:
+        if self.csv is not None:
+            self.csv.close()
+        if self.mcap is not None:
+            self.mcap.close()
+
+
+def write_report_from_files(out: Path, sc: Scenario, dsg: Design, summary: dict[str, Any],
+                            events: list[dict[str, Any]], *, log_format: str = "both",
+                            log: FlightLog | None = None) -> None:
+    """The report of a flight whose log was streamed to ``out``: drawn from ``log.csv``
+    (every k-th row of a long flight, :func:`amtc.flight.stream.read_log_for_report`), or
+    from ``log`` when the flight kept it in memory. An MCAP-only flight without ``log``
+    gets no report (the MCAP file is for Foxglove)."""
+    from amtc.flight.report import write_report
+    from amtc.flight.stream import read_log_for_report
+
+    limits = vehicle_for(sc).limits()
+    scratch = out / REPORT_SCRATCH_CSV
+    try:
+        src = out / "log.csv" if log_format in ("csv", "both") else scratch
+        if log is None and src.is_file():
+            n = int(round(summary["flight_time_s"] / sc.dt_s)) + 1
+            log = read_log_for_report(src, n, u_min=limits["min"], u_max=limits["max"])
+        if log is None:
+            return
+        write_report(out, log, summary, events, plan_path=plan_waypoints(sc),
+                     unadapted_alpha=_unadapted_alpha(log, dsg))
+    finally:
+        scratch.unlink(missing_ok=True)
+
+
+def stream_summary(
+    sc: Scenario,
+    dsg: Design,
+    cfg: dict[str, Any],
+    *,
+    controller: str,
+    stats: FlightStats,
+    events: list[dict[str, Any]],
+    counts: dict[str, int],
+    mission_done: bool,
+    fault: str | None,
+    geofence_violated: bool,
+    wall_time_s: float,
+    adaptation: dict[str, Any],
+) -> dict[str, Any]:
+    """:func:`flight_summary` from the running statistics of a streamed log."""
+    sustained = stats.sat_best_any * sc.dt_s
+    completed = bool(
+        mission_done
+        and fault is None
+        and not geofence_violated
+        and counts["failed"] == 0
+        and counts["succeeded"] + counts["preempted"] == counts["total"]
+        and sustained <= SUSTAINED_SATURATION_S
+    )
+    summary = stats.summarize(
+        scenario=sc.name, controller=controller,
+        tasks={"total": counts["total"], "succeeded": counts["succeeded"], "failed": counts["failed"]},
+        completed=completed, wall_time_s=wall_time_s,
+        mode_names=tuple(m["name"] for m in dsg.modes) + tuple("~".join(t["modes"]) for t in dsg.transitions),
+    )
+    summary["switches"] = stats.switches if len(stats) > 1 else 0
+    summary["tasks"]["preempted"] = counts["preempted"]
+    summary["seed"] = cfg["wind"]["turbulence_seed"]
+    summary["geofence_violated"] = bool(geofence_violated)
+    summary["fault"] = fault
+    summary["longest_saturation_s"] = sustained
+    summary["transition_position_error_ft"] = stats.in_transition_pos.result()
+    summary["transition_region_rms_ft"] = stats.region.result()["rms"]
+    summary["adaptation"] = adaptation
+    from amtc.flight.provenance import scenario_hash, version
+
+    summary["amtc_version"] = version()
+    summary["scenario_hash"] = scenario_hash(sc)
+    sat_runs = [(stats.sat_best[i], stats.sat_best_start_s[i]) for i in range(5)]
+    summary["reason"] = None if completed else _reason(
+        sc, events, counts=counts, mission_done=mission_done, fault=fault, geofence_violated=geofence_violated,
+        sat_runs=sat_runs, last_task=stats.task_last if len(stats) else -1)
+    return summary
 
 
 def flight_summary(
@@ -733,8 +905,32 @@ def non_completion_reason(
     geofence, every failed task with its reason, a sustained saturation with the actuator,
     its start and length, the duration limit with the task that was running), joined
     by ``; ``. The texts come from the core's event sentences and from the log."""
-    from amtc.schema import ACTUATOR_NAMES
+    sat_runs = []
+    for i in range(len(ACTUATOR_NAMES)):
+        best, start, run = 0, 0, 0
+        for k, f in enumerate(log.saturated[:, i].tolist()):
+            run = run + 1 if f else 0
+            if run > best:
+                best, start = run, k - run + 1
+        sat_runs.append((best, float(log.t_s[start]) if best else math.nan))
+    return _reason(sc, events, counts=counts, mission_done=mission_done, fault=fault,
+                   geofence_violated=geofence_violated, sat_runs=sat_runs,
+                   last_task=int(log.task_id[-1]) if len(log) else -1)
 
+
+def _reason(
+    sc: Scenario,
+    events: list[dict[str, Any]],
+    *,
+    counts: dict[str, int],
+    mission_done: bool,
+    fault: str | None,
+    geofence_violated: bool,
+    sat_runs: list[tuple[int, float]],
+    last_task: int,
+) -> str:
+    """:func:`non_completion_reason` from the longest saturation run per actuator
+    (samples, start time) and the task running at the end."""
     parts: list[str] = []
     if fault is not None:
         parts.append(fault)
@@ -748,17 +944,12 @@ def non_completion_reason(
     if len(failed) > 3:
         parts.append(f"{len(failed) - 3} more tasks failed")
     dt = sc.dt_s
-    for i, name in enumerate(ACTUATOR_NAMES):
-        best, start, run = 0, 0, 0
-        for k, f in enumerate(log.saturated[:, i].tolist()):
-            run = run + 1 if f else 0
-            if run > best:
-                best, start = run, k - run + 1
+    for name, (best, start_s) in zip(ACTUATOR_NAMES, sat_runs):
         if best * dt > SUSTAINED_SATURATION_S:
-            parts.append(f"{name} held at a position limit for {best * dt:.2f} s from t = {log.t_s[start]:.2f} s "
+            parts.append(f"{name} held at a position limit for {best * dt:.2f} s from t = {start_s:.2f} s "
                          f"(more than {SUSTAINED_SATURATION_S:g} s)")
     if not mission_done and fault is None:
-        running = int(log.task_id[-1]) if len(log) else -1
+        running = last_task
         left = counts["total"] - counts["succeeded"] - counts["failed"] - counts["preempted"]
         what = f"task {running} still running" if running >= 0 else "no task running"
         parts.append(f"the duration limit {duration_limit_s(sc):g} s was reached with {what} and {left} tasks not done")
@@ -807,20 +998,25 @@ def write_outputs(
     return out
 
 
-def _adaptation_summary(sim: Any, log: FlightLog, events: list[dict[str, Any]]) -> dict[str, Any]:
+def _adaptation_summary(sim: Any, apm_error: np.ndarray | None, events: list[dict[str, Any]], *,
+                        stats: FlightStats | None = None) -> dict[str, Any]:
     """``summary["adaptation"]``: the switches at the end, counts, and the APM's running
-    prediction error inside the adapted transitions (mean, max)."""
+    prediction error inside the adapted transitions (mean, max), from the log's
+    ``apm_error`` column or the running statistics of a streamed log."""
     counts = sim.adaptation_counts()
     if counts is None:
         return {"control": False, "plant": False, "acm_updates": 0, "apm_updates": 0, "frozen_events": 0,
                 "apm_error": {"mean": None, "max": None}}
-    apm = log.apm_error if log.apm_error is not None else np.full(len(log), np.nan)
-    finite = apm[np.isfinite(apm)]
     out = dict(counts)
-    out["apm_error"] = {
-        "mean": float(np.mean(finite)) if finite.size else None,
-        "max": float(np.max(finite)) if finite.size else None,
-    }
+    if stats is not None:
+        out["apm_error"] = stats.apm_error()
+    else:
+        apm = apm_error if apm_error is not None else np.zeros(0)
+        finite = apm[np.isfinite(apm)]
+        out["apm_error"] = {
+            "mean": float(np.mean(finite)) if finite.size else None,
+            "max": float(np.max(finite)) if finite.size else None,
+        }
     out["frozen_reasons"] = [e["detail"] for e in events if "frozen:" in e["detail"]]
     return out
 

@@ -45,7 +45,7 @@ from amtc.errors import ConfigError
 from amtc.flight.metrics import FlightLog
 from amtc.schema import ACTUATOR_NAMES, LOG_COLUMNS, STATE_NAMES
 
-__all__ = ["CHANNELS", "DERIVED_CHANNELS", "read_mcap_log", "write_mcap_log"]
+__all__ = ["CHANNELS", "DERIVED_CHANNELS", "McapLogWriter", "read_mcap_log", "write_mcap_log"]
 
 #: Numeric channels: topic -> (schema name, CSV columns it carries).
 CHANNELS: dict[str, tuple[str, tuple[str, ...]]] = {
@@ -221,39 +221,82 @@ def write_mcap_log(
     metadata : mapping, optional
         Written as the file's ``amtc`` metadata record (scenario, controller, ...).
     """
-    from mcap.writer import CompressionType, Writer
+    w = McapLogWriter(path, plan_ned_ft=plan_ned_ft)
+    try:
+        w.add(log, events, unadapted_alpha=unadapted_alpha)
+        w.finish(metadata=metadata)
+    finally:
+        w.close()
 
-    path = Path(path)
-    tmp = path.with_name(path.name + ".part")
-    cols = _columns(log, unadapted_alpha)
-    times = [_ns(t) for t in cols["t_s"]]
-    schemas = _schemas()
-    dumps = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
-    with open(tmp, "wb") as fh:
-        w = Writer(fh, compression=CompressionType.ZSTD)
+
+class McapLogWriter:
+    """An MCAP flight log written as the flight goes: :meth:`add` takes the rows (and the
+    events) of the latest stretch of flight, :meth:`finish` writes the rest and renames the
+    file into place. Memory stays bounded (the writer compresses chunk by chunk); the file
+    is the one :func:`write_mcap_log` writes for the whole log at once, byte for byte (an
+    event goes before the first sample at or after its time, whichever call brought it).
+
+    Parameters
+    ----------
+    path : str or Path
+        Output file (written as ``PATH.part`` until :meth:`finish`).
+    plan_ned_ft : ndarray, shape (m, 3), optional
+        Planned waypoints for ``/plan``.
+    """
+
+    def __init__(self, path: str | Path, *, plan_ned_ft: np.ndarray | None = None) -> None:
+        from mcap.writer import CompressionType, Writer
+
+        self.path = Path(path)
+        self._tmp = self.path.with_name(self.path.name + ".part")
+        self._fh = open(self._tmp, "wb")  # noqa: SIM115 (closed by finish/close)
+        self._pending: list[Mapping[str, Any]] = []
+        self._dumps = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
+        w = Writer(self._fh, compression=CompressionType.ZSTD)
+        self._w = w
         w.start(profile="", library="amtc (mcap-python)")
+        schemas = _schemas()
         sid = {name: w.register_schema(name=name, encoding="jsonschema", data=data) for name, data in schemas.items()}
-        ch = {}
+        self._ch: dict[str, int] = {}
         for topic, (name, _cols) in CHANNELS.items():
-            ch[topic] = w.register_channel(topic=topic, message_encoding="json", schema_id=sid[name])
+            self._ch[topic] = w.register_channel(topic=topic, message_encoding="json", schema_id=sid[name])
         for topic, name in DERIVED_CHANNELS.items():
-            ch[topic] = w.register_channel(topic=topic, message_encoding="json", schema_id=sid[name])
-        if metadata:
-            w.add_metadata("amtc", {str(k): str(v) for k, v in metadata.items()})
+            self._ch[topic] = w.register_channel(topic=topic, message_encoding="json", schema_id=sid[name])
+        self._plan = plan_ned_ft
+        self._started = False
 
-        def put(topic: str, ns: int, msg: dict[str, Any]) -> None:
-            w.add_message(channel_id=ch[topic], log_time=ns, publish_time=ns, data=dumps(msg).encode())
+    def _put(self, topic: str, ns: int, msg: dict[str, Any]) -> None:
+        self._w.add_message(channel_id=self._ch[topic], log_time=ns, publish_time=ns, data=self._dumps(msg).encode())
 
-        put("/tf", 0, {"timestamp": _stamp(0), "parent_frame_id": "world", "child_frame_id": "ned",
-                       "translation": {"x": 0.0, "y": 0.0, "z": 0.0}, "rotation": _NED_IN_ENU})
-        if plan_ned_ft is not None and len(plan_ned_ft):
+    def _start(self) -> None:
+        if self._started:
+            return
+        self._started = True
+        self._put("/tf", 0, {"timestamp": _stamp(0), "parent_frame_id": "world", "child_frame_id": "ned",
+                             "translation": {"x": 0.0, "y": 0.0, "z": 0.0}, "rotation": _NED_IN_ENU})
+        plan = self._plan
+        if plan is not None and len(plan):
             ident = {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}
             poses = [{"position": {"x": float(p[0]), "y": float(p[1]), "z": float(p[2])}, "orientation": ident}
-                     for p in np.asarray(plan_ned_ft, dtype=float)]
-            put("/plan", 0, {"timestamp": _stamp(0), "frame_id": "ned", "poses": poses})
+                     for p in np.asarray(plan, dtype=float)]
+            self._put("/plan", 0, {"timestamp": _stamp(0), "frame_id": "ned", "poses": poses})
+
+    def add(
+        self,
+        log: FlightLog,
+        events: Sequence[Mapping[str, Any]] = (),
+        *,
+        unadapted_alpha: np.ndarray | None = None,
+    ) -> None:
+        """Write the samples of ``log`` (the next stretch of the flight) with the events
+        that happened up to them; later events wait for the next call or :meth:`finish`."""
+        self._start()
+        put = self._put
+        cols = _columns(log, unadapted_alpha)
+        times = [_ns(t) for t in cols["t_s"]]
         quat = Rotation.from_euler("ZYX", log.x[:, [5, 4, 3]]).as_quat() if len(log) else np.zeros((0, 4))
         # Time-ordered: per sample every channel, events interleaved at their times.
-        ev_sorted = sorted(events, key=lambda e: float(e["t_s"]))
+        ev_sorted = sorted([*self._pending, *events], key=lambda e: float(e["t_s"]))
         ei = 0
         for k, ns in enumerate(times):
             while ei < len(ev_sorted) and _ns(float(ev_sorted[ei]["t_s"])) <= ns:
@@ -274,10 +317,25 @@ def write_mcap_log(
             put("/vehicle/pose", ns, {"timestamp": st, "frame_id": "ned", "pose": {
                 "position": {"x": _num(cols["x_ft"][k]), "y": _num(cols["y_ft"][k]), "z": _num(cols["z_ft"][k])},
                 "orientation": {"x": float(q[0]), "y": float(q[1]), "z": float(q[2]), "w": float(q[3])}}})
-        for ev in ev_sorted[ei:]:
-            _put_event(put, ev)
-        w.finish()
-    tmp.replace(path)
+        self._pending = ev_sorted[ei:]
+
+    def finish(self, *, metadata: Mapping[str, str] | None = None) -> None:
+        """Write the events still waiting and the ``amtc`` metadata record (scenario,
+        controller, completion: known at the end), close the file and rename it into place."""
+        self._start()
+        for ev in self._pending:
+            _put_event(self._put, ev)
+        self._pending = []
+        if metadata:
+            self._w.add_metadata("amtc", {str(k): str(v) for k, v in metadata.items()})
+        self._w.finish()
+        self._fh.close()
+        self._tmp.replace(self.path)
+
+    def close(self) -> None:
+        """Close without finishing (after a failure): the ``.part`` file is left."""
+        if not self._fh.closed:
+            self._fh.close()
 
 
 def _put_event(put: Any, ev: Mapping[str, Any]) -> None:

@@ -49,6 +49,7 @@ from amtc.schema import ACTUATOR_NAMES, IX, LOG_COLUMNS, POS, STATE_NAMES, VEL
 
 __all__ = [
     "ACTUATOR_NAMES",
+    "CsvLogWriter",
     "EVENT_COLUMNS",
     "LOG_COLUMNS",
     "STATE_NAMES",
@@ -397,9 +398,22 @@ def write_log_csv(log: FlightLog, path: str | Path) -> None:
     path : str or Path
         Output file.
     """
-    with open(path, "w", encoding="utf-8", newline="") as fh:
-        writer = csv.writer(fh, lineterminator="\n")
-        writer.writerow(LOG_COLUMNS)
+    with CsvLogWriter(path) as w:
+        w.add(log)
+
+
+class CsvLogWriter:
+    """``log.csv`` written as the flight goes: the header on opening, then the rows of
+    each stretch of flight :meth:`add` is given (the same bytes :func:`write_log_csv`
+    writes for the whole log). A context manager; :meth:`close` flushes."""
+
+    def __init__(self, path: str | Path) -> None:
+        self._fh = open(path, "w", encoding="utf-8", newline="")  # noqa: SIM115 (closed by close)
+        self._writer = csv.writer(self._fh, lineterminator="\n")
+        self._writer.writerow(LOG_COLUMNS)
+
+    def add(self, log: FlightLog) -> None:
+        """Append the rows of ``log``."""
         t = log.t_s.tolist()
         x = log.x.tolist()
         xd = log.x_d.tolist()
@@ -410,17 +424,27 @@ def write_log_csv(log: FlightLog, path: str | Path) -> None:
         sat = log.saturated.astype(np.int8).tolist()
         apm = (log.apm_error if log.apm_error is not None else np.full(len(log), np.nan)).tolist()
         ucmd = (log.u_cmd if log.u_cmd is not None else np.full((len(log), 5), np.nan)).tolist()
-        for k in range(len(log)):
-            writer.writerow(
-                [_f(t[k])]
-                + [_f(v) for v in x[k]]
-                + [_f(v) for v in xd[k]]
-                + [_f(v) for v in u[k]]
-                + [mode[k], _f(alpha[k]), str(task[k])]
-                + [str(s) for s in sat[k]]
-                + [_f(apm[k])]
-                + [_f(v) for v in ucmd[k]]
-            )
+        self._writer.writerows(
+            [_f(t[k])]
+            + [_f(v) for v in x[k]]
+            + [_f(v) for v in xd[k]]
+            + [_f(v) for v in u[k]]
+            + [mode[k], _f(alpha[k]), str(task[k])]
+            + [str(s) for s in sat[k]]
+            + [_f(apm[k])]
+            + [_f(v) for v in ucmd[k]]
+            for k in range(len(log))
+        )
+
+    def close(self) -> None:
+        """Flush and close the file."""
+        self._fh.close()
+
+    def __enter__(self) -> CsvLogWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 def read_log_csv(

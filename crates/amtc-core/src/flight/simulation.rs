@@ -22,6 +22,9 @@ pub struct Simulation {
     pub(crate) control_ticks: u64,
     pub(crate) max_ticks: u64,
     pub(crate) log: Vec<f64>,
+    /// Values of the log already handed over by [`Simulation::take_log`] (a multiple of
+    /// [`LOG_WIDTH`]): `log` holds the rows after them.
+    pub(crate) log_taken: usize,
     pub(crate) events: Vec<(f64, String, String, String)>,
     pub(crate) id_true_state: OutputId,
     pub(crate) id_setpoint: OutputId,
@@ -354,6 +357,9 @@ impl Simulation {
         let labels = parts.labels.clone();
         let monitor = FlightMonitor::new(&parts)?;
         let max_ticks = (cfg.duration_limit_s / base).ceil() as u64;
+        // Room for the whole flight, so logging never allocates. Only the pages written
+        // become resident: a caller taking the rows as they come (`take_log`) reuses the
+        // start of the buffer, and its flight holds one stretch whatever the duration.
         let rows = (max_ticks / control_ticks as u64 + 2) as usize;
         let id = |g: &Graph, p: &str| g.output_id(p);
         Ok(Simulation {
@@ -373,6 +379,7 @@ impl Simulation {
             control_ticks: control_ticks as u64,
             max_ticks,
             log: Vec::with_capacity(rows * LOG_WIDTH),
+            log_taken: 0,
             events: Vec::new(),
             monitor,
             fault: None,
@@ -493,9 +500,19 @@ impl Simulation {
         }
     }
 
-    /// The log, [`LOG_WIDTH`] columns per row, row-major.
+    /// The log rows not yet taken by [`Simulation::take_log`] (all of them if it was
+    /// never called), [`LOG_WIDTH`] columns per row, row-major.
     pub fn log(&self) -> &[f64] {
         &self.log
+    }
+
+    /// Move the rows logged since the last call into `out` (appended), so that a caller
+    /// writing them out keeps the flight's memory bounded. The buffer keeps its capacity:
+    /// the next rows are logged without allocating.
+    pub fn take_log(&mut self, out: &mut Vec<f64>) {
+        self.log_taken += self.log.len();
+        out.extend_from_slice(&self.log);
+        self.log.clear();
     }
 
     /// Events: `(t_s, component, kind, message)`.
@@ -567,7 +584,7 @@ impl Simulation {
     pub fn snapshot(&self) -> SimSnapshot {
         SimSnapshot {
             graph: self.graph.snapshot(),
-            log_len: self.log.len(),
+            log_len: self.log_taken + self.log.len(),
             events_len: self.events.len(),
             monitor: self.monitor.snapshot(),
         }
@@ -577,9 +594,14 @@ impl Simulation {
     ///
     /// # Errors
     /// As [`Graph::restore`]; nothing changes then. A snapshot taken before a controller
-    /// swap restores: the controller box rebuilds the implementation that flew then.
+    /// swap restores: the controller box rebuilds the implementation that flew then. A
+    /// snapshot from before rows handed over by [`Simulation::take_log`] cannot be
+    /// restored (the rows after it are gone).
     pub fn restore(&mut self, snap: &SimSnapshot) -> Result<()> {
-        if snap.log_len > self.log.len() || snap.events_len > self.events.len() {
+        if snap.log_len > self.log_taken + self.log.len()
+            || snap.log_len < self.log_taken
+            || snap.events_len > self.events.len()
+        {
             return Err(AmtcError::config(
                 "simulation",
                 "snapshot",
@@ -588,7 +610,7 @@ impl Simulation {
             ));
         }
         self.graph.restore(&snap.graph)?;
-        self.log.truncate(snap.log_len);
+        self.log.truncate(snap.log_len - self.log_taken);
         self.events.truncate(snap.events_len);
         self.finished = false;
         self.fault = None;

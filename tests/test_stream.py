@@ -1,0 +1,130 @@
+"""The log streamed to disk during a flight (issue 14): the same files and figures as the
+in-memory log, running statistics equal to the whole-log metrics, the native simulation
+keeping no rows once taken, and the report's reading of a long log bounded."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from amtc import _core, flight
+from amtc.flight.mcaplog import read_mcap_log
+from amtc.flight.metrics import FlightLog, read_log_csv, summarize, write_log_csv
+from amtc.flight.stream import FlightStats, read_log_for_report
+from amtc.scenario import load_scenario
+
+#: Figures that are wall-clock times, not functions of the flight.
+_WALL = {"wall_time_s", "real_time_factor"}
+
+
+def _close(a: Any, b: Any, path: str = "") -> None:
+    """Equal, floats to 1e-12 relative (sums accumulated in another order)."""
+    if isinstance(a, dict):
+        assert isinstance(b, dict) and list(a) == list(b), path
+        for k in a:
+            if k not in _WALL:
+                _close(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, list):
+        assert isinstance(b, list) and len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b)):
+            _close(x, y, f"{path}[{i}]")
+    elif isinstance(a, float) and isinstance(b, float):
+        assert math.isclose(a, b, rel_tol=1e-12, abs_tol=1e-12), f"{path}: {a!r} != {b!r}"
+    else:
+        assert a == b, f"{path}: {a!r} != {b!r}"
+
+
+def test_streamed_flight_writes_the_same_files_and_summary(tmp_path: Path, short_design: flight.Design) -> None:
+    sc = load_scenario("hover-short")
+    kept = flight.fly(sc, design_result=short_design, out_dir=tmp_path / "kept", report=False)
+    streamed = flight.fly(sc, design_result=short_design, out_dir=tmp_path / "streamed", report=False, keep_log=False)
+    assert streamed.log is None and kept.log is not None and len(kept.log) > 100
+    # The CSV byte for byte; the MCAP message for message; the events alike.
+    assert (tmp_path / "kept" / "log.csv").read_bytes() == (tmp_path / "streamed" / "log.csv").read_bytes()
+    assert read_mcap_log(tmp_path / "kept" / "log.mcap") == read_mcap_log(tmp_path / "streamed" / "log.mcap")
+    assert kept.events == streamed.events
+    # The running statistics give the whole-log figures.
+    _close(kept.summary, streamed.summary)
+    # And the in-memory log is the one the CSV holds.
+    back = read_log_csv(tmp_path / "kept" / "log.csv")
+    assert np.array_equal(back.x, kept.log.x) and np.array_equal(back.t_s, kept.log.t_s)
+
+
+def test_take_log_hands_over_every_row_once(short_design: flight.Design) -> None:
+    sc = load_scenario("hover-short")
+    cfg = flight.sim_config(sc, short_design, controller="amtc", seed=None)
+    import json
+
+    whole = _core.Simulation(json.dumps(cfg))
+    whole.advance_to(1e9)
+    taken = _core.Simulation(json.dumps(cfg))
+    parts, t, done = [], 0.0, False
+    while not done:
+        t += 0.7
+        done = taken.advance_to(t)
+        parts.append(np.asarray(taken.take_log()))
+        assert np.asarray(taken.log()).shape[0] == 0  # nothing kept
+    assert np.array_equal(np.concatenate(parts), np.asarray(whole.log()), equal_nan=True)
+
+
+def _synthetic_log(rng: np.random.Generator, n: int) -> FlightLog:
+    labels = np.array(["hover", "hover~fwd20", "fwd20", "", "fwd20~fwd50"], dtype=object)
+    # Mode runs of random lengths; saturation in runs; a few NaNs in the APM error.
+    mode = labels[np.repeat(rng.integers(0, len(labels), size=n // 7 + 1), 7)[:n]]
+    sat = np.repeat(rng.random((n // 5 + 1, 5)) < 0.3, 5, axis=0)[:n]
+    apm = rng.random(n)
+    apm[rng.random(n) < 0.2] = np.nan
+    x = rng.normal(size=(n, 13)) * 10.0
+    return FlightLog(
+        t_s=np.arange(n) * 0.02 + 0.02 * rng.integers(0, 2),
+        x=x, x_d=x + rng.normal(size=(n, 13)), u=rng.random((n, 5)), mode=mode.astype(str),
+        task_id=np.repeat(np.arange(n // 40 + 1), 40)[:n], alpha=rng.random(n), saturated=sat,
+        u_min=np.zeros(5), u_max=np.full(5, 2.0), apm_error=apm, u_cmd=rng.random((n, 5)),
+    )
+
+
+def _part(log: FlightLog, a: int, b: int) -> FlightLog:
+    return FlightLog(t_s=log.t_s[a:b], x=log.x[a:b], x_d=log.x_d[a:b], u=log.u[a:b], mode=log.mode[a:b],
+                     task_id=log.task_id[a:b], alpha=log.alpha[a:b], saturated=log.saturated[a:b],
+                     u_min=log.u_min, u_max=log.u_max, apm_error=None if log.apm_error is None else log.apm_error[a:b],
+                     u_cmd=None if log.u_cmd is None else log.u_cmd[a:b])
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_running_statistics_equal_the_whole_log_metrics(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 600))
+    log = _synthetic_log(rng, n)
+    modes = [{"x_trim": np.zeros(13).tolist(), "sigma": (np.full(13, 0.05)).tolist()}]
+    stats = FlightStats(modes, log.u_min, log.u_max)
+    cuts = sorted({0, n, *rng.integers(0, n, size=int(rng.integers(0, 8))).tolist()})
+    for a, b in zip(cuts, cuts[1:]):
+        stats.add(_part(log, a, b))
+    names = ("hover", "fwd20", "fwd50")
+    args: dict[str, Any] = dict(scenario="s", controller="c", tasks={"total": 1, "succeeded": 1, "failed": 0},
+                                completed=True, wall_time_s=1.0, mode_names=names)
+    _close(summarize(log, **args), stats.summarize(**args))
+    # The pieces flight_summary adds.
+    from amtc.flight.metrics import transition_position_error, transition_region_rms
+
+    _close(transition_position_error(log), stats.in_transition_pos.result())
+    _close(transition_region_rms(log, modes), stats.region.result()["rms"])
+    assert stats.switches == int(np.count_nonzero(log.mode[1:] != log.mode[:-1]))
+    finite = log.apm_error[np.isfinite(log.apm_error)]
+    _close({"mean": float(np.mean(finite)), "max": float(np.max(finite))}, stats.apm_error())
+
+
+def test_report_reading_of_a_long_log_is_bounded(tmp_path: Path) -> None:
+    rng = np.random.default_rng(3)
+    log = _synthetic_log(rng, 1000)
+    write_log_csv(log, tmp_path / "log.csv")
+    same = read_log_for_report(tmp_path / "log.csv", 1000, max_rows=1000)
+    assert np.array_equal(same.x, log.x)
+    thin = read_log_for_report(tmp_path / "log.csv", 1000, max_rows=300)
+    # Every 4th row and the last one.
+    assert len(thin) == 251
+    assert np.array_equal(thin.x[:-1], log.x[::4]) and np.array_equal(thin.x[-1], log.x[-1])

@@ -6,6 +6,12 @@ use super::*;
 /// Outputs: `setpoint` (13), `task_status` ([`StatusMsg`]), `task_id` (1, −1 when idle),
 /// `preview` (`(N+1)·13`: the set points `x_d(k), x_d(k+1), …, x_d(k+N)` one control
 /// period apart, flattened row by row — the adaptation mechanism's horizon, SPEC §5, §7).
+///
+/// The preview is incremental: entry `j` is the set point at base tick
+/// `tick + j·period_ticks`, sampled at `(tick + j·period_ticks)·base_dt_s` — the time the
+/// step at that tick will have — so one step later every entry but the last is already
+/// known, bit for bit, and only the new end of the horizon is sampled. Any new plan (a
+/// task started, a reset) drops what is kept.
 #[derive(Clone)]
 pub struct MidLevel {
     pub(crate) generator: TrajectoryGenerator,
@@ -13,6 +19,8 @@ pub struct MidLevel {
     pub(crate) period_ticks: u32,
     pub(crate) outputs: Vec<PortSpec>,
     pub(crate) preview: Vec<State>,
+    /// Base tick of `preview[0]`, when `preview` holds the present plan's set points.
+    pub(crate) preview_tick: Option<u64>,
     /// Whether anything reads the preview (the adaptation mechanism): computing it costs
     /// N + 1 set-point evaluations per step, so it is skipped when nothing does.
     pub(crate) publish_preview: bool,
@@ -52,6 +60,7 @@ impl MidLevel {
             period_ticks,
             outputs,
             preview: vec![State::zeros(); horizon + 1],
+            preview_tick: None,
             publish_preview,
             last_task_seq: 0,
             status_seq: 0,
@@ -59,11 +68,28 @@ impl MidLevel {
         }
     }
 
-    pub(crate) fn publish_preview(&mut self, t_s: f64, dt_s: f64, outputs: &mut Outputs<'_>) {
+    /// Fill the preview for the step at `tick` (see the type's docs): keep the entries the
+    /// last preview of the same plan already holds, sample the rest.
+    pub(crate) fn publish_preview(&mut self, tick: u64, base_dt_s: f64, outputs: &mut Outputs<'_>) {
         if !self.publish_preview {
             return;
         }
-        self.generator.preview(t_s, dt_s, &mut self.preview);
+        let n = self.preview.len();
+        let period = u64::from(self.period_ticks.max(1));
+        let kept = match self.preview_tick {
+            Some(t0) if tick >= t0 && (tick - t0) % period == 0 => {
+                let shift = ((tick - t0) / period).min(n as u64) as usize;
+                self.preview.rotate_left(shift);
+                n - shift
+            }
+            _ => 0,
+        };
+        for j in kept..n {
+            let t_j = (tick + j as u64 * period) as f64 * base_dt_s;
+            self.generator
+                .preview(t_j, 0.0, std::slice::from_mut(&mut self.preview[j]));
+        }
+        self.preview_tick = Some(tick);
         let out = outputs.get_mut(3);
         for (chunk, x) in out.chunks_exact_mut(NX).zip(&self.preview) {
             chunk.copy_from_slice(x.as_slice());
@@ -130,12 +156,13 @@ impl Component for MidLevel {
     }
 
     fn init(&mut self, ctx: &InitContext<'_>, outputs: &mut Outputs<'_>) -> Result<()> {
+        self.preview_tick = None;
         self.generator.reset(&self.x0, 0.0)?;
         let mut xd = State::zeros();
         self.generator.step(0.0, &self.x0, &mut xd);
         let _ = outputs.set_vector(0, &xd);
         let _ = outputs.set_scalar(2, -1.0);
-        self.publish_preview(0.0, ctx.period_s, outputs);
+        self.publish_preview(0, ctx.base_dt_s, outputs);
         Ok(())
     }
 
@@ -156,6 +183,8 @@ impl Component for MidLevel {
             && msg[0] as u64 != self.last_task_seq
         {
             self.last_task_seq = msg[0] as u64;
+            // A new plan: nothing of the last preview holds.
+            self.preview_tick = None;
             if msg[3] == 3.0 {
                 // "Replace now" with nothing to fly: drop the task, hover where the vehicle is.
                 let _ = self.generator.reset(&x, t);
@@ -180,6 +209,17 @@ impl Component for MidLevel {
             self.status_seq += 1;
             StatusMsg::encode(&status, self.status_seq, outputs.get_mut(1));
         }
+        // The step's own set point is preview entry 0 of this tick: if it is not the one
+        // kept, the plan changed inside the generator (a first reset there), so resample.
+        if self.preview_tick.is_some_and(|t0| {
+            let p = u64::from(self.period_ticks.max(1));
+            ctx.tick >= t0 && (ctx.tick - t0) % p == 0 && {
+                let j = ((ctx.tick - t0) / p) as usize;
+                j >= self.preview.len() || self.preview[j] != xd
+            }
+        }) {
+            self.preview_tick = None;
+        }
         let _ = outputs.set_vector(0, &xd);
         let id = self
             .generator
@@ -187,7 +227,7 @@ impl Component for MidLevel {
             .map(|i| i as f64)
             .unwrap_or(-1.0);
         let _ = outputs.set_scalar(2, id);
-        self.publish_preview(t, ctx.period_s, outputs);
+        self.publish_preview(ctx.tick, ctx.base_dt_s, outputs);
         if all_finite(&xd) {
             ComponentStatus::Ok
         } else {

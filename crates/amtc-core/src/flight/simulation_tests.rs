@@ -108,3 +108,67 @@ fn same_configuration_same_flight_bit_for_bit() {
         "another seed, another flight"
     );
 }
+
+/// The mid level's incremental preview equals a full recomputation at every control step
+/// (entry j sampled at the time of tick + j·period), and entry 1 is, bit for bit, the set
+/// point the next step produces whenever no new task arrived in between. The previous
+/// scheme sampled at `t + j·dt`, which is not the time of the step at that tick for a
+/// large part of the entries (so reusing its entries would not have been exact).
+#[test]
+fn incremental_preview_is_the_full_preview_and_the_future_set_points() {
+    let cfg = config();
+    let mut sim = Simulation::new(&cfg).expect("flight builds");
+    let id_prev = sim.graph().output_id("mid_level.preview").expect("port");
+    let id_sp = sim.graph().output_id("mid_level.setpoint").expect("port");
+    let base = sim.graph().base_dt_s();
+    let p = sim.control_ticks;
+    let mut last: Option<(u64, Vec<f64>, u64)> = None; // (tick, preview, task seq)
+    let (mut checked, mut matched_next, mut matched_old, mut old_total) = (0, 0, 0, 0);
+    // Stop after each control tick (the outputs then hold that tick's values).
+    let mut next = 0u64;
+    loop {
+        if sim.advance_to((next + 1) as f64 * base) || next > 40_000 {
+            break;
+        }
+        let tick = next;
+        next = sim.graph().tick() + p - 1;
+        if tick % p != 0 {
+            continue;
+        }
+        let g = sim.graph();
+        let prev = g.output_by_id(id_prev).to_vec();
+        let sp = g.output_by_id(id_sp).to_vec();
+        let ml = g.component::<MidLevel>("mid_level").expect("mid level");
+        let seq = ml.last_task_seq;
+        for (j, chunk) in prev.chunks_exact(NX).enumerate() {
+            let mut full = [State::zeros()];
+            let t_j = (tick + j as u64 * p) as f64 * base;
+            ml.generator().preview(t_j, 0.0, &mut full);
+            assert_eq!(chunk, full[0].as_slice(), "tick {tick}, entry {j}");
+        }
+        assert_eq!(&prev[..NX], &sp[..], "tick {tick}: entry 0 is the set point");
+        if let Some((t0, old, seq0)) = &last {
+            if *t0 + p == tick && *seq0 == seq {
+                checked += 1;
+                matched_next += usize::from(old[NX..2 * NX] == sp[..]);
+                // The previous scheme's sample times t + j·dt against the times of the
+                // steps at those ticks.
+                let dt = sim.parts.cfg.dt_s;
+                let n = prev.len() / NX;
+                for j in 1..n {
+                    let old_t = tick as f64 * base + j as f64 * dt;
+                    matched_old += usize::from(old_t == (tick + j as u64 * p) as f64 * base);
+                    old_total += 1;
+                }
+            }
+        }
+        last = Some((tick, prev, seq));
+    }
+    assert!(checked > 500, "{checked} steps checked");
+    assert_eq!(matched_next, checked, "entry 1 is the next set point");
+    assert!(
+        (matched_old as f64) < 0.8 * old_total as f64,
+        "t + j·dt would hit the steps' times too ({matched_old} of {old_total}): the check could not tell"
+    );
+    eprintln!("previous scheme: {matched_old} of {old_total} preview times were the steps' times");
+}

@@ -217,13 +217,14 @@ def amtc_cli() -> list[str]:
     return [str(exe)] if exe.exists() else [sys.executable, "-m", "amtc.cli"]
 
 
-def run_cli_flight(scenario: str, out: Path) -> dict[str, Any]:
-    """``amtc fly SCENARIO --out OUT --quiet`` in a child process: wall time, the flight's
-    simulated time (from its summary.json) and the child's peak resident set (``wait4``)."""
+def run_cli_flight(scenario: str, out: Path, *extra: str) -> dict[str, Any]:
+    """``amtc fly SCENARIO --out OUT --quiet [EXTRA]`` in a child process: wall time, the
+    flight's simulated time (from its summary.json) and the child's peak resident set
+    (``wait4``)."""
     import os
     import time
 
-    cmd = [*amtc_cli(), "fly", scenario, "--out", str(out), "--quiet"]
+    cmd = [*amtc_cli(), "fly", scenario, "--out", str(out), "--quiet", *extra]
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     _, status, usage = os.wait4(proc.pid, 0)
@@ -302,8 +303,14 @@ def main(argv: list[str] | None = None) -> int:
     adapt = adapt_bench()
     details["adaptive_step"] = adapt
     with tempfile.TemporaryDirectory(prefix="amtc-bench-") as tmp:
+        # The first flight after a build designs the scenario (the design cache is keyed
+        # on the native module): not timed, so the figure is the flight's, not the design's.
+        warm = run_cli_flight(SCENARIO, Path(tmp) / "warm", "--no-report", "--log", "csv")
         cli = run_cli_flight(SCENARIO, Path(tmp) / "out")
+        lean = run_cli_flight(SCENARIO, Path(tmp) / "lean", "--no-report", "--log", "csv")
     details["cli"] = cli
+    details["cli_warm_up"] = warm
+    details["cli_no_report_csv"] = lean
     result: dict[str, Any] = {
         "lq": {
             "kernel": lq["kernel"],
@@ -317,7 +324,8 @@ def main(argv: list[str] | None = None) -> int:
                   "jsbsim_step_us": jsb["us_per_step"], "dt_s": sub_s},
         "sil": {"real_time_factor": sil},
         "cli": {"real_time_factor": cli["real_time_factor"], "wall_s": cli["wall_s"],
-                "flight_time_s": cli["flight_time_s"]},
+                "flight_time_s": cli["flight_time_s"],
+                "no_report_log_csv": {"real_time_factor": lean["real_time_factor"], "wall_s": lean["wall_s"]}},
     }
     if not args.quick:
         with tempfile.TemporaryDirectory(prefix="amtc-bench-") as tmp:

@@ -125,6 +125,52 @@ def test_report_reading_of_a_long_log_is_bounded(tmp_path: Path) -> None:
     same = read_log_for_report(tmp_path / "log.csv", 1000, max_rows=1000)
     assert np.array_equal(same.x, log.x)
     thin = read_log_for_report(tmp_path / "log.csv", 1000, max_rows=300)
-    # Every 4th row and the last one.
+    # Every 4th row and the last one (stride ⌈1000 / 300⌉ = 4).
     assert len(thin) == 251
     assert np.array_equal(thin.x[:-1], log.x[::4]) and np.array_equal(thin.x[-1], log.x[-1])
+
+
+def test_streamed_mcap_only_flight_still_gets_its_report(tmp_path: Path, short_design: flight.Design) -> None:
+    sc = load_scenario("hover-short")
+    res = flight.fly(sc, design_result=short_design, out_dir=tmp_path, keep_log=False, log_format="mcap")
+    assert res.log is None
+    assert (tmp_path / "report.html").is_file() and (tmp_path / "log.mcap").is_file()
+    assert not (tmp_path / "log.csv").exists() and not (tmp_path / flight.REPORT_SCRATCH_CSV).exists()
+    assert len(read_mcap_log(tmp_path / "log.mcap")["/vehicle/state"]) > 100
+
+
+def test_mcap_numeric_messages_are_the_json_encoders_text(tmp_path: Path) -> None:
+    """The MCAP writer writes its numeric channels' JSON text directly; it is, byte for
+    byte, what json.dumps gives for the message as a dict (NaN/inf as null)."""
+    import json
+
+    from mcap.reader import make_reader
+
+    from amtc.flight import mcaplog
+
+    rng = np.random.default_rng(5)
+    log = _synthetic_log(rng, 60)
+    log.x[3, 2] = np.inf
+    log.x[4, 0] = np.nan
+    log.x[5, 1] = -0.0
+    ua = rng.random(60)
+    ua[::7] = np.nan
+    mcaplog.write_mcap_log(log, [], tmp_path / "l.mcap", unadapted_alpha=ua)
+    cols = mcaplog._columns(log, ua)
+    dumps = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
+    seen = 0
+    with open(tmp_path / "l.mcap", "rb") as fh:
+        for _s, ch, msg in make_reader(fh).iter_messages(log_time_order=False):
+            if ch.topic not in mcaplog.CHANNELS:
+                continue
+            name, ccols = mcaplog.CHANNELS[ch.topic]
+            k = int(np.searchsorted([mcaplog._ns(t) for t in cols["t_s"]], msg.log_time))
+            d: dict[str, Any] = {"timestamp": mcaplog._stamp(msg.log_time)}
+            for c in ccols:
+                v = cols[c][k]
+                d[c] = v if c in ("mode", "task_id") or c.startswith("sat_") else mcaplog._num(v)
+            if name == "amtc.Alpha":
+                d["alpha_unadapted"] = mcaplog._num(cols["alpha_unadapted"][k])
+            assert msg.data == dumps(d).encode(), (ch.topic, k)
+            seen += 1
+    assert seen == 60 * len(mcaplog.CHANNELS)

@@ -19,7 +19,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.optimize
-import scipy.signal
 
 from amtc import _core
 from amtc.errors import ConfigError, InfeasibleError, SolverError
@@ -293,6 +292,8 @@ def discretize(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.
         raise ConfigError(f"dt = {dt}: must be positive and finite")
     C = np.zeros((1, A.shape[0]))
     D = np.zeros((1, B.shape[1]))
+    import scipy.signal  # only here: flying a cached design need not load it
+
     Phi, Gamma, *_ = scipy.signal.cont2discrete((A, B, C, D), dt, method="zoh")
     return Phi, Gamma
 

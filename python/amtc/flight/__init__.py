@@ -1033,5 +1033,5 @@ def _unadapted_alpha(log: FlightLog, dsg: Design) -> np.ndarray | None:
     for k, m in enumerate(log.mode.tolist()):
         t = texts.get(str(m))
         if t is not None:
-            out[k] = _core.acm_alpha(t, log.x[k])
+            out[k] = _core.acm_alpha(t, np.ascontiguousarray(log.x[k]))
     return out

@@ -132,6 +132,29 @@ def _schemas() -> dict[str, bytes]:
     return out
 
 
+def _json_number(v: float) -> str:
+    """A float as json.dumps writes it, NaN and infinities as ``null``."""
+    return float.__repr__(v) if math.isfinite(v) else "null"
+
+
+#: How each kind of column is written in a message's JSON text.
+_TEXT: dict[str, Any] = {"num": _json_number, "int": int.__repr__, "str": json.dumps}
+
+
+def _field_kinds() -> dict[str, list[tuple[str, str, str]]]:
+    """Per numeric channel: ``(",\"name\":", column, kind)`` for each field, in order."""
+    out: dict[str, list[tuple[str, str, str]]] = {}
+    for topic, (name, ccols) in CHANNELS.items():
+        fields = []
+        for c in ccols:
+            kind = "str" if c in _STRING_COLUMNS else "int" if c in _INT_COLUMNS else "num"
+            fields.append(("," + json.dumps(c) + ":", c, kind))
+        if name == "amtc.Alpha":
+            fields.append((',"alpha_unadapted":', "alpha_unadapted", "num"))
+        out[topic] = fields
+    return out
+
+
 def _ns(t_s: float) -> int:
     return max(0, int(round(t_s * 1e9)))
 
@@ -303,14 +326,18 @@ class McapLogWriter:
                 _put_event(put, ev_sorted[ei])
                 ei += 1
             st = _stamp(ns)
-            for topic, (name, ccols) in CHANNELS.items():
-                msg: dict[str, Any] = {"timestamp": st}
-                for c in ccols:
+            head = f'{{"timestamp":{{"sec":{st["sec"]},"nsec":{st["nsec"]}}}'
+            for topic, fields in _FIELDS.items():
+                # The JSON text json.dumps gives (compact separators), written directly:
+                # the numeric channels are most of the file's messages.
+                parts = [head]
+                for key, c, kind in fields:
                     v = cols[c][k]
-                    msg[c] = v if c in _STRING_COLUMNS or c in _INT_COLUMNS else _num(v)
-                if name == "amtc.Alpha":
-                    msg["alpha_unadapted"] = _num(cols["alpha_unadapted"][k])
-                put(topic, ns, msg)
+                    parts.append(key)
+                    parts.append(_TEXT[kind](v))
+                parts.append("}")
+                self._w.add_message(channel_id=self._ch[topic], log_time=ns, publish_time=ns,
+                                    data="".join(parts).encode())
             put("/rotor", ns, {"timestamp": st, "rotor_rpm": _num(cols["rotor_rpm"][k]),
                                "xd_rotor_rpm": _num(cols["xd_rotor_rpm"][k])})
             q = quat[k]
@@ -372,3 +399,7 @@ def read_mcap_log(path: str | Path) -> dict[str, list[dict[str, Any]]]:
     except (OSError, McapError, ValueError) as exc:
         raise ConfigError(f"{path}: not a readable MCAP log ({exc})") from None
     return out
+
+
+#: The numeric channels' fields (after the column sets they depend on).
+_FIELDS = _field_kinds()

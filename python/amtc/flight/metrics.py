@@ -452,6 +452,7 @@ def read_log_csv(
     *,
     u_min: Sequence[float] | None = None,
     u_max: Sequence[float] | None = None,
+    stride: int = 1,
 ) -> FlightLog:
     """Read a flight log written by :func:`write_log_csv`.
 
@@ -461,6 +462,9 @@ def read_log_csv(
         The CSV file.
     u_min, u_max : sequence of 5 floats, optional
         Actuator limits to attach (the CSV does not hold them).
+    stride : int
+        Keep every ``stride``-th row and the last one (the report's reading of a long
+        log); memory is that of the kept rows.
 
     Returns
     -------
@@ -472,21 +476,41 @@ def read_log_csv(
         If the header differs from :data:`LOG_COLUMNS` or a value does not parse.
     """
     with open(path, encoding="utf-8", newline="") as fh:
-        rows = list(csv.reader(fh))
-    if not rows or tuple(rows[0]) not in (LOG_COLUMNS, _LOG_COLUMNS_V2, _LOG_COLUMNS_V1):
-        got = rows[0] if rows else []
-        raise ConfigError(f"{path}: header = {','.join(got)[:80]}: not the amtc flight-log columns")
-    columns = tuple(rows[0])
-    body = rows[1:]
-    n = len(body)
-    idx = {name: i for i, name in enumerate(columns)}
-    try:
-        num = np.array(
-            [[float(r[i]) for i in range(len(columns)) if columns[i] != "mode"] for r in body],
-            dtype=np.float64,
-        ).reshape(n, len(columns) - 1)
-    except (ValueError, IndexError) as exc:
-        raise ConfigError(f"{path}: a row does not parse: {exc}") from None
+        reader = csv.reader(fh)
+        header = next(reader, None)
+        if header is None or tuple(header) not in (LOG_COLUMNS, _LOG_COLUMNS_V2, _LOG_COLUMNS_V1):
+            got = header or []
+            raise ConfigError(f"{path}: header = {','.join(got)[:80]}: not the amtc flight-log columns")
+        columns = tuple(header)
+        idx = {name: i for i, name in enumerate(columns)}
+        mi = idx["mode"]
+        width = len(columns) - 1
+        # Parsed row by row into a growing array: only the kept rows are ever held.
+        num = np.empty((1024, width), dtype=np.float64)
+        modes: list[str] = []
+        n = 0
+        last: list[str] | None = None
+        kept_last = False
+
+        def keep(r: list[str]) -> None:
+            nonlocal num, n
+            if n == num.shape[0]:
+                num = np.concatenate([num, np.empty_like(num)])
+            num[n] = [float(r[i]) for i in range(len(columns)) if i != mi]
+            modes.append(r[mi])
+            n += 1
+
+        try:
+            for i, r in enumerate(reader):
+                last, kept_last = r, i % stride == 0
+                if kept_last:
+                    keep(r)
+            if last is not None and not kept_last:
+                keep(last)
+        except (ValueError, IndexError) as exc:
+            raise ConfigError(f"{path}: a row does not parse: {exc}") from None
+    num = num[:n]
+
     # Column positions in the numeric array (mode removed).
     def col(name: str) -> int:
         i = idx[name]
@@ -501,7 +525,7 @@ def read_log_csv(
         x=num[:, xs],
         x_d=num[:, xds],
         u=num[:, us],
-        mode=np.array([r[idx["mode"]] for r in body], dtype=np.str_),
+        mode=np.array(modes, dtype=np.str_),
         task_id=num[:, col("task_id")].astype(np.int64),
         alpha=num[:, col("alpha")],
         saturated=num[:, sats] != 0.0,

@@ -16,7 +16,6 @@ are the same), which a test checks on a flight.
 
 from __future__ import annotations
 
-import csv
 import math
 from collections import Counter
 from collections.abc import Mapping, Sequence
@@ -26,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from amtc.flight.metrics import FlightLog, _finite_or_none, transition_region_mask, wrap_pi
-from amtc.schema import LOG_COLUMNS, POS, VEL, IX
+from amtc.schema import IX, POS, VEL
 
 __all__ = ["REPORT_MAX_ROWS", "FlightStats", "read_log_for_report"]
 
@@ -312,33 +311,10 @@ class FlightStats:
 
 def read_log_for_report(path: str | Path, n_rows: int, *, u_min: Any = None, u_max: Any = None,
                         max_rows: int = REPORT_MAX_ROWS) -> FlightLog:
-    """The log of ``path`` (a ``log.csv``) for the report: every row when ``n_rows`` ≤
-    ``max_rows``, else every k-th row (k = ⌈n_rows / max_rows⌉) and the last one, read
-    row by row so that memory is bounded by ``max_rows``."""
+    """The log of ``path`` (a ``log.csv`` of about ``n_rows`` rows) for the report: every
+    row when ``n_rows`` ≤ ``max_rows``, else every k-th row (k = ⌈n_rows / max_rows⌉) and
+    the last one, so that memory is bounded by ``max_rows``."""
     from amtc.flight.metrics import read_log_csv
 
     stride = max(1, math.ceil(n_rows / max_rows))
-    if stride == 1:
-        return read_log_csv(path, u_min=u_min, u_max=u_max)
-    import tempfile
-
-    with open(path, encoding="utf-8", newline="") as fh, tempfile.NamedTemporaryFile(
-        "w", suffix=".csv", encoding="utf-8", newline="", delete=False
-    ) as tmp:
-        reader = csv.reader(fh)
-        writer = csv.writer(tmp, lineterminator="\n")
-        header = next(reader, None)
-        writer.writerow(header if header is not None else LOG_COLUMNS)
-        last: list[str] | None = None
-        kept_last = False
-        for i, row in enumerate(reader):
-            last, kept_last = row, i % stride == 0
-            if kept_last:
-                writer.writerow(row)
-        if last is not None and not kept_last:
-            writer.writerow(last)
-        name = tmp.name
-    try:
-        return read_log_csv(name, u_min=u_min, u_max=u_max)
-    finally:
-        Path(name).unlink(missing_ok=True)
+    return read_log_csv(path, u_min=u_min, u_max=u_max, stride=stride)

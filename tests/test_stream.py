@@ -10,7 +10,6 @@ from typing import Any
 
 import numpy as np
 import pytest
-
 from amtc import _core, flight
 from amtc.flight.mcaplog import read_mcap_log
 from amtc.flight.metrics import FlightLog, read_log_csv, summarize, write_log_csv
@@ -144,9 +143,8 @@ def test_mcap_numeric_messages_are_the_json_encoders_text(tmp_path: Path) -> Non
     byte, what json.dumps gives for the message as a dict (NaN/inf as null)."""
     import json
 
-    from mcap.reader import make_reader
-
     from amtc.flight import mcaplog
+    from mcap.reader import make_reader
 
     rng = np.random.default_rng(5)
     log = _synthetic_log(rng, 60)

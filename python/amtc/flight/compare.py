@@ -104,6 +104,7 @@ def _overlay(path: Path, name: str, runs: dict[str, FlightResult]) -> None:
     fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
     for ctrl, r in runs.items():
         log = r.log
+        assert log is not None  # flown with the log kept (fly's default)
         e = np.linalg.norm(log.x_d[:, POS] - log.x[:, POS], axis=1)
         axes[0].plot(log.t_s, e, lw=1, label=ctrl)
         axes[1].plot(log.t_s, np.linalg.norm(log.x[:, VEL], axis=1), lw=1, label=ctrl)

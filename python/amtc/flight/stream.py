@@ -191,7 +191,7 @@ class FlightStats:
             self.commanded.add(log.u_cmd)
 
         sat = log.saturated
-        any_sat = sat.any(axis=1)
+        any_sat = np.asarray(sat.any(axis=1), dtype=bool)
         self.sat_any += int(np.count_nonzero(any_sat))
         for f in any_sat.tolist():
             self.sat_run_any = self.sat_run_any + 1 if f else 0

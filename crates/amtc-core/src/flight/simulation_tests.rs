@@ -146,7 +146,11 @@ fn incremental_preview_is_the_full_preview_and_the_future_set_points() {
             ml.generator().preview(t_j, 0.0, &mut full);
             assert_eq!(chunk, full[0].as_slice(), "tick {tick}, entry {j}");
         }
-        assert_eq!(&prev[..NX], &sp[..], "tick {tick}: entry 0 is the set point");
+        assert_eq!(
+            &prev[..NX],
+            &sp[..],
+            "tick {tick}: entry 0 is the set point"
+        );
         if let Some((t0, old, seq0)) = &last {
             if *t0 + p == tick && *seq0 == seq {
                 checked += 1;

@@ -368,17 +368,78 @@ fn surface_force(
     -0.5 * rho * area * cl_max * q2 * (a * sabs(u_along) * w_normal / (cl_max * q2)).tanh()
 }
 
+/// Sines and cosines of roll and pitch, computed once per model evaluation: the body
+/// rates, the body → NED rotation and the Euler-angle accelerations all need them (the
+/// same values as computing them in each, so the same bits).
+#[derive(Debug, Clone, Copy)]
+struct RollPitchTrig {
+    sphi: f64,
+    cphi: f64,
+    sth: f64,
+    cth: f64,
+}
+
+impl RollPitchTrig {
+    #[inline]
+    fn new(phi: f64, theta: f64) -> Self {
+        let (sphi, cphi) = phi.sin_cos();
+        let (sth, cth) = theta.sin_cos();
+        RollPitchTrig {
+            sphi,
+            cphi,
+            sth,
+            cth,
+        }
+    }
+
+    /// Body → NED (3-2-1), nalgebra's `Rotation3::from_euler_angles(φ, θ, ψ)` term for term.
+    #[inline]
+    fn rotation(&self, psi: f64) -> Rotation3<f64> {
+        let (sr, cr, sp, cp) = (self.sphi, self.cphi, self.sth, self.cth);
+        let (sy, cy) = psi.sin_cos();
+        Rotation3::from_matrix_unchecked(Matrix3::new(
+            cy * cp,
+            cy * sp * sr - sy * cr,
+            cy * sp * cr + sy * sr,
+            sy * cp,
+            sy * sp * sr + cy * cr,
+            sy * sp * cr - cy * sr,
+            -sp,
+            cp * sr,
+            cp * cr,
+        ))
+    }
+
+    #[inline]
+    fn body_rates(&self, eta_dot: &Vec3) -> Vec3 {
+        let (sphi, cphi, sth, cth) = (self.sphi, self.cphi, self.sth, self.cth);
+        let (phid, thetad, psid) = (eta_dot.x, eta_dot.y, eta_dot.z);
+        Vec3::new(
+            phid - psid * sth,
+            thetad * cphi + psid * sphi * cth,
+            -thetad * sphi + psid * cphi * cth,
+        )
+    }
+
+    #[inline]
+    fn euler_accel(&self, eta_dot: &Vec3, omega_dot: &Vec3) -> Vec3 {
+        let (sphi, cphi, sth, cth) = (self.sphi, self.cphi, self.sth, self.cth);
+        let (phid, thetad, psid) = (eta_dot.x, eta_dot.y, eta_dot.z);
+        let wdot_eta = Vec3::new(
+            -psid * thetad * cth,
+            -thetad * phid * sphi + psid * (phid * cphi * cth - thetad * sphi * sth),
+            -thetad * phid * cphi - psid * (phid * sphi * cth + thetad * cphi * sth),
+        );
+        let a = omega_dot - wdot_eta;
+        let s_qr = a.y * sphi + a.z * cphi;
+        Vec3::new(a.x + s_qr * sth / cth, a.y * cphi - a.z * sphi, s_qr / cth)
+    }
+}
+
 /// Body rates from Euler-angle rates (3-2-1): `ω = W(φ, θ) η̇`.
 #[inline]
 pub fn body_rates(phi: f64, theta: f64, eta_dot: &Vec3) -> Vec3 {
-    let (sphi, cphi) = phi.sin_cos();
-    let (sth, cth) = theta.sin_cos();
-    let (phid, thetad, psid) = (eta_dot.x, eta_dot.y, eta_dot.z);
-    Vec3::new(
-        phid - psid * sth,
-        thetad * cphi + psid * sphi * cth,
-        -thetad * sphi + psid * cphi * cth,
-    )
+    RollPitchTrig::new(phi, theta).body_rates(eta_dot)
 }
 
 /// Euler-angle accelerations from the body angular acceleration:
@@ -386,17 +447,7 @@ pub fn body_rates(phi: f64, theta: f64, eta_dot: &Vec3) -> Vec3 {
 /// Singular at θ = ±90° (as every 3-2-1 parameterization).
 #[inline]
 pub fn euler_accel(phi: f64, theta: f64, eta_dot: &Vec3, omega_dot: &Vec3) -> Vec3 {
-    let (sphi, cphi) = phi.sin_cos();
-    let (sth, cth) = theta.sin_cos();
-    let (phid, thetad, psid) = (eta_dot.x, eta_dot.y, eta_dot.z);
-    let wdot_eta = Vec3::new(
-        -psid * thetad * cth,
-        -thetad * phid * sphi + psid * (phid * cphi * cth - thetad * sphi * sth),
-        -thetad * phid * cphi - psid * (phid * sphi * cth + thetad * cphi * sth),
-    );
-    let a = omega_dot - wdot_eta;
-    let s_qr = a.y * sphi + a.z * cphi;
-    Vec3::new(a.x + s_qr * sth / cth, a.y * cphi - a.z * sphi, s_qr / cth)
+    RollPitchTrig::new(phi, theta).euler_accel(eta_dot, omega_dot)
 }
 
 /// The helicopter: validated parameters plus derived constants.
@@ -658,9 +709,10 @@ impl Helicopter {
         };
         let (phi, theta, psi) = (x[ix::PHI], x[ix::THETA], x[ix::PSI]);
         let (phid, thetad, psid) = (x[ix::PHI_DOT], x[ix::THETA_DOT], x[ix::PSI_DOT]);
-        let omega_b = body_rates(phi, theta, &Vec3::new(phid, thetad, psid));
+        let trig = RollPitchTrig::new(phi, theta);
+        let omega_b = trig.body_rates(&Vec3::new(phid, thetad, psid));
         let (p, q) = (omega_b.x, omega_b.y);
-        let r_nb = Rotation3::from_euler_angles(phi, theta, psi);
+        let r_nb = trig.rotation(psi);
         let v_ned = Vec3::new(x[ix::VX], x[ix::VY], x[ix::VZ]);
         let v_air_b = r_nb.inverse_transform_vector(&(v_ned - wind_ned_ft_s));
         let omega_rad_s = x[ix::RPM] * RAD_S_PER_RPM;
@@ -729,6 +781,7 @@ impl Helicopter {
             moment,
         } = self.airframe(
             x,
+            &trig,
             &omega_b,
             &v_air_b,
             &r_nb,
@@ -803,10 +856,11 @@ impl Helicopter {
         let (phi, theta, psi) = (x[ix::PHI], x[ix::THETA], x[ix::PSI]);
         let (phid, thetad, psid) = (x[ix::PHI_DOT], x[ix::THETA_DOT], x[ix::PSI_DOT]);
 
-        let omega_b = body_rates(phi, theta, &Vec3::new(phid, thetad, psid));
+        let trig = RollPitchTrig::new(phi, theta);
+        let omega_b = trig.body_rates(&Vec3::new(phid, thetad, psid));
         let (p, q) = (omega_b.x, omega_b.y);
 
-        let r_nb = Rotation3::from_euler_angles(phi, theta, psi); // body → NED (3-2-1)
+        let r_nb = trig.rotation(psi); // body → NED (3-2-1)
         let v_ned = Vec3::new(x[ix::VX], x[ix::VY], x[ix::VZ]);
         let v_air_b = r_nb.inverse_transform_vector(&(v_ned - wind_ned_ft_s));
 
@@ -873,6 +927,7 @@ impl Helicopter {
             moment,
         } = self.airframe(
             x,
+            &trig,
             &omega_b,
             &v_air_b,
             &r_nb,
@@ -920,6 +975,7 @@ impl Helicopter {
     fn airframe(
         &self,
         x: &State,
+        trig: &RollPitchTrig,
         omega_b: &Vec3,
         v_air_b: &Vec3,
         r_nb: &Rotation3<f64>,
@@ -933,7 +989,6 @@ impl Helicopter {
         mut moment: Vec3,
         solve: InflowSolve,
     ) -> Airframe {
-        let (phi, theta) = (x[ix::PHI], x[ix::THETA]);
         let (phid, thetad, psid) = (x[ix::PHI_DOT], x[ix::THETA_DOT], x[ix::PSI_DOT]);
         let omega_b = *omega_b;
         let v_air_b = *v_air_b;
@@ -1000,7 +1055,7 @@ impl Helicopter {
         // ---- Rigid body: translational (NED) and rotational (Euler's equations).
         let acc_ned = r_nb * (force / self.mass_slug) + Vec3::new(0.0, 0.0, G_FT_S2);
         let omega_dot = self.inertia_inv * (moment - omega_b.cross(&(self.inertia * omega_b)));
-        let eta_dd = euler_accel(phi, theta, &Vec3::new(phid, thetad, psid), &omega_dot);
+        let eta_dd = trig.euler_accel(&Vec3::new(phid, thetad, psid), &omega_dot);
         let (phidd, thetadd, psidd) = (eta_dd.x, eta_dd.y, eta_dd.z);
 
         // ---- Rotor speed: I·dΩ/dt = η·Q_engine − Q_main − n·Q_tail.

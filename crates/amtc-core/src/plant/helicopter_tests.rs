@@ -335,7 +335,8 @@ fn fixed_iterations_are_converged() {
             }
             let mut d = Diagnostics::default();
             let fast = heli.evaluate(&xp, &up, &Vec3::zeros(), &mut d);
-            let slow = heli.evaluate_steps(&xp, &up, &Vec3::zeros(), &mut d, InflowSolve::fixed(60));
+            let slow =
+                heli.evaluate_steps(&xp, &up, &Vec3::zeros(), &mut d, InflowSolve::fixed(60));
             let err = (fast - slow).norm() / slow.norm().max(1.0);
             worst = worst.max(err);
             assert!(err < 1e-13, "V {v} trial {trial}: rel err {err:e}");
@@ -874,7 +875,8 @@ fn truth_inflow_fixed_steps_are_converged() {
         let h = heli.equilibrium_hidden(&x, &u, &Vec3::zeros());
         let mut d = Diagnostics::default();
         let (fast, _) = heli.evaluate_full(&x, &h, &u, &Vec3::zeros(), &mut d);
-        let (slow, _) = heli.evaluate_full_steps(&x, &h, &u, &Vec3::zeros(), &mut d, InflowSolve::fixed(60));
+        let (slow, _) =
+            heli.evaluate_full_steps(&x, &h, &u, &Vec3::zeros(), &mut d, InflowSolve::fixed(60));
         let err = (fast - slow).norm() / slow.norm().max(1.0);
         assert!(err < 1e-12, "V {v}: rel err {err:e}");
     }
@@ -962,7 +964,10 @@ fn truth_inflow_tolerance_is_converged_and_smooth_far_from_trim() {
         let inflow_err = (d.main_inflow_ft_s - dr.main_inflow_ft_s)
             .abs()
             .max((d.tail_inflow_ft_s - dr.tail_inflow_ft_s).abs());
-        assert!(err < 1e-12 && inflow_err < 1e-10, "{name}: rel err {err:e}, inflow err {inflow_err:e} ft/s");
+        assert!(
+            err < 1e-12 && inflow_err < 1e-10,
+            "{name}: rel err {err:e}, inflow err {inflow_err:e} ft/s"
+        );
         worst = worst.max(err);
         let (x2, _, _) = eval(&x, &h, &u, InflowSolve::fixed(2));
         worst_two = worst_two.max((x2 - xr).norm() / scale);
@@ -972,13 +977,20 @@ fn truth_inflow_tolerance_is_converged_and_smooth_far_from_trim() {
             let mut xm = x;
             xp[k] += step;
             xm[k] -= step;
-            let fd = |s: InflowSolve| (eval(&xp, &h, &u, s).0 - eval(&xm, &h, &u, s).0) / (2.0 * step);
+            let fd =
+                |s: InflowSolve| (eval(&xp, &h, &u, s).0 - eval(&xm, &h, &u, s).0) / (2.0 * step);
             let (a, b) = (fd(InflowSolve::TRUTH), fd(reference));
             let e = (a - b).norm() / b.norm().max(1.0);
-            assert!(e < 1e-7, "{name}: d/dx[{k}] differs from the converged model's by {e:e}");
+            assert!(
+                e < 1e-7,
+                "{name}: d/dx[{k}] differs from the converged model's by {e:e}"
+            );
         }
     }
-    assert!(worst_two > 1e-6, "two Newton steps should be visibly unconverged somewhere ({worst_two:e})");
+    assert!(
+        worst_two > 1e-6,
+        "two Newton steps should be visibly unconverged somewhere ({worst_two:e})"
+    );
     eprintln!("tolerance-stopped inflow: worst rel err {worst:e}; two fixed steps {worst_two:e}");
 }
 
@@ -998,7 +1010,13 @@ fn truth_inflow_step_counts() {
         let v = inflow(&x, &h, &u, InflowSolve::TRUTH);
         let k = (1..=InflowSolve::TRUTH.steps)
             .find(|&k| inflow(&x, &h, &u, InflowSolve::fixed(k)).to_bits() == v.to_bits());
-        assert!(k.is_some(), "{name}: the tolerance stop is not a fixed count ≤ the cap");
-        eprintln!("{name}: main-rotor Newton steps {}, inflow {v:.4} ft/s", k.unwrap());
+        assert!(
+            k.is_some(),
+            "{name}: the tolerance stop is not a fixed count ≤ the cap"
+        );
+        eprintln!(
+            "{name}: main-rotor Newton steps {}, inflow {v:.4} ft/s",
+            k.unwrap()
+        );
     }
 }

@@ -45,7 +45,7 @@ from amtc.errors import ConfigError
 from amtc.flight.metrics import FlightLog
 from amtc.schema import ACTUATOR_NAMES, LOG_COLUMNS, STATE_NAMES
 
-__all__ = ["CHANNELS", "DERIVED_CHANNELS", "read_mcap_log", "write_mcap_log"]
+__all__ = ["CHANNELS", "DERIVED_CHANNELS", "McapLogWriter", "read_mcap_log", "write_mcap_log"]
 
 #: Numeric channels: topic -> (schema name, CSV columns it carries).
 CHANNELS: dict[str, tuple[str, tuple[str, ...]]] = {
@@ -129,6 +129,29 @@ def _schemas() -> dict[str, bytes]:
         "level": {"type": "integer", "description": "0 unknown, 1 debug, 2 info, 3 warning, 4 error, 5 fatal"},
         "message": {"type": "string"}, "name": {"type": "string"}, "file": {"type": "string"},
         "line": {"type": "integer", "minimum": 0}})
+    return out
+
+
+def _json_number(v: float) -> str:
+    """A float as json.dumps writes it, NaN and infinities as ``null``."""
+    return float.__repr__(v) if math.isfinite(v) else "null"
+
+
+#: How each kind of column is written in a message's JSON text.
+_TEXT: dict[str, Any] = {"num": _json_number, "int": int.__repr__, "str": json.dumps}
+
+
+def _field_kinds() -> dict[str, list[tuple[str, str, str]]]:
+    """Per numeric channel: ``(",\"name\":", column, kind)`` for each field, in order."""
+    out: dict[str, list[tuple[str, str, str]]] = {}
+    for topic, (name, ccols) in CHANNELS.items():
+        fields = []
+        for c in ccols:
+            kind = "str" if c in _STRING_COLUMNS else "int" if c in _INT_COLUMNS else "num"
+            fields.append(("," + json.dumps(c) + ":", c, kind))
+        if name == "amtc.Alpha":
+            fields.append((',"alpha_unadapted":', "alpha_unadapted", "num"))
+        out[topic] = fields
     return out
 
 
@@ -221,63 +244,125 @@ def write_mcap_log(
     metadata : mapping, optional
         Written as the file's ``amtc`` metadata record (scenario, controller, ...).
     """
-    from mcap.writer import CompressionType, Writer
+    w = McapLogWriter(path, plan_ned_ft=plan_ned_ft)
+    try:
+        w.add(log, events, unadapted_alpha=unadapted_alpha)
+        w.finish(metadata=metadata)
+    finally:
+        w.close()
 
-    path = Path(path)
-    tmp = path.with_name(path.name + ".part")
-    cols = _columns(log, unadapted_alpha)
-    times = [_ns(t) for t in cols["t_s"]]
-    schemas = _schemas()
-    dumps = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
-    with open(tmp, "wb") as fh:
-        w = Writer(fh, compression=CompressionType.ZSTD)
+
+class McapLogWriter:
+    """An MCAP flight log written as the flight goes: :meth:`add` takes the rows (and the
+    events) of the latest stretch of flight, :meth:`finish` writes the rest and renames the
+    file into place. Memory stays bounded (the writer compresses chunk by chunk); the file
+    is the one :func:`write_mcap_log` writes for the whole log at once, byte for byte (an
+    event goes before the first sample at or after its time, whichever call brought it).
+
+    Parameters
+    ----------
+    path : str or Path
+        Output file (written as ``PATH.part`` until :meth:`finish`).
+    plan_ned_ft : ndarray, shape (m, 3), optional
+        Planned waypoints for ``/plan``.
+    """
+
+    def __init__(self, path: str | Path, *, plan_ned_ft: np.ndarray | None = None) -> None:
+        from mcap.writer import CompressionType, Writer
+
+        self.path = Path(path)
+        self._tmp = self.path.with_name(self.path.name + ".part")
+        self._fh = open(self._tmp, "wb")  # noqa: SIM115 (closed by finish/close)
+        self._pending: list[Mapping[str, Any]] = []
+        self._dumps = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
+        w = Writer(self._fh, compression=CompressionType.ZSTD)
+        self._w = w
         w.start(profile="", library="amtc (mcap-python)")
+        schemas = _schemas()
         sid = {name: w.register_schema(name=name, encoding="jsonschema", data=data) for name, data in schemas.items()}
-        ch = {}
+        self._ch: dict[str, int] = {}
         for topic, (name, _cols) in CHANNELS.items():
-            ch[topic] = w.register_channel(topic=topic, message_encoding="json", schema_id=sid[name])
+            self._ch[topic] = w.register_channel(topic=topic, message_encoding="json", schema_id=sid[name])
         for topic, name in DERIVED_CHANNELS.items():
-            ch[topic] = w.register_channel(topic=topic, message_encoding="json", schema_id=sid[name])
-        if metadata:
-            w.add_metadata("amtc", {str(k): str(v) for k, v in metadata.items()})
+            self._ch[topic] = w.register_channel(topic=topic, message_encoding="json", schema_id=sid[name])
+        self._plan = plan_ned_ft
+        self._started = False
 
-        def put(topic: str, ns: int, msg: dict[str, Any]) -> None:
-            w.add_message(channel_id=ch[topic], log_time=ns, publish_time=ns, data=dumps(msg).encode())
+    def _put(self, topic: str, ns: int, msg: dict[str, Any]) -> None:
+        self._w.add_message(channel_id=self._ch[topic], log_time=ns, publish_time=ns, data=self._dumps(msg).encode())
 
-        put("/tf", 0, {"timestamp": _stamp(0), "parent_frame_id": "world", "child_frame_id": "ned",
-                       "translation": {"x": 0.0, "y": 0.0, "z": 0.0}, "rotation": _NED_IN_ENU})
-        if plan_ned_ft is not None and len(plan_ned_ft):
+    def _start(self) -> None:
+        if self._started:
+            return
+        self._started = True
+        self._put("/tf", 0, {"timestamp": _stamp(0), "parent_frame_id": "world", "child_frame_id": "ned",
+                             "translation": {"x": 0.0, "y": 0.0, "z": 0.0}, "rotation": _NED_IN_ENU})
+        plan = self._plan
+        if plan is not None and len(plan):
             ident = {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}
             poses = [{"position": {"x": float(p[0]), "y": float(p[1]), "z": float(p[2])}, "orientation": ident}
-                     for p in np.asarray(plan_ned_ft, dtype=float)]
-            put("/plan", 0, {"timestamp": _stamp(0), "frame_id": "ned", "poses": poses})
+                     for p in np.asarray(plan, dtype=float)]
+            self._put("/plan", 0, {"timestamp": _stamp(0), "frame_id": "ned", "poses": poses})
+
+    def add(
+        self,
+        log: FlightLog,
+        events: Sequence[Mapping[str, Any]] = (),
+        *,
+        unadapted_alpha: np.ndarray | None = None,
+    ) -> None:
+        """Write the samples of ``log`` (the next stretch of the flight) with the events
+        that happened up to them; later events wait for the next call or :meth:`finish`."""
+        self._start()
+        put = self._put
+        cols = _columns(log, unadapted_alpha)
+        times = [_ns(t) for t in cols["t_s"]]
         quat = Rotation.from_euler("ZYX", log.x[:, [5, 4, 3]]).as_quat() if len(log) else np.zeros((0, 4))
         # Time-ordered: per sample every channel, events interleaved at their times.
-        ev_sorted = sorted(events, key=lambda e: float(e["t_s"]))
+        ev_sorted = sorted([*self._pending, *events], key=lambda e: float(e["t_s"]))
         ei = 0
         for k, ns in enumerate(times):
             while ei < len(ev_sorted) and _ns(float(ev_sorted[ei]["t_s"])) <= ns:
                 _put_event(put, ev_sorted[ei])
                 ei += 1
             st = _stamp(ns)
-            for topic, (name, ccols) in CHANNELS.items():
-                msg: dict[str, Any] = {"timestamp": st}
-                for c in ccols:
+            head = f'{{"timestamp":{{"sec":{st["sec"]},"nsec":{st["nsec"]}}}'
+            for topic, fields in _FIELDS.items():
+                # The JSON text json.dumps gives (compact separators), written directly:
+                # the numeric channels are most of the file's messages.
+                parts = [head]
+                for key, c, kind in fields:
                     v = cols[c][k]
-                    msg[c] = v if c in _STRING_COLUMNS or c in _INT_COLUMNS else _num(v)
-                if name == "amtc.Alpha":
-                    msg["alpha_unadapted"] = _num(cols["alpha_unadapted"][k])
-                put(topic, ns, msg)
+                    parts.append(key)
+                    parts.append(_TEXT[kind](v))
+                parts.append("}")
+                self._w.add_message(channel_id=self._ch[topic], log_time=ns, publish_time=ns,
+                                    data="".join(parts).encode())
             put("/rotor", ns, {"timestamp": st, "rotor_rpm": _num(cols["rotor_rpm"][k]),
                                "xd_rotor_rpm": _num(cols["xd_rotor_rpm"][k])})
             q = quat[k]
             put("/vehicle/pose", ns, {"timestamp": st, "frame_id": "ned", "pose": {
                 "position": {"x": _num(cols["x_ft"][k]), "y": _num(cols["y_ft"][k]), "z": _num(cols["z_ft"][k])},
                 "orientation": {"x": float(q[0]), "y": float(q[1]), "z": float(q[2]), "w": float(q[3])}}})
-        for ev in ev_sorted[ei:]:
-            _put_event(put, ev)
-        w.finish()
-    tmp.replace(path)
+        self._pending = ev_sorted[ei:]
+
+    def finish(self, *, metadata: Mapping[str, str] | None = None) -> None:
+        """Write the events still waiting and the ``amtc`` metadata record (scenario,
+        controller, completion: known at the end), close the file and rename it into place."""
+        self._start()
+        for ev in self._pending:
+            _put_event(self._put, ev)
+        self._pending = []
+        if metadata:
+            self._w.add_metadata("amtc", {str(k): str(v) for k, v in metadata.items()})
+        self._w.finish()
+        self._fh.close()
+        self._tmp.replace(self.path)
+
+    def close(self) -> None:
+        """Close without finishing (after a failure): the ``.part`` file is left."""
+        if not self._fh.closed:
+            self._fh.close()
 
 
 def _put_event(put: Any, ev: Mapping[str, Any]) -> None:
@@ -314,3 +399,7 @@ def read_mcap_log(path: str | Path) -> dict[str, list[dict[str, Any]]]:
     except (OSError, McapError, ValueError) as exc:
         raise ConfigError(f"{path}: not a readable MCAP log ({exc})") from None
     return out
+
+
+#: The numeric channels' fields (after the column sets they depend on).
+_FIELDS = _field_kinds()

@@ -50,6 +50,7 @@ from amtc.schema import ACTUATOR_NAMES, IX, LOG_COLUMNS, POS, STATE_NAMES, VEL
 
 __all__ = [
     "ACTUATOR_NAMES",
+    "CsvLogWriter",
     "EVENT_COLUMNS",
     "LOG_COLUMNS",
     "STATE_NAMES",
@@ -398,9 +399,22 @@ def write_log_csv(log: FlightLog, path: str | Path) -> None:
     path : str or Path
         Output file.
     """
-    with open(path, "w", encoding="utf-8", newline="") as fh:
-        writer = csv.writer(fh, lineterminator="\n")
-        writer.writerow(LOG_COLUMNS)
+    with CsvLogWriter(path) as w:
+        w.add(log)
+
+
+class CsvLogWriter:
+    """``log.csv`` written as the flight goes: the header on opening, then the rows of
+    each stretch of flight :meth:`add` is given (the same bytes :func:`write_log_csv`
+    writes for the whole log). A context manager; :meth:`close` flushes."""
+
+    def __init__(self, path: str | Path) -> None:
+        self._fh = open(path, "w", encoding="utf-8", newline="")  # noqa: SIM115 (closed by close)
+        self._writer = csv.writer(self._fh, lineterminator="\n")
+        self._writer.writerow(LOG_COLUMNS)
+
+    def add(self, log: FlightLog) -> None:
+        """Append the rows of ``log``."""
         t = log.t_s.tolist()
         x = log.x.tolist()
         xd = log.x_d.tolist()
@@ -411,17 +425,27 @@ def write_log_csv(log: FlightLog, path: str | Path) -> None:
         sat = log.saturated.astype(np.int8).tolist()
         apm = (log.apm_error if log.apm_error is not None else np.full(len(log), np.nan)).tolist()
         ucmd = (log.u_cmd if log.u_cmd is not None else np.full((len(log), 5), np.nan)).tolist()
-        for k in range(len(log)):
-            writer.writerow(
-                [_f(t[k])]
-                + [_f(v) for v in x[k]]
-                + [_f(v) for v in xd[k]]
-                + [_f(v) for v in u[k]]
-                + [mode[k], _f(alpha[k]), str(task[k])]
-                + [str(s) for s in sat[k]]
-                + [_f(apm[k])]
-                + [_f(v) for v in ucmd[k]]
-            )
+        self._writer.writerows(
+            [_f(t[k])]
+            + [_f(v) for v in x[k]]
+            + [_f(v) for v in xd[k]]
+            + [_f(v) for v in u[k]]
+            + [mode[k], _f(alpha[k]), str(task[k])]
+            + [str(s) for s in sat[k]]
+            + [_f(apm[k])]
+            + [_f(v) for v in ucmd[k]]
+            for k in range(len(log))
+        )
+
+    def close(self) -> None:
+        """Flush and close the file."""
+        self._fh.close()
+
+    def __enter__(self) -> CsvLogWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 def read_log_csv(
@@ -429,6 +453,7 @@ def read_log_csv(
     *,
     u_min: Sequence[float] | None = None,
     u_max: Sequence[float] | None = None,
+    stride: int = 1,
 ) -> FlightLog:
     """Read a flight log written by :func:`write_log_csv`.
 
@@ -438,6 +463,9 @@ def read_log_csv(
         The CSV file.
     u_min, u_max : sequence of 5 floats, optional
         Actuator limits to attach (the CSV does not hold them).
+    stride : int
+        Keep every ``stride``-th row and the last one (the report's reading of a long
+        log); memory is that of the kept rows.
 
     Returns
     -------
@@ -449,21 +477,41 @@ def read_log_csv(
         If the header differs from :data:`LOG_COLUMNS` or a value does not parse.
     """
     with open(path, encoding="utf-8", newline="") as fh:
-        rows = list(csv.reader(fh))
-    if not rows or tuple(rows[0]) not in (LOG_COLUMNS, _LOG_COLUMNS_V2, _LOG_COLUMNS_V1):
-        got = rows[0] if rows else []
-        raise ConfigError(f"{path}: header = {','.join(got)[:80]}: not the amtc flight-log columns")
-    columns = tuple(rows[0])
-    body = rows[1:]
-    n = len(body)
-    idx = {name: i for i, name in enumerate(columns)}
-    try:
-        num = np.array(
-            [[float(r[i]) for i in range(len(columns)) if columns[i] != "mode"] for r in body],
-            dtype=np.float64,
-        ).reshape(n, len(columns) - 1)
-    except (ValueError, IndexError) as exc:
-        raise ConfigError(f"{path}: a row does not parse: {exc}") from None
+        reader = csv.reader(fh)
+        header = next(reader, None)
+        if header is None or tuple(header) not in (LOG_COLUMNS, _LOG_COLUMNS_V2, _LOG_COLUMNS_V1):
+            got = header or []
+            raise ConfigError(f"{path}: header = {','.join(got)[:80]}: not the amtc flight-log columns")
+        columns = tuple(header)
+        idx = {name: i for i, name in enumerate(columns)}
+        mi = idx["mode"]
+        width = len(columns) - 1
+        # Parsed row by row into a growing array: only the kept rows are ever held.
+        num = np.empty((1024, width), dtype=np.float64)
+        modes: list[str] = []
+        n = 0
+        last: list[str] | None = None
+        kept_last = False
+
+        def keep(r: list[str]) -> None:
+            nonlocal num, n
+            if n == num.shape[0]:
+                num = np.concatenate([num, np.empty_like(num)])
+            num[n] = [float(r[i]) for i in range(len(columns)) if i != mi]
+            modes.append(r[mi])
+            n += 1
+
+        try:
+            for i, r in enumerate(reader):
+                last, kept_last = r, i % stride == 0
+                if kept_last:
+                    keep(r)
+            if last is not None and not kept_last:
+                keep(last)
+        except (ValueError, IndexError) as exc:
+            raise ConfigError(f"{path}: a row does not parse: {exc}") from None
+    num = num[:n]
+
     # Column positions in the numeric array (mode removed).
     def col(name: str) -> int:
         i = idx[name]
@@ -478,7 +526,7 @@ def read_log_csv(
         x=num[:, xs],
         x_d=num[:, xds],
         u=num[:, us],
-        mode=np.array([r[idx["mode"]] for r in body], dtype=np.str_),
+        mode=np.array(modes, dtype=np.str_),
         task_id=num[:, col("task_id")].astype(np.int64),
         alpha=num[:, col("alpha")],
         saturated=num[:, sats] != 0.0,

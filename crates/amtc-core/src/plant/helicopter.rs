@@ -35,6 +35,52 @@ use crate::units::{FT_LBF_S_PER_HP, G_FT_S2, RAD_S_PER_RPM, RPM_PER_RAD_S};
 /// Newton steps on the induced velocity (quadratic convergence from the axial start;
 /// a test checks these reach the fully converged solution).
 const N_NEWTON: usize = 8;
+/// How the truth model solves the inflow: the same Newton iteration, capped at
+/// [`N_NEWTON`] (+2 for the tail rotor) steps, stopped early once a step is below
+/// [`TRUTH_INFLOW_TOL_PER_TIP`] of the tip speed. The iteration converges quadratically
+/// there, so what the stop leaves out is of the order of that step squared (≈ 1e-14 ft/s),
+/// below the round-off of the thrust: the answer is the converged one to round-off and
+/// finite differences of the model stay smooth (tests far from trim). The quasi-steady
+/// (issue-2) model keeps its fixed count, bit for bit.
+const TRUTH_INFLOW_TOL_PER_TIP: f64 = 1e-9;
+
+/// Iteration settings of the inflow solve: at most `steps` Newton steps, stopping after
+/// the first (clamped) step whose size is not above `tol_per_tip × ΩR`. With
+/// `tol_per_tip = 0` it stops only on an exactly zero step, after which every further step
+/// would be zero too, so the result is that of exactly `steps` steps, bit for bit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct InflowSolve {
+    pub(crate) steps: usize,
+    pub(crate) tol_per_tip: f64,
+}
+
+impl InflowSolve {
+    /// The quasi-steady model's fixed count.
+    pub(crate) const FIXED: InflowSolve = InflowSolve {
+        steps: N_NEWTON,
+        tol_per_tip: 0.0,
+    };
+    /// The truth model's capped, tolerance-stopped solve.
+    pub(crate) const TRUTH: InflowSolve = InflowSolve {
+        steps: N_NEWTON,
+        tol_per_tip: TRUTH_INFLOW_TOL_PER_TIP,
+    };
+    /// A fixed count of `steps` (tests: a tightly converged reference).
+    #[cfg(test)]
+    pub(crate) fn fixed(steps: usize) -> InflowSolve {
+        InflowSolve {
+            steps,
+            tol_per_tip: 0.0,
+        }
+    }
+    /// The tail rotor's solve: two more steps allowed.
+    fn tail(self) -> InflowSolve {
+        InflowSolve {
+            steps: self.steps + 2,
+            ..self
+        }
+    }
+}
 /// Smoothing of |v| and of the momentum-theory speed, ft/s.
 const EPS_SPEED_FT_S: f64 = 0.5;
 /// Below this fraction of nominal rotor speed the aerodynamics use the floor value.
@@ -247,7 +293,7 @@ fn solve_rotor(
     c0: f64,
     c1: f64,
     vt2: f64,
-    steps: usize,
+    solve: InflowSolve,
 ) -> RotorSolution {
     let tip = omega * rc.radius_ft;
     let mu2 = vt2 / (tip * tip);
@@ -263,15 +309,20 @@ fn solve_rotor(
     // neither acts (the slope is far above the floor and the steps are tiny), so the
     // model stays smooth there.
     let max_step = 0.2 * tip.abs();
-    for _ in 0..steps {
+    let tol = solve.tol_per_tip * tip.abs();
+    for _ in 0..solve.steps {
         let w_r = c0 + c1 * v;
         let d = v - w_r;
         let s = (vt2 + d * d + eps2).sqrt();
         let g = rc.two_rho_area * v * s - kt * (w_r + tip * c_theta - v);
         let dg = rc.two_rho_area * (s + v * d * (1.0 - c1) / s) + kt * (1.0 - c1);
         let floor = 0.25 * (rc.two_rho_area * s + kt * (1.0 - c1)).abs();
-        let step = g / dg.max(floor);
-        v -= step.max(-max_step).min(max_step);
+        let step = (g / dg.max(floor)).max(-max_step).min(max_step);
+        v -= step;
+        // `!(… > tol)`: a NaN step stops too (v is then NaN and falls back below).
+        if !(step.abs() > tol) {
+            break;
+        }
     }
     if !v.is_finite() {
         v = v_start;
@@ -317,17 +368,78 @@ fn surface_force(
     -0.5 * rho * area * cl_max * q2 * (a * sabs(u_along) * w_normal / (cl_max * q2)).tanh()
 }
 
+/// Sines and cosines of roll and pitch, computed once per model evaluation: the body
+/// rates, the body → NED rotation and the Euler-angle accelerations all need them (the
+/// same values as computing them in each, so the same bits).
+#[derive(Debug, Clone, Copy)]
+struct RollPitchTrig {
+    sphi: f64,
+    cphi: f64,
+    sth: f64,
+    cth: f64,
+}
+
+impl RollPitchTrig {
+    #[inline]
+    fn new(phi: f64, theta: f64) -> Self {
+        let (sphi, cphi) = phi.sin_cos();
+        let (sth, cth) = theta.sin_cos();
+        RollPitchTrig {
+            sphi,
+            cphi,
+            sth,
+            cth,
+        }
+    }
+
+    /// Body → NED (3-2-1), nalgebra's `Rotation3::from_euler_angles(φ, θ, ψ)` term for term.
+    #[inline]
+    fn rotation(&self, psi: f64) -> Rotation3<f64> {
+        let (sr, cr, sp, cp) = (self.sphi, self.cphi, self.sth, self.cth);
+        let (sy, cy) = psi.sin_cos();
+        Rotation3::from_matrix_unchecked(Matrix3::new(
+            cy * cp,
+            cy * sp * sr - sy * cr,
+            cy * sp * cr + sy * sr,
+            sy * cp,
+            sy * sp * sr + cy * cr,
+            sy * sp * cr - cy * sr,
+            -sp,
+            cp * sr,
+            cp * cr,
+        ))
+    }
+
+    #[inline]
+    fn body_rates(&self, eta_dot: &Vec3) -> Vec3 {
+        let (sphi, cphi, sth, cth) = (self.sphi, self.cphi, self.sth, self.cth);
+        let (phid, thetad, psid) = (eta_dot.x, eta_dot.y, eta_dot.z);
+        Vec3::new(
+            phid - psid * sth,
+            thetad * cphi + psid * sphi * cth,
+            -thetad * sphi + psid * cphi * cth,
+        )
+    }
+
+    #[inline]
+    fn euler_accel(&self, eta_dot: &Vec3, omega_dot: &Vec3) -> Vec3 {
+        let (sphi, cphi, sth, cth) = (self.sphi, self.cphi, self.sth, self.cth);
+        let (phid, thetad, psid) = (eta_dot.x, eta_dot.y, eta_dot.z);
+        let wdot_eta = Vec3::new(
+            -psid * thetad * cth,
+            -thetad * phid * sphi + psid * (phid * cphi * cth - thetad * sphi * sth),
+            -thetad * phid * cphi - psid * (phid * sphi * cth + thetad * cphi * sth),
+        );
+        let a = omega_dot - wdot_eta;
+        let s_qr = a.y * sphi + a.z * cphi;
+        Vec3::new(a.x + s_qr * sth / cth, a.y * cphi - a.z * sphi, s_qr / cth)
+    }
+}
+
 /// Body rates from Euler-angle rates (3-2-1): `ω = W(φ, θ) η̇`.
 #[inline]
 pub fn body_rates(phi: f64, theta: f64, eta_dot: &Vec3) -> Vec3 {
-    let (sphi, cphi) = phi.sin_cos();
-    let (sth, cth) = theta.sin_cos();
-    let (phid, thetad, psid) = (eta_dot.x, eta_dot.y, eta_dot.z);
-    Vec3::new(
-        phid - psid * sth,
-        thetad * cphi + psid * sphi * cth,
-        -thetad * sphi + psid * cphi * cth,
-    )
+    RollPitchTrig::new(phi, theta).body_rates(eta_dot)
 }
 
 /// Euler-angle accelerations from the body angular acceleration:
@@ -335,17 +447,7 @@ pub fn body_rates(phi: f64, theta: f64, eta_dot: &Vec3) -> Vec3 {
 /// Singular at θ = ±90° (as every 3-2-1 parameterization).
 #[inline]
 pub fn euler_accel(phi: f64, theta: f64, eta_dot: &Vec3, omega_dot: &Vec3) -> Vec3 {
-    let (sphi, cphi) = phi.sin_cos();
-    let (sth, cth) = theta.sin_cos();
-    let (phid, thetad, psid) = (eta_dot.x, eta_dot.y, eta_dot.z);
-    let wdot_eta = Vec3::new(
-        -psid * thetad * cth,
-        -thetad * phid * sphi + psid * (phid * cphi * cth - thetad * sphi * sth),
-        -thetad * phid * cphi - psid * (phid * sphi * cth + thetad * cphi * sth),
-    );
-    let a = omega_dot - wdot_eta;
-    let s_qr = a.y * sphi + a.z * cphi;
-    Vec3::new(a.x + s_qr * sth / cth, a.y * cphi - a.z * sphi, s_qr / cth)
+    RollPitchTrig::new(phi, theta).euler_accel(eta_dot, omega_dot)
 }
 
 /// The helicopter: validated parameters plus derived constants.
@@ -486,7 +588,7 @@ impl Helicopter {
             let h = self.equilibrium_hidden(x, u, wind_ned_ft_s);
             return self.evaluate_full(x, &h, u, wind_ned_ft_s, diag).0;
         }
-        self.evaluate_steps(x, u, wind_ned_ft_s, diag, N_NEWTON)
+        self.evaluate_steps(x, u, wind_ned_ft_s, diag, InflowSolve::FIXED)
     }
 
     /// True when the plant is the truth model (hidden states, servos, delay).
@@ -547,7 +649,7 @@ impl Helicopter {
         for _ in 0..N_FLAP_PASSES {
             let mut d = Diagnostics::default();
             let (_, (fa, fb)) =
-                self.evaluate_full_forcing(x, &h, u, wind_ned_ft_s, &mut d, N_NEWTON);
+                self.evaluate_full_forcing(x, &h, u, wind_ned_ft_s, &mut d, InflowSolve::TRUTH);
             // Steady state of τ ȧ = fa − a + k b, τ ḃ = fb − b − k a.
             let den = 1.0 + k * k;
             h[ih::A1] = (fa + k * fb) / den;
@@ -567,7 +669,7 @@ impl Helicopter {
         wind_ned_ft_s: &Vec3,
         diag: &mut Diagnostics,
     ) -> (State, Hidden) {
-        let (out, _) = self.evaluate_full_forcing(x, h, u, wind_ned_ft_s, diag, N_NEWTON);
+        let (out, _) = self.evaluate_full_forcing(x, h, u, wind_ned_ft_s, diag, InflowSolve::TRUTH);
         out
     }
 
@@ -580,9 +682,9 @@ impl Helicopter {
         u: &Input,
         wind_ned_ft_s: &Vec3,
         diag: &mut Diagnostics,
-        n_newton: usize,
+        solve: InflowSolve,
     ) -> (State, Hidden) {
-        self.evaluate_full_forcing(x, h, u, wind_ned_ft_s, diag, n_newton)
+        self.evaluate_full_forcing(x, h, u, wind_ned_ft_s, diag, solve)
             .0
     }
 
@@ -594,17 +696,23 @@ impl Helicopter {
         u: &Input,
         wind_ned_ft_s: &Vec3,
         diag: &mut Diagnostics,
-        n_newton: usize,
+        solve: InflowSolve,
     ) -> ((State, Hidden), (f64, f64)) {
         let Some(tc) = self.truth else {
-            let xd = self.evaluate_steps(x, u, wind_ned_ft_s, diag, n_newton);
+            // The quasi-steady model always takes its fixed count (bit for bit).
+            let fixed = InflowSolve {
+                tol_per_tip: 0.0,
+                ..solve
+            };
+            let xd = self.evaluate_steps(x, u, wind_ned_ft_s, diag, fixed);
             return ((xd, Hidden::zeros()), (0.0, 0.0));
         };
         let (phi, theta, psi) = (x[ix::PHI], x[ix::THETA], x[ix::PSI]);
         let (phid, thetad, psid) = (x[ix::PHI_DOT], x[ix::THETA_DOT], x[ix::PSI_DOT]);
-        let omega_b = body_rates(phi, theta, &Vec3::new(phid, thetad, psid));
+        let trig = RollPitchTrig::new(phi, theta);
+        let omega_b = trig.body_rates(&Vec3::new(phid, thetad, psid));
         let (p, q) = (omega_b.x, omega_b.y);
-        let r_nb = Rotation3::from_euler_angles(phi, theta, psi);
+        let r_nb = trig.rotation(psi);
         let v_ned = Vec3::new(x[ix::VX], x[ix::VY], x[ix::VZ]);
         let v_air_b = r_nb.inverse_transform_vector(&(v_ned - wind_ned_ft_s));
         let omega_rad_s = x[ix::RPM] * RAD_S_PER_RPM;
@@ -639,7 +747,7 @@ impl Helicopter {
         let g1 = 4.0 / 3.0 * beta0_1 / lat_den;
         let w_r = v_hub.z + v_hub.x * a1 - v_hub.y * b1;
         let vt2 = v_hub.x * v_hub.x + v_hub.y * v_hub.y;
-        let sol = solve_rotor(&self.main, om, theta0, w_r, 0.0, vt2, n_newton);
+        let sol = solve_rotor(&self.main, om, theta0, w_r, 0.0, vt2, solve);
         let vi = sol.inflow_ft_s;
         let lambda = (vi - sol.w_r_ft_s) / tip;
         let (bar_c, bar_d) = (h[ih::BAR_C], h[ih::BAR_D]);
@@ -673,6 +781,7 @@ impl Helicopter {
             moment,
         } = self.airframe(
             x,
+            &trig,
             &omega_b,
             &v_air_b,
             &r_nb,
@@ -684,7 +793,7 @@ impl Helicopter {
             us[iu::THROTTLE],
             main_force,
             moment,
-            n_newton,
+            solve,
         );
 
         // ---- Hidden-state derivatives.
@@ -742,15 +851,16 @@ impl Helicopter {
         u: &Input,
         wind_ned_ft_s: &Vec3,
         diag: &mut Diagnostics,
-        n_newton: usize,
+        solve: InflowSolve,
     ) -> State {
         let (phi, theta, psi) = (x[ix::PHI], x[ix::THETA], x[ix::PSI]);
         let (phid, thetad, psid) = (x[ix::PHI_DOT], x[ix::THETA_DOT], x[ix::PSI_DOT]);
 
-        let omega_b = body_rates(phi, theta, &Vec3::new(phid, thetad, psid));
+        let trig = RollPitchTrig::new(phi, theta);
+        let omega_b = trig.body_rates(&Vec3::new(phid, thetad, psid));
         let (p, q) = (omega_b.x, omega_b.y);
 
-        let r_nb = Rotation3::from_euler_angles(phi, theta, psi); // body → NED (3-2-1)
+        let r_nb = trig.rotation(psi); // body → NED (3-2-1)
         let v_ned = Vec3::new(x[ix::VX], x[ix::VY], x[ix::VZ]);
         let v_air_b = r_nb.inverse_transform_vector(&(v_ned - wind_ned_ft_s));
 
@@ -792,7 +902,7 @@ impl Helicopter {
         let c0 = w0 / (1.0 + w1);
         let c1 = w1 / (1.0 + w1);
         let vt2 = v_hub.x * v_hub.x + v_hub.y * v_hub.y;
-        let sol = solve_rotor(&self.main, om, theta0, c0, c1, vt2, n_newton);
+        let sol = solve_rotor(&self.main, om, theta0, c0, c1, vt2, solve);
         let vi = sol.inflow_ft_s;
         let lambda = (vi - sol.w_r_ft_s) / tip;
         let a1 = a1_0 + a1_1 * lambda;
@@ -817,6 +927,7 @@ impl Helicopter {
             moment,
         } = self.airframe(
             x,
+            &trig,
             &omega_b,
             &v_air_b,
             &r_nb,
@@ -828,7 +939,7 @@ impl Helicopter {
             u[iu::THROTTLE],
             force,
             moment,
-            n_newton,
+            solve,
         );
 
         let hp = 1.0 / FT_LBF_S_PER_HP;
@@ -864,6 +975,7 @@ impl Helicopter {
     fn airframe(
         &self,
         x: &State,
+        trig: &RollPitchTrig,
         omega_b: &Vec3,
         v_air_b: &Vec3,
         r_nb: &Rotation3<f64>,
@@ -875,9 +987,8 @@ impl Helicopter {
         throttle: f64,
         mut force: Vec3,
         mut moment: Vec3,
-        n_newton: usize,
+        solve: InflowSolve,
     ) -> Airframe {
-        let (phi, theta) = (x[ix::PHI], x[ix::THETA]);
         let (phid, thetad, psid) = (x[ix::PHI_DOT], x[ix::THETA_DOT], x[ix::PSI_DOT]);
         let omega_b = *omega_b;
         let v_air_b = *v_air_b;
@@ -889,7 +1000,7 @@ impl Helicopter {
         let v_tr = v_air_b + omega_b.cross(&self.r_tail);
         let w_r_t = -v_tr.y;
         let vt2_t = v_tr.x * v_tr.x + v_tr.z * v_tr.z;
-        let tail = solve_rotor(&self.tail, om_t, pedal, w_r_t, 0.0, vt2_t, n_newton + 2);
+        let tail = solve_rotor(&self.tail, om_t, pedal, w_r_t, 0.0, vt2_t, solve.tail());
         let tail_force = Vec3::new(0.0, tail.thrust_lbf, 0.0);
         let tail_torque = tail.power_ft_lbf_s / om_t;
         force += tail_force;
@@ -944,7 +1055,7 @@ impl Helicopter {
         // ---- Rigid body: translational (NED) and rotational (Euler's equations).
         let acc_ned = r_nb * (force / self.mass_slug) + Vec3::new(0.0, 0.0, G_FT_S2);
         let omega_dot = self.inertia_inv * (moment - omega_b.cross(&(self.inertia * omega_b)));
-        let eta_dd = euler_accel(phi, theta, &Vec3::new(phid, thetad, psid), &omega_dot);
+        let eta_dd = trig.euler_accel(&Vec3::new(phid, thetad, psid), &omega_dot);
         let (phidd, thetadd, psidd) = (eta_dd.x, eta_dd.y, eta_dd.z);
 
         // ---- Rotor speed: I·dΩ/dt = η·Q_engine − Q_main − n·Q_tail.

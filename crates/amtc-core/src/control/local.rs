@@ -1257,9 +1257,12 @@ impl InputFeedForward {
         for r in [ix::X, ix::Y, ix::Z, ix::PSI] {
             dx[r] = 0.0;
         }
-        let mut rhs = Input::zeros();
-        rhs[0] = a_down;
-        let mut u = p * rhs - pa * dx;
+        // The heave acceleration is NOT fed forward (`ẋ_d,r = 0`): from two samples of the
+        // set point it is a difference, and on a bus a late or repeated set point turns it
+        // into a spike of the collective (the APM's prediction error in a distributed
+        // flight rose from 0.2 to 0.33 with it). `p` stays in the design for it.
+        let _ = (p, a_down);
+        let mut u = -(pa * dx);
         if !all_finite(&u) {
             u = Input::zeros();
         }

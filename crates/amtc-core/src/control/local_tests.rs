@@ -432,9 +432,9 @@ fn feedforward_inverts_the_rows_against_a_hand_computation() {
     }
     let mut dx = h - x_trim;
     dx[ix::PSI] = 0.0;
-    let mut rhs = Input::zeros();
-    rhs[0] = a_down;
-    let want = p * rhs - pa * dx;
+    // the heave acceleration is not fed forward (see `InputFeedForward::compute`)
+    let _ = p;
+    let want = -(pa * dx);
     assert!(
         (out - want).norm() < 1e-9 * (1.0 + want.norm()),
         "{out} vs {want}"

@@ -77,7 +77,7 @@ impl MidLevel {
         let n = self.preview.len();
         let period = u64::from(self.period_ticks.max(1));
         let kept = match self.preview_tick {
-            Some(t0) if tick >= t0 && (tick - t0) % period == 0 => {
+            Some(t0) if tick >= t0 && (tick - t0).is_multiple_of(period) => {
                 let shift = ((tick - t0) / period).min(n as u64) as usize;
                 self.preview.rotate_left(shift);
                 n - shift
@@ -213,7 +213,7 @@ impl Component for MidLevel {
         // kept, the plan changed inside the generator (a first reset there), so resample.
         if self.preview_tick.is_some_and(|t0| {
             let p = u64::from(self.period_ticks.max(1));
-            ctx.tick >= t0 && (ctx.tick - t0) % p == 0 && {
+            ctx.tick >= t0 && (ctx.tick - t0).is_multiple_of(p) && {
                 let j = ((ctx.tick - t0) / p) as usize;
                 j >= self.preview.len() || self.preview[j] != xd
             }

@@ -132,7 +132,7 @@ fn incremental_preview_is_the_full_preview_and_the_future_set_points() {
         }
         let tick = next;
         next = sim.graph().tick() + p - 1;
-        if tick % p != 0 {
+        if !tick.is_multiple_of(p) {
             continue;
         }
         let g = sim.graph();

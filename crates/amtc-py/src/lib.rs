@@ -293,6 +293,8 @@ fn flight_graph<'py>(py: Python<'py>, config_json: &str) -> PyResult<Bound<'py, 
         d.set_item("kind", b.kind)?;
         d.set_item("period_s", *period)?;
         d.set_item("phase", b.phase)?;
+        d.set_item("required", b.required.to_vec())?;
+        d.set_item("fires_on", b.fires_on.to_vec())?;
         boxes.append(d)?;
     }
     let links = pyo3::types::PyList::empty(py);

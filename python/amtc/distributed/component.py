@@ -57,13 +57,9 @@ ADAPT_WAIT_PERIODS = 1.5
 #: missed ones (their messages would all be stale on arrival; replaying them would jump
 #: the set point ahead). A shorter lag is caught up step by step.
 RESYNC_DEADLINES = 1.0
-#: Event-driven firing (issue 14): these components fire as soon as the messages of
-#: their step have arrived on these inputs — the mid level on the state x(kP), the
-#: controller on x(kP) and the set point of step k — and at their phase instant at the
-#: latest (with what they have then, as before). The controller thus answers a state in
-#: about two hops instead of waiting half a control period for its phase.
-EVENT_INPUTS: dict[str, tuple[str, ...]] = {"mid_level": ("state",),
-                                            "controller": ("state", "setpoint", "acm_update")}
+#: ... and at least this much wall time behind: a shorter stall (a loaded machine) is
+#: caught up, keeping the time grid of the log.
+RESYNC_WALL_S = 0.5
 
 
 def flight_graph(sim_config: dict[str, Any]) -> dict[str, Any]:
@@ -129,7 +125,15 @@ class ComponentProcess:
             self.host.add_global_switches(json.dumps(cmds, allow_nan=False))
         self.graph = flight_graph(cfg)
         self.inputs = inputs_of(name, self.graph)
-        self.phase = next(float(b["phase"]) for b in self.graph["boxes"] if b["name"] == name)
+        box = next(b for b in self.graph["boxes"] if b["name"] == name)
+        self.phase = float(box["phase"])
+        #: Event-driven firing (issue 14; the core's graph, ``fires_on``): fire as soon as
+        #: the messages of the step have arrived on these inputs (the mid level on the
+        #: state x(kP), the controller on x(kP), the set point of step k and the previous
+        #: ACM update), at the phase instant at the latest with what there is then.
+        self.fires_on: tuple[str, ...] = tuple(box["fires_on"])
+        self.required: frozenset[str] = frozenset(box["required"])
+        self.box_period = {b["name"]: float(b["period_s"]) for b in self.graph["boxes"]}
         sizes = dict(self.host.input_ports()) | dict(self.host.output_ports())
         self.preview_size = int(sizes.get("preview", wire.DEFAULT_PREVIEW_SIZE))
         self.P = float(self.host.step_period_s)
@@ -162,7 +166,8 @@ class ComponentProcess:
             for port, d in self.deadline_s.items():
                 self.host.set_input_deadline(port, d)
         #: Lag beyond which the loop resynchronises instead of replaying, simulated s.
-        self.resync_s = RESYNC_DEADLINES * max(stale_periods * self.control_P, min_wall * self.speed_up)
+        self.resync_s = max(RESYNC_DEADLINES * max(stale_periods * self.control_P, min_wall * self.speed_up),
+                            RESYNC_WALL_S * self.speed_up)
         self.resyncs = 0
         self.fired_on_arrival = 0
         self.stale: dict[str, bool] = {port: False for port in self.inputs}
@@ -197,14 +202,9 @@ class ComponentProcess:
 
     # ---------------------------------------------------------------- set-up
     def _source_period(self, src: str) -> float:
-        cfg = self.run["sim_config"]
-        if src == "high_level":
-            p = cfg.get("planner_period_s")
-            return float(p) if p else self.control_P
-        if src == "adaptation":
-            p = cfg.get("adaptation_period_s")
-            return float(p) if p else self.control_P
-        return self.control_P
+        # A process publishes once per host period: the box's, the control period for the
+        # vehicle (whose box fires every plant step).
+        return max(self.box_period.get(src, self.control_P), self.control_P)
 
     def _phase_s(self) -> float:
         """Offset of the firing instant from the step time, simulated s."""
@@ -216,7 +216,7 @@ class ComponentProcess:
         b.on_refuse(self._on_refuse)
         for port, (kind, _src) in self.inputs.items():
             cb: Any = self._on_u if kind is Kind.U else None
-            if port in EVENT_INPUTS.get(self.name, ()):
+            if port in self.fires_on:
                 cb = self._on_arrival
             if self.name == "adaptation":
                 cb = self._timed_callback(port, kind)
@@ -233,9 +233,9 @@ class ComponentProcess:
         self._arrived.set()
 
     def _step_inputs_arrived(self) -> bool:
-        """Event-driven components: every input of :data:`EVENT_INPUTS` has the message
-        of the step about to fire (its time is the step's, or later)."""
-        ports = EVENT_INPUTS.get(self.name)
+        """Event-driven components: every input of ``fires_on`` has the message of the
+        step about to fire (its time is the step's, or later)."""
+        ports = self.fires_on
         if not ports:
             return False
         t = self.t_global()
@@ -507,10 +507,7 @@ class ComponentProcess:
         return ready
 
     def _required(self, port: str) -> bool:
-        # The mid level must not start before it has heard the planner (it would
-        # otherwise publish the idle hover at the start position after a restart).
-        return (self.name, port) in {("mid_level", "task"), ("mid_level", "state"), ("controller", "state"),
-                                     ("high_level", "state")}
+        return port in self.required
 
     def _fallback(self, port: str) -> str:
         if self.name == "controller" and port == "setpoint":
@@ -630,7 +627,7 @@ class ComponentProcess:
                     self.fired_on_arrival += 1
                 else:
                     self._heartbeat_if_due(time.perf_counter())
-                    if self.name in EVENT_INPUTS:
+                    if self.fires_on:
                         self._arrived.wait(min(wait, HEARTBEAT_WALL_S))
                     else:
                         time.sleep(min(wait, HEARTBEAT_WALL_S))

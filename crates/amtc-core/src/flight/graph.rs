@@ -23,6 +23,14 @@ pub struct BoxSpec {
     /// planner and trajectory generator fire at −¼ (they need that state), the controller
     /// at 0 (it needs state and set point), the adaptation ¼ control period after it).
     pub phase: f64,
+    /// Inputs the box's process must have heard before its first firing (distributed
+    /// flights: a mid level that has not heard the planner would publish the idle hover
+    /// at the start position after a restart).
+    pub required: &'static [&'static str],
+    /// Inputs whose messages of the step fire the box's process as soon as they have
+    /// arrived (event-driven; at the phase instant at the latest). `acm_update` is the
+    /// previous adaptation step's (the feedback edge).
+    pub fires_on: &'static [&'static str],
 }
 
 /// The boxes, in firing order (the adaptation only in a flight that has one).
@@ -31,26 +39,36 @@ pub const BOXES: [BoxSpec; 5] = [
         name: "high_level",
         kind: "mission_planner",
         phase: -0.25,
+        required: &["state"],
+        fires_on: &[],
     },
     BoxSpec {
         name: "mid_level",
         kind: "trajectory_generator",
         phase: -0.25,
+        required: &["task", "state"],
+        fires_on: &["state"],
     },
     BoxSpec {
         name: "controller",
         kind: "controller_box",
         phase: 0.0,
+        required: &["state"],
+        fires_on: &["state", "setpoint", "acm_update"],
     },
     BoxSpec {
         name: ADAPTATION,
         kind: "adaptation_mechanism",
         phase: 0.25,
+        required: &[],
+        fires_on: &[],
     },
     BoxSpec {
         name: "vehicle",
         kind: "vehicle_link",
         phase: 0.5,
+        required: &[],
+        fires_on: &[],
     },
 ];
 

@@ -15,6 +15,7 @@ from amtc.flight.mcaplog import read_mcap_log
 from amtc.flight.metrics import FlightLog, read_log_csv, summarize, write_log_csv
 from amtc.flight.stream import FlightStats, read_log_for_report
 from amtc.scenario import load_scenario
+from amtc.schema import IX
 
 #: Figures that are wall-clock times, not functions of the flight.
 _WALL = {"wall_time_s", "real_time_factor"}
@@ -98,7 +99,7 @@ def test_running_statistics_equal_the_whole_log_metrics(seed: int) -> None:
     rng = np.random.default_rng(seed)
     n = int(rng.integers(2, 600))
     log = _synthetic_log(rng, n)
-    modes = [{"x_trim": np.zeros(13).tolist(), "sigma": (np.full(13, 0.05)).tolist()}]
+    modes = [{"x_trim": np.zeros(13).tolist(), "sigma": [0.0 if i in (IX["X"], IX["Y"], IX["PSI"]) else 0.05 for i in range(13)]}]
     stats = FlightStats(modes, log.u_min, log.u_max)
     cuts = sorted({0, n, *rng.integers(0, n, size=int(rng.integers(0, 8))).tolist()})
     for a, b in zip(cuts, cuts[1:]):

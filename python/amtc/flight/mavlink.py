@@ -101,7 +101,6 @@ class MavlinkStream:
         self.home = home
         self.speed_up = float(speed_up)
         self.period_s = 1.0 / rate_hz
-        self._rows_done = 0
         self._events_done = 0
         self._next_t = 0.0
         self._next_hb = 0.0
@@ -192,10 +191,10 @@ class MavlinkStream:
 
     def feed(self, sim: Any) -> None:
         """Send what the flight has computed since the last call (call after each
-        ``advance_to``), paced to the wall clock."""
-        log = np.asarray(sim.log())
+        ``advance_to``, before the runner takes the stretch's rows with ``take_log``: the
+        simulation's log then holds exactly the new rows), paced to the wall clock."""
+        rows = np.asarray(sim.log())
         events = sim.events()
-        rows = log[self._rows_done:]
         evs = events[self._events_done:]
         ei = 0
         for row in rows:
@@ -214,7 +213,6 @@ class MavlinkStream:
                 self._next_t += self.period_s
         for ev in evs[ei:]:
             self._event(ev)
-        self._rows_done = len(log)
         self._events_done = len(events)
 
     def close(self) -> None:

@@ -175,6 +175,26 @@ impl ComponentHost {
             .map_err(to_py_err)
     }
 
+    /// Vehicle: the newest command is `age_s` old (simulated s); from the first call on the
+    /// link's failsafe supervises every vehicle step (deadline: the vehicle file's, at
+    /// least `floor_s`).
+    fn vehicle_command_age(&mut self, age_s: f64, floor_s: f64) -> PyResult<()> {
+        self.inner
+            .vehicle_command_age(age_s, floor_s)
+            .map_err(to_py_err)
+    }
+
+    /// Vehicle: the link failsafe's phase, `"passing"`, `"holding"` or `"handing_back"`
+    /// (None for another component).
+    fn failsafe_phase(&self) -> Option<&'static str> {
+        use amtc_core::flight::FailsafePhase;
+        self.inner.failsafe_phase().map(|p| match p {
+            FailsafePhase::Passing => "passing",
+            FailsafePhase::Holding => "holding",
+            FailsafePhase::HandingBack => "handing_back",
+        })
+    }
+
     /// Vehicle: the log rows so far as an (n, LOG_WIDTH) array.
     fn log<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, numpy::PyArray2<f64>>> {
         let flat = self.inner.log();

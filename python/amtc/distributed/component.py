@@ -19,8 +19,9 @@ replaced by the previous one (zero-order hold), a stale one by the component's f
 Freshness: an input is stale when its newest message is older (in simulated time) than
 ``max(stale_periods · P_source, min_stale_wall_s · speed_up)``. Fallbacks: the controller
 holds a hover at the position where its set point went stale; the vehicle holds the last
-command; the adaptation holds (it neither learns nor sends; the controller keeps flying
-its last ACM); the others keep their last inputs. Each change is an event.
+command until the link's own failsafe (the core's, docs/safety.md) flies its hold; the
+adaptation holds (it neither learns nor sends; the controller keeps flying its last ACM);
+the others keep their last inputs. Each change is an event.
 """
 
 from __future__ import annotations
@@ -449,7 +450,7 @@ class ComponentProcess:
         if self.name == "controller" and port == "setpoint":
             return "holding a hover at the present position"
         if self.name == "vehicle":
-            return "holding the last command"
+            return "holding the last command until the link failsafe takes over"
         if self.name == "controller" and port == "acm_update":
             return "no ACM updates; flying the last ACM"
         if self.name == "adaptation":
@@ -507,6 +508,9 @@ class ComponentProcess:
             md = r.msg.values if r is not None else wire.build(Kind.MODE)
         assert sp is not None and md is not None
         apm_error = self.apm_errors.get(key, math.nan)
+        # The link's own failsafe (core): the newest command's age, the transport's floor.
+        ru = self.bus.get(Kind.U)
+        h.vehicle_command_age(t - (ru.msg.t_s if ru is not None else self.t_offset), self.deadline_s["u"])
         ok = bool(h.vehicle_step(list(sp[wire.span(Kind.SETPOINT, "x_d")]), wire.get(Kind.SETPOINT, sp, "task_id"),
                                  wire.mode_from_wire(md), apm_error))
         if self.has_adaptation:

@@ -25,15 +25,15 @@ use crate::error::{AmtcError, Result};
 use crate::flight::AcmUpdateMsg;
 use crate::flight::{
     stale_setpoint_hover_hold, AdaptationCounts, AdaptationMechanism, AdaptationSwitch,
-    ControllerBox, FlightMonitor, FlightParts, HighLevel, ScheduledReplan, SimConfig, StepSignals,
-    LOG_WIDTH,
+    ControllerBox, FailsafePhase, FlightMonitor, FlightParts, HighLevel, LinkFailsafe,
+    ScheduledReplan, SimConfig, StepSignals, LOG_WIDTH,
 };
 use crate::mission::{Mission, ReplanHow};
 use crate::runtime::{
     restore_clone, snapshot_clone, Component, ComponentStatus, Connection, EventKind, Graph,
     GraphBuilder, GraphConfig, Inputs, OutputId, Outputs, PortSpec, StepContext,
 };
-use crate::state::{ix, State, NU, NX};
+use crate::state::{ix, Input, State, NU, NX};
 
 /// Name of the bridge node inside a host graph.
 pub const BRIDGE_NAME: &str = "bridge";
@@ -269,6 +269,14 @@ pub struct ComponentHost {
     envelope: Envelope,
     /// Implausible messages dropped per input port (same order as `inputs`).
     implausible: Vec<u64>,
+    /// Vehicle only: the link's own failsafe, and the newest command from the bus (the
+    /// bridge's `u` carries what the plant is to apply, which the failsafe may replace).
+    failsafe: Option<LinkFailsafe>,
+    command_u: Input,
+    /// Vehicle only: age of the newest command and the transport's floor on the deadline
+    /// ([`ComponentHost::vehicle_command_age`]); `None` until the runner supervises the link.
+    command_age: Option<(f64, f64)>,
+    id_state: Option<OutputId>,
 }
 
 impl ComponentHost {
@@ -352,6 +360,17 @@ impl ComponentHost {
             (None, None, None)
         };
         let monitor = FlightMonitor::new(&parts)?;
+        let failsafe = if is_vehicle {
+            Some(parts.link_failsafe()?)
+        } else {
+            None
+        };
+        let command_u = parts.u0;
+        let id_state = if is_vehicle {
+            Some(graph.output_id("vehicle.state")?)
+        } else {
+            None
+        };
         Ok(ComponentHost {
             name: name.to_string(),
             graph,
@@ -370,6 +389,10 @@ impl ComponentHost {
             events: Vec::new(),
             envelope: Envelope::default(),
             implausible: vec![0; in_count],
+            failsafe,
+            command_u,
+            command_age: None,
+            id_state,
         })
     }
 
@@ -429,7 +452,63 @@ impl ComponentHost {
                 format!("expected {} values", p.size),
             ));
         }
+        if self.failsafe.is_some() && port == "u" && values.len() == NU {
+            self.command_u.copy_from_slice(values);
+        }
         self.graph.set_output(*id, values)
+    }
+
+    /// Vehicle only: the newest command is `age_s` old (simulated time; a runner that
+    /// has never received one passes the time since it started). From the first call on,
+    /// every [`ComponentHost::vehicle_step`] runs the link's failsafe ([`LinkFailsafe`]):
+    /// beyond `max(link_failsafe.command_deadline_s, floor_s)` the vehicle flies its own
+    /// hold, and hands back bumplessly when commands are fresh again. `floor_s` is the
+    /// transport's own tolerance (the distributed runner's stale deadline for `u`).
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] when this host is not the vehicle.
+    pub fn vehicle_command_age(&mut self, age_s: f64, floor_s: f64) -> Result<()> {
+        if self.failsafe.is_none() {
+            return Err(AmtcError::config(
+                "host",
+                "vehicle_command_age",
+                &self.name,
+                "this host does not run the vehicle",
+            ));
+        }
+        self.command_age = Some((age_s, floor_s));
+        Ok(())
+    }
+
+    /// Vehicle only: the link failsafe's phase (`None` for another host).
+    pub fn failsafe_phase(&self) -> Option<FailsafePhase> {
+        self.failsafe.as_ref().map(LinkFailsafe::phase)
+    }
+
+    /// Vehicle only: the link failsafe.
+    pub fn link_failsafe(&self) -> Option<&LinkFailsafe> {
+        self.failsafe.as_ref()
+    }
+
+    /// Vehicle only: run the failsafe for this control period and put the input the plant
+    /// is to apply on the bridge's `u` (the newest command while it passes).
+    fn supervise_link(&mut self, t_s: f64) {
+        let (Some((age, floor)), Some(fs)) = (self.command_age, self.failsafe.as_mut()) else {
+            return;
+        };
+        let Some(&(_, u_id)) = self.inputs.iter().find(|(p, _)| p.name == "u") else {
+            return;
+        };
+        let Some(id_x) = self.id_state else {
+            return;
+        };
+        let mut x = State::zeros();
+        x.copy_from_slice(self.graph.output_by_id(id_x));
+        let (u, event) = fs.step(t_s, &x, &self.command_u, age, floor);
+        if let Some((kind, msg)) = event {
+            self.graph.push_event("vehicle", kind, msg);
+        }
+        let _ = self.graph.set_output(u_id, u.as_slice());
     }
 
     /// Set input `port` from a bus message if its values are plausible ([`Envelope`]);
@@ -579,6 +658,7 @@ impl ComponentHost {
         let mut x = State::zeros();
         x.copy_from_slice(self.graph.output_by_id(id_x));
         let t_s = self.graph.time_s();
+        self.supervise_link(t_s);
         let ok = self.step_ticks_n(1);
         let mut row = [0.0; LOG_WIDTH];
         let signals = StepSignals {

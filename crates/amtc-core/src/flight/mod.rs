@@ -74,3 +74,7 @@ mod tests;
 #[cfg(test)]
 #[path = "snapshot_tests.rs"]
 mod snapshot_tests;
+
+#[cfg(test)]
+#[path = "failsafe_tests.rs"]
+mod failsafe_tests;

@@ -165,6 +165,31 @@ impl FlightParts {
             .unwrap_or(self.x0)
     }
 
+    /// The vehicle link's failsafe of this flight ([`LinkFailsafe`]): the vehicle file's
+    /// `[link_failsafe]`, the flight's controller design and trajectory settings.
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] for an invalid vehicle file, trim schedule or controller.
+    pub fn link_failsafe(&self) -> Result<LinkFailsafe> {
+        let cfg = &self.cfg;
+        let params = VehicleParams::from_toml_str(&cfg.vehicle_toml, &cfg.vehicle_source)?;
+        let ts = &cfg.trim_schedule;
+        let schedule = TrimSchedule::new(
+            ts.speeds_ft_s.clone(),
+            ts.roll_rad.clone(),
+            ts.pitch_rad.clone(),
+            ts.rpm.clone(),
+        )?;
+        let generator = TrajectoryGenerator::new(cfg.trajectory.clone(), schedule)?;
+        LinkFailsafe::new(
+            params.link_failsafe(),
+            Arc::clone(&self.catalog),
+            &cfg.controller,
+            generator,
+            f64::from(self.control_ticks) * self.base_dt_s,
+        )
+    }
+
     /// True when the flight has an adaptation mechanism: the `amtc` controller with at
     /// least one transition carrying both an ACM and an APM.
     pub fn has_adaptation(&self) -> bool {

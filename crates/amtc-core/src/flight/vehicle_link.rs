@@ -162,3 +162,273 @@ impl Component for VehicleLink {
         Ok(())
     }
 }
+
+// ---------------------------------------------------------------------------------------
+// The vehicle link's own failsafe (issue 12, docs/safety.md)
+// ---------------------------------------------------------------------------------------
+
+/// Where the vehicle link's failsafe is ([`LinkFailsafe`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FailsafePhase {
+    /// Commands arrive: they pass through unchanged, bit for bit.
+    Passing,
+    /// Commands are lost: the link flies its own hold (blending in from the held command).
+    Holding,
+    /// Fresh commands again: the link blends from its hold to them.
+    HandingBack,
+}
+
+/// The vehicle link's failsafe: when the newest command is older than the vehicle file's
+/// `link_failsafe.command_deadline_s`, the link stops holding that command and flies its
+/// own hold — the flight's controller design (rebuilt, no adapted state) tracking a
+/// braking path from the actual position and velocity to a hover at the stopping point,
+/// at the vehicle file's `brake_accel_ft_s2` (the trajectory generator's jerk-limited
+/// profile, trim-schedule attitude). Taking over and handing back are linear blends over
+/// `blend_s`, so no actuator steps; each change of phase is an event with its reason.
+///
+/// [`LinkFailsafe::step`] runs once per control period; it allocates only when it takes
+/// over (a rare event: the hold controller is rebuilt from the catalogue).
+pub struct LinkFailsafe {
+    params: crate::plant::vehicle::LinkFailsafeParams,
+    catalog: Arc<ControllerCatalog>,
+    controller_name: String,
+    controller: Box<dyn Controller>,
+    generator: TrajectoryGenerator,
+    control_dt_s: f64,
+    phase: FailsafePhase,
+    /// Take-over blend (0: the held command, 1: the hold law).
+    beta: f64,
+    /// Hand-back blend (0: the failsafe's output, 1: the fresh command).
+    gamma: f64,
+    /// The command held when the failsafe took over (or its output when it re-took).
+    blend_from: Input,
+    u_out: Input,
+    x_d: State,
+    hold_point: Vec3,
+    since_s: f64,
+    engagements: u32,
+}
+
+/// The hold's task id (never one of the planner's: they count up from 0).
+const FAILSAFE_TASK_ID: u32 = u32::MAX;
+/// Below this horizontal speed the hold is a hover where the vehicle is, ft/s.
+const FAILSAFE_HOVER_SPEED_FT_S: f64 = 1.0;
+/// Duration of the hold's hover task: the hold lasts until commands return, s.
+const FAILSAFE_HOVER_S: f64 = 1.0e6;
+
+impl LinkFailsafe {
+    /// A failsafe flying `controller_name` of `catalog` at the control period
+    /// `control_dt_s`, its braking path from `generator`.
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] for an unknown controller or a bad control period.
+    pub fn new(
+        params: crate::plant::vehicle::LinkFailsafeParams,
+        catalog: Arc<ControllerCatalog>,
+        controller_name: &str,
+        generator: TrajectoryGenerator,
+        control_dt_s: f64,
+    ) -> Result<LinkFailsafe> {
+        if !(control_dt_s > 0.0 && control_dt_s.is_finite()) {
+            return Err(AmtcError::config(
+                "failsafe",
+                "dt_s",
+                control_dt_s,
+                "must be positive",
+            ));
+        }
+        let (_, controller) = catalog.build(controller_name)?;
+        Ok(LinkFailsafe {
+            params,
+            catalog,
+            controller_name: controller_name.to_string(),
+            controller,
+            generator,
+            control_dt_s,
+            phase: FailsafePhase::Passing,
+            beta: 0.0,
+            gamma: 0.0,
+            blend_from: Input::zeros(),
+            u_out: Input::zeros(),
+            x_d: State::zeros(),
+            hold_point: Vec3::zeros(),
+            since_s: 0.0,
+            engagements: 0,
+        })
+    }
+
+    /// The phase now.
+    pub fn phase(&self) -> FailsafePhase {
+        self.phase
+    }
+
+    /// The parameters (from the vehicle file).
+    pub fn params(&self) -> &crate::plant::vehicle::LinkFailsafeParams {
+        &self.params
+    }
+
+    /// Where the hold brings the vehicle to a hover (meaningful once it has taken over).
+    pub fn hold_point(&self) -> Vec3 {
+        self.hold_point
+    }
+
+    /// The hold's set point of the last step (meaningful while holding or handing back).
+    pub fn hold_setpoint(&self) -> &State {
+        &self.x_d
+    }
+
+    /// How many times the failsafe has taken over.
+    pub fn engagements(&self) -> u32 {
+        self.engagements
+    }
+
+    fn blend_step(&self) -> f64 {
+        if self.params.blend_s > 0.0 {
+            self.control_dt_s / self.params.blend_s
+        } else {
+            1.0
+        }
+    }
+
+    /// Take over at `t_s` from state `x`, blending in from `from`.
+    fn take_over(&mut self, t_s: f64, x: &State, from: &Input) -> String {
+        if let Ok((_, c)) = self.catalog.build(&self.controller_name) {
+            self.controller = c;
+        }
+        let p = Vec3::new(x[ix::X], x[ix::Y], x[ix::Z]);
+        let v_h = Vec3::new(x[ix::VX], x[ix::VY], 0.0);
+        let speed = v_h.norm();
+        let a = self.params.brake_accel_ft_s2;
+        let mut task = Task {
+            id: FAILSAFE_TASK_ID,
+            command_index: u32::MAX,
+            kind: TaskKind::Hover,
+            duration_s: FAILSAFE_HOVER_S,
+            target_pos_ned_ft: p,
+            target_dir_ned: Vec3::new(1.0, 0.0, 0.0),
+            target_heading_rad: None,
+            heading_mode: HeadingMode::Absolute,
+            target_speed_ft_s: 0.0,
+            cruise_speed_ft_s: 0.0,
+            max_speed_ft_s: speed.max(FAILSAFE_HOVER_SPEED_FT_S),
+            max_accel_ft_s2: a,
+            max_climb_ft_s: None,
+        };
+        if speed > FAILSAFE_HOVER_SPEED_FT_S {
+            // Stopping distance at the braking deceleration, plus the distance the jerk
+            // limit's ramp-in adds (≈ v · window) and a margin: the path must not need
+            // more than the allowed deceleration.
+            let window = self.generator.config().jerk_window_s;
+            let d = speed * speed / (2.0 * a) * 1.2 + speed * window;
+            let dir = v_h / speed;
+            task.kind = TaskKind::Goto;
+            task.target_pos_ned_ft = p + dir * d;
+            task.target_dir_ned = dir;
+            task.cruise_speed_ft_s = speed;
+            task.duration_s = d / speed;
+        }
+        let planned = self.generator.start_task(&task, x, t_s);
+        if planned.is_err() {
+            // Never without a hold: a hover where the vehicle is.
+            let _ = self.generator.reset(x, t_s);
+            task.target_pos_ned_ft = p;
+        }
+        self.hold_point = task.target_pos_ned_ft;
+        self.blend_from = *from;
+        self.beta = 0.0;
+        self.phase = FailsafePhase::Holding;
+        self.since_s = t_s;
+        self.engagements += 1;
+        format!(
+            "hover hold to ({:.1}, {:.1}, {:.1}) ft from {:.1} ft/s, braking at {} ft/s²",
+            self.hold_point.x, self.hold_point.y, self.hold_point.z, speed, a
+        )
+    }
+
+    /// One control period at `t_s`: the input the plant is to apply, given the measured
+    /// state `x`, the newest command `u_cmd` and its age. The command is lost when
+    /// `command_age_s` exceeds `max(command_deadline_s, floor_s)` (the floor is the
+    /// transport's own tolerance: a distributed run passes its stale deadline). Returns an
+    /// event (kind, message) when the phase changes.
+    pub fn step(
+        &mut self,
+        t_s: f64,
+        x: &State,
+        u_cmd: &Input,
+        command_age_s: f64,
+        floor_s: f64,
+    ) -> (Input, Option<(EventKind, String)>) {
+        let deadline = self.params.command_deadline_s.max(floor_s);
+        // NaN age counts as lost.
+        let lost = !(command_age_s <= deadline);
+        let mut event = None;
+        match self.phase {
+            FailsafePhase::Passing => {
+                if !lost {
+                    self.u_out = *u_cmd;
+                    return (self.u_out, None);
+                }
+                let what = self.take_over(t_s, x, u_cmd);
+                event = Some((
+                    EventKind::Fault,
+                    format!(
+                        "link failsafe: no command for {command_age_s:.2} s (deadline {deadline:.2} s); {what}"
+                    ),
+                ));
+            }
+            FailsafePhase::Holding => {
+                if !lost {
+                    self.phase = FailsafePhase::HandingBack;
+                    self.gamma = 0.0;
+                    event = Some((
+                        EventKind::Reconfig,
+                        format!(
+                            "link failsafe: commands fresh again after {:.2} s; handing back over {} s",
+                            t_s - self.since_s,
+                            self.params.blend_s
+                        ),
+                    ));
+                }
+            }
+            FailsafePhase::HandingBack => {
+                if lost {
+                    let from = self.u_out;
+                    self.phase = FailsafePhase::Holding;
+                    self.blend_from = from;
+                    self.beta = 0.0;
+                    self.since_s = t_s;
+                    self.engagements += 1;
+                    event = Some((
+                        EventKind::Fault,
+                        format!(
+                            "link failsafe: commands lost again during hand-back (age {command_age_s:.2} s); holding"
+                        ),
+                    ));
+                }
+            }
+        }
+        // The hold law (running in both Holding and HandingBack).
+        let mut x_d = State::zeros();
+        let _ = self.generator.step(t_s, x, &mut x_d);
+        self.x_d = x_d;
+        let out = self.controller.compute(x, &x_d);
+        let u_hold = if all_finite(&out.u) { out.u } else { self.blend_from };
+        self.beta = (self.beta + self.blend_step()).min(1.0);
+        let u_fs = self.blend_from + (u_hold - self.blend_from) * self.beta;
+        if self.phase == FailsafePhase::HandingBack {
+            self.gamma = (self.gamma + self.blend_step()).min(1.0);
+            self.u_out = u_fs + (u_cmd - u_fs) * self.gamma;
+            if self.gamma >= 1.0 {
+                self.phase = FailsafePhase::Passing;
+                self.u_out = *u_cmd;
+                event = Some((
+                    EventKind::Reconfig,
+                    "link failsafe: handed back to the commands".to_string(),
+                ));
+            }
+        } else {
+            self.u_out = u_fs;
+        }
+        (self.u_out, event)
+    }
+}

@@ -195,6 +195,31 @@ pub struct ActuatorParams {
     pub pedal_rate_rad_s: f64,
 }
 
+/// The vehicle link's own failsafe (issue 12; `docs/safety.md`): what the vehicle does
+/// when commands stop arriving. Optional table `[link_failsafe]`; without it the defaults
+/// of [`LinkFailsafeParams::default`] apply.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LinkFailsafeParams {
+    /// A command older than this (simulated time) is lost: the link flies its own hold, s.
+    pub command_deadline_s: f64,
+    /// Deceleration of the hold's braking path from the speed the vehicle had, ft/s².
+    pub brake_accel_ft_s2: f64,
+    /// Blend time between the held command and the hold law (taking over), and between
+    /// the hold law and fresh commands (handing back), s.
+    pub blend_s: f64,
+}
+
+impl Default for LinkFailsafeParams {
+    fn default() -> Self {
+        LinkFailsafeParams {
+            command_deadline_s: 0.2,
+            brake_accel_ft_s2: 6.0,
+            blend_s: 1.0,
+        }
+    }
+}
+
 /// Position limits `min ≤ u ≤ max` and rate limits `|du/dt| ≤ rate_per_s`, per actuator.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ActuatorLimits {
@@ -247,6 +272,9 @@ pub struct VehicleParams {
     pub governor: Option<GovernorParams>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub servos: Option<ServoParams>,
+    /// The vehicle link's failsafe (`[link_failsafe]`, optional; defaults without it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub link_failsafe: Option<LinkFailsafeParams>,
 }
 
 /// Tables of the truth model: optional, but all or none.
@@ -333,6 +361,7 @@ impl VehicleParams {
             if !SECTIONS.contains(&key.as_str())
                 && !TRUTH_SECTIONS.contains(&key.as_str())
                 && key != super::validated_range::SECTION
+                && key != "link_failsafe"
             {
                 return Err(AmtcError::config(
                     source_name,
@@ -358,6 +387,7 @@ impl VehicleParams {
             yaw_damper: optional_section(&table, "yaw_damper", source_name)?,
             governor: optional_section(&table, "governor", source_name)?,
             servos: optional_section(&table, "servos", source_name)?,
+            link_failsafe: optional_section(&table, "link_failsafe", source_name)?,
         };
         p.validate(source_name)?;
         Ok(p)
@@ -748,7 +778,22 @@ impl VehicleParams {
                 "chord must be below half the radius",
             );
         }
+        let fs = self.link_failsafe();
+        for (key, v, lo, hi) in [
+            ("link_failsafe.command_deadline_s", fs.command_deadline_s, 1e-3, 60.0),
+            ("link_failsafe.brake_accel_ft_s2", fs.brake_accel_ft_s2, 0.5, 32.0),
+            ("link_failsafe.blend_s", fs.blend_s, 0.0, 10.0),
+        ] {
+            if !(v >= lo && v <= hi) {
+                return err(key, v, &format!("must be in [{lo}, {hi}]"));
+            }
+        }
         self.validate_truth(source_name)
+    }
+
+    /// The vehicle link's failsafe parameters (the defaults without a `[link_failsafe]`).
+    pub fn link_failsafe(&self) -> LinkFailsafeParams {
+        self.link_failsafe.clone().unwrap_or_default()
     }
 
     /// True when the vehicle carries the truth-model tables (flapping, bar, damper,

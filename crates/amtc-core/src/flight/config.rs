@@ -149,6 +149,9 @@ pub struct SimConfig {
     /// Period of the adaptation mechanism, s (default: the control period).
     #[serde(default)]
     pub adaptation_period_s: Option<f64>,
+    /// Safety functions: breach action, crash limits (`docs/safety.md`).
+    #[serde(default)]
+    pub safety: SafetyConfig,
 }
 
 /// Trim schedule table.

@@ -25,7 +25,7 @@ use crate::error::{AmtcError, Result};
 use crate::flight::AcmUpdateMsg;
 use crate::flight::{
     stale_setpoint_hover_hold, AdaptationCounts, AdaptationMechanism, AdaptationSwitch,
-    ControllerBox, FailsafePhase, FlightMonitor, FlightParts, HighLevel, LinkFailsafe,
+    ControllerBox, CrashOrLanding, FailsafePhase, FlightMonitor, FlightParts, HighLevel, LinkFailsafe,
     ScheduledReplan, SimConfig, StepSignals, LOG_WIDTH,
 };
 use crate::mission::{Mission, ReplanHow};
@@ -595,6 +595,24 @@ impl ComponentHost {
             let report = self.graph.step_tick();
             if let Some(id) = self.id_status {
                 self.monitor.on_plant_step(self.graph.output_by_id(id));
+            }
+            if let Some(id) = self.id_true_state {
+                match self.monitor.check_crash(self.graph.output_by_id(id)) {
+                    Some(CrashOrLanding::Crash(why)) => {
+                        let why = format!("{why} at t = {:.3} s", self.graph.time_s());
+                        self.graph.push_event("host", EventKind::Fault, why.clone());
+                        self.fault = Some(why);
+                        break;
+                    }
+                    Some(CrashOrLanding::Landed(what)) => {
+                        let what =
+                            format!("{what} at t = {:.3} s; flight ended", self.graph.time_s());
+                        self.graph.push_event("host", EventKind::Reconfig, what.clone());
+                        self.fault = Some(what);
+                        break;
+                    }
+                    None => {}
+                }
             }
             if report.status.is_fault() {
                 self.fault = Some(format!(

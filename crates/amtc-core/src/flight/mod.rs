@@ -52,6 +52,7 @@ pub mod host;
 mod messages;
 mod mid_level;
 mod monitor;
+pub mod safety;
 mod simulation;
 mod vehicle_link;
 pub mod wire;
@@ -64,6 +65,7 @@ pub use hold::*;
 pub use messages::*;
 pub use mid_level::*;
 pub use monitor::*;
+pub use safety::{BreachAction, CrashOrLanding, SafetyConfig};
 pub use simulation::*;
 pub use vehicle_link::*;
 

@@ -137,6 +137,10 @@ pub struct MonitorState {
     pub(crate) next_swap: usize,
     pub(crate) pending_swap: Option<String>,
     pub(crate) last_task_id: f64,
+    /// Altitude of the last logged set point (a set point at the ground is a landing).
+    pub(crate) last_setpoint_alt_ft: f64,
+    /// The crash or landing that ended the flight.
+    pub(crate) ended: Option<CrashOrLanding>,
 }
 
 /// The flight monitor (module docs).
@@ -146,6 +150,7 @@ pub struct FlightMonitor {
     fence_center: Vec3,
     /// Controller swaps requested by time, sorted.
     swaps: Vec<ControllerEvent>,
+    safety: SafetyConfig,
     state: MonitorState,
 }
 
@@ -175,11 +180,15 @@ impl FlightMonitor {
             })?;
         }
         swaps.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
+        parts.cfg.safety.validate()?;
         Ok(FlightMonitor {
             geofence: parts.mission.geofence,
             fence_center: parts.start_pos,
             swaps,
+            safety: parts.cfg.safety,
             state: MonitorState {
+                last_setpoint_alt_ft: f64::NAN,
+                ended: None,
                 sat_accum: [false; NU],
                 geofence_violated: false,
                 next_swap: 0,
@@ -213,6 +222,25 @@ impl FlightMonitor {
         row[col::APM_ERROR] = s.apm_error;
         row[col::U_CMD..col::U_CMD + NU].copy_from_slice(&s.commanded_u[..NU]);
         self.state.sat_accum = [false; NU];
+        self.state.last_setpoint_alt_ft = -s.x_d[ix::Z];
+    }
+
+    /// After every plant step: crash detection on the true state `x` ([`SafetyConfig::crash`];
+    /// the flight is landing when the last set point is at the ground). The first crash
+    /// or landing is returned once; the flight is to end then.
+    pub fn check_crash(&mut self, x: &[f64]) -> Option<CrashOrLanding> {
+        if self.state.ended.is_some() {
+            return None;
+        }
+        let landing = self.state.last_setpoint_alt_ft <= 0.5;
+        let end = self.safety.crash(x, landing)?;
+        self.state.ended = Some(end.clone());
+        Some(end)
+    }
+
+    /// The crash or landing that ended the flight, if any.
+    pub fn ended(&self) -> Option<&CrashOrLanding> {
+        self.state.ended.as_ref()
     }
 
     /// After a control step's log row: the geofence and the controller-swap schedule.

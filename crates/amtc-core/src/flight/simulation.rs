@@ -449,6 +449,9 @@ impl Simulation {
         let report = self.graph.step_tick();
         self.monitor
             .on_plant_step(self.graph.output_by_id(self.id_status));
+        let crash = self
+            .monitor
+            .check_crash(self.graph.output_by_id(self.id_true_state));
         if control {
             let apm_error = match self.id_adapt {
                 Some(id) => self.graph.output_by_id(id)[0],
@@ -482,6 +485,21 @@ impl Simulation {
             if let Some(why) = act.geofence_breach {
                 self.graph.push_event("simulation", EventKind::Fault, why);
             }
+        }
+        match crash {
+            Some(CrashOrLanding::Crash(why)) => {
+                let why = format!("{why} at t = {:.3} s", self.graph.time_s());
+                self.graph
+                    .push_event("simulation", EventKind::Fault, why.clone());
+                self.fault = Some(why);
+                self.finished = true;
+            }
+            Some(CrashOrLanding::Landed(what)) => {
+                let what = format!("{what} at t = {:.3} s; flight ended", self.graph.time_s());
+                self.graph.push_event("simulation", EventKind::Reconfig, what);
+                self.finished = true;
+            }
+            None => {}
         }
         self.collect_events();
         if report.status.is_fault() {

@@ -430,6 +430,7 @@ def sim_config(
         "payload_events": payloads,
         "controller_events": swaps,
         "duration_limit_s": duration_limit_s(scenario),
+        "safety": scenario.safety.model_dump(),
     }
 
 

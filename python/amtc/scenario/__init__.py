@@ -420,6 +420,22 @@ class Tracking(_Model):
     integral_action: Annotated[bool, Strict()] = True
 
 
+class Safety(_Model):
+    """The flight's safety functions (docs/safety.md): what a breach of the geofence or a
+    predicted ground contact does (``warn``, ``hold``, ``return_to_start``, ``land``), the
+    attitude beyond which the flight ends as a crash, how early a ground contact counts
+    as predicted, the margin inside the fence that plans keep and holds aim for, how long
+    ``hold`` and ``return_to_start`` hover before the flight ends, and the speed of the
+    safety paths and of ``land``'s touchdown."""
+
+    breach_action: Literal["warn", "hold", "return_to_start", "land"] = "hold"
+    max_tilt_deg: Annotated[float, Strict(), Field(ge=10.0, le=180.0)] = 60.0
+    ground_warning_s: Annotated[float, Strict(), Field(ge=0.0, le=60.0)] = 2.0
+    fence_margin_ft: Annotated[float, Strict(), Field(ge=0.0, le=1000.0)] = 5.0
+    hold_s: Annotated[float, Strict(), Field(ge=0.0, le=1e5)] = 10.0
+    touchdown_speed_ft_s: Annotated[float, Strict(), Field(ge=0.5, le=20.0)] = 3.0
+
+
 class Payload(_Model):
     """A weight change during the flight (a disturbance, SPEC §3): positive is heavier."""
 
@@ -494,6 +510,7 @@ class Scenario(_Model):
     tracking: Tracking = Tracking()
     modes: list[ModeSpec] = Field(default_factory=lambda: _default_modes())
     failure_policy: FailurePolicy = FailurePolicy(kind="continue")
+    safety: Safety = Safety()
     sections: Annotated[list[Section], Field(min_length=1)]
     events: list[Event] = Field(default_factory=list)
 

@@ -1,6 +1,7 @@
 //! HighLevel: the mission planner (SPEC §4) as a runtime component.
 
 use super::*;
+use crate::mission::{Command, GotoHoverCmd, HoverCmd};
 
 /// A re-plan scheduled at a time (a scenario event) or injected by a command.
 #[derive(Debug, Clone)]
@@ -24,6 +25,13 @@ pub struct HighLevel {
     pub(crate) task_seq: u64,
     pub(crate) last_status_seq: u64,
     pub(crate) abort_pending: bool,
+    /// Safety functions: the breach check and its action ([`crate::flight::safety`]).
+    pub(crate) safety: SafetyConfig,
+    pub(crate) fence_center: Vec3,
+    /// Limits of the safety action's paths (the mission's first section).
+    pub(crate) safety_limits: crate::mission::Limits,
+    /// The first breach and the action taken (`None`: no breach yet).
+    pub(crate) breach: Option<String>,
 }
 
 pub(crate) static HL_IN: [PortSpec; 2] = [
@@ -48,7 +56,142 @@ impl HighLevel {
             task_seq: 0,
             last_status_seq: 0,
             abort_pending: false,
+            safety: SafetyConfig::default(),
+            fence_center: Vec3::zeros(),
+            safety_limits: crate::mission::Limits {
+                max_speed_ft_s: 10.0,
+                max_accel_ft_s2: 3.0,
+                max_climb_ft_s: None,
+            },
+            breach: None,
         }
+    }
+
+    /// The safety functions to apply: `safety`, the fence centred on `fence_center`, the
+    /// action's paths flown within `limits`.
+    pub fn with_safety(
+        mut self,
+        safety: SafetyConfig,
+        fence_center: Vec3,
+        limits: crate::mission::Limits,
+    ) -> Self {
+        self.safety = safety;
+        self.fence_center = fence_center;
+        self.safety_limits = limits;
+        self
+    }
+
+    /// The first breach of the flight and the action taken, if any.
+    pub fn breach(&self) -> Option<&str> {
+        self.breach.as_deref()
+    }
+
+    /// The breach check on state `x` at `t_s`; the first breach applies the action
+    /// (a rare event: it allocates). Returns the event text.
+    fn check_breach(&mut self, x: &State, t_s: f64) -> Option<String> {
+        if self.breach.is_some() {
+            return None;
+        }
+        let fence = *self.planner.geofence();
+        let why = self.safety.breach(&fence, &self.fence_center, x.as_slice())?;
+        let action = self.safety.breach_action;
+        let m = self.safety.fence_margin_ft;
+        let p = Vec3::new(x[ix::X], x[ix::Y], x[ix::Z]);
+        // The nearest point inside the fence, `m` inside its edges.
+        let inside = |q: Vec3| -> Vec3 {
+            let mut r = q;
+            let (dx, dy) = (q.x - self.fence_center.x, q.y - self.fence_center.y);
+            let rad = dx.hypot(dy);
+            let lim = (fence.radius_ft - m).max(0.0);
+            if rad > lim && rad > 0.0 {
+                r.x = self.fence_center.x + dx * lim / rad;
+                r.y = self.fence_center.y + dy * lim / rad;
+            }
+            let (lo, hi) = (fence.min_altitude_ft + m, fence.max_altitude_ft - m);
+            let alt = (-q.z).max(lo.min(hi)).min(hi.max(lo));
+            r.z = -alt;
+            r
+        };
+        let lim = self.safety_limits;
+        let speed = lim.max_speed_ft_s.min(20.0).max(1.0);
+        let goto_hover = |to: Vec3, speed: f64, hover_s: f64| Command::GotoHover(GotoHoverCmd {
+            position_ned_ft: [to.x, to.y, to.z],
+            speed_ft_s: Some(speed),
+            heading_deg: None,
+            heading_mode: None,
+            hover_s: Some(hover_s),
+        });
+        let (what, section) = match action {
+            BreachAction::Warn => {
+                self.breach = Some(format!("{why} (breach_action warn: flying on)"));
+                return Some(format!("safety: {why}; breach_action warn: flying on"));
+            }
+            BreachAction::Hold => {
+                let to = inside(p);
+                // Inside the fence already (a predicted ground contact): hover where it is.
+                let cmd = if (to - p).norm() < 1.0 {
+                    Command::Hover(HoverCmd {
+                        duration_s: self.safety.hold_s,
+                        heading_deg: None,
+                    })
+                } else {
+                    goto_hover(to, speed, self.safety.hold_s)
+                };
+                (
+                    format!(
+                        "hold at ({:.1}, {:.1}, {:.1}) ft for {} s",
+                        to.x, to.y, to.z, self.safety.hold_s
+                    ),
+                    Section {
+                        limits: lim,
+                        commands: vec![cmd],
+                    },
+                )
+            }
+            BreachAction::ReturnToStart => {
+                let to = inside(self.fence_center);
+                (
+                    format!("return to the start ({:.1}, {:.1}, {:.1}) ft", to.x, to.y, to.z),
+                    Section {
+                        limits: lim,
+                        commands: vec![goto_hover(to, speed, self.safety.hold_s)],
+                    },
+                )
+            }
+            BreachAction::Land => {
+                let v = self.safety.touchdown_speed_ft_s;
+                // Aim 1 ft below the ground so the set point meets the ground moving.
+                let to = Vec3::new(p.x, p.y, 1.0);
+                (
+                    format!("land at ({:.1}, {:.1}) ft at {v} ft/s", to.x, to.y),
+                    Section {
+                        limits: crate::mission::Limits {
+                            max_speed_ft_s: lim.max_speed_ft_s.max(v),
+                            max_accel_ft_s2: lim.max_accel_ft_s2,
+                            max_climb_ft_s: Some(v),
+                        },
+                        commands: vec![goto_hover(to, v, 1.0e5)],
+                    },
+                )
+            }
+        };
+        let text = match self
+            .planner
+            .safety_replace(std::slice::from_ref(&section), x, t_s)
+        {
+            Ok(effect) => {
+                if effect.abort_current {
+                    self.abort_pending = true;
+                }
+                format!("safety: {why}; breach_action {}: {what}", action.as_str())
+            }
+            Err(e) => format!(
+                "safety: {why}; breach_action {} could not be planned ({e}): flying on",
+                action.as_str()
+            ),
+        };
+        self.breach = Some(format!("{why} (breach_action {}: {what})", action.as_str()));
+        Some(text)
     }
 
     /// The planner inside.
@@ -103,11 +246,22 @@ impl Component for HighLevel {
             return ComponentStatus::Fault(1);
         };
         let t = ctx.time_s;
+        if let Some(text) = self.check_breach(&x, t) {
+            ctx.emit(EventKind::Fault, text);
+        }
         // Scheduled re-plans whose time has come (SPEC §4 run-time changes).
         while self.next_replan < self.replans.len()
             && self.replans[self.next_replan].at_s <= t + 1e-9
         {
             let r = &self.replans[self.next_replan];
+            if self.breach.is_some() && self.safety.breach_action != BreachAction::Warn {
+                ctx.emit(
+                    EventKind::Warning,
+                    "replan refused, queue unchanged: a safety action is in force",
+                );
+                self.next_replan += 1;
+                continue;
+            }
             match self.planner.replan(r.how, &r.sections, &x, t) {
                 Ok(effect) => {
                     if effect.abort_current {

@@ -80,3 +80,7 @@ mod snapshot_tests;
 #[cfg(test)]
 #[path = "failsafe_tests.rs"]
 mod failsafe_tests;
+
+#[cfg(test)]
+#[path = "safety_tests.rs"]
+mod safety_tests;

@@ -273,11 +273,24 @@ impl FlightParts {
                         sections: m.sections,
                     });
                 }
-                Ok(Box::new(HighLevel::new(
-                    planner,
-                    replans,
-                    self.planner_ticks,
-                )))
+                let limits = self
+                    .mission
+                    .sections
+                    .first()
+                    .map(|s| s.limits)
+                    .unwrap_or(crate::mission::Limits {
+                        max_speed_ft_s: 10.0,
+                        max_accel_ft_s2: 3.0,
+                        max_climb_ft_s: None,
+                    });
+                cfg.safety.validate()?;
+                Ok(Box::new(
+                    HighLevel::new(planner, replans, self.planner_ticks).with_safety(
+                        cfg.safety,
+                        self.start_pos,
+                        limits,
+                    ),
+                ))
             }
             "mid_level" => {
                 let ts = &cfg.trim_schedule;
@@ -496,7 +509,14 @@ impl Simulation {
             }
             Some(CrashOrLanding::Landed(what)) => {
                 let what = format!("{what} at t = {:.3} s; flight ended", self.graph.time_s());
-                self.graph.push_event("simulation", EventKind::Reconfig, what);
+                self.graph
+                    .push_event("simulation", EventKind::Reconfig, what.clone());
+                let breach = self
+                    .graph
+                    .component::<HighLevel>("high_level")
+                    .and_then(|h| h.breach().map(str::to_string))
+                    .unwrap_or_else(|| "no breach".into());
+                self.fault = Some(format!("safety: {breach}; {what}"));
                 self.finished = true;
             }
             None => {}
@@ -520,6 +540,16 @@ impl Simulation {
             .component::<HighLevel>("high_level")
             .map(|h| h.planner().is_done())
             .unwrap_or(true);
+        if done && self.fault.is_none() {
+            let breach = self
+                .graph
+                .component::<HighLevel>("high_level")
+                .and_then(|h| h.breach().map(str::to_string))
+                .filter(|_| self.parts.cfg.safety.breach_action != BreachAction::Warn);
+            if let Some(b) = breach {
+                self.fault = Some(format!("safety: {b}; flight ended"));
+            }
+        }
         if done || self.graph.tick() >= self.max_ticks {
             self.finished = true;
         }

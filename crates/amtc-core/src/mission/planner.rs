@@ -929,6 +929,29 @@ impl MissionPlanner {
         })
     }
 
+    /// A safety action's re-plan (`crate::flight::safety`): `replace_now` with `sections`
+    /// from `x_actual`, outside the geofence's checks (the vehicle may be outside the
+    /// fence already, and `land` aims at the ground).
+    ///
+    /// # Errors
+    /// As [`Self::replan`]; nothing changes then.
+    pub fn safety_replace(
+        &mut self,
+        sections: &[Section],
+        x_actual: &State,
+        t_s: f64,
+    ) -> Result<ReplanEffect> {
+        let fence = self.plan.geofence;
+        self.plan.geofence = Geofence {
+            radius_ft: 1.0e12,
+            min_altitude_ft: -1.0e12,
+            max_altitude_ft: 1.0e12,
+        };
+        let r = self.replan(ReplanHow::ReplaceNow, sections, x_actual, t_s);
+        self.plan.geofence = fence;
+        r
+    }
+
     /// Remove the head task, mark it outstanding and return it for the mid level. `None`
     /// while a task is outstanding or when the queue is empty.
     pub fn next_task(&mut self, t_s: f64) -> Option<Task> {

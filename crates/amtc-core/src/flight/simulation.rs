@@ -263,6 +263,7 @@ impl FlightParts {
                     self.x0[ix::PSI],
                     cfg.failure_policy,
                 );
+                planner.set_fence_margin(cfg.safety.fence_margin_ft);
                 planner.load(&self.mission)?;
                 let mut replans = Vec::with_capacity(cfg.replans.len());
                 for (i, r) in cfg.replans.iter().enumerate() {

@@ -13,6 +13,7 @@ use crate::angles::wrap_pi;
 use crate::error::{in_range, positive, AmtcError, Result};
 use crate::mission::task::{HeadingMode, Task, TaskKind};
 use crate::state::Vec3;
+use crate::trajectory::goto_path_leaves;
 use crate::units::RAD_PER_DEG;
 
 // ---------------------------------------------------------------------------------------
@@ -67,6 +68,8 @@ pub(super) struct Expander<'a> {
     /// Limits of the section being expanded.
     pub(super) limits: Limits,
     pub(super) out: Vec<Queued>,
+    /// The path check's margin inside the fence, ft (`MissionPlanner::set_fence_margin`).
+    pub(super) fence_margin_ft: f64,
 }
 
 impl<'a> Expander<'a> {
@@ -83,6 +86,7 @@ impl<'a> Expander<'a> {
                 max_climb_ft_s: None,
             },
             out: Vec::new(),
+            fence_margin_ft: plan.fence_margin_ft,
         }
     }
 
@@ -264,6 +268,44 @@ impl<'a> Expander<'a> {
             ));
         }
         let dir = delta / leg;
+        // The path to be flown (the trajectory generator's cubic, with a corner's
+        // overshoot), not only the waypoint: inside the fence shrunk by the margin, except
+        // within the margin of the leg's ends (which the mission placed).
+        let m = self.fence_margin_ft;
+        let fence = *self.geofence;
+        let inner = Geofence {
+            radius_ft: (fence.radius_ft - m).max(0.0),
+            min_altitude_ft: fence.min_altitude_ft + m,
+            max_altitude_ft: fence.max_altitude_ft - m,
+        };
+        let (start, center) = (c.pos_ned_ft, self.center);
+        let a_path = limits.max_accel_ft_s2;
+        let leaves = goto_path_leaves(
+            start,
+            &(c.dir_ned * c.speed_ft_s),
+            target,
+            dir,
+            g.end_speed,
+            a_path,
+            |q| {
+                let near_end = (q - start).norm() < m || (q - target).norm() < m;
+                if near_end {
+                    fence.violation(&center, q)
+                } else {
+                    inner.violation(&center, q)
+                }
+            },
+        );
+        if let Some((q, why)) = leaves {
+            return Err(cfg(
+                pos_field,
+                fmt_vec3(p),
+                format!(
+                    "task {} (the path to this waypoint) leaves the fence at [{:.1}, {:.1}, {:.1}] ft: the point {why} (margin {m} ft)",
+                    self.next_id, q.x, q.y, q.z
+                ),
+            ));
+        }
         // Which field to blame for a kinematic violation: the speed if the mission gave it.
         let (kin_field, kin_value) = if g.speed_given {
             (speed_field, g.cruise.to_string())

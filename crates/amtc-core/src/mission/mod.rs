@@ -9,3 +9,6 @@ pub mod task;
 pub use expand::leg_time_s;
 pub use file::*;
 pub use planner::*;
+
+#[cfg(test)]
+mod fence_tests;

@@ -249,6 +249,8 @@ pub(super) struct PlanState {
     pub(super) counts: TaskCounts,
     /// (id of the last retry task sent, its retry number).
     pub(super) retry: Option<(u32, u32)>,
+    /// Margin inside the fence that a plan's path keeps, ft.
+    pub(super) fence_margin_ft: f64,
 }
 
 impl PlanState {
@@ -292,6 +294,7 @@ impl MissionPlanner {
                 next_command_index: 0,
                 counts: TaskCounts::default(),
                 retry: None,
+                fence_margin_ft: 0.0,
             },
             events: Vec::new(),
             last_t_s: 0.0,
@@ -424,6 +427,13 @@ impl MissionPlanner {
             abort_current,
             tasks_added,
         })
+    }
+
+    /// The margin inside the geofence that every plan's path keeps (checked at load and
+    /// at every re-plan; `crate::flight::safety`), ft; 0 until set. A negative or NaN
+    /// margin is taken as 0.
+    pub fn set_fence_margin(&mut self, margin_ft: f64) {
+        self.plan.fence_margin_ft = if margin_ft > 0.0 { margin_ft } else { 0.0 };
     }
 
     /// A safety action's re-plan (`crate::flight::safety`): `replace_now` with `sections`

@@ -305,21 +305,15 @@ impl TrajectoryGenerator {
             if chord_len < self.config.min_path_length_ft {
                 (false, 0.0, end_course, v_end, 0.0)
             } else {
-                let dir0 = if start_speed > self.config.hover_speed_threshold_ft_s {
-                    v0 / start_speed
-                } else {
-                    chord / chord_len
-                };
-                let (m0, m1) = tangent_magnitudes(
-                    chord / chord_len,
-                    dir0,
-                    start_speed,
+                let (cubic, dir0) = goto_cubic(
+                    p0,
+                    &v0,
+                    p1,
                     d1,
                     v_end,
                     task.max_accel_ft_s2,
-                    chord_len,
+                    self.config.hover_speed_threshold_ft_s,
                 );
-                let cubic = Cubic::hermite(p0, dir0 * m0, p1, d1 * m1);
                 let length = self.path.build_table(cubic);
                 if !(length.is_finite() && length > 0.0) {
                     return Err(infeasible(task, "path length is not finite and positive"));

@@ -8,4 +8,5 @@ mod trim;
 
 pub use config::*;
 pub use generator::*;
+pub use path::{goto_path_leaves, PATH_CHECK_SAMPLES};
 pub use trim::*;

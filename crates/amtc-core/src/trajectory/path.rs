@@ -249,6 +249,68 @@ pub(super) fn tangent_magnitudes(
     (alpha * f * chord_ft, beta * f * chord_ft)
 }
 
+/// The cubic Hermite path of a goto (SPEC §5) from `p0`, moving at `v0`, to `p1`,
+/// arriving along the unit vector `d1` at `v_end`, and the start direction: along the
+/// velocity, or toward the target below `hover_speed_ft_s`. The trajectory generator flies
+/// this path and the planner checks it against the geofence ([`goto_path_leaves`]).
+pub(super) fn goto_cubic(
+    p0: Vec3,
+    v0: &Vec3,
+    p1: Vec3,
+    d1: Vec3,
+    v_end: f64,
+    a_max: f64,
+    hover_speed_ft_s: f64,
+) -> (Cubic, Vec3) {
+    let chord = p1 - p0;
+    let chord_len = chord.norm();
+    let start_speed = v0.norm();
+    let dir0 = if start_speed > hover_speed_ft_s {
+        v0 / start_speed
+    } else {
+        chord / chord_len
+    };
+    let (m0, m1) = tangent_magnitudes(
+        chord / chord_len,
+        dir0,
+        start_speed,
+        d1,
+        v_end,
+        a_max,
+        chord_len,
+    );
+    (Cubic::hermite(p0, dir0 * m0, p1, d1 * m1), dir0)
+}
+
+/// Samples of the path a goto flies (see [`goto_cubic`]; the hover threshold is the
+/// trajectory generator's default) per [`PATH_CHECK_SAMPLES`]: the first sample past the
+/// start for which `outside` gives a reason, with that point. The planner's check of a
+/// plan on its path, not only its waypoints (a corner's overshoot).
+#[allow(clippy::too_many_arguments)]
+pub fn goto_path_leaves(
+    p0: Vec3,
+    v0: &Vec3,
+    p1: Vec3,
+    d1: Vec3,
+    v_end: f64,
+    a_max: f64,
+    mut outside: impl FnMut(&Vec3) -> Option<String>,
+) -> Option<(Vec3, String)> {
+    if !((p1 - p0).norm() > 0.0) {
+        return None;
+    }
+    let thr = super::TrajectoryConfig::default().hover_speed_threshold_ft_s;
+    let (cubic, _) = goto_cubic(p0, v0, p1, d1, v_end, a_max, thr);
+    (1..=PATH_CHECK_SAMPLES).find_map(|i| {
+        let q = cubic.pos(i as f64 / PATH_CHECK_SAMPLES as f64);
+        outside(&q).map(|w| (q, w))
+    })
+}
+
+/// Samples of a goto's path in the planner's geofence check (uniform in the spline
+/// parameter; at the longest legs of the test missions, a sample every few feet).
+pub const PATH_CHECK_SAMPLES: usize = 400;
+
 /// Horizontal course of a tangent, its rate per unit u, or `None` where the tangent is
 /// (nearly) vertical.
 #[inline]

@@ -16,10 +16,11 @@ fn config_at_speed() -> SimConfig {
     cfg.controller = "gain-scheduled".into();
     cfg.trajectory.jerk_window_s = 0.6;
     cfg.trajectory.attitude_feedforward = true;
-    cfg.mission_json = r#"{"geofence":{"radius_ft":20000.0,"min_altitude_ft":10.0,"max_altitude_ft":400.0},
+    cfg.mission_json =
+        r#"{"geofence":{"radius_ft":20000.0,"min_altitude_ft":10.0,"max_altitude_ft":400.0},
         "sections":[{"limits":{"max_speed_ft_s":50.0,"max_accel_ft_s2":4.0},
         "commands":[{"goto_hover":{"position_ned_ft":[6000.0,0.0,-50.0],"speed_ft_s":50.0}}]}]}"#
-        .into();
+            .into();
     cfg.duration_limit_s = 400.0;
     cfg
 }
@@ -31,7 +32,10 @@ fn at_speed(cfg: &SimConfig, speed: f64) -> (SimulatedVehicle, Input) {
     loop {
         t += 0.1;
         assert!(!sim.advance_to(t), "the flight ended before {speed} ft/s");
-        let link = sim.graph().component::<VehicleLink>("vehicle").expect("link");
+        let link = sim
+            .graph()
+            .component::<VehicleLink>("vehicle")
+            .expect("link");
         let x = link.vehicle().state();
         if x[ix::VX].hypot(x[ix::VY]) >= speed {
             let id = sim.graph().output_id("controller.u").expect("u");
@@ -130,9 +134,17 @@ fn commands_cut_at_speed_the_link_brakes_to_a_hover_near_its_hold_point_above_gr
     );
     assert!(lowest - z0 < 10.0, "lost {:.1} ft of height", lowest - z0);
     assert!(lowest < 0.0, "below ground");
-    assert!((pe - hold).norm() < 5.0, "{:.1} ft from the hold point", (pe - hold).norm());
+    assert!(
+        (pe - hold).norm() < 5.0,
+        "{:.1} ft from the hold point",
+        (pe - hold).norm()
+    );
     assert!(speed_end < 1.0, "still at {speed_end:.2} ft/s");
-    assert!(tilt < 35f64.to_radians(), "tilt {:.0} deg", tilt.to_degrees());
+    assert!(
+        tilt < 35f64.to_radians(),
+        "tilt {:.0} deg",
+        tilt.to_degrees()
+    );
     // The take-over steps nothing: per control step the output moves by the blend's
     // share of the gap, far less than the gap itself.
     let k0 = (deadline / dt).ceil() as usize;
@@ -146,7 +158,12 @@ fn commands_cut_at_speed_the_link_brakes_to_a_hover_near_its_hold_point_above_gr
     // the hold point (it flies on, or falls).
     let mut v = v0.clone();
     let old = fly(&mut v, None, 40.0, dt, ticks, |_, _| (u_last, 0.0));
-    let xo = old.x.iter().rposition(|x| all_finite(x)).map(|i| old.x[i]).unwrap();
+    let xo = old
+        .x
+        .iter()
+        .rposition(all_finite)
+        .map(|i| old.x[i])
+        .unwrap();
     let po = Vec3::new(xo[ix::X], xo[ix::Y], xo[ix::Z]);
     let old_lowest = old.x.iter().map(|x| x[ix::Z]).fold(f64::MIN, f64::max);
     eprintln!(
@@ -208,7 +225,11 @@ fn fresh_commands_are_taken_back_without_a_step() {
         }
         lowest = lowest.max(v.state()[ix::Z]);
     }
-    assert_eq!(fs.phase(), FailsafePhase::Passing, "handed back within 10 s");
+    assert_eq!(
+        fs.phase(),
+        FailsafePhase::Passing,
+        "handed back within 10 s"
+    );
     eprintln!("hand-back: an instant switch steps u by {jump:.4}, the blend by at most {max_step:.4} per step");
     assert!(jump > 0.02, "the test needs commands that differ: {jump}");
     assert!(
@@ -219,7 +240,11 @@ fn fresh_commands_are_taken_back_without_a_step() {
     let xe = v.state();
     let pe = Vec3::new(xe[ix::X], xe[ix::Y], xe[ix::Z]);
     let te = Vec3::new(target[ix::X], target[ix::Y], target[ix::Z]);
-    assert!((pe - te).norm() < 5.0, "the fresh commands fly: {:.1} ft off", (pe - te).norm());
+    assert!(
+        (pe - te).norm() < 5.0,
+        "the fresh commands fly: {:.1} ft off",
+        (pe - te).norm()
+    );
 }
 
 #[test]
@@ -256,7 +281,8 @@ fn the_vehicle_host_passes_commands_bit_for_bit_holds_when_they_stop_and_hands_b
     assert!((k as f64 + 1.0) * dt > deadline - 1e-9 && (k as f64) * dt <= deadline + dt);
     let ev = h.drain_events();
     assert!(
-        ev.iter().any(|e| e.3.starts_with("link failsafe: no command for")),
+        ev.iter()
+            .any(|e| e.3.starts_with("link failsafe: no command for")),
         "{ev:?}"
     );
     // Commands again: hand-back, then passing.

@@ -93,7 +93,9 @@ impl HighLevel {
             return None;
         }
         let fence = *self.planner.geofence();
-        let why = self.safety.breach(&fence, &self.fence_center, x.as_slice())?;
+        let why = self
+            .safety
+            .breach(&fence, &self.fence_center, x.as_slice())?;
         let action = self.safety.breach_action;
         let m = self.safety.fence_margin_ft;
         let p = Vec3::new(x[ix::X], x[ix::Y], x[ix::Z]);
@@ -113,14 +115,23 @@ impl HighLevel {
             r
         };
         let lim = self.safety_limits;
-        let speed = lim.max_speed_ft_s.min(20.0).max(1.0);
-        let goto_hover = |to: Vec3, speed: f64, hover_s: f64| Command::GotoHover(GotoHoverCmd {
-            position_ned_ft: [to.x, to.y, to.z],
-            speed_ft_s: Some(speed),
-            heading_deg: None,
-            heading_mode: None,
-            hover_s: Some(hover_s),
-        });
+        // NaN-safe (a validated section's speed is finite and positive).
+        let speed = if lim.max_speed_ft_s > 20.0 {
+            20.0
+        } else if lim.max_speed_ft_s > 1.0 {
+            lim.max_speed_ft_s
+        } else {
+            1.0
+        };
+        let goto_hover = |to: Vec3, speed: f64, hover_s: f64| {
+            Command::GotoHover(GotoHoverCmd {
+                position_ned_ft: [to.x, to.y, to.z],
+                speed_ft_s: Some(speed),
+                heading_deg: None,
+                heading_mode: None,
+                hover_s: Some(hover_s),
+            })
+        };
         let (what, section) = match action {
             BreachAction::Warn => {
                 self.breach = Some(format!("{why} (breach_action warn: flying on)"));
@@ -151,7 +162,10 @@ impl HighLevel {
             BreachAction::ReturnToStart => {
                 let to = inside(self.fence_center);
                 (
-                    format!("return to the start ({:.1}, {:.1}, {:.1}) ft", to.x, to.y, to.z),
+                    format!(
+                        "return to the start ({:.1}, {:.1}, {:.1}) ft",
+                        to.x, to.y, to.z
+                    ),
                     Section {
                         limits: lim,
                         commands: vec![goto_hover(to, speed, self.safety.hold_s)],

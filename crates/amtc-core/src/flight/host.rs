@@ -25,8 +25,8 @@ use crate::error::{AmtcError, Result};
 use crate::flight::AcmUpdateMsg;
 use crate::flight::{
     stale_setpoint_hover_hold, AdaptationCounts, AdaptationMechanism, AdaptationSwitch,
-    ControllerBox, CrashOrLanding, FailsafePhase, FlightMonitor, FlightParts, HighLevel, LinkFailsafe,
-    ScheduledReplan, SimConfig, StepSignals, LOG_WIDTH,
+    ControllerBox, CrashOrLanding, FailsafePhase, FlightMonitor, FlightParts, HighLevel,
+    LinkFailsafe, ScheduledReplan, SimConfig, StepSignals, LOG_WIDTH,
 };
 use crate::mission::{Mission, ReplanHow};
 use crate::runtime::{
@@ -607,7 +607,8 @@ impl ComponentHost {
                     Some(CrashOrLanding::Landed(what)) => {
                         let what =
                             format!("{what} at t = {:.3} s; flight ended", self.graph.time_s());
-                        self.graph.push_event("host", EventKind::Reconfig, what.clone());
+                        self.graph
+                            .push_event("host", EventKind::Reconfig, what.clone());
                         self.fault = Some(what);
                         break;
                     }

@@ -274,16 +274,13 @@ impl FlightParts {
                         sections: m.sections,
                     });
                 }
-                let limits = self
-                    .mission
-                    .sections
-                    .first()
-                    .map(|s| s.limits)
-                    .unwrap_or(crate::mission::Limits {
+                let limits = self.mission.sections.first().map(|s| s.limits).unwrap_or(
+                    crate::mission::Limits {
                         max_speed_ft_s: 10.0,
                         max_accel_ft_s2: 3.0,
                         max_climb_ft_s: None,
-                    });
+                    },
+                );
                 cfg.safety.validate()?;
                 Ok(Box::new(
                     HighLevel::new(planner, replans, self.planner_ticks).with_safety(

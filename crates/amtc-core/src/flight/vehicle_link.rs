@@ -412,7 +412,11 @@ impl LinkFailsafe {
         let _ = self.generator.step(t_s, x, &mut x_d);
         self.x_d = x_d;
         let out = self.controller.compute(x, &x_d);
-        let u_hold = if all_finite(&out.u) { out.u } else { self.blend_from };
+        let u_hold = if all_finite(&out.u) {
+            out.u
+        } else {
+            self.blend_from
+        };
         self.beta = (self.beta + self.blend_step()).min(1.0);
         let u_fs = self.blend_from + (u_hold - self.blend_from) * self.beta;
         if self.phase == FailsafePhase::HandingBack {

@@ -74,14 +74,22 @@ fn a_plan_whose_path_leaves_the_fence_is_refused_at_load_naming_the_task_and_the
                 _ => continue,
             };
             let v = Vec3::new(p[0], p[1], p[2]);
-            assert!(m.geofence.violation(&Vec3::new(0.0, 0.0, -50.0), &v).is_none());
+            assert!(m
+                .geofence
+                .violation(&Vec3::new(0.0, 0.0, -50.0), &v)
+                .is_none());
         }
     }
     // The path flown past the corner does leave it (the generator, flown).
-    let wide = Mission::from_json(&corner_json().replace("\"radius_ft\": 1000", "\"radius_ft\": 5000"), "wide")
-        .expect("parses");
+    let wide = Mission::from_json(
+        &corner_json().replace("\"radius_ft\": 1000", "\"radius_ft\": 5000"),
+        "wide",
+    )
+    .expect("parses");
     let mut p_wide = planner(&wide);
-    p_wide.load(&wide).expect("inside a wider fence the plan loads");
+    p_wide
+        .load(&wide)
+        .expect("inside a wider fence the plan loads");
     let tasks: Vec<Task> = p_wide.queue().cloned().collect();
     let second = tasks[1].clone();
     let mut x = State::zeros();
@@ -113,7 +121,11 @@ fn a_replan_whose_path_leaves_the_fence_is_refused_with_the_queue_unchanged() {
         x[ix::Z] = -50.0;
         x
     };
-    for how in [ReplanHow::Append, ReplanHow::ReplaceAfterCurrent, ReplanHow::ReplaceNow] {
+    for how in [
+        ReplanHow::Append,
+        ReplanHow::ReplaceAfterCurrent,
+        ReplanHow::ReplaceNow,
+    ] {
         let e = p
             .replan(how, &bad.sections, &x, 1.0)
             .expect_err("refused")

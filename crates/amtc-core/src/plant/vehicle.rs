@@ -780,8 +780,18 @@ impl VehicleParams {
         }
         let fs = self.link_failsafe();
         for (key, v, lo, hi) in [
-            ("link_failsafe.command_deadline_s", fs.command_deadline_s, 1e-3, 60.0),
-            ("link_failsafe.brake_accel_ft_s2", fs.brake_accel_ft_s2, 0.5, 32.0),
+            (
+                "link_failsafe.command_deadline_s",
+                fs.command_deadline_s,
+                1e-3,
+                60.0,
+            ),
+            (
+                "link_failsafe.brake_accel_ft_s2",
+                fs.brake_accel_ft_s2,
+                0.5,
+                32.0,
+            ),
             ("link_failsafe.blend_s", fs.blend_s, 0.0, 10.0),
         ] {
             if !(v >= lo && v <= hi) {

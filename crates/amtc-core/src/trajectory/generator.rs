@@ -334,7 +334,10 @@ impl TrajectoryGenerator {
                         0.0
                     };
                     // The pre-motion must not reverse within ±T or exceed the limit.
-                    let lim = (start_speed / tt).min(task.max_accel_ft_s2);
+                    // The previous set point's acceleration is continued even when it is
+                    // above the new section's limit (a re-plan into a gentler section):
+                    // the average then brings it within the limit over T, never a step.
+                    let lim = (start_speed / tt).min(task.max_accel_ft_s2.max(a_along.abs()));
                     let a0 = if a_along.is_finite() {
                         a_along.max(-lim).min(lim)
                     } else {

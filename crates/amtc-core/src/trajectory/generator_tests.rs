@@ -321,6 +321,14 @@ fn random_gotos_respect_limits_and_geometry() {
         let start_speed = vel_of(&x0).norm();
         for i in 0..n {
             let v = p.v[i];
+            // A start above the speed cap comes down along the envelope from the start
+            // speed at a_max (SPEC §5: never stepped); the cap holds past it.
+            let env2 = start_speed * start_speed - 2.0 * a * (p.s[i] - p.s[0]);
+            let v_cap = if start_speed > v_cap && env2 > v_cap * v_cap {
+                env2.sqrt()
+            } else {
+                v_cap
+            };
             assert!(
                 v >= 0.0 && v <= v_cap * (1.0 + 1e-12),
                 "case {case_id}: v[{i}] = {v} > cap {v_cap}"
@@ -470,7 +478,18 @@ fn random_gotos_respect_limits_and_geometry() {
             );
             let k = rp.kappa(u);
             let lat = v * v * k;
-            assert!(v <= v_cap * (1.0 + 1e-12));
+            // Above the cap only in the start's deceleration envelope (see the grid check).
+            let s_here = p.s[i];
+            let env2 = start_speed * start_speed - 2.0 * a * (s_here - p.s[0]);
+            let cap_here = if start_speed > v_cap && env2 > 0.0 {
+                v_cap.max(env2.sqrt())
+            } else {
+                v_cap
+            };
+            assert!(
+                v <= cap_here * (1.0 + 1e-9) + 1e-9,
+                "case {case_id}: v {v} > {cap_here}"
+            );
             assert!(
                 !(lat > a * (1.0 + 1e-6)),
                 "case {case_id}: sampled lateral {lat} > {a} at tau {tau}"

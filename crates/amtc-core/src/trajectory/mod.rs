@@ -10,3 +10,6 @@ pub use config::*;
 pub use generator::*;
 pub use path::{goto_path_leaves, PATH_CHECK_SAMPLES};
 pub use trim::*;
+
+#[cfg(test)]
+mod replan_tests;

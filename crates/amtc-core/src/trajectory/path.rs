@@ -539,9 +539,20 @@ impl PathProfile {
         let nseg = n - 1;
         let cusp_speed =
             CUSP_SPEED_FRACTION * (self.cubic.b.norm() + self.cubic.c.norm() + self.cubic.d.norm());
-        // Node caps from the adjacent segments.
+        // Node caps from the adjacent segments. A start above the speed cap (a re-plan
+        // from a speed over the new section's limit) lifts the speed cap to the envelope
+        // that comes down from the start speed at a_max, so the profile starts at the
+        // actual speed and slows instead of stepping down (SPEC §5); the curvature and
+        // climb caps stay.
+        let fast_start = v_start > v_cap && v_start.is_finite();
         for i in 0..n {
             let mut c = v_cap;
+            if fast_start {
+                let env2 = v_start * v_start - 2.0 * a_max * (self.s[i] - self.s[0]);
+                if env2 > v_cap * v_cap {
+                    c = env2.sqrt();
+                }
+            }
             for j in [i.wrapping_sub(1), i] {
                 if j < nseg {
                     let k = self.kappa_seg[j];

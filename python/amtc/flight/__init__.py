@@ -436,6 +436,7 @@ def sim_config(
             feedforward.feedforward_config(dsg.modes, vehicle=heli, dt_s=dsg.dt_s, lead_s=scenario.tracking.feedforward_lead_s)
             if scenario.tracking.input_feedforward else None
         ),
+        "safety": scenario.safety.model_dump(),
     }
 
 

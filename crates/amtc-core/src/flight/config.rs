@@ -152,6 +152,9 @@ pub struct SimConfig {
     /// Input feed-forward added to every controller's command (None: off, as before).
     #[serde(default)]
     pub input_feedforward: Option<crate::control::FeedForwardConfig>,
+    /// Safety functions: breach action, crash limits (`docs/safety.md`).
+    #[serde(default)]
+    pub safety: SafetyConfig,
 }
 
 /// Trim schedule table.

@@ -52,6 +52,7 @@ mod messages;
 mod mid_level;
 mod monitor;
 pub mod persist;
+pub mod safety;
 mod simulation;
 mod vehicle_link;
 pub mod wire;
@@ -64,6 +65,7 @@ pub use hold::*;
 pub use messages::*;
 pub use mid_level::*;
 pub use monitor::*;
+pub use safety::{BreachAction, CrashOrLanding, SafetyConfig};
 pub use simulation::*;
 pub use vehicle_link::*;
 
@@ -78,3 +80,11 @@ mod snapshot_tests;
 #[cfg(test)]
 #[path = "persist_tests.rs"]
 mod persist_tests;
+
+#[cfg(test)]
+#[path = "failsafe_tests.rs"]
+mod failsafe_tests;
+
+#[cfg(test)]
+#[path = "safety_tests.rs"]
+mod safety_tests;

@@ -167,6 +167,31 @@ impl FlightParts {
             .unwrap_or(self.x0)
     }
 
+    /// The vehicle link's failsafe of this flight ([`LinkFailsafe`]): the vehicle file's
+    /// `[link_failsafe]`, the flight's controller design and trajectory settings.
+    ///
+    /// # Errors
+    /// [`AmtcError::Config`] for an invalid vehicle file, trim schedule or controller.
+    pub fn link_failsafe(&self) -> Result<LinkFailsafe> {
+        let cfg = &self.cfg;
+        let params = VehicleParams::from_toml_str(&cfg.vehicle_toml, &cfg.vehicle_source)?;
+        let ts = &cfg.trim_schedule;
+        let schedule = TrimSchedule::new(
+            ts.speeds_ft_s.clone(),
+            ts.roll_rad.clone(),
+            ts.pitch_rad.clone(),
+            ts.rpm.clone(),
+        )?;
+        let generator = TrajectoryGenerator::new(cfg.trajectory.clone(), schedule)?;
+        LinkFailsafe::new(
+            params.link_failsafe(),
+            Arc::clone(&self.catalog),
+            &cfg.controller,
+            generator,
+            f64::from(self.control_ticks) * self.base_dt_s,
+        )
+    }
+
     /// True when the flight has an adaptation mechanism: the `amtc` controller with at
     /// least one transition carrying both an ACM and an APM.
     pub fn has_adaptation(&self) -> bool {
@@ -240,6 +265,7 @@ impl FlightParts {
                     self.x0[ix::PSI],
                     cfg.failure_policy,
                 );
+                planner.set_fence_margin(cfg.safety.fence_margin_ft);
                 planner.load(&self.mission)?;
                 let mut replans = Vec::with_capacity(cfg.replans.len());
                 for (i, r) in cfg.replans.iter().enumerate() {
@@ -250,11 +276,21 @@ impl FlightParts {
                         sections: m.sections,
                     });
                 }
-                Ok(Box::new(HighLevel::new(
-                    planner,
-                    replans,
-                    self.planner_ticks,
-                )))
+                let limits = self.mission.sections.first().map(|s| s.limits).unwrap_or(
+                    crate::mission::Limits {
+                        max_speed_ft_s: 10.0,
+                        max_accel_ft_s2: 3.0,
+                        max_climb_ft_s: None,
+                    },
+                );
+                cfg.safety.validate()?;
+                Ok(Box::new(
+                    HighLevel::new(planner, replans, self.planner_ticks).with_safety(
+                        cfg.safety,
+                        self.start_pos,
+                        limits,
+                    ),
+                ))
             }
             "mid_level" => {
                 let ts = &cfg.trim_schedule;
@@ -436,6 +472,9 @@ impl Simulation {
         let report = self.graph.step_tick();
         self.monitor
             .on_plant_step(self.graph.output_by_id(self.id_status));
+        let crash = self
+            .monitor
+            .check_crash(self.graph.output_by_id(self.id_true_state));
         if control {
             let apm_error = match self.id_adapt {
                 Some(id) => self.graph.output_by_id(id)[0],
@@ -470,6 +509,28 @@ impl Simulation {
                 self.graph.push_event("simulation", EventKind::Fault, why);
             }
         }
+        match crash {
+            Some(CrashOrLanding::Crash(why)) => {
+                let why = format!("{why} at t = {:.3} s", self.graph.time_s());
+                self.graph
+                    .push_event("simulation", EventKind::Fault, why.clone());
+                self.fault = Some(why);
+                self.finished = true;
+            }
+            Some(CrashOrLanding::Landed(what)) => {
+                let what = format!("{what} at t = {:.3} s; flight ended", self.graph.time_s());
+                self.graph
+                    .push_event("simulation", EventKind::Reconfig, what.clone());
+                let breach = self
+                    .graph
+                    .component::<HighLevel>("high_level")
+                    .and_then(|h| h.breach().map(str::to_string))
+                    .unwrap_or_else(|| "no breach".into());
+                self.fault = Some(format!("safety: {breach}; {what}"));
+                self.finished = true;
+            }
+            None => {}
+        }
         self.collect_events();
         if report.status.is_fault() {
             let who = report
@@ -489,6 +550,16 @@ impl Simulation {
             .component::<HighLevel>("high_level")
             .map(|h| h.planner().is_done())
             .unwrap_or(true);
+        if done && self.fault.is_none() {
+            let breach = self
+                .graph
+                .component::<HighLevel>("high_level")
+                .and_then(|h| h.breach().map(str::to_string))
+                .filter(|_| self.parts.cfg.safety.breach_action != BreachAction::Warn);
+            if let Some(b) = breach {
+                self.fault = Some(format!("safety: {b}; flight ended"));
+            }
+        }
         if done || self.graph.tick() >= self.max_ticks {
             self.finished = true;
         }

@@ -249,6 +249,8 @@ pub(super) struct PlanState {
     pub(super) counts: TaskCounts,
     /// (id of the last retry task sent, its retry number).
     pub(super) retry: Option<(u32, u32)>,
+    /// Margin inside the fence that a plan's path keeps, ft.
+    pub(super) fence_margin_ft: f64,
 }
 
 impl PlanState {
@@ -292,6 +294,7 @@ impl MissionPlanner {
                 next_command_index: 0,
                 counts: TaskCounts::default(),
                 retry: None,
+                fence_margin_ft: 0.0,
             },
             events: Vec::new(),
             last_t_s: 0.0,
@@ -424,6 +427,36 @@ impl MissionPlanner {
             abort_current,
             tasks_added,
         })
+    }
+
+    /// The margin inside the geofence that every plan's path keeps (checked at load and
+    /// at every re-plan; `crate::flight::safety`), ft; 0 until set. A negative or NaN
+    /// margin is taken as 0.
+    pub fn set_fence_margin(&mut self, margin_ft: f64) {
+        self.plan.fence_margin_ft = if margin_ft > 0.0 { margin_ft } else { 0.0 };
+    }
+
+    /// A safety action's re-plan (`crate::flight::safety`): `replace_now` with `sections`
+    /// from `x_actual`, outside the geofence's checks (the vehicle may be outside the
+    /// fence already, and `land` aims at the ground).
+    ///
+    /// # Errors
+    /// As [`Self::replan`]; nothing changes then.
+    pub fn safety_replace(
+        &mut self,
+        sections: &[Section],
+        x_actual: &State,
+        t_s: f64,
+    ) -> Result<ReplanEffect> {
+        let fence = self.plan.geofence;
+        self.plan.geofence = Geofence {
+            radius_ft: 1.0e12,
+            min_altitude_ft: -1.0e12,
+            max_altitude_ft: 1.0e12,
+        };
+        let r = self.replan(ReplanHow::ReplaceNow, sections, x_actual, t_s);
+        self.plan.geofence = fence;
+        r
     }
 
     /// Remove the head task, mark it outstanding and return it for the mid level. `None`

@@ -186,7 +186,7 @@ fn planner_and_generator_snapshots_hold_state_and_restore_across_a_reconfigurati
     let mut narrow = cfg.clone();
     narrow.mission_json = narrow
         .mission_json
-        .replace("\"radius_ft\":1000.0", "\"radius_ft\":60.0");
+        .replace("\"radius_ft\":1000.0", "\"radius_ft\":80.0");
     narrow.mission_json = narrow
         .mission_json
         .replace("[100.0,0.0,-50.0]", "[50.0,0.0,-50.0]");

@@ -29,7 +29,7 @@ demo: build
 test: build lint
 	cargo test --release -p amtc-core
 	cargo build --release -q -p amtc-bench   # the benchmarks keep compiling
-	$(PY) -m pytest
+	$(PY) -m pytest --durations=12
 
 # The long parts (fault matrix at every speed-up, soaks, long fuzz runs): not in `make test`.
 test-slow: build

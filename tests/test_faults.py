@@ -10,9 +10,8 @@ its waypoints; the distance of the true position from it is an independent measu
 the set point, which a replayed or restarted component would move along the same line).
 
 The full matrix (20 flights, ~15 min) is ``@pytest.mark.slow`` (``make test-slow``);
-``make test`` runs a bounded part at speed-up 5. Cases that need the vehicle-link
-failsafe (a controller that stops commanding) or resume from persisted state (a
-restarted planner) are ``xfail(strict=False)`` with the reason until those land.
+``make test`` runs a bounded part at speed-up 5. The controller's loss is still open
+(``NEEDS``: above ground, but not within 10 ft of the path after the hand-back).
 """
 
 from __future__ import annotations
@@ -33,12 +32,13 @@ PAUSE_WALL_S = 3.0
 PATH = np.array([[0.0, 0.0, -50.0], [400.0, 0.0, -50.0], [500.0, 0.0, -50.0]])
 MAX_PATH_DISTANCE_FT = 10.0
 
-#: Until the other engineers' work lands (strict=False: the lead un-xfails after merging).
+#: Open (issue 12): with the vehicle-link failsafe merged, the controller's loss keeps the
+#: vehicle above ground but not within 10 ft of the path (measured at speed-up 5: kill
+#: 40 ft at t = 42 s, pause 323 ft at t = 53 s): the hand-back after the restart or the
+#: continue chases a set point that moved on. strict=False: timing decides.
 NEEDS = {
-    ("kill", "controller"): "the vehicle-link failsafe (issue 12 item 1): the vehicle holds the last command",
-    ("pause", "controller"): "the vehicle-link failsafe (issue 12 item 1): the vehicle holds the last command",
-    ("kill", "high_level"): "planner persistence and resume (issue 12 item 3): a restarted planner starts "
-                            "the mission again from task 0",
+    ("kill", "controller"): "open: after the controller's restart the vehicle ends 40 ft from the path",
+    ("pause", "controller"): "open: after the controller's pause the vehicle ends 323 ft from the path",
 }
 
 

@@ -280,6 +280,7 @@ def test_distributed_hover_short_matches_in_process(tmp_path: Any, short_design:
     assert np.array_equal(np.array([[m[c] for c in STATE_NAMES] for m in state]), res.log.x)
 
 
+@pytest.mark.slow  # make test's time: the same ground is covered by the flight with adaptation / the fault matrix
 def test_bad_messages_on_every_key_are_dropped_and_counted(tmp_path: Any, short_design: flight.Design,
                                                            in_process: flight.FlightResult) -> None:
     cmds = [command(5.0, "controller", name="hover-lqr"), command(6.0, "adapt", on=True),
@@ -304,6 +305,7 @@ def test_bad_messages_on_every_key_are_dropped_and_counted(tmp_path: Any, short_
     assert len(swaps) == 1 and swaps[0]["t_s"] == pytest.approx(20.0, abs=0.2), swaps
 
 
+@pytest.mark.slow  # make test's time: the same ground is covered by the flight with adaptation / the fault matrix
 def test_killed_mid_level_is_restarted_and_the_mission_completes(tmp_path: Any,
                                                                  short_design: flight.Design) -> None:
     res = fly_distributed("hover-short", design_result=short_design, out_dir=tmp_path, speed_up=SPEED_UP,

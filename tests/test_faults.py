@@ -103,8 +103,8 @@ def test_fault_matrix(tmp_path: Any, short_design: flight.Design, fault: str, pr
 
 
 #: The bounded part in ``make test`` (speed-up 5): a pause of the mid level (the issue's
-#: replayed set point) and of the vehicle (everyone holds), and the vehicle's loss.
-BOUNDED = [("pause", "mid_level"), ("pause", "vehicle"), ("kill", "vehicle")]
+#: replayed set point) and the vehicle's loss; the rest is in the slow matrix.
+BOUNDED = [("pause", "mid_level"), ("kill", "vehicle")]
 
 
 @pytest.mark.parametrize(("fault", "proc", "speed_up"), [_param(f, p, 5.0) for f, p in BOUNDED])

@@ -783,6 +783,44 @@ def write_report_from_files(out: Path, sc: Scenario, dsg: Design, summary: dict[
         scratch.unlink(missing_ok=True)
 
 
+def _completed(counts: dict[str, int], mission_done: bool, fault: str | None, geofence_violated: bool,
+               sustained: float) -> bool:
+    """A flight is completed when the mission ran out of tasks, every task succeeded (a
+    preempted one does not count against it), no component faulted, the vehicle never left
+    the geofence, and no actuator stayed at a position limit longer than
+    :data:`SUSTAINED_SATURATION_S`."""
+    return bool(
+        mission_done
+        and fault is None
+        and not geofence_violated
+        and counts["failed"] == 0
+        and counts["succeeded"] + counts["preempted"] == counts["total"]
+        and sustained <= SUSTAINED_SATURATION_S
+    )
+
+
+def _mode_names(dsg: Design) -> tuple[str, ...]:
+    return tuple(m["name"] for m in dsg.modes) + tuple("~".join(t["modes"]) for t in dsg.transitions)
+
+
+def _bookkeeping(summary: dict[str, Any], sc: Scenario, cfg: dict[str, Any], *, counts: dict[str, int],
+                 fault: str | None, geofence_violated: bool, sustained: float, adaptation: dict[str, Any],
+                 transition_position_error: Any, transition_region_rms: Any) -> None:
+    """The summary's fields that do not come from the log's metrics (both summaries)."""
+    from amtc.flight.provenance import scenario_hash, version
+
+    summary["tasks"]["preempted"] = counts["preempted"]
+    summary["seed"] = cfg["wind"]["turbulence_seed"]
+    summary["geofence_violated"] = bool(geofence_violated)
+    summary["fault"] = fault
+    summary["longest_saturation_s"] = sustained
+    summary["transition_position_error_ft"] = transition_position_error
+    summary["transition_region_rms_ft"] = transition_region_rms
+    summary["adaptation"] = adaptation
+    summary["amtc_version"] = version()
+    summary["scenario_hash"] = scenario_hash(sc)
+
+
 def stream_summary(
     sc: Scenario,
     dsg: Design,
@@ -800,33 +838,18 @@ def stream_summary(
 ) -> dict[str, Any]:
     """:func:`flight_summary` from the running statistics of a streamed log."""
     sustained = stats.sat_best_any * sc.dt_s
-    completed = bool(
-        mission_done
-        and fault is None
-        and not geofence_violated
-        and counts["failed"] == 0
-        and counts["succeeded"] + counts["preempted"] == counts["total"]
-        and sustained <= SUSTAINED_SATURATION_S
-    )
+    completed = _completed(counts, mission_done, fault, geofence_violated, sustained)
     summary = stats.summarize(
         scenario=sc.name, controller=controller,
         tasks={"total": counts["total"], "succeeded": counts["succeeded"], "failed": counts["failed"]},
         completed=completed, wall_time_s=wall_time_s,
-        mode_names=tuple(m["name"] for m in dsg.modes) + tuple("~".join(t["modes"]) for t in dsg.transitions),
+        mode_names=_mode_names(dsg),
     )
     summary["switches"] = stats.switches if len(stats) > 1 else 0
-    summary["tasks"]["preempted"] = counts["preempted"]
-    summary["seed"] = cfg["wind"]["turbulence_seed"]
-    summary["geofence_violated"] = bool(geofence_violated)
-    summary["fault"] = fault
-    summary["longest_saturation_s"] = sustained
-    summary["transition_position_error_ft"] = stats.in_transition_pos.result()
-    summary["transition_region_rms_ft"] = stats.region.result()["rms"]
-    summary["adaptation"] = adaptation
-    from amtc.flight.provenance import scenario_hash, version
-
-    summary["amtc_version"] = version()
-    summary["scenario_hash"] = scenario_hash(sc)
+    _bookkeeping(summary, sc, cfg, counts=counts, fault=fault, geofence_violated=geofence_violated,
+                 sustained=sustained, adaptation=adaptation,
+                 transition_position_error=stats.in_transition_pos.result(),
+                 transition_region_rms=stats.region.result()["rms"])
     sat_runs = [(stats.sat_best[i], stats.sat_best_start_s[i]) for i in range(5)]
     summary["reason"] = None if completed else _reason(
         sc, events, counts=counts, mission_done=mission_done, fault=fault, geofence_violated=geofence_violated,
@@ -858,14 +881,7 @@ def flight_summary(
     :data:`SUSTAINED_SATURATION_S`.
     """
     sustained = _longest_run_s(np.asarray(log.saturated.any(axis=1)), sc.dt_s)
-    completed = bool(
-        mission_done
-        and fault is None
-        and not geofence_violated
-        and counts["failed"] == 0
-        and counts["succeeded"] + counts["preempted"] == counts["total"]
-        and sustained <= SUSTAINED_SATURATION_S
-    )
+    completed = _completed(counts, mission_done, fault, geofence_violated, sustained)
     summary = summarize(
         log,
         scenario=sc.name,
@@ -873,23 +889,15 @@ def flight_summary(
         tasks={"total": counts["total"], "succeeded": counts["succeeded"], "failed": counts["failed"]},
         completed=completed,
         wall_time_s=wall_time_s,
-        mode_names=tuple(m["name"] for m in dsg.modes) + tuple("~".join(t["modes"]) for t in dsg.transitions),
+        mode_names=_mode_names(dsg),
     )
     summary["switches"] = int(np.count_nonzero(log.mode[1:] != log.mode[:-1])) if len(log) > 1 else 0
-    summary["tasks"]["preempted"] = counts["preempted"]
-    summary["seed"] = cfg["wind"]["turbulence_seed"]
-    summary["geofence_violated"] = bool(geofence_violated)
-    summary["fault"] = fault
-    summary["longest_saturation_s"] = sustained
-    summary["transition_position_error_ft"] = transition_position_error(log)
     # The same transition regions for every controller (by the state, not by the mode
     # labels only amtc emits): the figure controllers are compared on.
-    summary["transition_region_rms_ft"] = transition_region_rms(log, dsg.modes)
-    summary["adaptation"] = adaptation
-    from amtc.flight.provenance import scenario_hash, version
-
-    summary["amtc_version"] = version()
-    summary["scenario_hash"] = scenario_hash(sc)
+    _bookkeeping(summary, sc, cfg, counts=counts, fault=fault, geofence_violated=geofence_violated,
+                 sustained=sustained, adaptation=adaptation,
+                 transition_position_error=transition_position_error(log),
+                 transition_region_rms=transition_region_rms(log, dsg.modes))
     summary["reason"] = None if completed else non_completion_reason(
         sc, log, events, counts=counts, mission_done=mission_done, fault=fault,
         geofence_violated=geofence_violated)

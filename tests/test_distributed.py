@@ -29,6 +29,8 @@ from amtc.scenario import load_scenario, parse_scenario
 from amtc.schema import POS, STATE_NAMES
 
 SPEED_UP = 5.0
+#: The flight with adaptation compares with the in-process flight closely: see its test.
+ADAPT_SPEED_UP = 2.0
 
 
 @pytest.fixture(scope="module")
@@ -329,28 +331,39 @@ def test_killed_mid_level_is_restarted_and_the_mission_completes(tmp_path: Any,
 def test_distributed_flight_with_adaptation(tmp_path: Any, short_design: flight.Design) -> None:
     """``adapt-short`` with the adaptation as a fifth process, bad messages on every key
     of the flight, ``adapt off`` and ``plant_adapt off`` by command between the two passes
-    through hover~fwd20, and the adaptation process killed after them: completes within
-    25 % of the in-process RMS (same switches as scenario events); ACM updates arrive in
-    the first pass and none is sent after the acknowledged switch; the restarted process
-    starts with the commanded switches."""
+    through hover~fwd20, and the adaptation process killed after them: flies as the
+    in-process flight does (same switches as scenario events; RMS and max within 5 %, the
+    APM's prediction error within 25 %); ACM updates arrive in the first pass and none is
+    sent after the acknowledged switch; the restarted process starts with the commanded
+    switches.
+
+    At speed-up 2 (10 ms of wall time per control step): at 5 (4 ms) six Python processes
+    on two cores miss some firings, a command reaches the vehicle a step late, and the
+    flight drifts from the in-process one by timing alone (measured RMS +4 … +27 %, max
+    up to 3.6×, depending on the machine's load); at 2 it matched within 1 % with a busy
+    loop on one of the two cores."""
     ref = flight.fly(_adapt_short(f"events:\n  - at_s: {ADAPT_OFF_AT_S}\n    adaptation: {{control: false, "
                                   "plant: false}\n"), design_result=short_design, report=False)
     cmds = [command(ADAPT_OFF_AT_S, "adapt", on=False), command(ADAPT_OFF_AT_S + 0.5, "plant_adapt", on=False)]
-    res = fly_distributed(_adapt_short(), design_result=short_design, out_dir=tmp_path, speed_up=SPEED_UP,
+    res = fly_distributed(_adapt_short(), design_result=short_design, out_dir=tmp_path, speed_up=ADAPT_SPEED_UP,
                           commands=cmds, kills=[Kill("adaptation", 15.0)], inject_bad_messages=True)
     s, d, ad = res.summary, res.summary["distributed"], res.summary["adaptation"]
     assert s["completed"], s
-    rms, ref_rms = s["position_error_ft"]["rms"], ref.summary["position_error_ft"]["rms"]
-    assert abs(rms - ref_rms) <= 0.25 * ref_rms, (rms, ref_rms)
+    err, ref_err = s["position_error_ft"], ref.summary["position_error_ft"]
+    for k in ("rms", "max"):
+        assert abs(err[k] - ref_err[k]) <= 0.05 * ref_err[k], (k, err, ref_err)
+    # The bound tells an adaptation that acted from one that did not: the same flight in
+    # process without adaptation is outside it.
+    none = flight.fly(_adapt_short(), design_result=short_design, report=False, adapt=False, plant_adapt=False)
+    assert abs(none.summary["position_error_ft"]["rms"] - ref_err["rms"]) > 0.05 * ref_err["rms"]
     # ACM updates were computed, sent and applied by the controller (first pass).
     assert ad["acm_updates"] > 50 and ad["apm_updates"] > 50 and ad["acm_updates_received"] > 50, ad
     # ... from the first entry into hover~fwd20, as in process
     t_enter = float(ref.log.t_s[np.flatnonzero(ref.log.mode == "hover~fwd20")[0]])
     assert ad["acm_update_t_s"][0] == pytest.approx(t_enter, abs=0.5), (ad["acm_update_t_s"][0], t_enter)
-    # No freeze, and the APM's prediction error stays small. Open discrepancy (noted for the
-    # failsafe/timing work): with integral action the distributed error peaks near 0.2,
-    # three times the in-process flight's 0.064; the flight itself tracks as in process.
-    assert ad["frozen_events"] == 0 and ad["apm_error"]["max"] < 0.25, ad
+    # No freeze, and the APM learnt as in process (its prediction error's peak).
+    ref_apm = ref.summary["adaptation"]["apm_error"]["max"]
+    assert ad["frozen_events"] == 0 and ad["apm_error"]["max"] <= 1.25 * ref_apm, (ad, ref_apm)
     # Both switches acknowledged by the adaptation process; no update sent after them,
     # although the vehicle went through hover~fwd20 again.
     acks = {a["cmd"]: a for a in d["acks"]}
@@ -379,7 +392,7 @@ def test_distributed_flight_with_adaptation(tmp_path: Any, short_design: flight.
     missing = every_key - {k for k, n in d["dropped_by_key"].items() if n > 0}
     assert not missing, missing
     lat = d["latency_state_to_command_ms"]
-    print(f"\nwith adaptation: RMS {rms:.3f} vs {ref_rms:.3f} ft in process; latency p50 {lat['p50']:.2f} ms, "
+    print(f"\nwith adaptation: RMS {err['rms']:.3f} vs {ref_err['rms']:.3f} ft in process; latency p50 {lat['p50']:.2f} ms, "
           f"p99 {lat['p99']:.2f} ms; ACM updates {ad['acm_updates']} sent, {ad['acm_updates_received']} received, "
           f"steps late {ad['steps_late']}, held {ad['steps_held']}")
 

@@ -10,17 +10,22 @@ its waypoints; the distance of the true position from it is an independent measu
 the set point, which a replayed or restarted component would move along the same line).
 
 The full matrix (20 flights, ~15 min) is ``@pytest.mark.slow`` (``make test-slow``);
-``make test`` runs a bounded part at speed-up 5. The controller's loss is still open
-(``NEEDS``: above ground, but not within 10 ft of the path after the hand-back).
+``make test`` runs a bounded part at speed-up 5, and the controller's loss in lock-step
+(five hosts wired by hand, no bus: the core's logic without the machine's timing). The
+controller's loss: the vehicle link flies its own hold and tells the trajectory
+generator (the ``link`` port), which holds the task's progress and, at the hand-back,
+plans it again from the actual state (docs/safety.md).
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+import json
+
 import numpy as np
 import pytest
-from amtc import flight
+from amtc import _core, flight
 from amtc.distributed import Kill, Pause, fly_distributed
 from amtc.schema import POS
 from test_distributed import _adapt_short
@@ -32,14 +37,9 @@ PAUSE_WALL_S = 3.0
 PATH = np.array([[0.0, 0.0, -50.0], [400.0, 0.0, -50.0], [500.0, 0.0, -50.0]])
 MAX_PATH_DISTANCE_FT = 10.0
 
-#: Open (issue 12): with the vehicle-link failsafe merged, the controller's loss keeps the
-#: vehicle above ground but not within 10 ft of the path (measured at speed-up 5: kill
-#: 40 ft at t = 42 s, pause 323 ft at t = 53 s): the hand-back after the restart or the
-#: continue chases a set point that moved on. strict=False: timing decides.
-NEEDS = {
-    ("kill", "controller"): "open: after the controller's restart the vehicle ends 40 ft from the path",
-    ("pause", "controller"): "open: after the controller's pause the vehicle ends 323 ft from the path",
-}
+#: Faults still open in the matrix (none since the link's phase reaches the trajectory
+#: generator; before, the controller's kill ended 40 ft and its pause 323 ft from the path).
+NEEDS: dict[tuple[str, str], str] = {}
 
 
 def path_distance_ft(p: np.ndarray, path: np.ndarray = PATH) -> np.ndarray:
@@ -111,3 +111,100 @@ BOUNDED = [("pause", "mid_level"), ("kill", "vehicle")]
 def test_fault_matrix_bounded(tmp_path: Any, short_design: flight.Design, fault: str, proc: str,
                               speed_up: float) -> None:
     check_flight(_fly(tmp_path, short_design, fault, proc, speed_up), fault, proc)
+
+
+# ------------------------------------------------------------------ lock-step controller loss
+
+
+def fly_lock_step(cfg_json: str, fault: str, *, lost_from_s: float, lost_s: float, floor_s: float,
+                  link: bool = True) -> dict[str, Any]:
+    """adapt-short flown by five hosts wired by hand in the graph's firing order (as in
+    ``test_distributed``), the controller lost from ``lost_from_s`` for ``lost_s``: not
+    stepped, its last command held on the vehicle's input with its age growing (the
+    vehicle link's failsafe supervises it with the transport floor ``floor_s``, the
+    distributed runner's stale deadline for ``u``: 0.1 s at speed-up 1, 0.5 s at 5).
+    ``kill``: a fresh controller host joins after the gap; ``pause``: the same one skips
+    the missed steps. The adaptation holds meanwhile (its ``mode`` input is stale in a
+    distributed flight) and skips them too. ``link=False`` keeps the trajectory
+    generator's ``link`` input at "passing" (the generator never hears of the hold)."""
+    names = ("high_level", "mid_level", "controller", "adaptation", "vehicle")
+    hl, mid, ct, ad, veh = (_core.ComponentHost(cfg_json, n) for n in names)
+    dt = float(veh.step_period_s)
+    n_lost = round(lost_s / dt)
+    k0 = round(lost_from_s / dt)
+    xs, k_last_u, k = [], 0, 0
+    nan = float("nan")
+    while k * dt < 120.0:
+        t = k * dt
+        x, ua = veh.output("state"), veh.output("applied_u")
+        xs.append(veh.true_state())
+        hl.set_input("state", x)
+        hl.set_input("task_status", mid.output("task_status"))
+        hl.step()
+        mid.set_input("state", x)
+        mid.set_input("task", hl.output("task"))
+        if link:
+            mid.set_input("link", veh.output("link"))
+        mid.step()
+        if not k0 <= k < k0 + n_lost:
+            if k == k0 + n_lost:
+                if fault == "kill":
+                    ct = _core.ComponentHost(cfg_json, "controller")
+                    ct.join(t)
+                else:
+                    ct.skip_steps(n_lost)
+                ad.skip_steps(n_lost)
+            ct.set_input("state", x)
+            ct.set_input("setpoint", mid.output("setpoint"))
+            ct.set_input("acm_update", ad.output("acm_update"))
+            ct.step()
+            for port, v in (("state", x), ("applied_u", ua), ("preview", mid.output("preview")),
+                            ("mode", ct.output("mode"))):
+                ad.set_input(port, v)
+            ad.step()
+            k_last_u = k
+        veh.set_input("u", ct.output("u"))
+        veh.vehicle_command_age((k - k_last_u) * dt, floor_s)
+        ok = veh.vehicle_step(list(mid.output("setpoint")), float(mid.output("task_id")[0]),
+                              list(ct.output("mode")), nan)
+        k += 1
+        if hl.mission_done() or not ok:
+            break
+    p = np.array(xs)[:, POS]
+    return {"x": np.array(xs), "done": hl.mission_done(), "counts": hl.counts(), "fault": veh.fault(),
+            "t_end_s": k * dt, "distance_ft": path_distance_ft(p), "min_altitude_ft": float(np.min(-p[:, 2])),
+            "events": [e[3] for e in veh.events() + mid.events()]}
+
+
+@pytest.fixture(scope="module")
+def adapt_cfg_json(short_design: flight.Design) -> str:
+    return json.dumps(flight.sim_config(_adapt_short(), short_design, controller="amtc", seed=None))
+
+
+@pytest.mark.parametrize("fault", ["kill", "pause"])
+@pytest.mark.parametrize(("speed_up", "lost_s"), [(1.0, 3.0), (5.0, 15.0)], ids=["x1", "x5"])
+def test_controller_loss_in_lock_step(adapt_cfg_json: str, fault: str, speed_up: float, lost_s: float) -> None:
+    """The controller lost at 15 s for what its 3 s (wall) pause or its restart costs in
+    simulated time: the link holds, the generator holds the task, and at the hand-back
+    the task continues from where the vehicle is — above ground, within 10 ft of the
+    path, every task completed. The same flight whose generator never hears of the hold
+    chases the set point that moved on (300 ft ahead after 15 s) and crashes (pitch
+    beyond 60° at the hand-back); after a 3 s loss it is 60 ft behind and catches up along
+    the straight path, so only the long loss tells the two apart."""
+    floor_s = 0.1 * speed_up
+    r = fly_lock_step(adapt_cfg_json, fault, lost_from_s=FAULT_AT_S, lost_s=lost_s, floor_s=floor_s)
+    ev = r["events"]
+    assert any(m.startswith("link failsafe: no command") for m in ev), ev
+    assert any("link failsafe holding: task 1 held" in m for m in ev), ev
+    assert any(m == "link handed back: task 1 planned again from the actual state" for m in ev), ev
+    assert any(m == "link failsafe: handed back to the commands" for m in ev), ev
+    assert r["fault"] is None and r["done"] and r["counts"] == (4, 4, 0, 0), (r["fault"], r["counts"])
+    assert r["min_altitude_ft"] > 0.0
+    assert float(np.max(r["distance_ft"])) <= MAX_PATH_DISTANCE_FT, float(np.max(r["distance_ft"]))
+    # The mission took about the time of the loss longer (42 s without it), not more.
+    assert r["t_end_s"] <= 42.0 + lost_s + 5.0, r["t_end_s"]
+    if lost_s < 10.0:
+        return
+    old = fly_lock_step(adapt_cfg_json, fault, lost_from_s=FAULT_AT_S, lost_s=lost_s, floor_s=floor_s, link=False)
+    assert (old["fault"] is not None or not old["done"] or old["counts"] != (4, 4, 0, 0)
+            or float(np.max(old["distance_ft"])) > MAX_PATH_DISTANCE_FT), (old["fault"], old["counts"])

@@ -581,6 +581,9 @@ class ComponentProcess:
             # x((k+1)P) and the input applied over the last plant step (u(k) after any
             # rate limit), stamped with the step they are the adaptation's inputs of.
             self.bus.publish(Kind.APPLIED_U, t + self.P, np.asarray(h.output("applied_u")))
+        # The link failsafe's phase (the trajectory generator's `link` input), before the
+        # state the mid level fires on.
+        self.bus.publish(Kind.LINK, t + self.P, np.asarray(h.output("link")))
         seq = self.bus.publish(Kind.STATE, t + self.P, np.asarray(h.output("state")))
         self.state_pub_wall[seq] = time.perf_counter()
         while len(self.state_pub_wall) > 256:

@@ -87,6 +87,7 @@ class Kind(enum.IntEnum):
     PREVIEW = _code("PREVIEW")
     ACM_UPDATE = _code("ACM_UPDATE")
     ADAPT_STATUS = _code("ADAPT_STATUS")
+    LINK = _code("LINK")
 
 
 #: The mid level's preview of a flight with the default horizon N = 20 (13·(N+1)).
@@ -103,7 +104,7 @@ TOPIC: dict[Kind, str] = {k: str(_LAYOUT[k.name]["topic"]) for k in Kind}
 #: Kinds on the wire of every flight (heartbeats aside), and those added by an
 #: adaptation process.
 BASE_KINDS = (Kind.STATE, Kind.SETPOINT, Kind.TASK, Kind.TASK_STATUS, Kind.U, Kind.MODE, Kind.COMMAND,
-              Kind.SUPERVISOR, Kind.ACK)
+              Kind.SUPERVISOR, Kind.ACK, Kind.LINK)
 #: Who may publish each kind (the core's table; ``"<own>"``: a heartbeat's own component).
 PUBLISHERS: dict[Kind, tuple[str, ...]] = {k: tuple(_LAYOUT[k.name]["publishers"]) for k in Kind}
 #: Roles on the bus besides the components: supervisor, commander, monitor.

@@ -74,9 +74,10 @@ pub const BOXES: [BoxSpec; 5] = [
 
 /// The wire message kind ([`crate::flight::wire::WIRE_KINDS`]) of each output that
 /// crosses between processes.
-pub const OUTPUT_WIRE_KINDS: [(&str, &str); 10] = [
+pub const OUTPUT_WIRE_KINDS: [(&str, &str); 11] = [
     ("vehicle.state", "STATE"),
     ("vehicle.applied_u", "APPLIED_U"),
+    ("vehicle.link", "LINK"),
     ("high_level.task", "TASK"),
     ("mid_level.task_status", "TASK_STATUS"),
     ("mid_level.setpoint", "SETPOINT"),
@@ -94,6 +95,9 @@ pub fn default_connections() -> Vec<Connection> {
         ("mid_level.task_status", "high_level.task_status"),
         ("vehicle.state", "mid_level.state"),
         ("high_level.task", "mid_level.task"),
+        // The link failsafe's phase: the trajectory generator holds its progress while
+        // the link flies its own hold and re-plans from the actual state at hand-back.
+        ("vehicle.link", "mid_level.link"),
         ("vehicle.state", "controller.state"),
         ("mid_level.setpoint", "controller.setpoint"),
         ("controller.u", "vehicle.u"),

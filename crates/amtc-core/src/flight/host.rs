@@ -27,7 +27,7 @@ use crate::flight::AcmUpdateMsg;
 use crate::flight::{
     stale_setpoint_hover_hold, AdaptationCounts, AdaptationMechanism, AdaptationSwitch,
     ControllerBox, CrashOrLanding, FailsafePhase, FlightMonitor, FlightParts, HighLevel,
-    LinkFailsafe, ScheduledReplan, SimConfig, StepSignals, LOG_WIDTH,
+    LinkFailsafe, ScheduledReplan, SimConfig, StepSignals, VehicleLink, LOG_WIDTH,
 };
 use crate::mission::{Mission, ReplanHow};
 use crate::runtime::{
@@ -560,10 +560,16 @@ impl ComponentHost {
         let mut x = State::zeros();
         x.copy_from_slice(self.graph.output_by_id(id_x));
         let (u, event) = fs.step(t_s, &x, &self.command_u, age, floor);
+        let (phase, engagements, hold) = (fs.phase(), fs.engagements(), *fs.hold_setpoint());
         if let Some((kind, msg)) = event {
             self.graph.push_event("vehicle", kind, msg);
         }
         let _ = self.graph.set_output(u_id, u.as_slice());
+        // The phase reaches the trajectory generator on the `link` port (LinkMsg).
+        let name = self.name.clone();
+        if let Some(link) = self.graph.component_mut::<VehicleLink>(&name) {
+            link.set_link_status(phase, engagements, &hold);
+        }
     }
 
     /// Set input `port` from a bus message if its values are plausible ([`Envelope`]);

@@ -155,3 +155,53 @@ pub const MODE_MSG_SIZE: usize = 2;
 /// Size of the vehicle's `status` port: 5 position-limited flags, 5 rate-limited flags,
 /// a non-finite flag (1.0 = set).
 pub const PLANT_STATUS_SIZE: usize = 2 * NU + 1;
+
+/// The vehicle link's failsafe on the `link` port (vehicle → trajectory generator; issue
+/// 12, `docs/safety.md`): `[phase, engagements, x_d(13)]` — phase 0 passing (commands
+/// arrive), 1 holding (the link flies its own hold), 2 handing back; the number of
+/// take-overs so far; the hold's set point (zeros while passing). In process the link
+/// always passes (the lock-step graph never loses a command).
+pub struct LinkMsg;
+
+impl LinkMsg {
+    /// Size of the message, f64 elements.
+    pub const SIZE: usize = 2 + NX;
+
+    /// The phase code of `phase`.
+    pub fn phase_code(phase: FailsafePhase) -> f64 {
+        match phase {
+            FailsafePhase::Passing => 0.0,
+            FailsafePhase::Holding => 1.0,
+            FailsafePhase::HandingBack => 2.0,
+        }
+    }
+
+    /// Encode the failsafe's phase, take-over count and hold set point.
+    pub fn encode(phase: FailsafePhase, engagements: u32, hold_x_d: &State, out: &mut [f64]) {
+        if out.len() < Self::SIZE {
+            return;
+        }
+        out[0] = Self::phase_code(phase);
+        out[1] = f64::from(engagements);
+        if phase == FailsafePhase::Passing {
+            out[2..Self::SIZE].fill(0.0);
+        } else {
+            out[2..Self::SIZE].copy_from_slice(hold_x_d.as_slice());
+        }
+    }
+
+    /// Decode: the phase (a malformed or short message reads as passing) and the hold's
+    /// set point when it is finite.
+    pub fn decode(m: &[f64]) -> (FailsafePhase, Option<State>) {
+        if m.len() < Self::SIZE || !m[0].is_finite() {
+            return (FailsafePhase::Passing, None);
+        }
+        let phase = match m[0].round() as i64 {
+            1 => FailsafePhase::Holding,
+            2 => FailsafePhase::HandingBack,
+            _ => FailsafePhase::Passing,
+        };
+        let x = State::from_column_slice(&m[2..Self::SIZE]);
+        (phase, all_finite(&x).then_some(x))
+    }
+}

@@ -2,7 +2,8 @@
 
 use super::*;
 
-/// The trajectory generator box (SPEC §5). Inputs: `state` (13), `task` ([`TaskMsg`]).
+/// The trajectory generator box (SPEC §5). Inputs: `state` (13), `task` ([`TaskMsg`]),
+/// `link` ([`LinkMsg`]: the vehicle link's failsafe; see [`MidLevel::step`]).
 /// Outputs: `setpoint` (13), `task_status` ([`StatusMsg`]), `task_id` (1, −1 when idle),
 /// `preview` (`(N+1)·13`: the set points `x_d(k), x_d(k+1), …, x_d(k+N)` one control
 /// period apart, flattened row by row — the adaptation mechanism's horizon, SPEC §5, §7).
@@ -28,11 +29,16 @@ pub struct MidLevel {
     pub(crate) status_seq: u64,
     /// The last task ended in success (so the next one may chain from the set point).
     pub(crate) last_succeeded: bool,
+    /// The last task started (re-planned from the actual state after a link hold).
+    pub(crate) task: Option<Task>,
+    /// The vehicle link flies its own hold: the generator's progress is held.
+    pub(crate) link_hold: bool,
 }
 
-pub(crate) static ML_IN: [PortSpec; 2] = [
+pub(crate) static ML_IN: [PortSpec; 3] = [
     PortSpec::new("state", NX),
     PortSpec::new("task", TaskMsg::SIZE),
+    PortSpec::new("link", LinkMsg::SIZE),
 ];
 /// Default preview horizon N of the mid level and the adaptation mechanism (SPEC §7).
 pub const DEFAULT_HORIZON: usize = 20;
@@ -65,7 +71,69 @@ impl MidLevel {
             last_task_seq: 0,
             status_seq: 0,
             last_succeeded: true,
+            task: None,
+            link_hold: false,
         }
+    }
+
+    /// While the vehicle link flies its own hold ([`LinkMsg`] phase "holding"): the
+    /// generator does not step (the running task's progress is held, no status), and the
+    /// set point and the whole preview are the link's hold set point (the actual state if
+    /// the message carries none), so a controller that comes back tracks what the link
+    /// flies. Returns the set point.
+    pub(crate) fn hold_for_link(
+        &mut self,
+        ctx: &mut StepContext<'_>,
+        x: &State,
+        hold: Option<State>,
+        outputs: &mut Outputs<'_>,
+    ) -> State {
+        if !self.link_hold {
+            self.link_hold = true;
+            let what = self
+                .generator
+                .current_task_id()
+                .map_or_else(|| "idle".to_string(), |i| format!("task {i}"));
+            ctx.emit(
+                EventKind::Reconfig,
+                format!("link failsafe holding: {what} held, the set point follows the link's hold"),
+            );
+        }
+        let xd = hold.unwrap_or(*x);
+        self.preview_tick = None;
+        if self.publish_preview {
+            let out = outputs.get_mut(3);
+            for chunk in out.chunks_exact_mut(NX) {
+                chunk.copy_from_slice(xd.as_slice());
+            }
+        }
+        xd
+    }
+
+    /// The link handed back (or is handing back) after its hold: the running task is
+    /// planned again from the actual state (position, velocity: SPEC §5's re-plan from
+    /// any state), so it continues from where the vehicle is; idle, the generator hovers
+    /// where the vehicle is.
+    pub(crate) fn resume_after_link_hold(&mut self, ctx: &mut StepContext<'_>, x: &State, t: f64) {
+        self.link_hold = false;
+        self.preview_tick = None;
+        let running = self.generator.current_task_id();
+        let msg = match (&self.task, running) {
+            (Some(task), Some(id)) if task.id == id => {
+                let task = task.clone();
+                match self.generator.start_task(&task, x, t) {
+                    Ok(()) => format!(
+                        "link handed back: task {id} planned again from the actual state"
+                    ),
+                    Err(e) => format!("link handed back: task {id} cannot be flown: {e}"),
+                }
+            }
+            _ => {
+                let _ = self.generator.reset(x, t);
+                "link handed back: hovering where the vehicle is".to_string()
+            }
+        };
+        ctx.emit(EventKind::Reconfig, msg);
     }
 
     /// Fill the preview for the step at `tick` (see the type's docs): keep the entries the
@@ -198,10 +266,30 @@ impl Component for MidLevel {
                                 format!("task {} cannot be flown: {e}", task.id),
                             );
                         }
+                        self.task = Some(task);
                     }
                     None => ctx.emit(EventKind::Warning, "malformed task message dropped"),
                 }
             }
+        }
+        let (link_phase, link_xd) = LinkMsg::decode(inputs.get(2));
+        if link_phase == FailsafePhase::Holding {
+            let xd = self.hold_for_link(ctx, &x, link_xd, outputs);
+            let _ = outputs.set_vector(0, &xd);
+            let id = self
+                .generator
+                .current_task_id()
+                .map(|i| i as f64)
+                .unwrap_or(-1.0);
+            let _ = outputs.set_scalar(2, id);
+            return if all_finite(&xd) {
+                ComponentStatus::Ok
+            } else {
+                ComponentStatus::Fault(2)
+            };
+        }
+        if self.link_hold {
+            self.resume_after_link_hold(ctx, &x, t);
         }
         let mut xd = State::zeros();
         if let Some(status) = self.generator.step(t, &x, &mut xd) {
@@ -268,6 +356,10 @@ pub struct MidLevelState {
     pub status_seq: u64,
     /// The last task ended in success.
     pub last_succeeded: bool,
+    /// The last task started.
+    pub task: Option<Task>,
+    /// The link's hold holds the generator's progress.
+    pub link_hold: bool,
 }
 
 impl MidLevel {
@@ -278,6 +370,8 @@ impl MidLevel {
             last_task_seq: self.last_task_seq,
             status_seq: self.status_seq,
             last_succeeded: self.last_succeeded,
+            task: self.task.clone(),
+            link_hold: self.link_hold,
         }
     }
 
@@ -287,5 +381,7 @@ impl MidLevel {
         self.last_task_seq = s.last_task_seq;
         self.status_seq = s.status_seq;
         self.last_succeeded = s.last_succeeded;
+        self.task = s.task.clone();
+        self.link_hold = s.link_hold;
     }
 }

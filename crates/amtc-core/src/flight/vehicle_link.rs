@@ -3,10 +3,14 @@
 use super::*;
 
 /// The vehicle box (SPEC §1), here the simulated plant. Input: `u` (5). Outputs: `state`
-/// (measured, 13), `true_state` (13), `applied_u` (5), `status` ([`PLANT_STATUS_SIZE`]).
+/// (measured, 13), `true_state` (13), `applied_u` (5), `status` ([`PLANT_STATUS_SIZE`]),
+/// `link` ([`LinkMsg`]: the link failsafe's phase; passing in process, set by the
+/// component host in a distributed flight, where the failsafe runs).
 #[derive(Clone)]
 pub struct VehicleLink {
     pub(crate) vehicle: SimulatedVehicle,
+    /// The `link` port's value ([`VehicleLink::set_link_status`]).
+    pub(crate) link: [f64; LinkMsg::SIZE],
     /// Payload changes still to come: (time, weight change lb), sorted by time.
     pub(crate) payload: Vec<(f64, f64)>,
     pub(crate) next_payload: usize,
@@ -21,11 +25,12 @@ pub struct VehicleLinkState {
 }
 
 pub(crate) static VL_IN: [PortSpec; 1] = [PortSpec::new("u", NU)];
-pub(crate) static VL_OUT: [PortSpec; 4] = [
+pub(crate) static VL_OUT: [PortSpec; 5] = [
     PortSpec::new("state", NX),
     PortSpec::new("true_state", NX),
     PortSpec::new("applied_u", NU),
     PortSpec::new("status", PLANT_STATUS_SIZE),
+    PortSpec::new("link", LinkMsg::SIZE),
 ];
 
 impl VehicleLink {
@@ -35,9 +40,16 @@ impl VehicleLink {
         payload.sort_by(|a, b| a.0.total_cmp(&b.0));
         VehicleLink {
             vehicle,
+            link: [0.0; LinkMsg::SIZE],
             payload,
             next_payload: 0,
         }
+    }
+
+    /// The link failsafe's phase, take-overs and hold set point for the `link` port
+    /// (published from the next step on).
+    pub fn set_link_status(&mut self, phase: FailsafePhase, engagements: u32, hold_x_d: &State) {
+        LinkMsg::encode(phase, engagements, hold_x_d, &mut self.link);
     }
 
     /// Apply the payload changes whose time has come (a rare event: it may allocate).
@@ -72,6 +84,7 @@ impl VehicleLink {
         let _ = outputs.set_vector(0, &xm);
         let _ = outputs.set_vector(1, self.vehicle.state());
         let _ = outputs.set_vector(2, self.vehicle.applied_input());
+        let _ = outputs.set(4, &self.link);
     }
 }
 

@@ -4,7 +4,7 @@
 //! and decodes bytes by it; it defines no offsets of its own. `docs/distributed.md`
 //! describes the format.
 
-use crate::flight::{AcmUpdateMsg, StatusMsg, TaskMsg};
+use crate::flight::{AcmUpdateMsg, LinkMsg, StatusMsg, TaskMsg};
 use crate::state::{NU, NX};
 
 /// Version byte of the header.
@@ -352,6 +352,19 @@ pub const WIRE_KINDS: &[WireKind] = &[
         variable: false,
         text: false,
         fields: ADAPT_STATUS_FIELDS,
+    },
+    WireKind {
+        name: "LINK",
+        code: 15,
+        topic: "link",
+        size: LinkMsg::SIZE,
+        variable: false,
+        text: false,
+        fields: &[
+            f("phase", 0, 1),
+            f("engagements", 1, 1),
+            f("x_d", 2, NX),
+        ],
     },
 ];
 

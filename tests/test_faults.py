@@ -19,9 +19,8 @@ plans it again from the actual state (docs/safety.md).
 
 from __future__ import annotations
 
-from typing import Any
-
 import json
+from typing import Any
 
 import numpy as np
 import pytest
@@ -66,9 +65,13 @@ def _fly(tmp_path: Any, design: flight.Design, fault: str, proc: str, speed_up: 
 def check_flight(res: flight.FlightResult, fault: str, proc: str) -> None:
     s, log = res.summary, res.log
     above = -log.x[:, POS][:, 2]
-    assert np.min(above) > 0.0, f"below ground: altitude {np.min(above):.1f} ft"
     d = path_distance_ft(log.x[:, POS])
     worst = int(np.argmax(d))
+    # The flight's figures (shown with ``pytest -s``; the report of a matrix run).
+    print(f"\n{fault}-{proc}: {d[worst]:.2f} ft from the path at t = {log.t_s[worst]:.2f} s, lowest "
+          f"{np.min(above):.1f} ft, completed {s['completed']}, end {s['distributed']['end']!r} at "
+          f"t = {log.t_s[-1]:.1f} s, reason {s.get('reason')!r}, restarts {s['distributed']['restarts'].get(proc)}")
+    assert np.min(above) > 0.0, f"below ground: altitude {np.min(above):.1f} ft"
     assert d[worst] <= MAX_PATH_DISTANCE_FT, f"{d[worst]:.1f} ft from the path at t = {log.t_s[worst]:.2f} s"
     assert res.out_dir is not None
     for f in ("log.csv", "summary.json", "events.csv"):
@@ -208,3 +211,47 @@ def test_controller_loss_in_lock_step(adapt_cfg_json: str, fault: str, speed_up:
     old = fly_lock_step(adapt_cfg_json, fault, lost_from_s=FAULT_AT_S, lost_s=lost_s, floor_s=floor_s, link=False)
     assert (old["fault"] is not None or not old["done"] or old["counts"] != (4, 4, 0, 0)
             or float(np.max(old["distance_ft"])) > MAX_PATH_DISTANCE_FT), (old["fault"], old["counts"])
+
+
+# ------------------------------------------------------------------ a breach's reason, distributed
+
+#: A descent toward the fence floor fast enough that ground contact is predicted within
+#: ``safety.ground_warning_s`` (2 s): ``hold`` hovers 3 s, then the flight ends.
+BREACH_SHORT = """\
+name: breach-short
+description: "a fast descent: ground contact predicted, breach_action hold"
+vehicle: rmax
+dt_s: 0.02
+duration_limit_s: 60
+controller: switched
+start: {position_ned_ft: [0, 0, -50], heading_deg: 0, speed_ft_s: 0}
+geofence: {radius_ft: 1000, min_altitude_ft: 10, max_altitude_ft: 200}
+modes: default
+safety: {breach_action: hold, hold_s: 3}
+sections:
+  - limits: {max_speed_ft_s: 12, max_accel_ft_s2: 8}
+    commands:
+      - hover: {duration_s: 2}
+      - goto_hover: {position_ned_ft: [0, 0, -12], speed_ft_s: 12, hover_s: 5}
+"""
+
+
+def test_a_breach_reason_reaches_the_distributed_summary(tmp_path: Any, short_design: flight.Design) -> None:
+    """The breach's action ends the mission: in process and distributed alike the flight
+    is not completed and its reason (summary, ``summary.json``, the CLI's line) names the
+    breach and the action, from the core's one function (``safety_end_reason``)."""
+    from amtc.scenario import parse_scenario
+
+    sc = parse_scenario(BREACH_SHORT, source_name="breach-short")
+    ref = flight.fly(sc, design_result=short_design, report=False)
+    res = fly_distributed(sc, design_result=short_design, out_dir=tmp_path, speed_up=5.0)
+    head = "safety: ground contact predicted in 2.0 s"
+    for r in (ref, res):
+        s = r.summary
+        assert not s["completed"] and s["reason"].startswith(head), s["reason"]
+        assert "(breach_action hold: hold at" in s["reason"] and "flight ended" in s["reason"], s["reason"]
+        assert np.min(-r.log.x[:, POS][:, 2]) > 0.0
+    assert res.summary["distributed"]["end"] == "mission done"
+    assert res.out_dir is not None
+    on_disk = json.loads((res.out_dir / "summary.json").read_text(encoding="utf-8"))
+    assert on_disk["reason"] == res.summary["reason"]

@@ -250,6 +250,12 @@ impl ComponentHost {
         self.inner.mission_done()
     }
 
+    /// High level: why the flight ends without completing although the planner is done
+    /// (``safety: <breach>; flight ended``), else None.
+    fn end_reason(&self) -> Option<String> {
+        self.inner.end_reason()
+    }
+
     /// High level: `(total, succeeded, failed, preempted)` (None for another component).
     fn counts(&self) -> Option<(u32, u32, u32, u32)> {
         self.inner.counts()

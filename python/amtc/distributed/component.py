@@ -849,7 +849,8 @@ class ComponentProcess:
             "refused_total": self.bus.refused.total,
             "refused_by_key": self.bus.refused.by_key,
             "implausible_by_port": dict(self.host.implausible_counts()),
-            "fault": self.host.fault(),
+            # A breach's action that ended the mission is the flight's reason (the core's).
+            "fault": self.host.fault() or self.host.end_reason(),
             "done_t_s": self.done_t,
             "resyncs": self.resyncs,
             "fired_on_arrival": self.fired_on_arrival,

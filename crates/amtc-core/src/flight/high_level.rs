@@ -87,6 +87,17 @@ impl HighLevel {
         self.breach.as_deref()
     }
 
+    /// Why the flight ends without completing although the planner is done: a breach
+    /// whose action (anything but `warn`) ended the mission — `safety: <breach>; flight
+    /// ended`. `None` while tasks remain or without such a breach. The in-process flight
+    /// and the distributed one (the high level's host) give this one reason.
+    pub fn safety_end_reason(&self) -> Option<String> {
+        if !self.planner.is_done() || self.safety.breach_action == BreachAction::Warn {
+            return None;
+        }
+        self.breach().map(|b| format!("safety: {b}; flight ended"))
+    }
+
     /// The breach check on state `x` at `t_s`; the first breach applies the action
     /// (a rare event: it allocates). Returns the event text.
     fn check_breach(&mut self, x: &State, t_s: f64) -> Option<String> {

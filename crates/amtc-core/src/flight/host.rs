@@ -897,6 +897,14 @@ impl ComponentHost {
         self.monitor.geofence_violated()
     }
 
+    /// High level: why the flight ends without completing although the planner is done
+    /// (a breach's action ended the mission; [`HighLevel::safety_end_reason`]).
+    pub fn end_reason(&self) -> Option<String> {
+        self.graph
+            .component::<HighLevel>(&self.name)
+            .and_then(HighLevel::safety_end_reason)
+    }
+
     /// High level: the planner has no task left.
     pub fn mission_done(&self) -> Option<bool> {
         self.graph

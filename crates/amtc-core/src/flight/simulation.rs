@@ -551,14 +551,10 @@ impl Simulation {
             .map(|h| h.planner().is_done())
             .unwrap_or(true);
         if done && self.fault.is_none() {
-            let breach = self
+            self.fault = self
                 .graph
                 .component::<HighLevel>("high_level")
-                .and_then(|h| h.breach().map(str::to_string))
-                .filter(|_| self.parts.cfg.safety.breach_action != BreachAction::Warn);
-            if let Some(b) = breach {
-                self.fault = Some(format!("safety: {b}; flight ended"));
-            }
+                .and_then(HighLevel::safety_end_reason);
         }
         if done || self.graph.tick() >= self.max_ticks {
             self.finished = true;

@@ -120,7 +120,7 @@ def test_fault_matrix_bounded(tmp_path: Any, short_design: flight.Design, fault:
 
 
 def fly_lock_step(cfg_json: str, fault: str, *, lost_from_s: float, lost_s: float, floor_s: float,
-                  link: bool = True) -> dict[str, Any]:
+                  link: bool = True, proc: str = "controller", state_dir: Any = None) -> dict[str, Any]:
     """adapt-short flown by five hosts wired by hand in the graph's firing order (as in
     ``test_distributed``), the controller lost from ``lost_from_s`` for ``lost_s``: not
     stepped, its last command held on the vehicle's input with its age growing (the
@@ -129,28 +129,44 @@ def fly_lock_step(cfg_json: str, fault: str, *, lost_from_s: float, lost_s: floa
     ``kill``: a fresh controller host joins after the gap; ``pause``: the same one skips
     the missed steps. The adaptation holds meanwhile (its ``mode`` input is stale in a
     distributed flight) and skips them too. ``link=False`` keeps the trajectory
-    generator's ``link`` input at "passing" (the generator never hears of the hold)."""
+    generator's ``link`` input at "passing" (the generator never hears of the hold).
+    ``proc="high_level"`` loses the planner instead: it writes its state file (in
+    ``state_dir``) as its process does, and a killed one is restarted from it."""
     names = ("high_level", "mid_level", "controller", "adaptation", "vehicle")
     hl, mid, ct, ad, veh = (_core.ComponentHost(cfg_json, n) for n in names)
     dt = float(veh.step_period_s)
     n_lost = round(lost_s / dt)
     k0 = round(lost_from_s / dt)
-    xs, k_last_u, k = [], 0, 0
+    xs, vd, k_last_u, k = [], [], 0, 0
     nan = float("nan")
+    hl_file = None if state_dir is None else str(state_dir / _core.state_file_name("high_level"))
     while k * dt < 120.0:
         t = k * dt
         x, ua = veh.output("state"), veh.output("applied_u")
         xs.append(veh.true_state())
-        hl.set_input("state", x)
-        hl.set_input("task_status", mid.output("task_status"))
-        hl.step()
+        planner_lost = proc == "high_level" and k0 <= k < k0 + n_lost
+        if not planner_lost:
+            if proc == "high_level" and k == k0 + n_lost:
+                if fault == "kill":
+                    hl = _core.ComponentHost(cfg_json, "high_level")
+                    hl.join(t)
+                    assert hl_file is not None
+                    hl.resume_from(hl_file, t)
+                else:
+                    hl.skip_steps(n_lost)
+            hl.set_input("state", x)
+            hl.set_input("task_status", mid.output("task_status"))
+            hl.step()
+            if hl_file is not None:
+                hl.save_state_if_due(hl_file, hl.time_offset_s)
         mid.set_input("state", x)
         mid.set_input("task", hl.output("task"))
         if link:
             mid.set_input("link", veh.output("link"))
         mid.step()
-        if not k0 <= k < k0 + n_lost:
-            if k == k0 + n_lost:
+        vd.append(np.array(mid.output("setpoint"))[6:9])
+        if proc != "controller" or not k0 <= k < k0 + n_lost:
+            if proc == "controller" and k == k0 + n_lost:
                 if fault == "kill":
                     ct = _core.ComponentHost(cfg_json, "controller")
                     ct.join(t)
@@ -174,7 +190,7 @@ def fly_lock_step(cfg_json: str, fault: str, *, lost_from_s: float, lost_s: floa
         if hl.mission_done() or not ok:
             break
     p = np.array(xs)[:, POS]
-    return {"x": np.array(xs), "done": hl.mission_done(), "counts": hl.counts(), "fault": veh.fault(),
+    return {"x": np.array(xs), "v_d": np.array(vd), "done": hl.mission_done(), "counts": hl.counts(), "fault": veh.fault(),
             "t_end_s": k * dt, "distance_ft": path_distance_ft(p), "min_altitude_ft": float(np.min(-p[:, 2])),
             "events": [e[3] for e in veh.events() + mid.events()]}
 
@@ -255,3 +271,26 @@ def test_a_breach_reason_reaches_the_distributed_summary(tmp_path: Any, short_de
     assert res.out_dir is not None
     on_disk = json.loads((res.out_dir / "summary.json").read_text(encoding="utf-8"))
     assert on_disk["reason"] == res.summary["reason"]
+
+
+def test_planner_loss_in_lock_step(adapt_cfg_json: str, tmp_path: Any) -> None:
+    """The planner lost at 15 s for 20 s (what its restart costs at speed-up 5) while the
+    20 ft/s goto it sent ends at 400 ft (≈ 29.5 s): with no next task the set point does
+    not fly on at 20 ft/s past the next waypoint (500 ft) — whose path would turn it
+    round at speed, 20 → −11.5 ft/s in one step, and the vehicle crashed — but brakes to a
+    hover after 0.5 s idle, and the resumed planner's next task goes on from there. The
+    set point's velocity never steps (≤ 0.2 ft/s per 20 ms step: 10 ft/s², above the
+    section's 3 and the braking's 6), and the flight stays within 10 ft of its path."""
+    for fault in ("kill", "pause"):
+        d = tmp_path / fault
+        d.mkdir()
+        r = fly_lock_step(adapt_cfg_json, fault, lost_from_s=FAULT_AT_S, lost_s=20.0, floor_s=0.5,
+                          proc="high_level", state_dir=d)
+        ev = r["events"]
+        assert any(m.startswith("no task for 0.50 s with the set point at 20.0 ft/s: braking") for m in ev), ev
+        assert r["fault"] is None and r["done"] and r["counts"] == (4, 4, 0, 0), (fault, r["fault"], r["counts"])
+        assert r["min_altitude_ft"] > 0.0
+        assert float(np.max(r["distance_ft"])) <= MAX_PATH_DISTANCE_FT, (fault, float(np.max(r["distance_ft"])))
+        dv = np.linalg.norm(np.diff(r["v_d"], axis=0), axis=1)
+        assert float(np.max(dv)) <= 0.2, (fault, float(np.max(dv)), int(np.argmax(dv)) * 0.02)
+        assert float(np.min(r["v_d"][:, 0])) > -1.0, "the set point turned round"

@@ -33,7 +33,22 @@ pub struct MidLevel {
     pub(crate) task: Option<Task>,
     /// The vehicle link flies its own hold: the generator's progress is held.
     pub(crate) link_hold: bool,
+    /// Idle longer than this with a moving set point brakes it to a hover, s
+    /// ([`MidLevel::with_idle_brake_after`]).
+    pub(crate) idle_brake_after_s: f64,
+    /// The idle braking's deceleration floor, ft/s² (the vehicle link failsafe's).
+    pub(crate) idle_brake_accel_ft_s2: f64,
+    /// Since when the generator has had no task (`None` while one runs).
+    pub(crate) idle_since_s: Option<f64>,
+    /// The idle set point has been braked (or needed no braking) in this idle period.
+    pub(crate) idle_braked: bool,
 }
+
+/// The task id of the mid level's own braking path when no task comes (never one of the
+/// planner's; its status goes nowhere).
+pub const IDLE_BRAKE_TASK_ID: u32 = u32::MAX - 1;
+/// Default idle time after which a moving set point brakes, s.
+pub const DEFAULT_IDLE_BRAKE_AFTER_S: f64 = 0.5;
 
 pub(crate) static ML_IN: [PortSpec; 3] = [
     PortSpec::new("state", NX),
@@ -73,7 +88,79 @@ impl MidLevel {
             last_succeeded: true,
             task: None,
             link_hold: false,
+            idle_brake_after_s: DEFAULT_IDLE_BRAKE_AFTER_S,
+            idle_brake_accel_ft_s2: 3.0,
+            idle_since_s: None,
+            idle_braked: false,
         }
+    }
+
+    /// After a task ends the set point moves on at the task's end velocity (bumpless
+    /// chaining into the next task, which the planner sends within one of its periods).
+    /// When no task has come for `seconds` (the planner restarting) the set point brakes
+    /// to a hover instead of flying on — past the next waypoint, whose path would then
+    /// turn the set point round at speed — at the last task's acceleration limit or
+    /// `accel_ft_s2`, whichever is larger (a stop, not a manoeuvre of the mission).
+    pub fn with_idle_brake_after(mut self, seconds: f64, accel_ft_s2: f64) -> Self {
+        self.idle_brake_after_s = seconds;
+        self.idle_brake_accel_ft_s2 = accel_ft_s2;
+        self
+    }
+
+    /// Idle for [`MidLevel::idle_brake_after_s`] with a moving set point: brake it along
+    /// its velocity to a hover at the last task's acceleration limit, jerk-limited,
+    /// continuing from the set point itself (no step). A rare event.
+    pub(crate) fn brake_idle(&mut self, ctx: &mut StepContext<'_>, t: f64) {
+        self.idle_braked = true;
+        let mut now = [State::zeros()];
+        self.generator.preview(t, 0.0, &mut now);
+        let xd = now[0];
+        let v = Vec3::new(xd[ix::VX], xd[ix::VY], xd[ix::VZ]);
+        let speed = v.norm();
+        if !(speed > 1.0 && all_finite(&xd)) {
+            return;
+        }
+        let a = self
+            .task
+            .as_ref()
+            .map_or(0.0, |k| k.max_accel_ft_s2)
+            .max(self.idle_brake_accel_ft_s2)
+            .clamp(0.5, 20.0);
+        // The failsafe's stopping distance: at the deceleration, plus the jerk window's
+        // ramp-in and a margin.
+        let d = speed * speed / (2.0 * a) * 1.2 + speed * self.generator.config().jerk_window_s;
+        let dir = v / speed;
+        let p = Vec3::new(xd[ix::X], xd[ix::Y], xd[ix::Z]);
+        let brake = Task {
+            id: IDLE_BRAKE_TASK_ID,
+            command_index: u32::MAX,
+            kind: TaskKind::Goto,
+            duration_s: d / speed,
+            target_pos_ned_ft: p + dir * d,
+            target_dir_ned: dir,
+            target_heading_rad: None,
+            heading_mode: HeadingMode::Absolute,
+            target_speed_ft_s: 0.0,
+            cruise_speed_ft_s: speed,
+            max_speed_ft_s: speed,
+            max_accel_ft_s2: a,
+            max_climb_ft_s: None,
+        };
+        self.preview_tick = None;
+        let what = match self.generator.start_task(&brake, &xd, t) {
+            Ok(()) => format!(
+                "no task for {:.2} s with the set point at {speed:.1} ft/s: braking to a hover at ({:.1}, {:.1}, {:.1}) ft",
+                t - self.idle_since_s.unwrap_or(t),
+                brake.target_pos_ned_ft.x,
+                brake.target_pos_ned_ft.y,
+                brake.target_pos_ned_ft.z
+            ),
+            Err(e) => {
+                let _ = self.generator.reset(&xd, t);
+                format!("no task: braking path refused ({e}); hovering at the set point")
+            }
+        };
+        ctx.emit(EventKind::Reconfig, what);
     }
 
     /// While the vehicle link flies its own hold ([`LinkMsg`] phase "holding"): the
@@ -267,6 +354,8 @@ impl Component for MidLevel {
                             );
                         }
                         self.task = Some(task);
+                        self.idle_since_s = None;
+                        self.idle_braked = false;
                     }
                     None => ctx.emit(EventKind::Warning, "malformed task message dropped"),
                 }
@@ -291,11 +380,26 @@ impl Component for MidLevel {
         if self.link_hold {
             self.resume_after_link_hold(ctx, &x, t);
         }
+        match self.generator.current_task_id() {
+            None | Some(IDLE_BRAKE_TASK_ID) => {
+                let since = *self.idle_since_s.get_or_insert(t);
+                if !self.idle_braked && t - since >= self.idle_brake_after_s {
+                    self.brake_idle(ctx, t);
+                }
+            }
+            Some(_) => {
+                self.idle_since_s = None;
+                self.idle_braked = false;
+            }
+        }
         let mut xd = State::zeros();
         if let Some(status) = self.generator.step(t, &x, &mut xd) {
-            self.last_succeeded = matches!(status, TaskStatus::Success { .. });
-            self.status_seq += 1;
-            StatusMsg::encode(&status, self.status_seq, outputs.get_mut(1));
+            // The mid level's own braking path reports to nobody.
+            if status.task_id() != IDLE_BRAKE_TASK_ID {
+                self.last_succeeded = matches!(status, TaskStatus::Success { .. });
+                self.status_seq += 1;
+                StatusMsg::encode(&status, self.status_seq, outputs.get_mut(1));
+            }
         }
         // The step's own set point is preview entry 0 of this tick: if it is not the one
         // kept, the plan changed inside the generator (a first reset there), so resample.
@@ -312,6 +416,7 @@ impl Component for MidLevel {
         let id = self
             .generator
             .current_task_id()
+            .filter(|i| *i != IDLE_BRAKE_TASK_ID)
             .map(|i| i as f64)
             .unwrap_or(-1.0);
         let _ = outputs.set_scalar(2, id);
@@ -360,6 +465,10 @@ pub struct MidLevelState {
     pub task: Option<Task>,
     /// The link's hold holds the generator's progress.
     pub link_hold: bool,
+    /// Since when no task has run.
+    pub idle_since_s: Option<f64>,
+    /// The idle set point has been braked.
+    pub idle_braked: bool,
 }
 
 impl MidLevel {
@@ -372,6 +481,8 @@ impl MidLevel {
             last_succeeded: self.last_succeeded,
             task: self.task.clone(),
             link_hold: self.link_hold,
+            idle_since_s: self.idle_since_s,
+            idle_braked: self.idle_braked,
         }
     }
 
@@ -383,5 +494,7 @@ impl MidLevel {
         self.last_succeeded = s.last_succeeded;
         self.task = s.task.clone();
         self.link_hold = s.link_hold;
+        self.idle_since_s = s.idle_since_s;
+        self.idle_braked = s.idle_braked;
     }
 }

@@ -301,13 +301,25 @@ impl FlightParts {
                     ts.rpm.clone(),
                 )?;
                 let generator = TrajectoryGenerator::new(cfg.trajectory.clone(), schedule)?;
-                Ok(Box::new(MidLevel::new(
-                    generator,
-                    self.x0,
-                    self.control_ticks,
-                    cfg.adaptation.horizon,
-                    self.has_adaptation(),
-                )))
+                // Idle past two planner periods (at least 0.5 s) with a moving set point:
+                // the planner is not answering; brake (at least at the link failsafe's
+                // deceleration) rather than fly on.
+                let planner_s = f64::from(self.planner_ticks) * self.base_dt_s;
+                Ok(Box::new(
+                    MidLevel::new(
+                        generator,
+                        self.x0,
+                        self.control_ticks,
+                        cfg.adaptation.horizon,
+                        self.has_adaptation(),
+                    )
+                    .with_idle_brake_after(
+                        DEFAULT_IDLE_BRAKE_AFTER_S.max(2.0 * planner_s),
+                        VehicleParams::from_toml_str(&cfg.vehicle_toml, &cfg.vehicle_source)?
+                            .link_failsafe()
+                            .brake_accel_ft_s2,
+                    ),
+                ))
             }
             "controller" => Ok(Box::new(self.controller_box(&cfg.controller, self.u0)?)),
             ADAPTATION => {

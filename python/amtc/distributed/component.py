@@ -581,6 +581,9 @@ class ComponentProcess:
             # x((k+1)P) and the input applied over the last plant step (u(k) after any
             # rate limit), stamped with the step they are the adaptation's inputs of.
             self.bus.publish(Kind.APPLIED_U, t + self.P, np.asarray(h.output("applied_u")))
+        # The link failsafe's phase (the trajectory generator's `link` input), before the
+        # state the mid level fires on.
+        self.bus.publish(Kind.LINK, t + self.P, np.asarray(h.output("link")))
         seq = self.bus.publish(Kind.STATE, t + self.P, np.asarray(h.output("state")))
         self.state_pub_wall[seq] = time.perf_counter()
         while len(self.state_pub_wall) > 256:
@@ -846,7 +849,8 @@ class ComponentProcess:
             "refused_total": self.bus.refused.total,
             "refused_by_key": self.bus.refused.by_key,
             "implausible_by_port": dict(self.host.implausible_counts()),
-            "fault": self.host.fault(),
+            # A breach's action that ended the mission is the flight's reason (the core's).
+            "fault": self.host.fault() or self.host.end_reason(),
             "done_t_s": self.done_t,
             "resyncs": self.resyncs,
             "fired_on_arrival": self.fired_on_arrival,

@@ -2,7 +2,8 @@
 
 use super::*;
 
-/// The trajectory generator box (SPEC §5). Inputs: `state` (13), `task` ([`TaskMsg`]).
+/// The trajectory generator box (SPEC §5). Inputs: `state` (13), `task` ([`TaskMsg`]),
+/// `link` ([`LinkMsg`]: the vehicle link's failsafe; see [`MidLevel::step`]).
 /// Outputs: `setpoint` (13), `task_status` ([`StatusMsg`]), `task_id` (1, −1 when idle),
 /// `preview` (`(N+1)·13`: the set points `x_d(k), x_d(k+1), …, x_d(k+N)` one control
 /// period apart, flattened row by row — the adaptation mechanism's horizon, SPEC §5, §7).
@@ -28,11 +29,31 @@ pub struct MidLevel {
     pub(crate) status_seq: u64,
     /// The last task ended in success (so the next one may chain from the set point).
     pub(crate) last_succeeded: bool,
+    /// The last task started (re-planned from the actual state after a link hold).
+    pub(crate) task: Option<Task>,
+    /// The vehicle link flies its own hold: the generator's progress is held.
+    pub(crate) link_hold: bool,
+    /// Idle longer than this with a moving set point brakes it to a hover, s
+    /// ([`MidLevel::with_idle_brake_after`]).
+    pub(crate) idle_brake_after_s: f64,
+    /// The idle braking's deceleration floor, ft/s² (the vehicle link failsafe's).
+    pub(crate) idle_brake_accel_ft_s2: f64,
+    /// Since when the generator has had no task (`None` while one runs).
+    pub(crate) idle_since_s: Option<f64>,
+    /// The idle set point has been braked (or needed no braking) in this idle period.
+    pub(crate) idle_braked: bool,
 }
 
-pub(crate) static ML_IN: [PortSpec; 2] = [
+/// The task id of the mid level's own braking path when no task comes (never one of the
+/// planner's; its status goes nowhere).
+pub const IDLE_BRAKE_TASK_ID: u32 = u32::MAX - 1;
+/// Default idle time after which a moving set point brakes, s.
+pub const DEFAULT_IDLE_BRAKE_AFTER_S: f64 = 0.5;
+
+pub(crate) static ML_IN: [PortSpec; 3] = [
     PortSpec::new("state", NX),
     PortSpec::new("task", TaskMsg::SIZE),
+    PortSpec::new("link", LinkMsg::SIZE),
 ];
 /// Default preview horizon N of the mid level and the adaptation mechanism (SPEC §7).
 pub const DEFAULT_HORIZON: usize = 20;
@@ -65,7 +86,141 @@ impl MidLevel {
             last_task_seq: 0,
             status_seq: 0,
             last_succeeded: true,
+            task: None,
+            link_hold: false,
+            idle_brake_after_s: DEFAULT_IDLE_BRAKE_AFTER_S,
+            idle_brake_accel_ft_s2: 3.0,
+            idle_since_s: None,
+            idle_braked: false,
         }
+    }
+
+    /// After a task ends the set point moves on at the task's end velocity (bumpless
+    /// chaining into the next task, which the planner sends within one of its periods).
+    /// When no task has come for `seconds` (the planner restarting) the set point brakes
+    /// to a hover instead of flying on — past the next waypoint, whose path would then
+    /// turn the set point round at speed — at the last task's acceleration limit or
+    /// `accel_ft_s2`, whichever is larger (a stop, not a manoeuvre of the mission).
+    pub fn with_idle_brake_after(mut self, seconds: f64, accel_ft_s2: f64) -> Self {
+        self.idle_brake_after_s = seconds;
+        self.idle_brake_accel_ft_s2 = accel_ft_s2;
+        self
+    }
+
+    /// Idle for [`MidLevel::idle_brake_after_s`] with a moving set point: brake it along
+    /// its velocity to a hover at the last task's acceleration limit, jerk-limited,
+    /// continuing from the set point itself (no step). A rare event.
+    pub(crate) fn brake_idle(&mut self, ctx: &mut StepContext<'_>, t: f64) {
+        self.idle_braked = true;
+        let mut now = [State::zeros()];
+        self.generator.preview(t, 0.0, &mut now);
+        let xd = now[0];
+        let v = Vec3::new(xd[ix::VX], xd[ix::VY], xd[ix::VZ]);
+        let speed = v.norm();
+        if !(speed > 1.0 && all_finite(&xd)) {
+            return;
+        }
+        let a = self
+            .task
+            .as_ref()
+            .map_or(0.0, |k| k.max_accel_ft_s2)
+            .max(self.idle_brake_accel_ft_s2)
+            .clamp(0.5, 20.0);
+        // The failsafe's stopping distance: at the deceleration, plus the jerk window's
+        // ramp-in and a margin.
+        let d = speed * speed / (2.0 * a) * 1.2 + speed * self.generator.config().jerk_window_s;
+        let dir = v / speed;
+        let p = Vec3::new(xd[ix::X], xd[ix::Y], xd[ix::Z]);
+        let brake = Task {
+            id: IDLE_BRAKE_TASK_ID,
+            command_index: u32::MAX,
+            kind: TaskKind::Goto,
+            duration_s: d / speed,
+            target_pos_ned_ft: p + dir * d,
+            target_dir_ned: dir,
+            target_heading_rad: None,
+            heading_mode: HeadingMode::Absolute,
+            target_speed_ft_s: 0.0,
+            cruise_speed_ft_s: speed,
+            max_speed_ft_s: speed,
+            max_accel_ft_s2: a,
+            max_climb_ft_s: None,
+        };
+        self.preview_tick = None;
+        let what = match self.generator.start_task(&brake, &xd, t) {
+            Ok(()) => format!(
+                "no task for {:.2} s with the set point at {speed:.1} ft/s: braking to a hover at ({:.1}, {:.1}, {:.1}) ft",
+                t - self.idle_since_s.unwrap_or(t),
+                brake.target_pos_ned_ft.x,
+                brake.target_pos_ned_ft.y,
+                brake.target_pos_ned_ft.z
+            ),
+            Err(e) => {
+                let _ = self.generator.reset(&xd, t);
+                format!("no task: braking path refused ({e}); hovering at the set point")
+            }
+        };
+        ctx.emit(EventKind::Reconfig, what);
+    }
+
+    /// While the vehicle link flies its own hold ([`LinkMsg`] phase "holding"): the
+    /// generator does not step (the running task's progress is held, no status), and the
+    /// set point and the whole preview are the link's hold set point (the actual state if
+    /// the message carries none), so a controller that comes back tracks what the link
+    /// flies. Returns the set point.
+    pub(crate) fn hold_for_link(
+        &mut self,
+        ctx: &mut StepContext<'_>,
+        x: &State,
+        hold: Option<State>,
+        outputs: &mut Outputs<'_>,
+    ) -> State {
+        if !self.link_hold {
+            self.link_hold = true;
+            let what = self
+                .generator
+                .current_task_id()
+                .map_or_else(|| "idle".to_string(), |i| format!("task {i}"));
+            ctx.emit(
+                EventKind::Reconfig,
+                format!("link failsafe holding: {what} held, the set point follows the link's hold"),
+            );
+        }
+        let xd = hold.unwrap_or(*x);
+        self.preview_tick = None;
+        if self.publish_preview {
+            let out = outputs.get_mut(3);
+            for chunk in out.chunks_exact_mut(NX) {
+                chunk.copy_from_slice(xd.as_slice());
+            }
+        }
+        xd
+    }
+
+    /// The link handed back (or is handing back) after its hold: the running task is
+    /// planned again from the actual state (position, velocity: SPEC §5's re-plan from
+    /// any state), so it continues from where the vehicle is; idle, the generator hovers
+    /// where the vehicle is.
+    pub(crate) fn resume_after_link_hold(&mut self, ctx: &mut StepContext<'_>, x: &State, t: f64) {
+        self.link_hold = false;
+        self.preview_tick = None;
+        let running = self.generator.current_task_id();
+        let msg = match (&self.task, running) {
+            (Some(task), Some(id)) if task.id == id => {
+                let task = task.clone();
+                match self.generator.start_task(&task, x, t) {
+                    Ok(()) => format!(
+                        "link handed back: task {id} planned again from the actual state"
+                    ),
+                    Err(e) => format!("link handed back: task {id} cannot be flown: {e}"),
+                }
+            }
+            _ => {
+                let _ = self.generator.reset(x, t);
+                "link handed back: hovering where the vehicle is".to_string()
+            }
+        };
+        ctx.emit(EventKind::Reconfig, msg);
     }
 
     /// Fill the preview for the step at `tick` (see the type's docs): keep the entries the
@@ -198,16 +353,53 @@ impl Component for MidLevel {
                                 format!("task {} cannot be flown: {e}", task.id),
                             );
                         }
+                        self.task = Some(task);
+                        self.idle_since_s = None;
+                        self.idle_braked = false;
                     }
                     None => ctx.emit(EventKind::Warning, "malformed task message dropped"),
                 }
             }
         }
+        let (link_phase, link_xd) = LinkMsg::decode(inputs.get(2));
+        if link_phase == FailsafePhase::Holding {
+            let xd = self.hold_for_link(ctx, &x, link_xd, outputs);
+            let _ = outputs.set_vector(0, &xd);
+            let id = self
+                .generator
+                .current_task_id()
+                .map(|i| i as f64)
+                .unwrap_or(-1.0);
+            let _ = outputs.set_scalar(2, id);
+            return if all_finite(&xd) {
+                ComponentStatus::Ok
+            } else {
+                ComponentStatus::Fault(2)
+            };
+        }
+        if self.link_hold {
+            self.resume_after_link_hold(ctx, &x, t);
+        }
+        match self.generator.current_task_id() {
+            None | Some(IDLE_BRAKE_TASK_ID) => {
+                let since = *self.idle_since_s.get_or_insert(t);
+                if !self.idle_braked && t - since >= self.idle_brake_after_s {
+                    self.brake_idle(ctx, t);
+                }
+            }
+            Some(_) => {
+                self.idle_since_s = None;
+                self.idle_braked = false;
+            }
+        }
         let mut xd = State::zeros();
         if let Some(status) = self.generator.step(t, &x, &mut xd) {
-            self.last_succeeded = matches!(status, TaskStatus::Success { .. });
-            self.status_seq += 1;
-            StatusMsg::encode(&status, self.status_seq, outputs.get_mut(1));
+            // The mid level's own braking path reports to nobody.
+            if status.task_id() != IDLE_BRAKE_TASK_ID {
+                self.last_succeeded = matches!(status, TaskStatus::Success { .. });
+                self.status_seq += 1;
+                StatusMsg::encode(&status, self.status_seq, outputs.get_mut(1));
+            }
         }
         // The step's own set point is preview entry 0 of this tick: if it is not the one
         // kept, the plan changed inside the generator (a first reset there), so resample.
@@ -224,6 +416,7 @@ impl Component for MidLevel {
         let id = self
             .generator
             .current_task_id()
+            .filter(|i| *i != IDLE_BRAKE_TASK_ID)
             .map(|i| i as f64)
             .unwrap_or(-1.0);
         let _ = outputs.set_scalar(2, id);
@@ -268,6 +461,14 @@ pub struct MidLevelState {
     pub status_seq: u64,
     /// The last task ended in success.
     pub last_succeeded: bool,
+    /// The last task started.
+    pub task: Option<Task>,
+    /// The link's hold holds the generator's progress.
+    pub link_hold: bool,
+    /// Since when no task has run.
+    pub idle_since_s: Option<f64>,
+    /// The idle set point has been braked.
+    pub idle_braked: bool,
 }
 
 impl MidLevel {
@@ -278,6 +479,10 @@ impl MidLevel {
             last_task_seq: self.last_task_seq,
             status_seq: self.status_seq,
             last_succeeded: self.last_succeeded,
+            task: self.task.clone(),
+            link_hold: self.link_hold,
+            idle_since_s: self.idle_since_s,
+            idle_braked: self.idle_braked,
         }
     }
 
@@ -287,5 +492,9 @@ impl MidLevel {
         self.last_task_seq = s.last_task_seq;
         self.status_seq = s.status_seq;
         self.last_succeeded = s.last_succeeded;
+        self.task = s.task.clone();
+        self.link_hold = s.link_hold;
+        self.idle_since_s = s.idle_since_s;
+        self.idle_braked = s.idle_braked;
     }
 }

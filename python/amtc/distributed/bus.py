@@ -248,6 +248,11 @@ _REFUSED = re.compile(rb"Using cached result: ([0-9a-f]+) is unauthorized to Put
 _SUBJECT = re.compile(rb"([0-9a-f]+) on [^\s]*CertCommonName\(([^)]*)\)")
 
 
+#: The audit reads Zenoh's trace at most this often, wall s (refusals are counted late by
+#: at most this much).
+AUDIT_POLL_S = 0.05
+
+
 class AclAudit:
     """Counts the messages Zenoh's access control refused in this process.
 
@@ -292,6 +297,11 @@ class AclAudit:
                 return
             if not chunk:
                 return
+            if len(chunk) < 1 << 16:
+                # Read in batches: a wake per traced decision (one per message) would take
+                # the interpreter from the receiving threads at every arrival. The pipe
+                # (1 MiB) holds far more than a pause's worth of the trace.
+                time.sleep(AUDIT_POLL_S)
             buf += chunk
             if b"unauthorized" not in buf and b"WARN" not in buf and b"ERROR" not in buf:
                 # Nothing of interest (the allowed decisions): keep only the last partial line.
@@ -314,6 +324,10 @@ class AclAudit:
                         os.write(self._out, line + b"\n")
                     except OSError:
                         pass
+
+
+#: Run the subscribers' handlers on Zenoh's receiving thread (see :meth:`Bus.subscribe`).
+DIRECT_CALLBACKS = os.environ.get("AMTC_ZENOH_INDIRECT") != "1"
 
 
 @dataclass
@@ -348,6 +362,8 @@ class Bus:
         self._lock = threading.Lock()
         self._pub_lock = threading.Lock()
         self._session = zenoh.open(zenoh_config(listen, connect, security))
+        #: Key expression by (kind, component): formatted and checked once, not per message.
+        self._keys: dict[tuple[Kind, str | None], str] = {}
         self._pubs: dict[str, Any] = {}
         self._subs: list[Any] = []
         self._seq: dict[str, int] = {}
@@ -356,13 +372,28 @@ class Bus:
         #: process (a command on a key that may not carry it), by key and by reason.
         self.refused = DropCounter()
         self._refuse_hooks: list[Callable[[str, str, int], None]] = []
+        #: Latency trace (``AMTC_DIST_TRACE=1``; ``bench/dist_latency.py``): every message
+        #: published ``(kind, seq, t_s, perf before encoding, perf after the put)`` and
+        #: received ``(kind, seq, t_s, perf at the callback's entry, perf after it)``
+        #: (``time.perf_counter``: CLOCK_MONOTONIC, one clock for every process).
+        self.trace_tx: list[tuple[int, int, float, float, float]] | None = None
+        self.trace_rx: list[tuple[int, int, float, float, float]] | None = None
+        if os.environ.get("AMTC_DIST_TRACE") == "1":
+            self.trace_tx, self.trace_rx = [], []
+
+    def _key(self, kind: Kind, component: str | None = None) -> str:
+        k = self._keys.get((kind, component))
+        if k is None:
+            k = self._keys[(kind, component)] = wire.key(self.vehicle, kind, component)
+        return k
 
     # ---------------------------------------------------------------- publishing
     def publish(self, kind: Kind, t_s: float, values: Any, *, component: str | None = None,
                 size: int | None = None) -> int:
         """Publish one message on the kind's key (``size``: the flight's body length of a
         variable-size kind); returns its sequence number."""
-        k = wire.key(self.vehicle, kind, component)
+        t0 = time.perf_counter()
+        k = self._key(kind, component)
         with self._pub_lock:
             pub = self._pubs.get(k)
             if pub is None:
@@ -373,7 +404,10 @@ class Bus:
             seq = self._seq.get(k, 0) + 1
             self._seq[k] = seq
             payload = wire.encode(kind, seq, t_s, values, size=size)
+        t_enc = time.perf_counter()
         pub.put(payload)
+        if self.trace_tx is not None:
+            self.trace_tx.append((int(kind), seq, float(t_s), t0, time.perf_counter(), t_enc))
         return seq
 
     def put_raw(self, key_expr: str, payload: bytes) -> None:
@@ -421,8 +455,7 @@ class Bus:
                 for h in self._drop_hooks:
                     h(key_expr, str(exc), n)
                 return
-            with self._lock:
-                self.latest[key_expr] = Received(msg, now)
+            self.latest[key_expr] = Received(msg, now)
             if callback is not None:
                 try:
                     callback(key_expr, msg)
@@ -430,13 +463,20 @@ class Bus:
                     n = self.drops.count(key_expr, f"rejected by handler ({type(exc).__name__})")
                     for h in self._drop_hooks:
                         h(key_expr, str(exc), n)
+            if self.trace_rx is not None:
+                self.trace_rx.append((int(kind), msg.seq, msg.t_s, now, time.perf_counter()))
 
-        self._subs.append(self._session.declare_subscriber(k, handle))
+        # Called on Zenoh's receiving thread (``indirect=False``), not handed to a thread of
+        # its own first: one thread wake less per message (the handler is short and never
+        # blocks; the host is touched only by the component's loop).
+        from zenoh.handlers import Callback
+
+        self._subs.append(self._session.declare_subscriber(k, Callback(handle, indirect=not DIRECT_CALLBACKS)))
 
     def get(self, kind: Kind, component: str | None = None) -> Received | None:
         """The latest valid message of a kind (None before the first)."""
-        with self._lock:
-            return self.latest.get(wire.key(self.vehicle, kind, component))
+        # One dict read: atomic under the GIL (the callbacks replace entries, never mutate them).
+        return self.latest.get(self._key(kind, component))
 
     def peers(self) -> int:
         """Number of connected peers."""

@@ -27,6 +27,7 @@ the others keep their last inputs. Each change is an event.
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import math
 import os
@@ -82,6 +83,9 @@ def flight_components(run: dict[str, Any]) -> tuple[str, ...]:
 #: a restarted publisher's messages are never mistaken for old ones.
 INCARNATION_SEQ_STRIDE = 1_000_000
 HEARTBEAT_WALL_S = 0.1
+#: The loop runs a young-generation collection between firings once this many container
+#: objects have been allocated (CPython's own threshold for generation 0).
+GC_GEN0_ALLOCATIONS = 700
 #: Period of a component's checkpoint record, wall s.
 RECORD_WALL_S = 1.0
 
@@ -140,6 +144,14 @@ class ComponentProcess:
         self.P = float(self.host.step_period_s)
         self.control_P = float(self.host.control_period_s)
         self.labels = list(self.host.mode_labels())
+        # (kind, how far its message of the step lags the step): the ACM update is the
+        # previous adaptation step's (the feedback edge).
+        self._fires_on_kinds: tuple[tuple[Kind, float], ...] = tuple(
+            (self.inputs[p][0], self._source_period("adaptation") if p == "acm_update" else 0.0)
+            for p in self.fires_on if p in self.inputs)
+        #: Mid level and controller (no state file): publish right after the step, before
+        #: collecting events (the planner saves its state before it publishes).
+        self._publish_first = name in ("mid_level", "controller") and not self.host.persists_state()
         # This process presents its own role (user, password file, certificate).
         self.security = Security.from_json(run.get("security")).for_role(name)
         self.bus = Bus(run["vehicle"], listen=listen, connect=connect, security=self.security)
@@ -195,10 +207,24 @@ class ComponentProcess:
         # Vehicle: latency.
         self.state_pub_wall: OrderedDict[int, float] = OrderedDict()
         self.latency_s: list[float] = []
-        self._seen_u_for: set[int] = set()
         self.setpoints: OrderedDict[float, np.ndarray] = OrderedDict()
         self.modes: OrderedDict[float, np.ndarray] = OrderedDict()
         self.done_t: float | None = None
+        #: Latency trace (``AMTC_DIST_TRACE=1``, ``bench/dist_latency.py``): per firing
+        #: ``(t, deadline, woken, early, inputs gathered, stepped, published)``, perf s.
+        self.trace: list[tuple[float, ...]] | None = [] if os.environ.get("AMTC_DIST_TRACE") == "1" else None
+        self._t_gathered = self._t_stepped = 0.0
+        self.epoch_perf = 0.0
+        self.gc_trace: list[tuple[float, float, int]] = []
+        if self.trace is not None:
+            import gc
+
+            def on_gc(phase: str, info: dict[str, Any], _t: list[float] = [0.0]) -> None:  # noqa: B006
+                if phase == "start":
+                    _t[0] = time.perf_counter()
+                else:
+                    self.gc_trace.append((_t[0], time.perf_counter(), int(info["generation"])))
+            gc.callbacks.append(on_gc)
         self._wire_subscriptions()
 
     # ---------------------------------------------------------------- set-up
@@ -236,17 +262,14 @@ class ComponentProcess:
     def _step_inputs_arrived(self) -> bool:
         """Event-driven components: every input of ``fires_on`` has the message of the
         step about to fire (its time is the step's, or later)."""
-        ports = self.fires_on
-        if not ports:
+        waits = self._fires_on_kinds
+        if not waits:
             return False
-        t = self.t_global()
-        for port in ports:
-            if port not in self.inputs:
-                continue
-            # The ACM update is the previous adaptation step's (the feedback edge).
-            need = t - (self._source_period("adaptation") if port == "acm_update" else 0.0)
-            r = self.bus.get(self.inputs[port][0])
-            if r is None or r.msg.t_s < need - 1e-6:
+        t = self.t_global() - 1e-6
+        get = self.bus.get
+        for kind, lag in waits:
+            r = get(kind)
+            if r is None or r.msg.t_s < t - lag:
                 return False
         return True
 
@@ -439,10 +462,12 @@ class ComponentProcess:
     def _on_u(self, _key: str, msg: Message) -> None:
         assert msg.values is not None
         seq = int(wire.get(Kind.U, msg.values, "state_seq"))
-        t_pub = self.state_pub_wall.get(seq)
-        if t_pub is not None and seq not in self._seen_u_for:
-            self._seen_u_for.add(seq)
+        t_pub = self.state_pub_wall.pop(seq, None)  # the first command for a state counts
+        if t_pub is not None:
             self.latency_s.append(time.perf_counter() - t_pub)
+            if seq == self._last_state_seq:
+                self._u_for_last_state = True
+                self._arrived.set()
 
     def _on_setpoint_log(self, _key: str, msg: Message) -> None:
         self.setpoints[round(msg.t_s, 6)] = msg.values  # type: ignore[assignment]
@@ -577,15 +602,20 @@ class ComponentProcess:
         h.vehicle_command_age(t - (ru.msg.t_s if ru is not None else self.t_offset), self.deadline_s["u"])
         ok = bool(h.vehicle_step(list(sp[wire.span(Kind.SETPOINT, "x_d")]), wire.get(Kind.SETPOINT, sp, "task_id"),
                                  wire.mode_from_wire(md), apm_error))
+        self._u_for_last_state = False
+        seq = self.bus.publish(Kind.STATE, t + self.P, np.asarray(h.output("state")))
+        self._last_state_seq = seq
+        self.state_pub_wall[seq] = time.perf_counter()
         if self.has_adaptation:
             # x((k+1)P) and the input applied over the last plant step (u(k) after any
-            # rate limit), stamped with the step they are the adaptation's inputs of.
+            # rate limit), stamped with the step they are the adaptation's inputs of
+            # (after the state: the state is on the way to the command, this is not).
             self.bus.publish(Kind.APPLIED_U, t + self.P, np.asarray(h.output("applied_u")))
-        seq = self.bus.publish(Kind.STATE, t + self.P, np.asarray(h.output("state")))
-        self.state_pub_wall[seq] = time.perf_counter()
         while len(self.state_pub_wall) > 256:
             self.state_pub_wall.popitem(last=False)
         return ok
+
+    _last_state_seq = -1
 
     # ---------------------------------------------------------------- main loop
     def heartbeat(self) -> None:
@@ -612,6 +642,7 @@ class ComponentProcess:
             return  # stopped before the start
 
         # A (re)started process joins at the next step instant.
+        self.epoch_perf = self.epoch - time.time() + time.perf_counter()
         now = self.now_sim()
         phase_s = self._phase_s()
         self.k = max(0, math.ceil((now - phase_s) / self.P - 1e-9))
@@ -620,6 +651,7 @@ class ComponentProcess:
         if self.k > 0:
             self.event("info", f"joined at t = {self.t_offset:.3f} s (incarnation {self.incarnation})")
         self._resume_state()
+        self._freeze_gc()
         while not self.stop.is_set():
             if time.time() > wall_end:
                 self.event("fault", "wall-clock limit reached; stopping")
@@ -631,8 +663,18 @@ class ComponentProcess:
                 if self._step_inputs_arrived():
                     self.fired_on_arrival += 1
                 else:
-                    self._heartbeat_if_due(time.perf_counter())
-                    if self.fires_on:
+                    if self._hk_pending:
+                        # The vehicle's housekeeping waits for the command computed from the
+                        # state it has just published (or half a period): it is not done
+                        # while that command is on its way.
+                        now = time.perf_counter()
+                        if self._u_for_last_state or now >= self._hk_at:
+                            self._hk_pending = False
+                            self._housekeeping()
+                            continue
+                        wait = min(wait, self._hk_at - now)
+                    if self.fires_on or self._hk_pending:
+                        # Woken by the subscriber callback of an input the firing waits for.
                         self._arrived.wait(min(wait, HEARTBEAT_WALL_S))
                     else:
                         time.sleep(min(wait, HEARTBEAT_WALL_S))
@@ -641,6 +683,10 @@ class ComponentProcess:
                 self._resync(-wait * self.speed_up, phase_s)
                 continue
             t = self.t_global()
+            tr = self.trace
+            if tr is not None:
+                t_wake = time.perf_counter()
+                early = wait > 0
             if self.name == "adaptation":
                 if not self._adaptation_fire(t, fire_sim):
                     self._heartbeat_if_due(time.perf_counter(), force=True)
@@ -649,7 +695,14 @@ class ComponentProcess:
                 self._maybe_swap_controller(t)
                 if self.name == "high_level":
                     self._start_replan()
+                if tr is not None:
+                    self._t_gathered = time.perf_counter()
                 ok = self._vehicle_step(t) if self.name == "vehicle" else self.host.step()
+                if tr is not None:
+                    self._t_stepped = time.perf_counter()
+                if ok and self._publish_first:
+                    # On the way from a state to its command: the outputs go out first.
+                    self._publish_outputs(t)
                 n_ev = len(self.events)
                 self._collect_host_events()
                 if self.name == "high_level":
@@ -659,15 +712,45 @@ class ComponentProcess:
                     self._heartbeat_if_due(time.perf_counter(), force=True)
                     break
                 self._save_state()
-                if self.name != "vehicle":
-                    self._publish_outputs(t)
+                if self.name != "vehicle" and not self._publish_first:
+                    self._publish_outputs(t)  # after the state file (the planner's resume)
+                if tr is not None:
+                    tr.append((t, self.epoch_perf + fire_sim / self.speed_up, t_wake, float(early), self._t_gathered,
+                               self._t_stepped, time.perf_counter()))
             else:
                 # Not ready: keep the local clock in step with the global one.
                 self.host.skip_steps(1)
             self.k += 1
-            self._heartbeat_if_due(time.perf_counter())
+            if self.name == "vehicle":
+                if self._hk_pending:
+                    self._housekeeping()  # behind its schedule: no wait to do it in
+                self._hk_pending = True
+                self._hk_at = time.perf_counter() + 0.5 * self.P / self.speed_up
+            else:
+                # Right after a firing: the time until the next step's inputs is idle.
+                self._housekeeping()
 
     _last_hb = 0.0
+    _hk_pending = False
+    _hk_at = 0.0
+    _u_for_last_state = False
+
+    def _housekeeping(self) -> None:
+        """Heartbeat, checkpoint record and the garbage collector, between firings (off
+        the path from a state to its command; see ``docs/distributed.md``, Latency)."""
+        self._heartbeat_if_due(time.perf_counter())
+        c0, c1, c2 = gc.get_count()
+        if c0 >= GC_GEN0_ALLOCATIONS:
+            gc.collect(2 if c2 >= 10 else 1 if c1 >= 10 else 0)
+
+    def _freeze_gc(self) -> None:
+        """After start-up: everything built so far (modules, the host, the session) is
+        moved out of the collector's generations (``gc.freeze``) and automatic collection
+        is off; the loop collects the young generations itself between firings
+        (:meth:`_housekeeping`), so no collection lands on a message's way."""
+        gc.collect()
+        gc.freeze()
+        gc.disable()
 
     def _resync(self, lag_s: float, phase_s: float) -> None:
         """The process was stopped (SIGSTOP) or stalled ``lag_s`` simulated seconds: skip
@@ -875,6 +958,9 @@ class ComponentProcess:
             self._log_rows_written += len(new)
             if final:
                 np.save(self.out_dir / f"{stem}-log.npy", np.asarray(self.host.log()))
+        if final and self.trace is not None:
+            rec["trace"] = {"firings": self.trace, "tx": self.bus.trace_tx, "rx": self.bus.trace_rx,
+                            "gc": self.gc_trace}
         rec["final"] = final
         tmp = self.out_dir / f"{stem}.json.tmp"
         tmp.write_text(json.dumps(rec, allow_nan=False, default=_json_default), encoding="utf-8")

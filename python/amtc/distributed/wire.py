@@ -226,7 +226,7 @@ def encode(kind: Kind, seq: int, t_s: float, values: Any, *, size: int | None = 
     arr = np.ascontiguousarray(values, dtype="<f8").reshape(-1)
     if arr.size != size:
         raise ValueError(f"{kind.name}: {arr.size} values, expected {size}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise ValueError(f"{kind.name}: non-finite value")
     return HEADER.pack(MAGIC, WIRE_VERSION, int(kind), int(seq), float(t_s), size) + arr.tobytes()
 
@@ -272,8 +272,9 @@ def decode(payload: bytes, expected: Kind, *, size: int | None = None) -> Messag
         return Message(kind=expected, seq=seq, t_s=t_s, text=text)
     if n != size or len(payload) != HEADER_SIZE + 8 * n:
         raise WireError(f"{n} values in {len(payload)} bytes, expected {size} values in {HEADER_SIZE + 8 * size}")
-    values = np.frombuffer(payload, dtype="<f8", count=n, offset=HEADER_SIZE).astype(np.float64)
-    if not np.all(np.isfinite(values)):
+    # A read-only view of the (immutable) payload: no copy per message.
+    values = np.frombuffer(payload, dtype="<f8", count=n, offset=HEADER_SIZE)
+    if not np.isfinite(values).all():
         raise WireError("non-finite value")
     return Message(kind=expected, seq=seq, t_s=t_s, values=values)
 

@@ -247,6 +247,23 @@ def run_cli_flight(scenario: str, out: Path, *extra: str) -> dict[str, Any]:
     }
 
 
+def python_floor(repeats: int = 5) -> dict[str, float]:
+    """Median wall time of `python -c pass` and `python -c "import numpy"` in child
+    processes (the floor under any `amtc` command), timed like :func:`run_cli_flight`."""
+    import statistics
+    import time
+
+    out: dict[str, float] = {}
+    for key, code in (("python_start_s", "pass"), ("numpy_import_s", "import numpy")):
+        walls = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-c", code], check=True)
+            walls.append(time.perf_counter() - t0)
+        out[key] = statistics.median(walls)
+    return out
+
+
 def distributed_bench(scenario: str = "hover-short", speed_up: float = 5.0, *, secured: bool = True) -> dict[str, Any]:
     """A distributed flight (one process per component over Zenoh on loopback) of
     ``scenario`` at ``speed_up``: the vehicle's state → command latency. ``secured``: the
@@ -310,10 +327,14 @@ def main(argv: list[str] | None = None) -> int:
         # on the native module): not timed, so the figure is the flight's, not the design's.
         warm = run_cli_flight(SCENARIO, Path(tmp) / "warm", "--no-report", "--log", "csv")
         cli = run_cli_flight(SCENARIO, Path(tmp) / "out")
+        no_report = run_cli_flight(SCENARIO, Path(tmp) / "no-report", "--no-report")
         lean = run_cli_flight(SCENARIO, Path(tmp) / "lean", "--no-report", "--log", "csv")
+    floor = python_floor()
     details["cli"] = cli
     details["cli_warm_up"] = warm
+    details["cli_no_report"] = no_report
     details["cli_no_report_csv"] = lean
+    details["cli_floor"] = floor
     result: dict[str, Any] = {
         "lq": {
             "kernel": lq["kernel"],
@@ -328,7 +349,13 @@ def main(argv: list[str] | None = None) -> int:
         "sil": {"real_time_factor": sil},
         "cli": {"real_time_factor": cli["real_time_factor"], "wall_s": cli["wall_s"],
                 "flight_time_s": cli["flight_time_s"],
-                "no_report_log_csv": {"real_time_factor": lean["real_time_factor"], "wall_s": lean["wall_s"]}},
+                "no_report": {"real_time_factor": no_report["real_time_factor"], "wall_s": no_report["wall_s"]},
+                "no_report_log_csv": {"real_time_factor": lean["real_time_factor"], "wall_s": lean["wall_s"]},
+                # Same-run baselines: an empty interpreter and `import numpy` (the floor of
+                # any Python CLI that flies with numpy), and the command's wall over them.
+                "python_start_s": floor["python_start_s"], "numpy_import_s": floor["numpy_import_s"],
+                "wall_over_numpy_import": cli["wall_s"] / floor["numpy_import_s"],
+                "no_report_wall_over_numpy_import": no_report["wall_s"] / floor["numpy_import_s"]},
     }
     if not args.quick:
         with tempfile.TemporaryDirectory(prefix="amtc-bench-") as tmp:

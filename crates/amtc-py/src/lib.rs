@@ -2,6 +2,8 @@
 //! live here. Errors of the core become the Python exceptions of `amtc.errors`.
 
 mod host;
+mod mcap_log;
+mod zoh;
 
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::PyValueError;
@@ -760,6 +762,8 @@ fn mode_from_wire(body: Vec<f64>) -> Vec<f64> {
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     host::register(m)?;
+    mcap_log::register(m)?;
+    zoh::register(m)?;
     m.add_class::<Helicopter>()?;
     m.add_class::<Simulation>()?;
     m.add_class::<SimSnapshot>()?;

@@ -237,6 +237,8 @@ def _fly_with_progress(
 
     sc = load_scenario(scenario)
     parse_controller(controller or sc.controller)  # a bad --controller fails before the design
+    # matplotlib's import (≈ 0.4 s) overlaps the flight, which runs with the GIL released.
+    prefetch = _import_in_background("amtc.flight.report", "mpl_toolkits.mplot3d") if report else None
     dsg = _design_with_progress(sc, design=design, quiet=quiet)
     expected = prog.expected_flight_s(sc)
     with prog.bar(f"flying {sc.name}", expected, unit="seconds", quiet=quiet) as bar:
@@ -249,10 +251,30 @@ def _fly_with_progress(
                      adapt=adapt, plant_adapt=plant_adapt, on_advance=on_advance, log_format=log_format,
                      keep_log=False, report_scratch=report)
         bar.update(res.summary["flight_time_s"], total=res.summary["flight_time_s"])
+    if prefetch is not None:
+        prefetch.join()  # before the report forks its second drawing process
     if report:
         with prog.status(f"writing {out / 'report.html'}", quiet=quiet):
             write_report_from_files(out, sc, dsg, res.summary, res.events, log_format=log_format)
     return dataclasses.replace(res, out_dir=out)
+
+
+def _import_in_background(*modules: str):
+    """A started daemon thread importing ``modules`` (a failure is left for the real
+    import to report)."""
+    import importlib
+    import threading
+
+    def run() -> None:
+        for m in modules:
+            try:
+                importlib.import_module(m)
+            except Exception:  # noqa: BLE001, S112 - the import in the report raises it again
+                return
+
+    th = threading.Thread(target=run, name="amtc-prefetch", daemon=True)
+    th.start()
+    return th
 
 
 def _summary_line(s: dict, wall_s: float | None = None) -> str:

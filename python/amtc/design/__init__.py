@@ -18,7 +18,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.optimize
 
 from amtc import _core
 from amtc.errors import ConfigError, InfeasibleError, SolverError
@@ -176,6 +175,8 @@ def trim(
     lim = heli.limits()
     umin, umax = np.asarray(lim["min"]), np.asarray(lim["max"])
 
+    import scipy.optimize  # only here: flying a cached design (start trim stored in it) needs none
+
     z0 = np.concatenate([[0.0, 0.0], _initial_guess_u(umin, umax)])
     fun = lambda z: _trim_residual(heli, z, speed_ft_s, heading, climb_ft_s, altitude_ft, rpm, wind)  # noqa: E731
     best = None
@@ -290,11 +291,14 @@ def discretize(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.
     """Zero-order-hold discretization ``(Φ, Γ)`` of ``(A, B)`` at sample time ``dt`` (s)."""
     if not (dt > 0 and np.isfinite(dt)):
         raise ConfigError(f"dt = {dt}: must be positive and finite")
-    C = np.zeros((1, A.shape[0]))
-    D = np.zeros((1, B.shape[1]))
-    import scipy.signal  # only here: flying a cached design need not load it
+    # scipy.signal.cont2discrete's "zoh" method, bit for bit (the same expm of the same
+    # matrix), without importing scipy.signal (≈ 80 MB and 1 s for a cached flight's check).
+    import scipy.linalg
 
-    Phi, Gamma, *_ = scipy.signal.cont2discrete((A, B, C, D), dt, method="zoh")
+    n, m = A.shape[0], B.shape[1]
+    em = np.vstack((np.hstack((A, B)), np.hstack((np.zeros((m, n)), np.zeros((m, m))))))
+    ms = scipy.linalg.expm(dt * em)[:n, :]
+    Phi, Gamma = ms[:, :n], ms[:, n:]
     return Phi, Gamma
 
 

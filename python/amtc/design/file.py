@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from amtc import __version__, inputs
+from amtc import __version__, _core, inputs
 from amtc.errors import ConfigError
 
 FORMAT = "amtc-design"
@@ -290,7 +290,9 @@ def check_design(body: dict[str, Any], *, source: str, dt_s: float, modes: list[
             A, B = design_mod.linearize(x, u, vehicle=heli)
         except Exception as exc:  # noqa: BLE001
             raise ConfigError(f"{source}: {here}: mode {name}: cannot linearize at its trim ({inputs.one_line(str(exc), 100)})") from None
-        Phi, Gamma = design_mod.discretize(A, B, dt_s)
+        # The native zero-order hold (nalgebra's expm; scipy's to ~4e-16 relative): a
+        # flight of a cached design loads no scipy for this check.
+        Phi, Gamma = _core.zoh_discretize(A, B, dt_s)
         rho = float(np.max(np.abs(np.linalg.eigvals(Phi - Gamma @ K))))
         if not rho < 1.0:
             raise ConfigError(f"{source}: {here}.k: mode {name}: closed loop Φ − ΓK on its own linearization is "

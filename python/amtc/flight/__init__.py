@@ -13,7 +13,7 @@ import math
 import re
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -82,6 +82,11 @@ class Design:
         Control period the gains were designed for.
     fingerprint
         What the design depends on (see :func:`amtc.design.file.fingerprint`).
+    start_trims
+        Trims of start conditions, stored so that flying needs no trim solve (and no
+        scipy): per entry ``speed_ft_s``, ``heading_deg``, ``x`` (13), ``u`` (5), as
+        :func:`amtc.design.trim` gives them on the design's vehicle (:func:`start_trim`).
+        Empty in designs made before them.
     """
 
     modes: list[dict[str, Any]]
@@ -89,6 +94,7 @@ class Design:
     transitions: list[dict[str, Any]]
     dt_s: float
     fingerprint: str
+    start_trims: list[dict[str, Any]] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -97,6 +103,7 @@ class Design:
             "transitions": self.transitions,
             "dt_s": self.dt_s,
             "fingerprint": self.fingerprint,
+            "start_trims": self.start_trims,
         }
 
     @classmethod
@@ -108,6 +115,7 @@ class Design:
                 transitions=list(d["transitions"]),
                 dt_s=float(d["dt_s"]),
                 fingerprint=str(d["fingerprint"]),
+                start_trims=list(d.get("start_trims") or []),
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise ConfigError(f"{source}: design content is incomplete ({exc})") from exc
@@ -238,7 +246,43 @@ def design_for(scenario: Scenario, *, vehicle: Any = None, progress: Callable[[i
         transitions=transitions,
         dt_s=scenario.dt_s,
         fingerprint=scenario_fingerprint(scenario, heli),
+        start_trims=[_start_trim_entry(scenario, heli)],
     )
+
+
+def _start_trim_entry(scenario: Scenario, heli: Any) -> dict[str, Any]:
+    """The stored trim of the scenario's start (:attr:`Design.start_trims`)."""
+    st = scenario.start
+    tr = design.trim(st.speed_ft_s, heading_deg=st.heading_deg, vehicle=heli)
+    return {"speed_ft_s": float(st.speed_ft_s), "heading_deg": float(st.heading_deg), "x": tr.x.tolist(),
+            "u": tr.u.tolist()}
+
+
+def start_trim(scenario: Scenario, dsg: Design, heli: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The trim ``(x, u)`` of the scenario's start on ``heli`` (its design vehicle): the one
+    stored in the design when the design is this scenario's (its fingerprint: the same
+    vehicle, period and modes), the entry is for this start speed and heading, and it is a
+    trim of the vehicle (the design-file check on its derivatives); else solved now with
+    :func:`amtc.design.trim` (scipy). The stored one is what the solve gives, bit for bit."""
+    from amtc.design import file as designfile
+
+    st = scenario.start
+    if dsg.start_trims and dsg.fingerprint == scenario_fingerprint(scenario, heli):
+        for e in dsg.start_trims:
+            try:
+                if float(e["speed_ft_s"]) != float(st.speed_ft_s) or float(e["heading_deg"]) != float(st.heading_deg):
+                    continue
+                x = np.asarray(e["x"], dtype=float)
+                u = np.asarray(e["u"], dtype=float)
+            except (KeyError, TypeError, ValueError):
+                continue
+            if x.shape != (NX,) or u.shape != (5,) or not (np.all(np.isfinite(x)) and np.all(np.isfinite(u))):
+                continue
+            resid = np.abs(np.asarray(heli.derivatives(x, u), dtype=float)[3:]) / design.STATE_SCALE[3:]
+            if np.all(resid <= designfile.MAX_TRIM_RESIDUAL):
+                return x, u
+    tr = design.trim(st.speed_ft_s, heading_deg=st.heading_deg, vehicle=heli)
+    return tr.x, tr.u
 
 
 def _code_fingerprint() -> str:
@@ -280,9 +324,20 @@ def get_design(
             body = designfile.load(cached)
             designfile.check_fits(body, expected_fingerprint=fp, source=str(cached))
             _check_design_physics(body, scenario, heli, str(cached))
-            return Design.from_dict(body, source=str(cached))
+            dsg = Design.from_dict(body, source=str(cached))
         except ConfigError:
             pass  # a damaged cache entry is simply designed again
+        else:
+            st = scenario.start
+            if not any(e.get("speed_ft_s") == st.speed_ft_s and e.get("heading_deg") == st.heading_deg
+                       for e in dsg.start_trims if isinstance(e, dict)):
+                # Same vehicle and modes, another start: its trim joins the cache entry.
+                dsg.start_trims.append(_start_trim_entry(scenario, heli))
+                try:
+                    designfile.save(cached, dsg.to_dict())
+                except OSError:
+                    pass
+            return dsg
     dsg = design_for(scenario, vehicle=heli, progress=progress)
     if use_cache:
         try:
@@ -367,8 +422,8 @@ def sim_config(
     if mm is not None:
         flown = heli.with_mismatch(mm.inertia_scale, mm.lift_slope_scale, mm.engine_torque_scale)
     start = scenario.start
-    start_trim = design.trim(start.speed_ft_s, heading_deg=start.heading_deg, vehicle=heli)
-    x0 = start_trim.x.copy()
+    x_start, u_start = start_trim(scenario, dsg, heli)
+    x0 = x_start.copy()
     x0[POS] = start.position_ned_ft
     turb = scenario.wind.turbulence
     turb_seed = int(seed) if seed is not None else int(turb.seed)
@@ -399,7 +454,7 @@ def sim_config(
         "vehicle_toml": flown.to_toml(),
         "vehicle_source": flown.source,
         "start_state": x0.tolist(),
-        "start_input": start_trim.u.tolist(),
+        "start_input": u_start.tolist(),
         "wind": {
             "steady_ned_ft_s": list(scenario.wind.steady_ned_ft_s),
             "turbulence_intensity_ft_s": float(turb.intensity_ft_s),

@@ -1,7 +1,9 @@
 """The flight log as MCAP, for Foxglove (and any MCAP reader): typed JSON channels.
 
-Written with the ``mcap`` library (the format's reference Python implementation: a
-writer and an indexed reader in one pure-Python package, no code generation).
+Written by the ``mcap`` crate (Rust, the format's reference implementation, zstd
+chunks) through :class:`amtc._core.McapWriter`: the per-sample messages of a stretch of
+rows are formatted and written in one native call (a pure-Python writer spent ≈ 20 µs on
+each of the ≈ 11 messages per control step). Read back with the ``mcap`` Python library.
 ``foxglove-sdk`` would also write MCAP, but it encodes its built-in types as protobuf
 and pulls in a native extension; JSON-encoded messages keep every value exactly as the
 CSV's shortest-repr floats (a test reads both and compares them bit for bit), and
@@ -39,10 +41,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
+from amtc import _core
 from amtc.errors import ConfigError
-from amtc.flight.metrics import FlightLog
+from amtc.flight.metrics import ROW_INDEX, FlightLog, log_rows
 from amtc.schema import ACTUATOR_NAMES, LOG_COLUMNS, STATE_NAMES
 
 __all__ = ["CHANNELS", "DERIVED_CHANNELS", "McapLogWriter", "read_mcap_log", "write_mcap_log"]
@@ -268,28 +270,34 @@ class McapLogWriter:
     """
 
     def __init__(self, path: str | Path, *, plan_ned_ft: np.ndarray | None = None) -> None:
-        from mcap.writer import CompressionType, Writer
-
         self.path = Path(path)
         self._tmp = self.path.with_name(self.path.name + ".part")
-        self._fh = open(self._tmp, "wb")  # noqa: SIM115 (closed by finish/close)
         self._pending: list[Mapping[str, Any]] = []
         self._dumps = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
-        w = Writer(self._fh, compression=CompressionType.ZSTD)
+        w = _core.McapWriter(str(self._tmp), "amtc (mcap-rs)")
         self._w = w
-        w.start(profile="", library="amtc (mcap-python)")
-        schemas = _schemas()
-        sid = {name: w.register_schema(name=name, encoding="jsonschema", data=data) for name, data in schemas.items()}
-        self._ch: dict[str, int] = {}
-        for topic, (name, _cols) in CHANNELS.items():
-            self._ch[topic] = w.register_channel(topic=topic, message_encoding="json", schema_id=sid[name])
-        for topic, name in DERIVED_CHANNELS.items():
-            self._ch[topic] = w.register_channel(topic=topic, message_encoding="json", schema_id=sid[name])
+        try:
+            sid = {name: w.add_schema(name, "jsonschema", data) for name, data in _schemas().items()}
+            self._ch: dict[str, int] = {}
+            for topic, (name, _cols) in CHANNELS.items():
+                self._ch[topic] = w.add_channel(topic, sid[name], "json")
+            for topic, name in DERIVED_CHANNELS.items():
+                self._ch[topic] = w.add_channel(topic, sid[name], "json")
+            # Per sample, in this order: the numeric channels, /rotor, /vehicle/pose.
+            for topic, fields in _FIELDS.items():
+                w.plan_fields(self._ch[topic], [(json.dumps(c), ROW_INDEX[c], "mode" if kind == "str" else kind)
+                                                for _key, c, kind in fields])
+            w.plan_fields(self._ch["/rotor"], [(json.dumps(c), ROW_INDEX[c], "num") for c in ("rotor_rpm", "xd_rotor_rpm")])
+            w.plan_pose(self._ch["/vehicle/pose"], [ROW_INDEX[c] for c in ("x_ft", "y_ft", "z_ft")],
+                        [ROW_INDEX[c] for c in ("phi_rad", "theta_rad", "psi_rad")])
+        except BaseException:
+            w.close()
+            raise
         self._plan = plan_ned_ft
         self._started = False
 
     def _put(self, topic: str, ns: int, msg: dict[str, Any]) -> None:
-        self._w.add_message(channel_id=self._ch[topic], log_time=ns, publish_time=ns, data=self._dumps(msg).encode())
+        self._w.message(self._ch[topic], ns, self._dumps(msg).encode())
 
     def _start(self) -> None:
         if self._started:
@@ -314,36 +322,23 @@ class McapLogWriter:
         """Write the samples of ``log`` (the next stretch of the flight) with the events
         that happened up to them; later events wait for the next call or :meth:`finish`."""
         self._start()
-        put = self._put
-        cols = _columns(log, unadapted_alpha)
-        times = [_ns(t) for t in cols["t_s"]]
-        quat = Rotation.from_euler("ZYX", log.x[:, [5, 4, 3]]).as_quat() if len(log) else np.zeros((0, 4))
-        # Time-ordered: per sample every channel, events interleaved at their times.
+        rows, labels = log_rows(log, unadapted_alpha)
+        texts = [json.dumps(m) for m in labels]
+        n = len(rows)
+        times = np.maximum(0, np.rint(rows[:, 0] * 1e9)).astype(np.int64)  # _ns of each row
+        # Time-ordered: per sample every channel (natively, a run of rows at a time), an
+        # event before the first sample at or after its time.
         ev_sorted = sorted([*self._pending, *events], key=lambda e: float(e["t_s"]))
-        ei = 0
-        for k, ns in enumerate(times):
-            while ei < len(ev_sorted) and _ns(float(ev_sorted[ei]["t_s"])) <= ns:
-                _put_event(put, ev_sorted[ei])
-                ei += 1
-            st = _stamp(ns)
-            head = f'{{"timestamp":{{"sec":{st["sec"]},"nsec":{st["nsec"]}}}'
-            for topic, fields in _FIELDS.items():
-                # The JSON text json.dumps gives (compact separators), written directly:
-                # the numeric channels are most of the file's messages.
-                parts = [head]
-                for key, c, kind in fields:
-                    v = cols[c][k]
-                    parts.append(key)
-                    parts.append(_TEXT[kind](v))
-                parts.append("}")
-                self._w.add_message(channel_id=self._ch[topic], log_time=ns, publish_time=ns,
-                                    data="".join(parts).encode())
-            put("/rotor", ns, {"timestamp": st, "rotor_rpm": _num(cols["rotor_rpm"][k]),
-                               "xd_rotor_rpm": _num(cols["xd_rotor_rpm"][k])})
-            q = quat[k]
-            put("/vehicle/pose", ns, {"timestamp": st, "frame_id": "ned", "pose": {
-                "position": {"x": _num(cols["x_ft"][k]), "y": _num(cols["y_ft"][k]), "z": _num(cols["z_ft"][k])},
-                "orientation": {"x": float(q[0]), "y": float(q[1]), "z": float(q[2]), "w": float(q[3])}}})
+        ei, k0 = 0, 0
+        while ei < len(ev_sorted):
+            k = int(np.searchsorted(times, _ns(float(ev_sorted[ei]["t_s"])), side="left"))
+            if k >= n:
+                break
+            self._w.rows(rows, 0, texts, k0, k)
+            k0 = k
+            _put_event(self._put, ev_sorted[ei])
+            ei += 1
+        self._w.rows(rows, 0, texts, k0, n)
         self._pending = ev_sorted[ei:]
 
     def finish(self, *, metadata: Mapping[str, str] | None = None) -> None:
@@ -354,15 +349,13 @@ class McapLogWriter:
             _put_event(self._put, ev)
         self._pending = []
         if metadata:
-            self._w.add_metadata("amtc", {str(k): str(v) for k, v in metadata.items()})
+            self._w.metadata("amtc", {str(k): str(v) for k, v in metadata.items()})
         self._w.finish()
-        self._fh.close()
         self._tmp.replace(self.path)
 
     def close(self) -> None:
         """Close without finishing (after a failure): the ``.part`` file is left."""
-        if not self._fh.closed:
-            self._fh.close()
+        self._w.close()
 
 
 def _put_event(put: Any, ev: Mapping[str, Any]) -> None:

@@ -386,6 +386,45 @@ def _f(v: float) -> str:
     return repr(float(v))
 
 
+#: Per CSV column, how it is written (``amtc._core.csv_rows``).
+_CSV_KINDS: tuple[str, ...] = tuple(
+    "mode" if c == "mode" else "int" if c == "task_id" else "flag" if c.startswith("sat_") else "num" for c in LOG_COLUMNS
+)
+#: The columns of :func:`log_rows`: the CSV's, then ``alpha_unadapted``.
+ROW_COLUMNS: tuple[str, ...] = (*LOG_COLUMNS, "alpha_unadapted")
+ROW_INDEX: dict[str, int] = {c: i for i, c in enumerate(ROW_COLUMNS)}
+
+
+def _csv_field(text: str) -> str:
+    """``text`` as the csv module writes a field (quoted when it holds , " or a line end)."""
+    if any(ch in text for ch in ',"\r\n'):
+        return '"' + text.replace('"', '""') + '"'
+    return text
+
+
+def log_rows(log: FlightLog, unadapted_alpha: NDArray[np.float64] | None = None) -> tuple[NDArray[np.float64], list[str]]:
+    """The log as one float array of :data:`ROW_COLUMNS` (the values of the CSV, bit for
+    bit; ``mode`` holds an index into the returned labels, the flags 0/1, absent columns
+    NaN), for the native CSV and MCAP writers."""
+    n = len(log)
+    ix = ROW_INDEX
+    a = np.empty((n, len(ROW_COLUMNS)))
+    a[:, ix["t_s"]] = log.t_s
+    a[:, [ix[c] for c in STATE_NAMES]] = log.x
+    a[:, [ix[f"xd_{c}"] for c in STATE_NAMES]] = log.x_d
+    a[:, [ix[f"u_{c}"] for c in ACTUATOR_NAMES]] = log.u
+    a[:, [ix[f"ucmd_{c}"] for c in ACTUATOR_NAMES]] = log.u_cmd if log.u_cmd is not None else np.nan
+    a[:, [ix[f"sat_{i}"] for i in range(len(ACTUATOR_NAMES))]] = log.saturated.astype(float)
+    a[:, ix["alpha"]] = log.alpha
+    a[:, ix["task_id"]] = log.task_id
+    a[:, ix["apm_error"]] = log.apm_error if log.apm_error is not None else np.nan
+    a[:, ix["alpha_unadapted"]] = unadapted_alpha if unadapted_alpha is not None else np.nan
+    labels: dict[str, int] = {}
+    codes = [labels.setdefault(str(m), len(labels)) for m in log.mode.tolist()]
+    a[:, ix["mode"]] = codes
+    return a, list(labels)
+
+
 def write_log_csv(log: FlightLog, path: str | Path) -> None:
     """Write a flight log as CSV with the columns :data:`LOG_COLUMNS`.
 
@@ -414,28 +453,10 @@ class CsvLogWriter:
         self._writer.writerow(LOG_COLUMNS)
 
     def add(self, log: FlightLog) -> None:
-        """Append the rows of ``log``."""
-        t = log.t_s.tolist()
-        x = log.x.tolist()
-        xd = log.x_d.tolist()
-        u = log.u.tolist()
-        mode = log.mode.tolist()
-        alpha = log.alpha.tolist()
-        task = log.task_id.tolist()
-        sat = log.saturated.astype(np.int8).tolist()
-        apm = (log.apm_error if log.apm_error is not None else np.full(len(log), np.nan)).tolist()
-        ucmd = (log.u_cmd if log.u_cmd is not None else np.full((len(log), 5), np.nan)).tolist()
-        self._writer.writerows(
-            [_f(t[k])]
-            + [_f(v) for v in x[k]]
-            + [_f(v) for v in xd[k]]
-            + [_f(v) for v in u[k]]
-            + [mode[k], _f(alpha[k]), str(task[k])]
-            + [str(s) for s in sat[k]]
-            + [_f(apm[k])]
-            + [_f(v) for v in ucmd[k]]
-            for k in range(len(log))
-        )
+        """Append the rows of ``log`` (formatted natively: ``amtc._core.csv_rows``, the
+        bytes the csv module writes for the same values)."""
+        rows, labels = log_rows(log)
+        self._fh.write(_core.csv_rows(rows, list(_CSV_KINDS), [_csv_field(m) for m in labels]))
 
     def close(self) -> None:
         """Flush and close the file."""

@@ -239,6 +239,60 @@ def _plot_adaptation(log: FlightLog, unadapted_alpha: np.ndarray | None, path: P
     _save(fig, path)
 
 
+#: Relative drawing cost of each plot (measured: the 5-panel actuators plot is the
+#: dearest), for splitting them between two processes.
+_COST = {"actuators.png": 5, "adaptation.png": 2.5, "modes.png": 2.2, "position_error.png": 1.6, "rotor_rpm.png": 1.4,
+         "path3d.png": 1.3, "heading.png": 1.1, "speed.png": 1.0}
+
+
+def _draw(drawers: Mapping[str, Any], names: Sequence[str], out: Path) -> None:
+    for name in names:
+        before = set(plt.get_fignums())
+        try:
+            drawers[name](out / name)
+        finally:
+            # A drawer that raised leaves its figure open; close only ours.
+            for num in set(plt.get_fignums()) - before:
+                plt.close(num)
+
+
+def _draw_all(drawers: Mapping[str, Any], names: Sequence[str], out: Path, *, workers: int) -> None:
+    """Draw the plots ``names`` into ``out``: with ``workers`` ≥ 2 (and ``os.fork``), the
+    costlier share in a forked child while this process draws the rest. The child
+    inherits the log and the imported matplotlib (no pickling, no second import) and only
+    writes PNG files; whatever it did not write (it failed or was killed) is drawn here
+    afterwards, so the result never depends on it."""
+    import os
+
+    if workers < 2 or not hasattr(os, "fork") or len(names) < 2:
+        _draw(drawers, names, out)
+        return
+    # Greedy split by cost: the child takes the dearest plot first.
+    mine: list[str] = []
+    theirs: list[str] = []
+    load = [0.0, 0.0]
+    for name in sorted(names, key=lambda n: -_COST.get(n, 1.0)):
+        side = 0 if load[0] <= load[1] else 1
+        (theirs if side == 0 else mine).append(name)
+        load[side] += _COST.get(name, 1.0)
+    for name in theirs:
+        (out / name).unlink(missing_ok=True)
+    pid = os.fork()
+    if pid == 0:  # pragma: no cover - the child (coverage does not follow it)
+        code = 0
+        try:
+            _draw(drawers, theirs, out)
+        except BaseException:  # noqa: BLE001 - the parent draws what is missing
+            code = 1
+        os._exit(code)
+    try:
+        _draw(drawers, mine, out)
+    finally:
+        _, status = os.waitpid(pid, 0)
+    if os.waitstatus_to_exitcode(status) != 0 or not all((out / n).is_file() for n in theirs):
+        _draw(drawers, [n for n in theirs], out)
+
+
 def _flatten(prefix: str, value: Any, out: list[tuple[str, str]]) -> None:
     if isinstance(value, Mapping):
         for k, v in value.items():
@@ -330,6 +384,8 @@ def write_report(
     events: Sequence[Mapping[str, Any]],
     plan_path: ArrayLike | None = None,
     unadapted_alpha: ArrayLike | None = None,
+    *,
+    workers: int = 2,
 ) -> Path:
     """Write the plots and ``report.html`` of a run into ``out_dir``.
 
@@ -349,6 +405,10 @@ def write_report(
     unadapted_alpha : array_like, shape (n,), optional
         α the design's (un-adapted) ACMs give at the logged states. With it, or with a
         finite ``log.apm_error``, the report adds :data:`ADAPTATION_PLOT`.
+    workers : int
+        Processes that draw the plots: 2 (the default) draws about half of them in a
+        forked child process (:func:`_draw_all`); 1 draws them all here. The files are
+        the same either way.
 
     Returns
     -------
@@ -373,16 +433,8 @@ def write_report(
     if ua is not None or has_apm:
         drawers[ADAPTATION_PLOT[0]] = lambda p: _plot_adaptation(log, ua, p)
         plots.append(ADAPTATION_PLOT)
-    images: list[tuple[str, str, bytes]] = []
-    for name, caption in plots:
-        before = set(plt.get_fignums())
-        try:
-            drawers[name](out / name)
-        finally:
-            # A drawer that raised leaves its figure open; close only ours.
-            for num in set(plt.get_fignums()) - before:
-                plt.close(num)
-        images.append((name, caption, (out / name).read_bytes()))
+    _draw_all(drawers, [name for name, _ in plots], out, workers=workers)
+    images = [(name, caption, (out / name).read_bytes()) for name, caption in plots]
     html_path = out / "report.html"
     html_path.write_text(_html(summary, events, images), encoding="utf-8")
     return html_path

@@ -370,3 +370,92 @@ def test_replan_clear_queued_tasks_never_start(short_design: flight.Design, base
     end = details(res, "task 0 succeeded")
     assert end and end[0]["t_s"] == pytest.approx(started(baseline)[1][0])
     assert np.max(np.linalg.norm(res.log.x[:, 0:3] - np.array([0.0, 0.0, -50.0]), axis=1)) < 1.0
+
+
+# ---------------------------------------------------------------- the stored start trim (issue 14)
+
+
+def test_stored_start_trim_is_the_solved_trim_bit_for_bit(short_design: flight.Design, monkeypatch: pytest.MonkeyPatch) -> None:
+    from amtc import design
+
+    sc = load_scenario("hover-short")
+    heli = flight.vehicle_for(sc)
+    solved = design.trim(sc.start.speed_ft_s, heading_deg=sc.start.heading_deg, vehicle=heli)
+    calls: list[float] = []
+    real = design.trim
+    monkeypatch.setattr(design, "trim", lambda *a, **k: calls.append(1) or real(*a, **k))
+    x, u = flight.start_trim(sc, short_design, heli)
+    assert calls == [] and np.array_equal(x, solved.x) and np.array_equal(u, solved.u)
+    # So the flight's native configuration is the same as with the trim solved now.
+    cfg = flight.sim_config(sc, short_design, controller="amtc", seed=None)
+    assert calls == [] and cfg["start_input"] == solved.u.tolist()
+    import dataclasses
+
+    bare = dataclasses.replace(short_design, start_trims=[])
+    assert flight.sim_config(sc, bare, controller="amtc", seed=None) == cfg and calls == [1]
+
+
+def test_stored_start_trim_is_used_only_where_it_belongs(short_design: flight.Design, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Another start, another vehicle (the fingerprint) or a stored trim that is not a trim
+    of the vehicle: solved again, never flown from the stored one."""
+    import dataclasses
+
+    from amtc import design
+
+    sc = load_scenario("hover-short")
+    heli = flight.vehicle_for(sc)
+    calls: list[float] = []
+    real = design.trim
+    monkeypatch.setattr(design, "trim", lambda *a, **k: calls.append(1) or real(*a, **k))
+    entry = short_design.start_trims[0]
+    turned = sc.model_copy(update={"start": sc.start.model_copy(update={"heading_deg": 30.0})})
+    x, _ = flight.start_trim(turned, short_design, heli)
+    assert calls == [1] and x[5] == pytest.approx(math.radians(30.0))
+    other = dataclasses.replace(short_design, fingerprint="0" * 64)
+    flight.start_trim(sc, other, heli)
+    assert calls == [1, 1]
+    bad = dataclasses.replace(short_design, start_trims=[{**entry, "u": [v * 1.05 for v in entry["u"]]}])
+    _, u = flight.start_trim(sc, bad, heli)
+    assert calls == [1, 1, 1] and u.tolist() != bad.start_trims[0]["u"]
+    nan = dataclasses.replace(short_design, start_trims=[{**entry, "x": [math.nan] * 13}])
+    flight.start_trim(sc, nan, heli)
+    assert len(calls) == 4
+
+
+def test_cached_flight_imports_no_scipy_and_the_report_no_more(tmp_path: Path, amtc_exe: Path) -> None:
+    """A flight of a cached design (its start trim stored, the check's ZOH native) loads
+    neither scipy nor, with --no-report, matplotlib nor the pure-Python MCAP writer."""
+    import os
+    import sys
+
+    env = {**os.environ, "AMTC_CACHE_DIR": str(tmp_path / "cache")}
+    code = (
+        "import sys\nfrom amtc.cli import main\n"
+        f"sys.argv = ['amtc', 'fly', 'hover-short', '--out', {str(tmp_path / 'o')!r}, '--quiet', '--no-report']\n"
+        "try:\n    main()\nexcept SystemExit:\n    pass\n"
+        "print(sorted(m for m in sys.modules if m.split('.')[0] in ('scipy', 'matplotlib', 'mcap')))\n"
+    )
+    first = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert "scipy" in first.stdout  # the first flight designs (and caches)
+    again = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert again.stdout.strip().splitlines()[-1] == "[]", again.stdout
+    assert (tmp_path / "o" / "log.mcap").is_file() and (tmp_path / "o" / "summary.json").is_file()
+
+
+def test_native_zoh_is_scipys_and_discretize_is_cont2discrete_bit_for_bit() -> None:
+    import scipy.signal
+    from amtc import _core, design
+
+    for v in (0.0, 20.0, 50.0):
+        tr = design.trim(v)
+        A, B = design.linearize(tr.x, tr.u)
+        Phi, Gamma = design.discretize(A, B, 0.02)
+        ref = scipy.signal.cont2discrete((A, B, np.zeros((1, 13)), np.zeros((1, 5))), 0.02, method="zoh")
+        assert np.array_equal(Phi, ref[0]) and np.array_equal(Gamma, ref[1])
+        P2, G2 = _core.zoh_discretize(A, B, 0.02)
+        np.testing.assert_allclose(P2, Phi, rtol=0, atol=1e-13 * np.abs(Phi).max())
+        np.testing.assert_allclose(G2, Gamma, rtol=0, atol=1e-13 * np.abs(Gamma).max())
+        # A first-order hold-less guess (Φ ≈ I + A dt) is far from it: the check would see it.
+        assert np.abs(np.eye(13) + A * 0.02 - Phi).max() > 1e-6
+    with pytest.raises(ValueError):
+        _core.zoh_discretize(np.zeros((3, 3)), np.zeros((2, 1)), 0.02)

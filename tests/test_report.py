@@ -9,6 +9,7 @@ from pathlib import Path
 import matplotlib.image as mpimg
 import matplotlib.pyplot as plt
 import numpy as np
+import pytest
 from amtc.flight.metrics import FlightLog, summarize
 from amtc.flight.report import PLOTS, write_report
 
@@ -86,3 +87,36 @@ def test_report_handles_a_log_without_limits_or_events(tmp_path: Path) -> None:
     page = write_report(tmp_path, log, summary, []).read_text(encoding="utf-8")
     assert page.count("data:image/png;base64,") == 7
     assert "Events (0)" in page
+
+
+def test_report_in_two_processes_is_the_report_in_one(tmp_path: Path) -> None:
+    """The plots drawn half in a forked child give the same files, byte for byte."""
+    log = synthetic_flight()
+    events = [{"t_s": 12.0, "source": "high_level", "kind": "task", "task_id": 1, "detail": "task 1 failed: x"}]
+    summary = {"scenario": "synthetic", "controller": "amtc", "completed": True, "flight_time_s": 60.0}
+    ua = np.where(np.isfinite(log.alpha), 0.9 * log.alpha, np.nan)
+    write_report(tmp_path / "one", log, summary, events, plan_path=np.zeros((2, 3)), unadapted_alpha=ua, workers=1)
+    write_report(tmp_path / "two", log, summary, events, plan_path=np.zeros((2, 3)), unadapted_alpha=ua, workers=2)
+    names = sorted(p.name for p in (tmp_path / "one").iterdir())
+    assert names == sorted(p.name for p in (tmp_path / "two").iterdir()) and "report.html" in names
+    assert len(names) == 9  # 8 plots, the page
+    for name in names:
+        assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes(), name
+
+
+def test_report_survives_a_failed_drawing_process(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A child that dies without drawing (here: a process exiting 1 in its place) costs
+    only time: the parent draws the missing plots."""
+    import os
+    import subprocess
+
+    log = synthetic_flight()
+    summary = {"scenario": "synthetic", "controller": "amtc", "completed": True, "flight_time_s": 60.0}
+    write_report(tmp_path / "ref", log, summary, [], workers=1)
+    procs: list[subprocess.Popen[bytes]] = []
+    monkeypatch.setattr(os, "fork", lambda: procs.append(subprocess.Popen(["sh", "-c", "exit 1"])) or procs[-1].pid)
+    write_report(tmp_path / "out", log, summary, [], workers=2)
+    assert len(procs) == 1
+    procs[0].wait()  # reaped by the report already (Popen then takes it as done)
+    for p in (tmp_path / "ref").iterdir():
+        assert (tmp_path / "out" / p.name).read_bytes() == p.read_bytes(), p.name

@@ -173,3 +173,76 @@ def test_mcap_numeric_messages_are_the_json_encoders_text(tmp_path: Path) -> Non
             assert msg.data == dumps(d).encode(), (ch.topic, k)
             seen += 1
     assert seen == 60 * len(mcaplog.CHANNELS)
+
+
+def _repr_cases(rng: np.random.Generator) -> np.ndarray:
+    """Floats of every kind: random bit patterns (subnormals, huge, tiny), the two
+    notation boundaries, exact decimal ties at 15–17 digits (…212.25: the shortest
+    digits could round either way), integers around 2^53, signed zeros."""
+    special = [1e-5, 1e-4, 9.999999999999999e-5, 1e16, 9999999999999998.0, 1234567890123456.0, -0.0, 0.0, 1.0,
+               0.1, 1 / 3, 2.0**53, 2.0**53 + 2, 5e-324, 1.7976931348623157e308, 987947971728212.25, 0.5, 1e22, 1e23]
+    return np.concatenate([
+        np.array(special),
+        rng.integers(0, 2**64, size=100_000, dtype=np.uint64).view(np.float64),
+        rng.normal(size=50_000) * 10.0 ** rng.integers(-20, 20, size=50_000),
+        np.round(rng.normal(size=50_000) * 1e16) / 8,  # coarse values: decimal ties
+        np.round(rng.normal(size=20_000) * 1e6) / 4,
+        np.arange(20_000) * 0.002,
+    ])
+
+
+def test_native_float_text_is_python_repr() -> None:
+    """The native log writers' float text is repr's (json.dumps's), value for value."""
+    vals = _repr_cases(np.random.default_rng(11))
+    got = _core.py_float_texts(vals).split(",")
+    want = [repr(v) if math.isfinite(v) else "null" for v in vals.tolist()]
+    bad = [(g, w) for g, w in zip(got, want) if g != w]
+    assert len(got) == len(want) and bad == []
+    # The exact ties are there (the value halfway between two shortest candidates, where
+    # rounding up instead of to even gives another text), so the check can fail on them.
+    from decimal import Decimal
+
+    def is_tie(v: float) -> bool:
+        shortest = repr(v).split("e")[0].lstrip("-").replace(".", "").strip("0")
+        exact = Decimal(v).normalize().as_tuple().digits
+        return len(exact) == len(shortest) + 1 and exact[-1] == 5
+
+    assert sum(is_tie(v) for v in vals.tolist()[-90_000:-40_000]) > 100
+
+
+def _csv_reference(log: FlightLog) -> str:
+    """log.csv as the csv module writes it (the writer before issue 14, kept here)."""
+    import csv
+    import io
+
+    from amtc.schema import LOG_COLUMNS
+
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(LOG_COLUMNS)
+    f = lambda v: repr(float(v))  # noqa: E731
+    apm = log.apm_error if log.apm_error is not None else np.full(len(log), np.nan)
+    ucmd = log.u_cmd if log.u_cmd is not None else np.full((len(log), 5), np.nan)
+    sat = log.saturated.astype(np.int8)
+    for k in range(len(log)):
+        w.writerow([f(log.t_s[k]), *map(f, log.x[k]), *map(f, log.x_d[k]), *map(f, log.u[k]), str(log.mode[k]),
+                    f(log.alpha[k]), str(int(log.task_id[k])), *map(str, sat[k].tolist()), f(apm[k]), *map(f, ucmd[k])])
+    return buf.getvalue()
+
+
+def test_native_csv_is_the_csv_modules_bytes(tmp_path: Path) -> None:
+    rng = np.random.default_rng(3)
+    log = _synthetic_log(rng, 400)
+    vals = _repr_cases(rng)
+    log.x[:, 0] = vals[:400]
+    log.x[:, 1] = vals[-400:]
+    log.x[7, 2], log.x[8, 2], log.x[9, 2] = np.nan, np.inf, -np.inf
+    log.mode[3] = 'odd, "quoted" label'
+    log.task_id[5] = -1
+    write_log_csv(log, tmp_path / "a.csv")
+    assert (tmp_path / "a.csv").read_text(encoding="utf-8") == _csv_reference(log)
+    # Without the optional columns, too.
+    bare = FlightLog(t_s=log.t_s, x=log.x, x_d=log.x_d, u=log.u, mode=log.mode, task_id=log.task_id,
+                     alpha=log.alpha, saturated=log.saturated)
+    write_log_csv(bare, tmp_path / "b.csv")
+    assert (tmp_path / "b.csv").read_text(encoding="utf-8") == _csv_reference(bare)

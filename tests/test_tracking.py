@@ -25,8 +25,10 @@ BEFORE = {"tracking": {"jerk_window_s": 0.0, "attitude_feedforward": False, "ble
                        "integral_action": False, "input_feedforward": False}}
 #: Everything on except the input feed-forward (the state before it, on the truth model).
 NO_INPUT_FF = {"tracking": {"input_feedforward": False}}
-#: The paper's pure blend and S(k+N) = 0, everything else on.
-PAPER_BLEND = {"adaptation": {"terminal_cost": False, "residual_rho": 0.0}}
+#: The paper's pure blend, S(k+N) = 0 and the APM's Δf* alone, everything else on.
+PAPER_BLEND = {"adaptation": {"terminal_cost": False, "residual_rho": 0.0, "disturbance_beta": 0.0}}
+#: The LQ model without the disturbance estimate (Δf* of the APM alone), everything else on.
+NO_DISTURBANCE = {"adaptation": {"disturbance_beta": 0.0}}
 
 
 @lru_cache(maxsize=1)
@@ -152,13 +154,16 @@ def _ratio_on_off(override: dict[str, dict[str, Any]] | None = None) -> np.ndarr
     return np.asarray(on) / np.asarray(off)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 11 target missed narrowly with the input feed-forward: the blend it "
-                   "improves leaves the adaptation less to gain; on/off 0.74 0.66 1.04 0.63 0.95 (mean 0.804) over "
-                   "seeds 1-5, was 0.668 mean without it (docs/tracking.md)")
 def test_paper_disturbed_adaptation_helps_in_the_transitions() -> None:
     r = _ratio_on_off()
     print("paper-disturbed transition RMS on/off per seed:", np.round(r, 3), "mean", round(float(r.mean()), 3))
+    # with the disturbance estimate in the LQ model: 0.706 0.613 0.814 0.563 0.717, mean 0.682
     assert r.mean() <= 0.8 and r.max() <= 1.0, r
+    # without it (everything else on) seed 3 is worse with the adaptation than without
+    # (0.742 0.658 1.036 0.628 0.950, mean 0.803): the bound fails
+    r1 = _ratio_on_off(NO_DISTURBANCE)
+    print("no disturbance estimate:", np.round(r1, 3), "mean", round(float(r1.mean()), 3))
+    assert not (r1.mean() <= 0.8 and r1.max() <= 1.0), r1
     # the paper's pure blend with S(k+N) = 0 (same integral action) misses the mean bound
     r0 = _ratio_on_off(PAPER_BLEND)
     print("pure blend, no terminal cost:", np.round(r0, 3), "mean", round(float(r0.mean()), 3))
@@ -168,9 +173,9 @@ def test_paper_disturbed_adaptation_helps_in_the_transitions() -> None:
 # ---------------------------------------------------------------- envelope
 
 
-@pytest.mark.xfail(strict=True, reason="issue 11 target not reached: on envelope (truth model, input feed-forward) "
-                   "amtc with adaptation is 0.954x gain scheduling's transition RMS on the mean of 5 seeds "
-                   "(0.87-1.16x per seed), not <= 0.9x and below on every seed; see docs/tracking.md")
+@pytest.mark.xfail(strict=True, reason="issue 11 target not reached: on envelope (truth model, input feed-forward, "
+                   "disturbance estimate) amtc with adaptation is 0.734x gain scheduling's transition RMS on the mean "
+                   "of 5 seeds but seed 1 is 1.004x (0.884 vs 0.880 ft); see docs/tracking.md")
 def test_envelope_amtc_beats_gain_scheduling_in_the_transitions() -> None:
     amtc = np.asarray([fly("envelope", "amtc", s)["transition_region_rms_ft"] for s in SEEDS])
     gs = np.asarray([fly("envelope", "gain-scheduled", s)["transition_region_rms_ft"] for s in SEEDS])

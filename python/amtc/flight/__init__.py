@@ -426,6 +426,7 @@ def sim_config(
             "terminal_cost": bool(ad.terminal_cost),
             "residual_rho": float(ad.residual_rho),
             "residual_beta": float(ad.residual_beta),
+            "disturbance_beta": float(ad.disturbance_beta),
             "switches": switches,
         },
         "replans": replans,

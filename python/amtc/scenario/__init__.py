@@ -403,6 +403,10 @@ class Adaptation(_Model):
     #: paper's pure blend), and the per-step weight of its low-pass.
     residual_rho: Annotated[float, Strict(), Field(ge=0.0, le=1.0)] = 0.03
     residual_beta: Annotated[float, Strict(), Field(gt=0.0, le=1.0)] = 0.1
+    #: Per-step weight of the low-pass of the disturbance estimate (the APM's a-priori
+    #: one-step prediction error) added to Δf* in the LQ model (0: none, the paper's model);
+    #: 0.2 (a 0.09 s time constant at 50 Hz) from measurement (docs/tracking.md).
+    disturbance_beta: Annotated[float, Strict(), Field(ge=0.0, le=1.0)] = 0.2
 
 
 class Tracking(_Model):

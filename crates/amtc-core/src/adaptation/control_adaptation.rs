@@ -305,6 +305,8 @@ pub struct ControlAdaptation {
     pub(super) phi: MatA,
     pub(super) gamma: MatB,
     pub(super) f_star: State,
+    /// Estimated one-step disturbance added to `Δf*` (zero unless the mechanism sets it).
+    pub(super) disturbance: State,
 }
 
 impl ControlAdaptation {
@@ -337,7 +339,14 @@ impl ControlAdaptation {
             phi: MatA::identity(),
             gamma: MatB::zeros(),
             f_star: State::zeros(),
+            disturbance: State::zeros(),
         })
+    }
+
+    /// Set the estimated one-step disturbance (heading frame) the LQ problem adds to `Δf*`
+    /// (an offset-free prediction: the part of the plant's increment the APM misses).
+    pub fn set_disturbance(&mut self, d: &State) {
+        self.disturbance = if all_finite(d) { *d } else { State::zeros() };
     }
 
     /// The options.
@@ -558,7 +567,7 @@ impl ControlAdaptation {
             return self.freeze(FreezeReason::NonFiniteInput);
         }
         let z = membership_vector(x);
-        let df = f_star - z;
+        let df = f_star - z + self.disturbance;
         let solved = match &self.config.terminal {
             None => self.sweep.solve(
                 phi,

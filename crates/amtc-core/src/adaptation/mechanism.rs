@@ -75,6 +75,10 @@ pub struct AdaptationConfig {
     /// Per-step weight β of the residual's low-pass `r ← r + β (r_target − r)` (0, 1].
     #[serde(default = "default_residual_beta")]
     pub residual_beta: f64,
+    /// Per-step weight of the disturbance estimate's low-pass (the APM's one-step
+    /// prediction error, added to `Δf*`); 0: no estimate.
+    #[serde(default)]
+    pub disturbance_beta: f64,
 }
 
 pub(crate) fn default_residual_beta() -> f64 {
@@ -92,6 +96,7 @@ impl Default for AdaptationConfig {
             terminal_cost: false,
             residual_rho: 0.0,
             residual_beta: default_residual_beta(),
+            disturbance_beta: 0.0,
         }
     }
 }
@@ -108,6 +113,8 @@ pub(crate) struct AdaptSlot {
     pub(crate) ca: ControlAdaptation,
     /// The low-passed residual sent with the ACM updates.
     pub(crate) residual: Input,
+    /// The low-passed one-step prediction error of the APM (heading frame).
+    pub(crate) disturbance: State,
 }
 
 /// Counters of the adaptation box.
@@ -157,6 +164,7 @@ pub struct AdaptationMechanism {
     pub(crate) u_range: Input,
     pub(crate) residual_rho: f64,
     pub(crate) residual_beta: f64,
+    pub(crate) disturbance_beta: f64,
     /// Largest |r_c| / range_c so far and the sum of squares of that per step (for the
     /// summary).
     pub(crate) residual_max: f64,
@@ -249,6 +257,7 @@ impl AdaptationMechanism {
                 apm: apm.clone(),
                 ca,
                 residual: Input::zeros(),
+                disturbance: State::zeros(),
             });
         }
         let mut switches = cfg.switches.clone();
@@ -279,6 +288,14 @@ impl AdaptationMechanism {
                 "must be in (0, 1]",
             ));
         }
+        if !(cfg.disturbance_beta >= 0.0 && cfg.disturbance_beta <= 1.0) {
+            return Err(AmtcError::config(
+                "scenario",
+                "adaptation.disturbance_beta",
+                cfg.disturbance_beta,
+                "must be in [0, 1]",
+            ));
+        }
         let h = cfg.horizon;
         let inputs = vec![
             PortSpec::new("state", NX),
@@ -307,6 +324,7 @@ impl AdaptationMechanism {
             u_range,
             residual_rho: cfg.residual_rho,
             residual_beta: cfg.residual_beta,
+            disturbance_beta: cfg.disturbance_beta,
             residual_max: 0.0,
             residual_sq: 0.0,
             residual_steps: 0,
@@ -514,6 +532,7 @@ impl Component for AdaptationMechanism {
                 // A new passage through the transition: a freeze of the last one is lifted.
                 let s = &mut self.slots[k];
                 s.residual = Input::zeros();
+                s.disturbance = State::zeros();
                 if s.ca.frozen().is_some() {
                     s.ca.unfreeze();
                     ctx.emit(
@@ -529,6 +548,22 @@ impl Component for AdaptationMechanism {
         let mut frozen = false;
         if let Some(k) = slot {
             let s = &mut self.slots[k];
+            if self.has_prev && self.disturbance_beta > 0.0 {
+                let mut pred = State::zeros();
+                if matches!(
+                    s.apm.increment(&self.x_prev, &u_prev, &mut pred),
+                    crate::adaptation::ApmStatus::Ok
+                ) {
+                    let actual = crate::control::tracking_error(&self.x_prev, &x);
+                    let e = actual - pred;
+                    if crate::state::all_finite(&e) {
+                        s.disturbance += (e - s.disturbance) * self.disturbance_beta;
+                    }
+                }
+            }
+            if self.disturbance_beta > 0.0 {
+                s.ca.set_disturbance(&s.disturbance);
+            }
             if self.has_prev {
                 if let crate::adaptation::PlantUpdate::Updated(st) =
                     s.ca.plant_step(&mut s.apm, &self.x_prev, &u_prev, &x)

@@ -32,6 +32,9 @@ pub struct AdaptSlotState {
     pub adaptation: ControlAdaptationState,
     /// The low-passed residual (SPEC §7 step 8).
     pub residual: Input,
+    /// The low-passed one-step disturbance estimate (zero without one).
+    #[serde(default)]
+    pub disturbance: State,
 }
 
 /// The adaptation mechanism's mutable state (see the module docs).
@@ -101,6 +104,7 @@ impl AdaptationMechanism {
                     apm: s.apm.save_state(),
                     adaptation: s.ca.save_state(),
                     residual: s.residual,
+                    disturbance: s.disturbance,
                 })
                 .collect(),
             x_prev: self.x_prev,
@@ -168,10 +172,15 @@ impl AdaptationMechanism {
             if !finite(st.residual.as_slice()) {
                 return Err(misfit(at("residual"), "non-finite", "must be finite"));
             }
+            if !finite(st.disturbance.as_slice()) {
+                return Err(misfit(at("disturbance"), "non-finite", "must be finite"));
+            }
             slot.acm.load_rls_state(&st.acm, &at("acm"))?;
             slot.apm.load_state(&st.apm, &at("apm"))?;
             slot.ca.load_state(&st.adaptation);
             slot.residual = st.residual;
+            slot.disturbance = st.disturbance;
+            slot.ca.set_disturbance(&st.disturbance);
         }
         self.slots = slots;
         self.x_prev = s.x_prev;

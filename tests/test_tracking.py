@@ -157,10 +157,10 @@ def _ratio_on_off(override: dict[str, dict[str, Any]] | None = None) -> np.ndarr
 def test_paper_disturbed_adaptation_helps_in_the_transitions() -> None:
     r = _ratio_on_off()
     print("paper-disturbed transition RMS on/off per seed:", np.round(r, 3), "mean", round(float(r.mean()), 3))
-    # with the disturbance estimate in the LQ model: 0.706 0.613 0.814 0.563 0.717, mean 0.682
+    # with the disturbance estimate in the LQ model: 0.738 0.619 0.804 0.549 0.707, mean 0.683
     assert r.mean() <= 0.8 and r.max() <= 1.0, r
-    # without it (everything else on) seed 3 is worse with the adaptation than without
-    # (0.742 0.658 1.036 0.628 0.950, mean 0.803): the bound fails
+    # without it (everything else on) seed 5 is worse with the adaptation than without and
+    # the mean misses (0.779 0.697 0.995 0.699 1.014, mean 0.837): the bound fails
     r1 = _ratio_on_off(NO_DISTURBANCE)
     print("no disturbance estimate:", np.round(r1, 3), "mean", round(float(r1.mean()), 3))
     assert not (r1.mean() <= 0.8 and r1.max() <= 1.0), r1
@@ -173,15 +173,27 @@ def test_paper_disturbed_adaptation_helps_in_the_transitions() -> None:
 # ---------------------------------------------------------------- envelope
 
 
-@pytest.mark.xfail(strict=True, reason="issue 11 target not reached: on envelope (truth model, input feed-forward, "
-                   "disturbance estimate) amtc with adaptation is 0.734x gain scheduling's transition RMS on the mean "
-                   "of 5 seeds but seed 1 is 1.004x (0.884 vs 0.880 ft); see docs/tracking.md")
+def _envelope_bound_holds(amtc: np.ndarray, gs: np.ndarray) -> bool:
+    return bool(np.all(amtc < gs) and amtc.mean() <= 0.9 * gs.mean())
+
+
 def test_envelope_amtc_beats_gain_scheduling_in_the_transitions() -> None:
-    amtc = np.asarray([fly("envelope", "amtc", s)["transition_region_rms_ft"] for s in SEEDS])
     gs = np.asarray([fly("envelope", "gain-scheduled", s)["transition_region_rms_ft"] for s in SEEDS])
-    print("envelope transition RMS amtc", np.round(amtc, 3), "gain-scheduled", np.round(gs, 3))
+    amtc = np.asarray([fly("envelope", "amtc", s)["transition_region_rms_ft"] for s in SEEDS])
+    print("envelope transition RMS amtc", np.round(amtc, 3), "gain-scheduled", np.round(gs, 3),
+          "ratio", np.round(amtc / gs, 3), "mean ratio", round(float(amtc.mean() / gs.mean()), 3))
+    # amtc 0.833 0.373 0.435 0.445 0.442 against 0.880 0.667 0.680 0.755 0.697 (0.69x on the mean)
     assert np.all(amtc < gs), (amtc, gs)
     assert amtc.mean() <= 0.9 * gs.mean(), (amtc.mean(), gs.mean())
+    # the same controller with the adaptation off fails the bound (0.759 mean, 1.03x)
+    off = np.asarray([fly("envelope", "amtc:no-adapt", s)["transition_region_rms_ft"] for s in SEEDS])
+    print("amtc:no-adapt", np.round(off, 3))
+    assert not _envelope_bound_holds(off, gs), off
+    # and so does the adaptation with the N = 20 horizon (seed 1 1.004x gain scheduling's)
+    n20 = np.asarray([fly("envelope", "amtc", s, {"adaptation": {"horizon": 20}})["transition_region_rms_ft"]
+                      for s in SEEDS])
+    print("N = 20", np.round(n20, 3))
+    assert not _envelope_bound_holds(n20, gs), n20
 
 
 # ---------------------------------------------------------------- every scenario, every controller

@@ -392,7 +392,9 @@ class Adaptation(_Model):
 
     control: Annotated[bool, Strict()] = True
     plant: Annotated[bool, Strict()] = True
-    horizon: Annotated[int, Strict(), Field(ge=1, le=200)] = 20
+    #: N = 30 (0.6 s) with the terminal cost, from measurement (docs/tracking.md; the native
+    #: configuration's default stays 20).
+    horizon: Annotated[int, Strict(), Field(ge=1, le=200)] = 30
     #: Freeze bound on the APM's running relative one-step prediction error, from data
     #: (docs/tracking.md): turbulence alone (paper mission, design vehicle, σ = 3 and 4 ft/s,
     #: 5 seeds each) drives it to at most 0.89, so 1.1 freezes on a model error, not on gusts.

@@ -140,7 +140,7 @@ def test_scenario_hash_follows_the_values_not_the_text() -> None:
     data = yaml.safe_load(text)
     data = dict(reversed(list(data.items())))
     data["failure_policy"] = "continue"
-    data["adaptation"] = {"control": True, "plant": True, "horizon": 20}
+    data["adaptation"] = {"control": True, "plant": True, "horizon": 30}
     same = scenario_from_dict(data, source_name="b")
     assert scenario_hash(same) == scenario_hash(sc)
     assert re.fullmatch(r"sha256:[0-9a-f]{64}", scenario_hash(sc))

@@ -656,22 +656,46 @@ fn disturbance_estimate_enters_the_lq_model_as_a_constant_drift() {
         let c = random_case(&mut seed, n);
         let z = membership_vector(&c.x);
         let w = State::from_fn(|_, _| 0.05 * lcg(&mut seed));
-        let dxd: Vec<State> = c.preview.iter().map(|xd| rotate_setpoint(&c.x, xd)).collect();
-        let with = c.u_prev + kkt_first_input(&c.phi, &c.gamma, &(c.f_star - z + w), &cfg.q, &cfg.r, &dxd, n);
-        let without = c.u_prev + kkt_first_input(&c.phi, &c.gamma, &(c.f_star - z), &cfg.q, &cfg.r, &dxd, n);
+        let dxd: Vec<State> = c
+            .preview
+            .iter()
+            .map(|xd| rotate_setpoint(&c.x, xd))
+            .collect();
+        let with = c.u_prev
+            + kkt_first_input(
+                &c.phi,
+                &c.gamma,
+                &(c.f_star - z + w),
+                &cfg.q,
+                &cfg.r,
+                &dxd,
+                n,
+            );
+        let without =
+            c.u_prev + kkt_first_input(&c.phi, &c.gamma, &(c.f_star - z), &cfg.q, &cfg.r, &dxd, n);
         let (u_i, u_j) = (Input::zeros(), Input::from_element(1.0));
         ca.set_disturbance(&w);
-        let _ = ca.step_with_model(&c.x, &c.u_prev, &c.preview, &u_i, &u_j, &mut model, &c.phi, &c.gamma, &c.f_star);
+        let _ = ca.step_with_model(
+            &c.x, &c.u_prev, &c.preview, &u_i, &u_j, &mut model, &c.phi, &c.gamma, &c.f_star,
+        );
         let got = ca.last().u_star_k;
-        assert!((got - with).amax() < 1e-9 * (1.0 + with.amax()), "{got:?} vs {with:?}");
+        assert!(
+            (got - with).amax() < 1e-9 * (1.0 + with.amax()),
+            "{got:?} vs {with:?}"
+        );
         assert!((with - without).amax() > 1e-6);
         // a non-finite estimate is ignored (zero drift added)
         let mut bad = w;
         bad[ix::VY] = f64::NAN;
         ca.set_disturbance(&bad);
-        let _ = ca.step_with_model(&c.x, &c.u_prev, &c.preview, &u_i, &u_j, &mut model, &c.phi, &c.gamma, &c.f_star);
+        let _ = ca.step_with_model(
+            &c.x, &c.u_prev, &c.preview, &u_i, &u_j, &mut model, &c.phi, &c.gamma, &c.f_star,
+        );
         let got = ca.last().u_star_k;
-        assert!((got - without).amax() < 1e-9 * (1.0 + without.amax()), "{got:?} vs {without:?}");
+        assert!(
+            (got - without).amax() < 1e-9 * (1.0 + without.amax()),
+            "{got:?} vs {without:?}"
+        );
     }
 }
 

@@ -89,7 +89,8 @@ class Kind(enum.IntEnum):
     ADAPT_STATUS = _code("ADAPT_STATUS")
 
 
-#: The mid level's preview of a flight with the default horizon N = 20 (13·(N+1)).
+#: The mid level's preview of a flight with a native configuration's default horizon N = 20
+#: (13·(N+1); scenarios default to N = 30, and a flight passes its own size).
 DEFAULT_PREVIEW_SIZE = NX * 21
 #: Body length (f64 elements) each port kind must carry; None = text (JSON) body. The
 #: preview's is the flight's (:data:`VARIABLE_SIZE`; :data:`DEFAULT_PREVIEW_SIZE` here).

@@ -388,7 +388,7 @@ class Adaptation(_Model):
     """The adaptation mechanism's options (SPEC §7; used by the ``amtc`` controller):
     control adaptation (ACM updates) and plant adaptation (APM updates) on at the start,
     the LQ horizon N (also the mid level's preview), and optionally the freeze bound on
-    the APM's running relative prediction error (default 0.5)."""
+    the APM's running relative prediction error (default 1.1)."""
 
     control: Annotated[bool, Strict()] = True
     plant: Annotated[bool, Strict()] = True

@@ -388,11 +388,13 @@ class Adaptation(_Model):
     """The adaptation mechanism's options (SPEC §7; used by the ``amtc`` controller):
     control adaptation (ACM updates) and plant adaptation (APM updates) on at the start,
     the LQ horizon N (also the mid level's preview), and optionally the freeze bound on
-    the APM's running relative prediction error (default 0.5)."""
+    the APM's running relative prediction error (default 1.1)."""
 
     control: Annotated[bool, Strict()] = True
     plant: Annotated[bool, Strict()] = True
-    horizon: Annotated[int, Strict(), Field(ge=1, le=200)] = 20
+    #: N = 30 (0.6 s) with the terminal cost, from measurement (docs/tracking.md; the native
+    #: configuration's default stays 20).
+    horizon: Annotated[int, Strict(), Field(ge=1, le=200)] = 30
     #: Freeze bound on the APM's running relative one-step prediction error, from data
     #: (docs/tracking.md): turbulence alone (paper mission, design vehicle, σ = 3 and 4 ft/s,
     #: 5 seeds each) drives it to at most 0.89, so 1.1 freezes on a model error, not on gusts.
@@ -403,6 +405,10 @@ class Adaptation(_Model):
     #: paper's pure blend), and the per-step weight of its low-pass.
     residual_rho: Annotated[float, Strict(), Field(ge=0.0, le=1.0)] = 0.03
     residual_beta: Annotated[float, Strict(), Field(gt=0.0, le=1.0)] = 0.1
+    #: Per-step weight of the low-pass of the disturbance estimate (the APM's a-priori
+    #: one-step prediction error) added to Δf* in the LQ model (0: none, the paper's model);
+    #: 0.2 (a 0.09 s time constant at 50 Hz) from measurement (docs/tracking.md).
+    disturbance_beta: Annotated[float, Strict(), Field(ge=0.0, le=1.0)] = 0.2
 
 
 class Tracking(_Model):

@@ -123,6 +123,14 @@ pub struct Diagnostics {
     pub air_velocity_body_ft_s: Vec3,
 }
 
+/// The tail rotor as [`Helicopter::airframe`] gets it: to be solved (the quasi-steady
+/// model), or solved already (the truth model solves it with the main rotor).
+#[derive(Debug, Clone, Copy)]
+enum TailRotor {
+    Solve(InflowSolve),
+    Solved(RotorSolution),
+}
+
 /// What [`Helicopter::airframe`] computes after the main rotor.
 struct Airframe {
     xd: State,
@@ -347,6 +355,117 @@ fn axial_start(rc: &RotorConsts, tip: f64, kt: f64, c_theta: f64, w_r: f64) -> f
     let w_b = w_r + tip * c_theta;
     let disc = kt * kt + 4.0 * rc.two_rho_area * kt * w_b;
     (-kt + disc.max(0.0).sqrt()) / (2.0 * rc.two_rho_area)
+}
+
+/// One rotor's operating point for the truth model's inflow solve: rotor speed (floored),
+/// collective, the velocity of the hub opposite to the thrust `w_r` (independent of the
+/// inflow there: the disc tilt is a state) and the in-plane speed squared.
+#[derive(Debug, Clone, Copy)]
+struct RotorPoint {
+    omega: f64,
+    theta0: f64,
+    w_r: f64,
+    vt2: f64,
+}
+
+/// The truth model's inflow solve of the main and the tail rotor together: the momentum and
+/// blade-element equations of [`solve_rotor`] with `w_r` fixed (`c1 = 0`), solved by the
+/// same safeguarded Newton iteration from the same axial start, stopped by the same
+/// tolerance (capped at `solve.steps` main, `solve.tail().steps` tail).
+///
+/// Two things make it cheaper than two calls of [`solve_rotor`], with the same iterates up
+/// to rounding: each step is formed with one division instead of two (numerator and slope
+/// both multiplied by `s = sqrt(V_t² + (v − w_r)² + ε²)`, so `s²` — known before the square
+/// root — replaces `s` where it can), and the two rotors' iterations, which are independent,
+/// run side by side in one loop (two lanes; the processor overlaps their square roots and
+/// divisions, which are latency-bound chains). A lane that has stopped keeps its value.
+fn solve_rotors_truth(
+    main: &RotorConsts,
+    tail: &RotorConsts,
+    pm: RotorPoint,
+    pt: RotorPoint,
+    solve: InflowSolve,
+) -> (RotorSolution, RotorSolution) {
+    let rcs = [main, tail];
+    let pts = [pm, pt];
+    let caps = [solve.steps, solve.tail().steps];
+    let eps2 = EPS_SPEED_FT_S * EPS_SPEED_FT_S;
+    let mut tip = [0.0; 2];
+    let mut mu2 = [0.0; 2];
+    let mut c_theta = [0.0; 2];
+    let mut kt = [0.0; 2];
+    let mut wb = [0.0; 2];
+    let mut a = [0.0; 2];
+    let mut c0 = [0.0; 2];
+    let mut vt2e = [0.0; 2];
+    let mut max_step = [0.0; 2];
+    let mut tol = [0.0; 2];
+    let mut v = [0.0; 2];
+    for l in 0..2 {
+        let (rc, p) = (rcs[l], &pts[l]);
+        tip[l] = p.omega * rc.radius_ft;
+        mu2[l] = p.vt2 / (tip[l] * tip[l]);
+        c_theta[l] =
+            p.theta0 * (2.0 / 3.0) * (1.0 + 1.5 * mu2[l]) + 0.5 * rc.twist_rad * (1.0 + mu2[l]);
+        kt[l] = rc.kt_per_tip_speed * tip[l];
+        c0[l] = p.w_r;
+        wb[l] = p.w_r + tip[l] * c_theta[l];
+        a[l] = rc.two_rho_area;
+        vt2e[l] = p.vt2 + eps2;
+        max_step[l] = 0.2 * tip[l].abs();
+        tol[l] = solve.tol_per_tip * tip[l].abs();
+        v[l] = axial_start(rc, tip[l], kt[l], c_theta[l], p.w_r);
+    }
+    let v_start = v;
+    let mut active = [caps[0] > 0, caps[1] > 0];
+    let mut it = 0;
+    while active[0] || active[1] {
+        // g = a v s − kt (w_b − v), g' = a (s + v d / s) + kt, floored at a quarter of its
+        // always-positive part a s + kt; step = g / g' = (g s) / (g' s).
+        let mut step = [0.0; 2];
+        for l in 0..2 {
+            let d = v[l] - c0[l];
+            let s2 = vt2e[l] + d * d;
+            let s = s2.sqrt();
+            let num = a[l] * v[l] * s2 - kt[l] * (wb[l] - v[l]) * s;
+            let den = (a[l] * (s2 + v[l] * d) + kt[l] * s).max(0.25 * (a[l] * s2 + kt[l] * s));
+            step[l] = (num / den).max(-max_step[l]).min(max_step[l]);
+        }
+        it += 1;
+        for l in 0..2 {
+            if active[l] {
+                v[l] -= step[l];
+                // `!(… > tol)`: a NaN step stops too (v is then NaN and falls back below).
+                active[l] = step[l].abs() > tol[l] && it < caps[l];
+            }
+        }
+    }
+    let mut out = [RotorSolution {
+        thrust_lbf: 0.0,
+        inflow_ft_s: 0.0,
+        w_r_ft_s: 0.0,
+        power_ft_lbf_s: 0.0,
+        induced_power_ft_lbf_s: 0.0,
+        profile_power_ft_lbf_s: 0.0,
+    }; 2];
+    for l in 0..2 {
+        let rc = rcs[l];
+        let vl = if v[l].is_finite() { v[l] } else { v_start[l] };
+        let w_r = c0[l];
+        let thrust = kt[l] * (wb[l] - vl);
+        let induced = thrust * rc.induced_power_factor * vl;
+        let om = pts[l].omega;
+        let profile = rc.profile_coeff * om * om * om * (1.0 + 4.6 * mu2[l]);
+        out[l] = RotorSolution {
+            thrust_lbf: thrust,
+            inflow_ft_s: vl,
+            w_r_ft_s: w_r,
+            power_ft_lbf_s: induced - thrust * w_r + profile,
+            induced_power_ft_lbf_s: induced,
+            profile_power_ft_lbf_s: profile,
+        };
+    }
+    (out[0], out[1])
 }
 
 /// Force of a lifting surface normal to its plane, with a smooth stall limit:
@@ -747,7 +866,26 @@ impl Helicopter {
         let g1 = 4.0 / 3.0 * beta0_1 / lat_den;
         let w_r = v_hub.z + v_hub.x * a1 - v_hub.y * b1;
         let vt2 = v_hub.x * v_hub.x + v_hub.y * v_hub.y;
-        let sol = solve_rotor(&self.main, om, theta0, w_r, 0.0, vt2, solve);
+        // The tail rotor's operating point (as `airframe` forms it), solved with the main's.
+        let om_t = om * self.params.tail_rotor.gear_ratio;
+        let v_tr = v_air_b + omega_b.cross(&self.r_tail);
+        let (sol, tail_sol) = solve_rotors_truth(
+            &self.main,
+            &self.tail,
+            RotorPoint {
+                omega: om,
+                theta0,
+                w_r,
+                vt2,
+            },
+            RotorPoint {
+                omega: om_t,
+                theta0: us[iu::PEDAL],
+                w_r: -v_tr.y,
+                vt2: v_tr.x * v_tr.x + v_tr.z * v_tr.z,
+            },
+            solve,
+        );
         let vi = sol.inflow_ft_s;
         let lambda = (vi - sol.w_r_ft_s) / tip;
         let (bar_c, bar_d) = (h[ih::BAR_C], h[ih::BAR_D]);
@@ -793,7 +931,7 @@ impl Helicopter {
             us[iu::THROTTLE],
             main_force,
             moment,
-            solve,
+            TailRotor::Solved(tail_sol),
         );
 
         // ---- Hidden-state derivatives.
@@ -939,7 +1077,7 @@ impl Helicopter {
             u[iu::THROTTLE],
             force,
             moment,
-            solve,
+            TailRotor::Solve(solve),
         );
 
         let hp = 1.0 / FT_LBF_S_PER_HP;
@@ -987,7 +1125,7 @@ impl Helicopter {
         throttle: f64,
         mut force: Vec3,
         mut moment: Vec3,
-        solve: InflowSolve,
+        tail_rotor: TailRotor,
     ) -> Airframe {
         let (phid, thetad, psid) = (x[ix::PHI_DOT], x[ix::THETA_DOT], x[ix::PSI_DOT]);
         let omega_b = *omega_b;
@@ -997,10 +1135,15 @@ impl Helicopter {
         // ---- Tail rotor: thrust along +y, geared to the main rotor.
         let gear = self.params.tail_rotor.gear_ratio;
         let om_t = om * gear;
-        let v_tr = v_air_b + omega_b.cross(&self.r_tail);
-        let w_r_t = -v_tr.y;
-        let vt2_t = v_tr.x * v_tr.x + v_tr.z * v_tr.z;
-        let tail = solve_rotor(&self.tail, om_t, pedal, w_r_t, 0.0, vt2_t, solve.tail());
+        let tail = match tail_rotor {
+            TailRotor::Solved(t) => t,
+            TailRotor::Solve(solve) => {
+                let v_tr = v_air_b + omega_b.cross(&self.r_tail);
+                let w_r_t = -v_tr.y;
+                let vt2_t = v_tr.x * v_tr.x + v_tr.z * v_tr.z;
+                solve_rotor(&self.tail, om_t, pedal, w_r_t, 0.0, vt2_t, solve.tail())
+            }
+        };
         let tail_force = Vec3::new(0.0, tail.thrust_lbf, 0.0);
         let tail_torque = tail.power_ft_lbf_s / om_t;
         force += tail_force;

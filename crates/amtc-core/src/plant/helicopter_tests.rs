@@ -1020,3 +1020,73 @@ fn truth_inflow_step_counts() {
         );
     }
 }
+
+/// The truth model's two-lane inflow solve (`solve_rotors_truth`: main and tail rotor in
+/// one loop, one division per Newton step) is the per-rotor solve (`solve_rotor` with
+/// `c1 = 0`) up to rounding, at 4000 seeded operating points of both rotors far beyond
+/// the flight envelope (10–130 % rotor speed, −6…17° collective, ±60 ft/s through the
+/// disc, in-plane speed to 150 ft/s): each rotor's inflow and thrust agree to round-off of
+/// the converged answer, the tail lane stopping by its own tolerance and cap. A solve
+/// that stopped one step early (the per-rotor solve capped one step below the step count
+/// it took) differs visibly somewhere, so the check can fail.
+#[test]
+fn two_lane_truth_inflow_is_the_per_rotor_solve() {
+    let heli = rmax();
+    let mut rng = ChaCha8Rng::seed_from_u64(23);
+    let uni = |rng: &mut ChaCha8Rng, lo: f64, hi: f64| {
+        let r: f64 = rand::Rng::random(rng);
+        lo + (hi - lo) * r
+    };
+    let gear = heli.params.tail_rotor.gear_ratio;
+    let point = |rng: &mut ChaCha8Rng, om: f64| RotorPoint {
+        omega: om,
+        theta0: uni(rng, -0.1, 0.3),
+        w_r: uni(rng, -60.0, 60.0),
+        vt2: uni(rng, 0.0, 150.0).powi(2),
+    };
+    let solve = InflowSolve::TRUTH;
+    let mut worst: f64 = 0.0;
+    let mut worst_early: f64 = 0.0;
+    for _ in 0..4000 {
+        let om = heli.omega_nom * uni(&mut rng, 0.1, 1.3);
+        let pm = point(&mut rng, om);
+        let pt = point(&mut rng, om * gear);
+        let (m, t) = solve_rotors_truth(&heli.main, &heli.tail, pm, pt, solve);
+        for (rc, p, s, two) in [
+            (&heli.main, pm, solve, m),
+            (&heli.tail, pt, solve.tail(), t),
+        ] {
+            let one = solve_rotor(rc, p.omega, p.theta0, p.w_r, 0.0, p.vt2, s);
+            let tip = p.omega * rc.radius_ft;
+            let dv = (two.inflow_ft_s - one.inflow_ft_s).abs() / tip;
+            let dt = (two.thrust_lbf - one.thrust_lbf).abs() / one.thrust_lbf.abs().max(1.0);
+            let dp =
+                (two.power_ft_lbf_s - one.power_ft_lbf_s).abs() / one.power_ft_lbf_s.abs().max(1.0);
+            worst = worst.max(dv).max(dt).max(dp);
+            // The same solve one step short of the count the per-rotor solve took.
+            let steps = (1..=s.steps)
+                .find(|&k| {
+                    let f = InflowSolve::fixed(k);
+                    solve_rotor(rc, p.omega, p.theta0, p.w_r, 0.0, p.vt2, f)
+                        .inflow_ft_s
+                        .to_bits()
+                        == one.inflow_ft_s.to_bits()
+                })
+                .unwrap_or(s.steps);
+            if steps > 1 {
+                let f = InflowSolve::fixed(steps - 1);
+                let early = solve_rotor(rc, p.omega, p.theta0, p.w_r, 0.0, p.vt2, f);
+                worst_early = worst_early.max((early.inflow_ft_s - one.inflow_ft_s).abs() / tip);
+            }
+        }
+    }
+    assert!(
+        worst < 1e-12,
+        "two-lane solve differs by {worst:e} (relative)"
+    );
+    assert!(
+        worst_early > 1e-9,
+        "one step fewer should differ visibly somewhere ({worst_early:e})"
+    );
+    eprintln!("two-lane inflow: worst rel difference {worst:e}; one step early {worst_early:e}");
+}

@@ -28,6 +28,9 @@ pub struct MidLevel {
     pub(crate) status_seq: u64,
     /// The last task ended in success (so the next one may chain from the set point).
     pub(crate) last_succeeded: bool,
+    /// Steps whose set point was the kept preview entry (not sampled again): a measure,
+    /// not state (tests check that the reuse happens).
+    pub(crate) setpoints_from_preview: u64,
 }
 
 pub(crate) static ML_IN: [PortSpec; 2] = [
@@ -65,6 +68,7 @@ impl MidLevel {
             last_task_seq: 0,
             status_seq: 0,
             last_succeeded: true,
+            setpoints_from_preview: 0,
         }
     }
 
@@ -203,8 +207,30 @@ impl Component for MidLevel {
                 }
             }
         }
+        // This step's set point is entry `j` of the kept preview when that was taken
+        // under the present plan for a tick `j` periods back and this step's time is its
+        // tick's (bit for bit what `step` would sample): then it is not sampled again.
+        let kept = self.preview_tick.and_then(|t0| {
+            let p = u64::from(self.period_ticks.max(1));
+            let on_grid = (ctx.tick as f64 * ctx.base_dt_s).to_bits() == t.to_bits();
+            if !(on_grid && ctx.tick >= t0 && (ctx.tick - t0).is_multiple_of(p)) {
+                return None;
+            }
+            self.preview.get(((ctx.tick - t0) / p) as usize).copied()
+        });
         let mut xd = State::zeros();
-        if let Some(status) = self.generator.step(t, &x, &mut xd) {
+        let status = match kept {
+            Some(known) => match self.generator.step_with_setpoint(t, &x, &known) {
+                Some(status) => {
+                    xd = known;
+                    self.setpoints_from_preview += 1;
+                    status
+                }
+                None => self.generator.step(t, &x, &mut xd),
+            },
+            None => self.generator.step(t, &x, &mut xd),
+        };
+        if let Some(status) = status {
             self.last_succeeded = matches!(status, TaskStatus::Success { .. });
             self.status_seq += 1;
             StatusMsg::encode(&status, self.status_seq, outputs.get_mut(1));

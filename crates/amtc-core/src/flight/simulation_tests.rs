@@ -184,6 +184,18 @@ fn incremental_preview_is_the_full_preview_and_the_future_set_points() {
     }
     assert!(checked > 500, "{checked} steps checked");
     assert_eq!(matched_next, checked, "entry 1 is the next set point");
+    // The step takes its set point from the kept preview (not sampled again) whenever
+    // the plan did not change: at least at every step checked above, and the published
+    // set point was compared with a fresh sample at every control step.
+    let reused = sim
+        .graph()
+        .component::<MidLevel>("mid_level")
+        .expect("mid level")
+        .setpoints_from_preview;
+    assert!(
+        reused >= checked as u64,
+        "{reused} set points reused, {checked} steps checked"
+    );
     assert!(
         (matched_old as f64) < 0.8 * old_total as f64,
         "t + j·dt would hit the steps' times too ({matched_old} of {old_total}): the check could not tell"

@@ -615,6 +615,28 @@ impl TrajectoryGenerator {
             let _ = self.reset(x_actual, t_s);
         }
         *x_d = self.sample(t_s);
+        self.step_status(t_s, x_actual, x_d)
+    }
+
+    /// [`TrajectoryGenerator::step`] for a caller that already holds this step's set point
+    /// `x_d` = `x_d(t_s)` (a preview taken under the same plan, bit for bit): the same
+    /// status, without sampling the set point again. Only valid once the generator has a
+    /// set point (a reset or a task); before that it returns `None`
+    /// and the caller must use `step`.
+    pub(crate) fn step_with_setpoint(
+        &mut self,
+        t_s: f64,
+        x_actual: &State,
+        x_d: &State,
+    ) -> Option<Option<TaskStatus>> {
+        if !self.has_setpoint {
+            return None;
+        }
+        Some(self.step_status(t_s, x_actual, x_d))
+    }
+
+    /// The task bookkeeping of a step whose set point `x_d(t_s)` is known.
+    fn step_status(&mut self, t_s: f64, x_actual: &State, x_d: &State) -> Option<TaskStatus> {
         if let Some(status) = self.pending.take() {
             return Some(status);
         }

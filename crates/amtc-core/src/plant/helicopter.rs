@@ -817,6 +817,35 @@ impl Helicopter {
         diag: &mut Diagnostics,
         solve: InflowSolve,
     ) -> ((State, Hidden), (f64, f64)) {
+        self.evaluate_full_impl::<true>(x, h, u, wind_ned_ft_s, diag, solve)
+    }
+
+    /// The truth model's `(ẋ, ḣ)` without the diagnostics (what the integrator needs):
+    /// the same operations on the state, so the same bits as [`Helicopter::evaluate_full`].
+    #[inline]
+    fn evaluate_full_state(
+        &self,
+        x: &State,
+        h: &Hidden,
+        u: &Input,
+        wind_ned_ft_s: &Vec3,
+    ) -> (State, Hidden) {
+        let mut unused = Diagnostics::default();
+        self.evaluate_full_impl::<false>(x, h, u, wind_ned_ft_s, &mut unused, InflowSolve::TRUTH)
+            .0
+    }
+
+    /// The truth model; `DIAG` = whether `diag` is filled (the state derivatives do not
+    /// depend on it: they are computed by the same code either way).
+    fn evaluate_full_impl<const DIAG: bool>(
+        &self,
+        x: &State,
+        h: &Hidden,
+        u: &Input,
+        wind_ned_ft_s: &Vec3,
+        diag: &mut Diagnostics,
+        solve: InflowSolve,
+    ) -> ((State, Hidden), (f64, f64)) {
         let Some(tc) = self.truth else {
             // The quasi-steady model always takes its fixed count (bit for bit).
             let fixed = InflowSolve {
@@ -955,29 +984,31 @@ impl Helicopter {
             || (thr <= self.limits.min[iu::THROTTLE] && rpm_err < 0.0);
         hd[ih::GOV] = if winding { 0.0 } else { tc.gov_ki * rpm_err };
 
-        let hp = 1.0 / FT_LBF_S_PER_HP;
-        *diag = Diagnostics {
-            main_thrust_lbf: sol.thrust_lbf,
-            main_inflow_ft_s: vi,
-            main_torque_ft_lbf: main_torque,
-            main_power_hp: sol.power_ft_lbf_s * hp,
-            main_induced_power_hp: sol.induced_power_ft_lbf_s * hp,
-            main_profile_power_hp: sol.profile_power_ft_lbf_s * hp,
-            tail_thrust_lbf: tail.thrust_lbf,
-            tail_inflow_ft_s: tail.inflow_ft_s,
-            tail_torque_ft_lbf: tail_torque,
-            tail_power_hp: tail.power_ft_lbf_s * hp,
-            shaft_power_hp: (sol.power_ft_lbf_s + tail.power_ft_lbf_s) * hp,
-            engine_power_hp: q_engine * omega_rad_s * hp,
-            a1_rad: a1,
-            b1_rad: b1,
-            coning_rad: beta0,
-            advance_ratio: mu2.sqrt(),
-            rotor_speed_rad_s: omega_rad_s,
-            force_body_lbf: force,
-            moment_body_ft_lbf: moment,
-            air_velocity_body_ft_s: v_air_b,
-        };
+        if DIAG {
+            let hp = 1.0 / FT_LBF_S_PER_HP;
+            *diag = Diagnostics {
+                main_thrust_lbf: sol.thrust_lbf,
+                main_inflow_ft_s: vi,
+                main_torque_ft_lbf: main_torque,
+                main_power_hp: sol.power_ft_lbf_s * hp,
+                main_induced_power_hp: sol.induced_power_ft_lbf_s * hp,
+                main_profile_power_hp: sol.profile_power_ft_lbf_s * hp,
+                tail_thrust_lbf: tail.thrust_lbf,
+                tail_inflow_ft_s: tail.inflow_ft_s,
+                tail_torque_ft_lbf: tail_torque,
+                tail_power_hp: tail.power_ft_lbf_s * hp,
+                shaft_power_hp: (sol.power_ft_lbf_s + tail.power_ft_lbf_s) * hp,
+                engine_power_hp: q_engine * omega_rad_s * hp,
+                a1_rad: a1,
+                b1_rad: b1,
+                coning_rad: beta0,
+                advance_ratio: mu2.sqrt(),
+                rotor_speed_rad_s: omega_rad_s,
+                force_body_lbf: force,
+                moment_body_ft_lbf: moment,
+                air_velocity_body_ft_s: v_air_b,
+            };
+        }
         ((xd, hd), (fa, fb))
     }
 
@@ -1289,23 +1320,10 @@ fn rk4_full(
     wind: &Vec3,
     h: f64,
 ) -> (State, Hidden) {
-    let mut d = Diagnostics::default();
-    let (k1, l1) = heli.evaluate_full(x, hs, u, wind, &mut d);
-    let (k2, l2) = heli.evaluate_full(
-        &(x + k1 * (0.5 * h)),
-        &(hs + l1 * (0.5 * h)),
-        u,
-        wind,
-        &mut d,
-    );
-    let (k3, l3) = heli.evaluate_full(
-        &(x + k2 * (0.5 * h)),
-        &(hs + l2 * (0.5 * h)),
-        u,
-        wind,
-        &mut d,
-    );
-    let (k4, l4) = heli.evaluate_full(&(x + k3 * h), &(hs + l3 * h), u, wind, &mut d);
+    let (k1, l1) = heli.evaluate_full_state(x, hs, u, wind);
+    let (k2, l2) = heli.evaluate_full_state(&(x + k1 * (0.5 * h)), &(hs + l1 * (0.5 * h)), u, wind);
+    let (k3, l3) = heli.evaluate_full_state(&(x + k2 * (0.5 * h)), &(hs + l2 * (0.5 * h)), u, wind);
+    let (k4, l4) = heli.evaluate_full_state(&(x + k3 * h), &(hs + l3 * h), u, wind);
     (
         x + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0),
         hs + (l1 + l2 * 2.0 + l3 * 2.0 + l4) * (h / 6.0),

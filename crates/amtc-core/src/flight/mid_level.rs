@@ -42,6 +42,9 @@ pub struct MidLevel {
     pub(crate) idle_since_s: Option<f64>,
     /// The idle set point has been braked (or needed no braking) in this idle period.
     pub(crate) idle_braked: bool,
+    /// Steps whose set point was the kept preview entry (not sampled again): a measure,
+    /// not state (tests check that the reuse happens).
+    pub(crate) setpoints_from_preview: u64,
 }
 
 /// The task id of the mid level's own braking path when no task comes (never one of the
@@ -92,6 +95,7 @@ impl MidLevel {
             idle_brake_accel_ft_s2: 3.0,
             idle_since_s: None,
             idle_braked: false,
+            setpoints_from_preview: 0,
         }
     }
 
@@ -392,8 +396,30 @@ impl Component for MidLevel {
                 self.idle_braked = false;
             }
         }
+        // This step's set point is entry `j` of the kept preview when that was taken
+        // under the present plan for a tick `j` periods back and this step's time is its
+        // tick's (bit for bit what `step` would sample): then it is not sampled again.
+        let kept = self.preview_tick.and_then(|t0| {
+            let p = u64::from(self.period_ticks.max(1));
+            let on_grid = (ctx.tick as f64 * ctx.base_dt_s).to_bits() == t.to_bits();
+            if !(on_grid && ctx.tick >= t0 && (ctx.tick - t0).is_multiple_of(p)) {
+                return None;
+            }
+            self.preview.get(((ctx.tick - t0) / p) as usize).copied()
+        });
         let mut xd = State::zeros();
-        if let Some(status) = self.generator.step(t, &x, &mut xd) {
+        let status = match kept {
+            Some(known) => match self.generator.step_with_setpoint(t, &x, &known) {
+                Some(status) => {
+                    xd = known;
+                    self.setpoints_from_preview += 1;
+                    status
+                }
+                None => self.generator.step(t, &x, &mut xd),
+            },
+            None => self.generator.step(t, &x, &mut xd),
+        };
+        if let Some(status) = status {
             // The mid level's own braking path reports to nobody.
             if status.task_id() != IDLE_BRAKE_TASK_ID {
                 self.last_succeeded = matches!(status, TaskStatus::Success { .. });

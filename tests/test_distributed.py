@@ -524,14 +524,51 @@ def test_cli_commands_monitor_and_authentication_during_a_flight(tmp_path: Any, 
     assert not bus_file.exists()  # removed at the end of the flight
 
 
+def _acl_line(thread: str, text: str) -> bytes:
+    """A line of Zenoh 1.10's access-control trace as a component's audit reads it."""
+    return (f"\x1b[2m2026-12-17T21:38:59.450518Z\x1b[0m \x1b[35mTRACE\x1b[0m  rx-0 ThreadId({thread}) "
+            f"\x1b[2mzenoh::net::routing::interceptor::access_control\x1b[0m\x1b[2m:\x1b[0m {text}").encode()
+
+
+def test_acl_audit_counts_each_refused_put_once() -> None:
+    """The audit's reading of Zenoh's trace (lines in Zenoh 1.10's format, from a flight):
+    a cache's block is no message; a put on a cached key is one line; an uncached put
+    (a heartbeat: a declared prefix and a suffix) is one line per subject of the sender,
+    a refusal only when no subject allows — the monitor's spoofed heartbeat (two lines,
+    its ``any`` and ``role:monitor``) counts once, the high level's own heartbeat (refused
+    by ``any``, allowed by its role) not at all."""
+    from amtc.distributed.bus import AclLogParser, access_control
+
+    acl = access_control("rmax", ["high_level", "mid_level", "controller", "vehicle"])
+    mon, hl = "5b52ba2bd6cf61aa2c2a0d90e8a04e8b", "55460da8033d858fa26a5b64d1fa137d"
+    subj = lambda z, cn: f"{z} on Interface(lo)+CertCommonName({cn})+Username({cn})+Transport(Tls)+{z}"  # noqa: E731
+    hb, sup = "amtc/rmax/heartbeat/high_level", "amtc/rmax/supervisor"
+    lines = [_acl_line("05", "ACL (ingress): caching permissions for `amtc/rmax/heartbeat` ...")]
+    for act in ("Query", "Reply", "Put", "Delete", "Declare/Undeclare Subscriber"):
+        for _ in range(2):
+            lines.append(_acl_line("05", f"{subj(mon, 'monitor')} is unauthorized to {act} (ingress) on amtc/rmax/heartbeat"))
+    spoofed = 5
+    for _ in range(spoofed):
+        lines += [_acl_line("11", f"{subj(mon, 'monitor')} is unauthorized to Put (ingress) on {hb}")] * 2
+        lines += [_acl_line("14", f"{subj(hl, 'high_level')} is unauthorized to Put (ingress) on {hb}"),
+                  _acl_line("14", f"{subj(hl, 'high_level')} is authorized to Put (ingress) on {hb}")]
+        lines.append(_acl_line("11", f"Using cached result: {mon} is unauthorized to Put (ingress) on {sup}"))
+    p = AclLogParser(acl)
+    hits = [h for h in (p.feed(x) for x in lines) if h is not None]
+    assert hits.count((hb, "monitor")) == spoofed and hits.count((sup, "monitor")) == spoofed, hits
+    assert len(hits) == 2 * spoofed, hits
+    assert p.allowed[hb] == {"high_level"} and "monitor" not in p.allowed[sup]
+
+
 def test_commands_only_from_who_may_give_them(tmp_path: Any, short_design: flight.Design) -> None:
     """Security on by default (no option given): while ``hover-short`` flies, a peer
     holding the *monitor*'s credentials publishes ``stop`` on the supervisor's key and on
-    the command key, high-level heartbeats saying "mission done", and a controller swap;
-    a *commander* publishes ``stop`` on the supervisor's key and on the command key. All
-    are refused (Zenoh's access control, or the component for a ``stop`` on the command
-    key) and the stops and commands counted by every component; the flight completes
-    every task; the commander's ``amtc cmd`` is acknowledged."""
+    the command key, high-level heartbeats saying "mission done" after one task, and a
+    controller swap; a *commander* publishes ``stop`` on the supervisor's key and on the
+    command key. All are refused (Zenoh's access control, or the component for a ``stop``
+    on the command key), counted by every component and logged (the first per key); the
+    flight completes every task (an accepted heartbeat would have ended it as "mission
+    done" after one); the commander's ``amtc cmd`` is acknowledged."""
     import threading
     import time
 
@@ -601,11 +638,11 @@ def test_commands_only_from_who_may_give_them(tmp_path: Any, short_design: fligh
     n_comp = 4
     assert by.get(sup_key, 0) >= 2 * spoofed * n_comp - 4, by  # monitor's and commander's stops
     assert by.get(cmd_key, 0) >= 3 * spoofed * n_comp - 6, by  # monitor's 2 kinds + commander's stop
-    # The spoofed heartbeats were refused (the flight was not ended as "mission done");
-    # the supervisor that refuses them does not count (see docs/distributed.md).
-    assert hb_key not in by or by[hb_key] > 0
+    # The spoofed "mission done" heartbeats were refused (the flight flew every task, above)
+    # and counted by every component, which watches the heartbeats (docs/distributed.md).
+    assert by.get(hb_key, 0) >= spoofed * n_comp - 4, by
     assert d["refused_total"] == sum(by.values())
     refusals = _kinds(res.events, "message refused on")
-    assert {sup_key, cmd_key} <= {e["detail"].split()[3].rstrip(":") for e in refusals}, refusals
+    assert {sup_key, cmd_key, hb_key} <= {e["detail"].split()[3].rstrip(":") for e in refusals}, refusals
     assert any("access control" in e["detail"] for e in refusals), refusals
     print(f"\nrefused: {by}")

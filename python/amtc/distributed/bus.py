@@ -244,8 +244,89 @@ def zenoh_config(listen: list[str], connect: list[str], security: Security | Non
 #: Zenoh's log filter while access control is on: its decisions are traced, the rest
 #: errors only (``RUST_LOG`` overrides).
 ACL_LOG_FILTER = "error,zenoh::net::routing::interceptor::access_control=trace"
-_REFUSED = re.compile(rb"Using cached result: ([0-9a-f]+) is unauthorized to Put \(ingress\) on ([^\s\x1b]+)")
-_SUBJECT = re.compile(rb"([0-9a-f]+) on [^\s]*CertCommonName\(([^)]*)\)")
+_ANSI = re.compile(rb"\x1b\[[0-9;]*m")
+_REFUSED = re.compile(rb"Using cached result: ([0-9a-f]+) is unauthorized to Put \(ingress\) on (\S+)")
+_SUBJECT = re.compile(rb"([0-9a-f]+) on \S*CertCommonName\(([^)]*)\)")
+_DECIDED = re.compile(rb"([0-9a-f]+) on (\S+) is unauthorized to Put \(ingress\) on (\S+)")
+_THREAD = re.compile(rb"ThreadId\((\d+)\)")
+
+
+class AclLogParser:
+    """Turns Zenoh 1.x's access-control trace (one line at a time) into refused
+    publications ``(key, sender's common name)``.
+
+    Zenoh decides a put on ingress in one of two ways. On a key whose permissions it
+    cached (a key expression the sender declared) it writes one line, "Using cached
+    result: <zid> is unauthorized to Put (ingress) on <key>". Otherwise (a key sent as a
+    declared prefix plus a suffix, as the heartbeats are) it evaluates the sender's
+    subjects in turn, one line each ("<zid> on <subject> is (un)authorized to …"), up to
+    the first that allows: a refused put is as many "unauthorized" lines as the sender
+    has subjects (``any`` and its role: :func:`access_control`), an accepted one may begin
+    with some too. So an uncached line counts only when the sender's role may not publish
+    on the key (``acl``'s ingress-put rules), once per that many lines; the lines that
+    fill a cache ("caching permissions for …", up to its Delete line) are no messages.
+    """
+
+    def __init__(self, acl: dict[str, Any] | None) -> None:
+        self._names: dict[bytes, str] = {}
+        self._caching: set[bytes] = set()
+        self._uncached: dict[tuple[bytes, bytes], int] = {}
+        subjects = (acl or {}).get("subjects", [])
+        self._cn_subjects: dict[str, int] = {}
+        for sub in subjects:
+            for cn in sub.get("cert_common_names", []):
+                self._cn_subjects[cn] = self._cn_subjects.get(cn, 0) + 1
+        self._n_any = sum(1 for sub in subjects if not any(k != "id" for k in sub))
+        cns = {sub["id"]: sub.get("cert_common_names", []) for sub in subjects}
+        rules = {r["id"]: r for r in (acl or {}).get("rules", [])}
+        #: Exact key -> the common names that may put on it (ingress).
+        self.allowed: dict[str, set[str]] = {}
+        for pol in (acl or {}).get("policies", []):
+            for rid in pol.get("rules", []):
+                r = rules.get(rid, {})
+                if r.get("permission") != "allow" or "ingress" not in r.get("flows", []) \
+                        or "put" not in r.get("messages", []):
+                    continue
+                for k in r.get("key_exprs", []):
+                    for sid in pol.get("subjects", []):
+                        self.allowed.setdefault(k, set()).update(cns.get(sid, []))
+
+    def feed(self, raw: bytes) -> tuple[str, str] | None:
+        """One line of the trace: the refused publication it reports, if any."""
+        if b"access_control" not in raw:
+            return None
+        line = _ANSI.sub(b"", raw)
+        t = _THREAD.search(line)
+        thread = t.group(1) if t is not None else b""
+        if b"ACL (ingress): caching permissions for" in line:
+            self._caching.add(thread)
+            return None
+        if thread in self._caching:
+            if b" Delete (ingress)" in line:
+                self._caching.discard(thread)
+            s = _SUBJECT.search(line)
+            if s is not None:
+                self._names[s.group(1)] = s.group(2).decode("utf-8", "replace")
+            return None
+        m = _REFUSED.search(line)
+        if m is not None:
+            return m.group(2).decode("utf-8", "replace"), self._names.get(m.group(1), "?")
+        s = _SUBJECT.search(line)
+        if s is not None:
+            self._names[s.group(1)] = s.group(2).decode("utf-8", "replace")
+        d = _DECIDED.search(line)
+        if d is None:
+            return None
+        zid, key = d.group(1), d.group(3).decode("utf-8", "replace")
+        who = self._names.get(zid, "?")
+        if who in self.allowed.get(key, set()):
+            return None  # an allowed sender's first subject(s) deny, a later one allows
+        n_lines = self._n_any + self._cn_subjects.get(who, 0)
+        seen = self._uncached.get((zid, d.group(3)), 0) + 1
+        self._uncached[(zid, d.group(3))] = seen
+        if (seen - 1) % max(n_lines, 1) != 0:
+            return None
+        return key, who
 
 
 class AclAudit:
@@ -255,14 +336,15 @@ class AclAudit:
     its trace log (Rust, on file descriptor 1): this redirects descriptor 1 to a pipe,
     turns Zenoh's log on with :data:`ACL_LOG_FILTER` and reads it on a thread, calling
     ``on_refused(key, who)`` for every refused publication (``who``: the common name of
-    the sender's certificate, when seen). Warnings and errors pass through to the
-    original output; Python's ``sys.stdout`` is pointed there directly. Call
-    :meth:`start` before the first Zenoh session of the process.
+    the sender's certificate, when seen; :class:`AclLogParser`, with the flight's
+    ``acl`` block). Warnings and errors pass through to the original output; Python's
+    ``sys.stdout`` is pointed there directly. Call :meth:`start` before the first Zenoh
+    session of the process.
     """
 
-    def __init__(self, on_refused: Callable[[str, str], None]) -> None:
+    def __init__(self, on_refused: Callable[[str, str], None], acl: dict[str, Any] | None = None) -> None:
         self.on_refused = on_refused
-        self._names: dict[bytes, str] = {}
+        self.parser = AclLogParser(acl)
 
     def start(self) -> None:
         import sys
@@ -293,21 +375,18 @@ class AclAudit:
             if not chunk:
                 return
             buf += chunk
-            if b"unauthorized" not in buf and b"WARN" not in buf and b"ERROR" not in buf:
+            if b"unauthorized" not in buf and b"caching permissions" not in buf and b"WARN" not in buf \
+                    and b"ERROR" not in buf:
                 # Nothing of interest (the allowed decisions): keep only the last partial line.
                 buf = buf[buf.rfind(b"\n") + 1:]
                 continue
             *lines, buf = buf.split(b"\n")
             for line in lines:
-                if b"unauthorized" in line:
-                    m = _REFUSED.search(line)
-                    if m is not None:
-                        who = self._names.get(m.group(1), "?")
-                        self.on_refused(m.group(2).decode("utf-8", "replace"), who)
-                        continue
-                    s = _SUBJECT.search(line)
-                    if s is not None:
-                        self._names[s.group(1)] = s.group(2).decode("utf-8", "replace")
+                if b"unauthorized" in line or b"caching permissions" in line:
+                    # (A cache's block ends with its Delete line, which every role is refused.)
+                    hit = self.parser.feed(line)
+                    if hit is not None:
+                        self.on_refused(*hit)
                     continue
                 if b"WARN" in line or b"ERROR" in line:
                     try:
@@ -432,6 +511,14 @@ class Bus:
                         h(key_expr, str(exc), n)
 
         self._subs.append(self._session.declare_subscriber(k, handle))
+
+    def watch(self, kind: Kind) -> None:
+        """Subscribe to every key of ``kind`` and ignore what arrives. Zenoh's access control
+        decides on ingress, at the sessions a publication is routed to (those that
+        subscribe): a watching session's :class:`AclAudit` then sees, and counts, every
+        refused publication on those keys even where the process has no use for them."""
+        k = wire.key(self.vehicle, kind, "*") if kind is Kind.HEARTBEAT else wire.key(self.vehicle, kind)
+        self._subs.append(self._session.declare_subscriber(k, lambda _sample: None))
 
     def get(self, kind: Kind, component: str | None = None) -> Received | None:
         """The latest valid message of a kind (None before the first)."""

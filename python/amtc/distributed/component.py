@@ -229,6 +229,10 @@ class ComponentProcess:
                 b.subscribe(Kind.ADAPT_STATUS, callback=self._on_adapt_status_log)
         b.subscribe(Kind.COMMAND, callback=self._on_command)
         b.subscribe(Kind.SUPERVISOR, callback=self._on_supervisor)
+        # The heartbeats (which the supervisor acts on: "done" ends the flight) reach this
+        # process's access control too, so a spoofed one is refused and counted here
+        # (the supervisor's process has no audit).
+        b.watch(Kind.HEARTBEAT)
 
     def _on_arrival(self, _key: str, _msg: Message) -> None:
         self._arrived.set()
@@ -912,7 +916,7 @@ def run_component(name: str, config_path: str | Path, *, listen: list[str] | Non
         def refused(key_expr: str, who: str) -> None:
             if holder:
                 holder[0].bus.refuse(key_expr, f"access control: the sender ({who}) may not publish here")
-        AclAudit(refused).start()
+        AclAudit(refused, run["security"]["acl"]).start()
     proc = ComponentProcess(name, run, listen=listen, connect=connect, incarnation=incarnation)
     holder.append(proc)
     signal.signal(signal.SIGTERM, lambda *_: proc.stop.set())

@@ -244,8 +244,10 @@ fn random_case(rng: &mut ChaCha8Rng, id: u32) -> Case {
     // Tangent magnitudes as documented at `tangent_magnitudes`, recomputed here.
     let c = chord / l;
     let d1 = dir.normalize();
-    let st = |v: f64| (1.0 + 3.5 * v * v / (amax * l)).clamp(1.0, 4.0);
-    let (mut al, mut be) = (st(sp), st(speed));
+    let st = |v: f64| (1.0 + 3.5 * v * v / (amax * l)).max(1.0);
+    // The start's 4-chord cap is lifted for a turn of more than 60° (fully at 90°).
+    let turn = 2.0 * (0.5 - d0.dot(&c)).max(0.0);
+    let (mut al, mut be) = (st(sp).min(4.0 + turn * st(sp)), st(speed).min(4.0));
     let r = ((al * d0.dot(&c).max(0.0)).powi(2) + (be * d1.dot(&c).max(0.0)).powi(2)).sqrt();
     if r > 3.0 {
         al *= 3.0 / r;

@@ -228,7 +228,10 @@ pub(super) fn accel_limit_sq(c: f64, h: f64, kappa: f64, a: f64) -> f64 {
 /// A fast start or end stretches its tangent to `chord · (1 + 3.5 v²/(a_max · chord))`,
 /// at most 4 chords, so the path leaves room to turn (start radius ≈ m²/(6·chord) ≥ v²/a)
 /// and, when the target is behind, to stop (the overshoot is ≈ 0.11–0.15 of m): then
-/// the profile can usually start at the actual speed instead of clipping it. Where both
+/// the profile can start at the actual speed instead of clipping it. A start that turns
+/// by more than 60° lifts the 4-chord cap (fully at 90°: `m0 ≈ chord + 3.5 v0²/a_max`,
+/// an overshoot about the stopping distance `v0²/(2·a_max)`), so a re-plan into a sharp
+/// turn at speed brakes before it turns (docs/safety.md; `replan_tests`). Where both
 /// tangents point along the chord, their along-chord parts are scaled so that
 /// `α² + β² ≤ 9` (Fritsch–Carlson), which keeps the path from overshooting the target.
 pub(super) fn tangent_magnitudes(
@@ -240,8 +243,12 @@ pub(super) fn tangent_magnitudes(
     a_max: f64,
     chord_ft: f64,
 ) -> (f64, f64) {
-    let stretch = |v: f64| (1.0 + 3.5 * v * v / (a_max * chord_ft)).clamp(1.0, 4.0);
-    let (alpha, beta) = (stretch(v0), stretch(v1));
+    let stretch = |v: f64| (1.0 + 3.5 * v * v / (a_max * chord_ft)).max(1.0);
+    // A start that turns by more than 60° from its velocity lifts the 4-chord cap
+    // (continuously: none left at 90°), so the path runs on ahead while it brakes.
+    let turn = 2.0 * (0.5 - dir0.dot(&chord_dir)).max(0.0);
+    let alpha = stretch(v0).min(4.0 + turn * stretch(v0));
+    let beta = stretch(v1).min(4.0);
     let ac = alpha * dir0.dot(&chord_dir).max(0.0);
     let bc = beta * dir1.dot(&chord_dir).max(0.0);
     let r2 = ac * ac + bc * bc;

@@ -35,14 +35,14 @@ fn speed(x: &State) -> f64 {
 /// away in any horizontal direction). The set point is the vehicle (perfect tracking).
 /// Per 20 ms step, the set point's speed may change by at most 1.5·a_max·dt and its
 /// along-track acceleration by at most 3·(2·a_max/T)·dt — a_max the larger of the two
-/// sections', T the jerk window, 2·a_max/T the profile's jerk bound. The factors are
-/// measured (worst of 300 cases: about 1.3 and 2.5): where the new path's first turn needs the
-/// speed down sooner than the start's envelope, the turn's deceleration meets the
-/// envelope and the average exceeds a_max by up to a quarter (docs/safety.md). The old
-/// profile clipped a start above the limit in one step: up to 42 ft/s here, 300 times
-/// the bound.
+/// sections', T the jerk window, 2·a_max/T the profile's jerk bound. Measured over the
+/// 300 cases: at most 0.75 and 0.45 of these bounds. Before the start tangent of a sharp
+/// turn was let grow past 4 chords, 11 of the 300 (turns of 69–159° from 40–54 ft/s)
+/// exceeded the speed bound by up to 8 %: the path turned before the set point could
+/// brake, and the jerk window's average of the clipped start decelerated beyond a_max
+/// (docs/safety.md). The old profile clipped a start above the limit in one step: up to
+/// 42 ft/s here, 300 times the bound.
 #[test]
-#[ignore = "open: a re-plan into a turn-around from 51 ft/s (case 18) decelerates beyond 1.5·a_max·dt; see docs/safety.md"]
 fn replans_at_random_times_into_random_sections_never_step_speed_or_acceleration() {
     let mut rng = ChaCha8Rng::seed_from_u64(12);
     let cfg = TrajectoryConfig {
@@ -63,6 +63,7 @@ fn replans_at_random_times_into_random_sections_never_step_speed_or_acceleration
     let (mut fast_starts, mut worst_dv, mut worst_da) = (0, 0.0_f64, 0.0_f64);
     let mut worst_vec = 0.0_f64;
     let mut old_steps = Vec::new();
+    let mut failures: Vec<String> = Vec::new();
     for case in 0..n_cases {
         let mut g = TrajectoryGenerator::new(cfg.clone(), schedule.clone()).expect("gen");
         let v1 = rng.random_range(20.0..55.0);
@@ -131,19 +132,18 @@ fn replans_at_random_times_into_random_sections_never_step_speed_or_acceleration
             let (dv_b, da_b) = (a_max * dt * 1.5 + 1e-9, 3.0 * jerk * dt);
             worst_dv = worst_dv.max(dv / dv_b);
             worst_da = worst_da.max(da / da_b);
-            assert!(
-                dv <= dv_b,
-                "case {case}: speed steps by {dv:.3} ft/s at t = {:.2} s (re-plan at {t_r:.2} s, {:.1} -> limit {v2:.1} ft/s); bound {dv_b:.3}",
-                k as f64 * dt,
-                speed(&xs[k_r.min(xs.len() - 1)])
-            );
-            assert!(
-                da <= da_b,
-                "case {case}: acceleration steps by {da:.3} ft/s² at t = {:.2} s (re-plan at {t_r:.2} s); bound {da_b:.3}",
-                k as f64 * dt
-            );
+            if dv > dv_b || da > da_b {
+                failures.push(format!(
+                    "case {case}: at t = {:.2} s (re-plan at {t_r:.2} s, {:.1} -> limit {v2:.1} ft/s, a {a2:.1}, bearing {:.0}°, {dist:.0} ft, end {v_end:.1}): speed step {dv:.3} (bound {dv_b:.3}), acceleration step {da:.3} (bound {da_b:.3})",
+                    k as f64 * dt,
+                    speed(&xs[k_r.min(xs.len() - 1)]),
+                    bearing.to_degrees()
+                ));
+                break;
+            }
         }
     }
+    assert!(failures.is_empty(), "{} of {n_cases} re-plans step:\n{}", failures.len(), failures.join("\n"));
     let old_worst = old_steps.iter().copied().fold(0.0, f64::max);
     eprintln!(
         "{n_cases} re-plans, {fast_starts} from above the new limit; worst vector acceleration step {worst_vec:.3} ft/s²; worst speed step {worst_dv:.2} \

@@ -321,11 +321,13 @@ def test_killed_mid_level_is_restarted_and_the_mission_completes(tmp_path: Any,
     resumed = _kinds(ev, "resumed task 1")
     assert killed and hold and resumed, [e["detail"] for e in ev]
     assert killed[0]["t_s"] < hold[0]["t_s"] < resumed[0]["t_s"]
-    # While the set points were stale the controller held the vehicle near where it was.
+    # While the set points were stale the controller braked the vehicle to a hover: it
+    # moved no farther than its hold point (the stopping distance ahead) and a margin.
     t0, t1 = hold[0]["t_s"], resumed[0]["t_s"]
     seg = (res.log.t_s >= t0) & (res.log.t_s <= t1)
     p = res.log.x[seg, 0:3]
-    assert np.max(np.linalg.norm(p - p[0], axis=1)) < 15.0
+    q = np.array([float(v) for v in hold[0]["detail"].split("(")[1].split(")")[0].split(",")])
+    assert np.max(np.linalg.norm(p - p[0], axis=1)) < np.linalg.norm(q - p[0]) + 15.0
 
 
 def test_distributed_flight_with_adaptation(tmp_path: Any, short_design: flight.Design) -> None:

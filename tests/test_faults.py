@@ -120,7 +120,8 @@ def test_fault_matrix_bounded(tmp_path: Any, short_design: flight.Design, fault:
 
 
 def fly_lock_step(cfg_json: str, fault: str, *, lost_from_s: float, lost_s: float, floor_s: float,
-                  link: bool = True, proc: str = "controller", state_dir: Any = None) -> dict[str, Any]:
+                  link: bool = True, proc: str = "controller", state_dir: Any = None,
+                  old_hold: bool = False) -> dict[str, Any]:
     """adapt-short flown by five hosts wired by hand in the graph's firing order (as in
     ``test_distributed``), the controller lost from ``lost_from_s`` for ``lost_s``: not
     stepped, its last command held on the vehicle's input with its age growing (the
@@ -131,13 +132,19 @@ def fly_lock_step(cfg_json: str, fault: str, *, lost_from_s: float, lost_s: floa
     distributed flight) and skips them too. ``link=False`` keeps the trajectory
     generator's ``link`` input at "passing" (the generator never hears of the hold).
     ``proc="high_level"`` loses the planner instead: it writes its state file (in
-    ``state_dir``) as its process does, and a killed one is restarted from it."""
+    ``state_dir``) as its process does, and a killed one is restarted from it.
+    ``proc="mid_level"`` pauses the mid level (its set point held, then the missed steps
+    skipped): the controller's set point goes stale after ``floor_s`` and it flies its
+    fallback (``setpoint_stale``); ``old_hold=True`` gives it the former fallback instead,
+    a hover at the present position (the first set point, a hover trim, moved there)."""
     names = ("high_level", "mid_level", "controller", "adaptation", "vehicle")
     hl, mid, ct, ad, veh = (_core.ComponentHost(cfg_json, n) for n in names)
     dt = float(veh.step_period_s)
     n_lost = round(lost_s / dt)
     k0 = round(lost_from_s / dt)
     xs, vd, k_last_u, k = [], [], 0, 0
+    hold_sp: Any = None
+    sp0 = np.zeros(13)
     nan = float("nan")
     hl_file = None if state_dir is None else str(state_dir / _core.state_file_name("high_level"))
     while k * dt < 120.0:
@@ -159,11 +166,17 @@ def fly_lock_step(cfg_json: str, fault: str, *, lost_from_s: float, lost_s: floa
             hl.step()
             if hl_file is not None:
                 hl.save_state_if_due(hl_file, hl.time_offset_s)
-        mid.set_input("state", x)
-        mid.set_input("task", hl.output("task"))
-        if link:
-            mid.set_input("link", veh.output("link"))
-        mid.step()
+        mid_lost = proc == "mid_level" and k0 <= k < k0 + n_lost
+        if proc == "mid_level" and k == k0 + n_lost:
+            mid.skip_steps(n_lost)
+        if not mid_lost:
+            mid.set_input("state", x)
+            mid.set_input("task", hl.output("task"))
+            if link:
+                mid.set_input("link", veh.output("link"))
+            mid.step()
+        if k == 0:
+            sp0 = np.array(mid.output("setpoint"))
         vd.append(np.array(mid.output("setpoint"))[6:9])
         if proc != "controller" or not k0 <= k < k0 + n_lost:
             if proc == "controller" and k == k0 + n_lost:
@@ -175,6 +188,15 @@ def fly_lock_step(cfg_json: str, fault: str, *, lost_from_s: float, lost_s: floa
                 ad.skip_steps(n_lost)
             ct.set_input("state", x)
             ct.set_input("setpoint", mid.output("setpoint"))
+            if proc == "mid_level":
+                stale = mid_lost and (k - k0) * dt > floor_s
+                if stale and old_hold:
+                    if hold_sp is None:
+                        hold_sp = sp0.copy()
+                        hold_sp[[0, 1, 2, 5]] = np.asarray(x)[[0, 1, 2, 5]]
+                    ct.set_input("setpoint", hold_sp)
+                elif not old_hold:
+                    ct.setpoint_stale(stale)
             ct.set_input("acm_update", ad.output("acm_update"))
             ct.step()
             for port, v in (("state", x), ("applied_u", ua), ("preview", mid.output("preview")),
@@ -192,7 +214,7 @@ def fly_lock_step(cfg_json: str, fault: str, *, lost_from_s: float, lost_s: floa
     p = np.array(xs)[:, POS]
     return {"x": np.array(xs), "v_d": np.array(vd), "done": hl.mission_done(), "counts": hl.counts(), "fault": veh.fault(),
             "t_end_s": k * dt, "distance_ft": path_distance_ft(p), "min_altitude_ft": float(np.min(-p[:, 2])),
-            "events": [e[3] for e in veh.events() + mid.events()]}
+            "events": [e[3] for e in veh.events() + mid.events() + ct.events()]}
 
 
 @pytest.fixture(scope="module")
@@ -294,3 +316,29 @@ def test_planner_loss_in_lock_step(adapt_cfg_json: str, tmp_path: Any) -> None:
         dv = np.linalg.norm(np.diff(r["v_d"], axis=0), axis=1)
         assert float(np.max(dv)) <= 0.2, (fault, float(np.max(dv)), int(np.argmax(dv)) * 0.02)
         assert float(np.min(r["v_d"][:, 0])) > -1.0, "the set point turned round"
+
+
+def test_stale_setpoint_hold_brakes_in_lock_step(adapt_cfg_json: str) -> None:
+    """The mid level paused at 15 s (20 ft/s along the path) for what its 3 s pause costs
+    at speed-up 5 (15 s): the controller's set point goes stale after 0.5 s and it flies
+    the vehicle link's braking path to a hover at the stopping point, then the resumed mid
+    level plans on from there — above ground, within 10 ft of the path, every task done,
+    tilt below 15°. The former fallback, a hover where the vehicle was when the set point
+    went stale (the set point's velocity stepping 20 → 0), pitches the vehicle far more —
+    in a distributed flight whose processes all stalled for a second it reached the 60°
+    crash limit (docs/safety.md)."""
+    r = fly_lock_step(adapt_cfg_json, "pause", lost_from_s=FAULT_AT_S, lost_s=15.0, floor_s=0.5, proc="mid_level")
+    ev = r["events"]
+    hold = [m for m in ev if m.startswith("hover hold at (")]
+    assert hold and "braking from 19." in hold[0], ev
+    assert r["fault"] is None and r["done"] and r["counts"] == (4, 4, 0, 0), (r["fault"], r["counts"])
+    assert r["min_altitude_ft"] > 0.0
+    assert float(np.max(r["distance_ft"])) <= MAX_PATH_DISTANCE_FT, float(np.max(r["distance_ft"]))
+    tilt = np.degrees(np.max(np.abs(r["x"][:, 3:5])))
+    old = fly_lock_step(adapt_cfg_json, "pause", lost_from_s=FAULT_AT_S, lost_s=15.0, floor_s=0.5, proc="mid_level",
+                        old_hold=True)
+    tilt_old = np.degrees(np.max(np.abs(old["x"][:, 3:5])))
+    print(f"\nstale set point from 20 ft/s: braking hold tilt {tilt:.1f} deg, path {np.max(r['distance_ft']):.2f} ft; "
+          f"hover where it was tilt {tilt_old:.1f} deg, path {np.max(old['distance_ft']):.2f} ft, fault {old['fault']}")
+    assert tilt < 15.0, tilt
+    assert tilt_old > 1.5 * tilt, (tilt, tilt_old)

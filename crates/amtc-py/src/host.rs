@@ -216,7 +216,8 @@ impl ComponentHost {
         a.reshape([(flat.len() - from) / w, w])
     }
 
-    /// Controller: the set point input is stale (hover hold at the present position) or
+    /// Controller: the set point input is stale (a braking hold to a hover: the vehicle
+    /// link's braking path) or
     /// fresh again.
     fn setpoint_stale(&mut self, stale: bool) -> PyResult<()> {
         self.inner.setpoint_stale(stale).map_err(to_py_err)

@@ -516,7 +516,7 @@ class ComponentProcess:
 
     def _fallback(self, port: str) -> str:
         if self.name == "controller" and port == "setpoint":
-            return "holding a hover at the present position"
+            return "braking to a hover hold (the vehicle link's braking path)"
         if self.name == "vehicle":
             return "holding the last command until the link failsafe takes over"
         if self.name == "controller" and port == "acm_update":
@@ -526,7 +526,7 @@ class ComponentProcess:
         return "keeping the last value"
 
     def _controller_fallback(self, t: float) -> None:
-        # The hover hold is the core's (ComponentHost.setpoint_stale); its start is an event.
+        # The braking hold is the core's (ComponentHost.setpoint_stale); its start is an event.
         self.host.setpoint_stale(bool(self.stale["setpoint"]))
         self._collect_host_events()
 

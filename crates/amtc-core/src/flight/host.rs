@@ -277,8 +277,8 @@ pub struct ComponentHost {
     id_applied_u: Option<OutputId>,
     /// Vehicle only: the log rows, [`LOG_WIDTH`] values each.
     log: Vec<f64>,
-    /// Controller only: the hover-hold set point while the set point is stale.
-    hold_setpoint: Option<State>,
+    /// Controller only: the braking hold flown while the set point is stale.
+    hold_setpoint: Option<Box<LinkFailsafe>>,
     fault: Option<String>,
     events: Vec<(f64, String, String, String)>,
     envelope: Envelope,
@@ -771,8 +771,10 @@ impl ComponentHost {
     }
 
     /// Controller only: the set point input has gone stale (`true`) or is fresh again.
-    /// While stale the controller flies a hover hold at the position and heading where it
-    /// went stale ([`stale_setpoint_hover_hold`]); the hold's start is an event.
+    /// While stale the controller flies the vehicle link's braking path to a hover at the
+    /// stopping point ([`LinkFailsafe::plan_braking`]: same deceleration, heading and
+    /// altitude kept; a hover where the vehicle is below 1 ft/s); the hold's start is an
+    /// event.
     ///
     /// # Errors
     /// [`AmtcError::Config`] when this host is not the controller.
@@ -789,28 +791,39 @@ impl ComponentHost {
             self.hold_setpoint = None;
             return Ok(());
         }
-        let hold = match self.hold_setpoint {
-            Some(h) => h,
-            None => {
-                let x: Vec<f64> = self.input("state").map(<[f64]>::to_vec).unwrap_or_default();
-                if x.len() != NX {
-                    return Ok(());
-                }
+        let x: Vec<f64> = self.input("state").map(<[f64]>::to_vec).unwrap_or_default();
+        if x.len() != NX {
+            return Ok(());
+        }
+        let xs = State::from_column_slice(&x);
+        let t = self.time_s();
+        if self.hold_setpoint.is_none() {
+            // The vehicle link's braking path (rare: built once per hold), so a hold
+            // taken at speed slows at the link failsafe's deceleration instead of
+            // stepping the set point's velocity to zero where the vehicle was.
+            let Ok(mut fs) = self.parts.link_failsafe() else {
                 let h = stale_setpoint_hover_hold(&self.parts.hover_trim(), &x);
-                self.hold_setpoint = Some(h);
-                self.graph.push_event(
-                    "host",
-                    EventKind::Reconfig,
-                    format!(
-                        "hover hold at ({:.1}, {:.1}, {:.1}) ft",
-                        x[ix::X],
-                        x[ix::Y],
-                        x[ix::Z]
-                    ),
-                );
-                h
-            }
+                return self.set_input("setpoint", h.as_slice());
+            };
+            let (p, speed) = fs.plan_braking(t, &xs);
+            self.graph.push_event(
+                "host",
+                EventKind::Reconfig,
+                format!(
+                    "hover hold at ({:.1}, {:.1}, {:.1}) ft: braking from {:.1} ft/s at {} ft/s²",
+                    p.x,
+                    p.y,
+                    p.z,
+                    speed,
+                    fs.params().brake_accel_ft_s2
+                ),
+            );
+            self.hold_setpoint = Some(Box::new(fs));
+        }
+        let Some(fs) = self.hold_setpoint.as_mut() else {
+            return Ok(());
         };
+        let hold = fs.braking_setpoint(t, &xs);
         self.set_input("setpoint", hold.as_slice())
     }
 

@@ -33,6 +33,9 @@ pub struct MidLevel {
     pub(crate) task: Option<Task>,
     /// The vehicle link flies its own hold: the generator's progress is held.
     pub(crate) link_hold: bool,
+    /// The host skipped steps (a pause): plan the running task again from the actual
+    /// state at the next step, as after a link hold.
+    pub(crate) resync: bool,
     /// Idle longer than this with a moving set point brakes it to a hover, s
     /// ([`MidLevel::with_idle_brake_after`]).
     pub(crate) idle_brake_after_s: f64,
@@ -88,6 +91,7 @@ impl MidLevel {
             last_succeeded: true,
             task: None,
             link_hold: false,
+            resync: false,
             idle_brake_after_s: DEFAULT_IDLE_BRAKE_AFTER_S,
             idle_brake_accel_ft_s2: 3.0,
             idle_since_s: None,
@@ -183,7 +187,9 @@ impl MidLevel {
                 .map_or_else(|| "idle".to_string(), |i| format!("task {i}"));
             ctx.emit(
                 EventKind::Reconfig,
-                format!("link failsafe holding: {what} held, the set point follows the link's hold"),
+                format!(
+                    "link failsafe holding: {what} held, the set point follows the link's hold"
+                ),
             );
         }
         let xd = hold.unwrap_or(*x);
@@ -202,22 +208,34 @@ impl MidLevel {
     /// any state), so it continues from where the vehicle is; idle, the generator hovers
     /// where the vehicle is.
     pub(crate) fn resume_after_link_hold(&mut self, ctx: &mut StepContext<'_>, x: &State, t: f64) {
+        self.resume_from_actual(ctx, x, t, "link handed back");
+    }
+
+    /// Plan the running task again from the actual state (after a link hold, or after
+    /// the host skipped steps: the vehicle flew the controller's braking hold meanwhile,
+    /// so the plan's own progress no longer says where it is). `why` heads the event.
+    pub(crate) fn resume_from_actual(
+        &mut self,
+        ctx: &mut StepContext<'_>,
+        x: &State,
+        t: f64,
+        why: &str,
+    ) {
         self.link_hold = false;
+        self.resync = false;
         self.preview_tick = None;
         let running = self.generator.current_task_id();
         let msg = match (&self.task, running) {
             (Some(task), Some(id)) if task.id == id => {
                 let task = task.clone();
                 match self.generator.start_task(&task, x, t) {
-                    Ok(()) => format!(
-                        "link handed back: task {id} planned again from the actual state"
-                    ),
-                    Err(e) => format!("link handed back: task {id} cannot be flown: {e}"),
+                    Ok(()) => format!("{why}: task {id} planned again from the actual state"),
+                    Err(e) => format!("{why}: task {id} cannot be flown: {e}"),
                 }
             }
             _ => {
                 let _ = self.generator.reset(x, t);
-                "link handed back: hovering where the vehicle is".to_string()
+                format!("{why}: hovering where the vehicle is")
             }
         };
         ctx.emit(EventKind::Reconfig, msg);
@@ -379,6 +397,8 @@ impl Component for MidLevel {
         }
         if self.link_hold {
             self.resume_after_link_hold(ctx, &x, t);
+        } else if self.resync {
+            self.resume_from_actual(ctx, &x, t, "resynchronised after a pause");
         }
         match self.generator.current_task_id() {
             None | Some(IDLE_BRAKE_TASK_ID) => {

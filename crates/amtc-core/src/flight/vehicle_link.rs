@@ -303,11 +303,12 @@ impl LinkFailsafe {
         }
     }
 
-    /// Take over at `t_s` from state `x`, blending in from `from`.
-    fn take_over(&mut self, t_s: f64, x: &State, from: &Input) -> String {
-        if let Ok((_, c)) = self.catalog.build(&self.controller_name) {
-            self.controller = c;
-        }
+    /// Plan the hold's braking path from state `x` at `t_s` (the trajectory generator's
+    /// jerk-limited goto to a hover at the stopping point, or a hover where the vehicle
+    /// is below 1 ft/s) without taking over the command: the controller's own fallback
+    /// when its set point goes stale flies it too ([`LinkFailsafe::braking_setpoint`]).
+    /// Returns the hold point and the horizontal speed braked from.
+    pub fn plan_braking(&mut self, t_s: f64, x: &State) -> (Vec3, f64) {
         let p = Vec3::new(x[ix::X], x[ix::Y], x[ix::Z]);
         let v_h = Vec3::new(x[ix::VX], x[ix::VY], 0.0);
         let speed = v_h.norm();
@@ -347,6 +348,25 @@ impl LinkFailsafe {
             task.target_pos_ned_ft = p;
         }
         self.hold_point = task.target_pos_ned_ft;
+        (self.hold_point, speed)
+    }
+
+    /// The braking path's set point at `t_s` for the measured state `x` (after
+    /// [`LinkFailsafe::plan_braking`]).
+    pub fn braking_setpoint(&mut self, t_s: f64, x: &State) -> State {
+        let mut x_d = State::zeros();
+        let _ = self.generator.step(t_s, x, &mut x_d);
+        self.x_d = x_d;
+        x_d
+    }
+
+    /// Take over at `t_s` from state `x`, blending in from `from`.
+    fn take_over(&mut self, t_s: f64, x: &State, from: &Input) -> String {
+        if let Ok((_, c)) = self.catalog.build(&self.controller_name) {
+            self.controller = c;
+        }
+        let (_, speed) = self.plan_braking(t_s, x);
+        let a = self.params.brake_accel_ft_s2;
         self.blend_from = *from;
         self.beta = 0.0;
         self.phase = FailsafePhase::Holding;

@@ -360,11 +360,7 @@ pub const WIRE_KINDS: &[WireKind] = &[
         size: LinkMsg::SIZE,
         variable: false,
         text: false,
-        fields: &[
-            f("phase", 0, 1),
-            f("engagements", 1, 1),
-            f("x_d", 2, NX),
-        ],
+        fields: &[f("phase", 0, 1), f("engagements", 1, 1), f("x_d", 2, NX)],
     },
 ];
 

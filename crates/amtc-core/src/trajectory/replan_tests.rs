@@ -143,7 +143,12 @@ fn replans_at_random_times_into_random_sections_never_step_speed_or_acceleration
             }
         }
     }
-    assert!(failures.is_empty(), "{} of {n_cases} re-plans step:\n{}", failures.len(), failures.join("\n"));
+    assert!(
+        failures.is_empty(),
+        "{} of {n_cases} re-plans step:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
     let old_worst = old_steps.iter().copied().fold(0.0, f64::max);
     eprintln!(
         "{n_cases} re-plans, {fast_starts} from above the new limit; worst vector acceleration step {worst_vec:.3} ft/s²; worst speed step {worst_dv:.2} \

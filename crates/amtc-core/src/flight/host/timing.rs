@@ -26,6 +26,9 @@ pub const PAIRING_HISTORY: usize = 32;
 
 /// Two message times closer than this are the same step, s.
 const SAME_STEP_S: f64 = 5.0e-7;
+/// A mid level that skipped at least this much simulated time (a pause) plans its running
+/// task again from the actual state at its next step, s.
+const RESYNC_REPLAN_S: f64 = 0.1;
 
 /// The verdict of [`ComponentHost::pair_inputs`] for one step.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -132,15 +135,22 @@ impl ComponentHost {
         self.time_offset_s = t_global_s - self.time_s();
         Ok(())
     }
-
     /// `n` steps the component did not fire (its inputs were not ready, or it
     /// resynchronised after a pause): the local clock stays, the global one moves on.
-    /// The adaptation then learns no plant sample across the gap.
+    /// The adaptation then learns no plant sample across the gap; the mid level plans
+    /// its running task again from the actual state at its next step.
     pub fn skip_steps(&mut self, n: u32) {
         self.time_offset_s += f64::from(n) * self.step_period_s();
         let name = self.name.clone();
         if let Some(a) = self.graph.component_mut::<AdaptationMechanism>(&name) {
             a.forget_sample();
+        }
+        // A gap shorter than the shortest stale deadline (0.1 s) never let the controller
+        // fall back to its braking hold: the plan's progress still holds.
+        if f64::from(n) * self.step_period_s() >= RESYNC_REPLAN_S {
+            if let Some(m) = self.graph.component_mut::<crate::flight::MidLevel>(&name) {
+                m.resync = true;
+            }
         }
     }
 

@@ -517,8 +517,11 @@ class Bus:
         decides on ingress, at the sessions a publication is routed to (those that
         subscribe): a watching session's :class:`AclAudit` then sees, and counts, every
         refused publication on those keys even where the process has no use for them."""
+        import zenoh
+
         k = wire.key(self.vehicle, kind, "*") if kind is Kind.HEARTBEAT else wire.key(self.vehicle, kind)
-        self._subs.append(self._session.declare_subscriber(k, lambda _sample: None))
+        # A ring of one sample kept in Rust: no Python callback, so no GIL taken per message.
+        self._subs.append(self._session.declare_subscriber(k, zenoh.handlers.RingChannel(1)))
 
     def get(self, kind: Kind, component: str | None = None) -> Received | None:
         """The latest valid message of a kind (None before the first)."""

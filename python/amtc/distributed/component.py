@@ -255,6 +255,10 @@ class ComponentProcess:
                 b.subscribe(Kind.ADAPT_STATUS, callback=self._on_adapt_status_log)
         b.subscribe(Kind.COMMAND, callback=self._on_command)
         b.subscribe(Kind.SUPERVISOR, callback=self._on_supervisor)
+        # The heartbeats (which the supervisor acts on: "done" ends the flight) reach this
+        # process's access control too, so a spoofed one is refused and counted here
+        # (the supervisor's process has no audit).
+        b.watch(Kind.HEARTBEAT)
 
     def _on_arrival(self, _key: str, _msg: Message) -> None:
         self._arrived.set()
@@ -537,7 +541,7 @@ class ComponentProcess:
 
     def _fallback(self, port: str) -> str:
         if self.name == "controller" and port == "setpoint":
-            return "holding a hover at the present position"
+            return "braking to a hover hold (the vehicle link's braking path)"
         if self.name == "vehicle":
             return "holding the last command until the link failsafe takes over"
         if self.name == "controller" and port == "acm_update":
@@ -547,7 +551,7 @@ class ComponentProcess:
         return "keeping the last value"
 
     def _controller_fallback(self, t: float) -> None:
-        # The hover hold is the core's (ComponentHost.setpoint_stale); its start is an event.
+        # The braking hold is the core's (ComponentHost.setpoint_stale); its start is an event.
         self.host.setpoint_stale(bool(self.stale["setpoint"]))
         self._collect_host_events()
 
@@ -998,7 +1002,7 @@ def run_component(name: str, config_path: str | Path, *, listen: list[str] | Non
         def refused(key_expr: str, who: str) -> None:
             if holder:
                 holder[0].bus.refuse(key_expr, f"access control: the sender ({who}) may not publish here")
-        AclAudit(refused).start()
+        AclAudit(refused, run["security"]["acl"]).start()
     proc = ComponentProcess(name, run, listen=listen, connect=connect, incarnation=incarnation)
     holder.append(proc)
     signal.signal(signal.SIGTERM, lambda *_: proc.stop.set())

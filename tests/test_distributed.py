@@ -30,7 +30,7 @@ from amtc.schema import POS, STATE_NAMES
 
 SPEED_UP = 5.0
 #: The flight with adaptation compares with the in-process flight closely: see its test.
-ADAPT_SPEED_UP = 2.0
+ADAPT_SPEED_UP = 1.0
 
 
 @pytest.fixture(scope="module")
@@ -339,11 +339,12 @@ def test_distributed_flight_with_adaptation(tmp_path: Any, short_design: flight.
     sent after the acknowledged switch; the restarted process starts with the commanded
     switches.
 
-    At speed-up 2 (10 ms of wall time per control step): at 5 (4 ms) six Python processes
+    At speed-up 1 (20 ms of wall time per control step): at 5 (4 ms) six Python processes
     on two cores miss some firings, a command reaches the vehicle a step late, and the
     flight drifts from the in-process one by timing alone (measured RMS +4 … +27 %, max
-    up to 3.6×, depending on the machine's load); at 2 it matched within 1 % with a busy
-    loop on one of the two cores."""
+    up to 3.6×, depending on the machine's load); at 2 the replacement process's start-up
+    still held the mid level late in 1 of 5 flights (the vehicle logged a set point two
+    steps old: max 0.76 ft against 0.42); at 1 it matched to 0.05 % (docs/distributed.md)."""
     ref = flight.fly(_adapt_short(f"events:\n  - at_s: {ADAPT_OFF_AT_S}\n    adaptation: {{control: false, "
                                   "plant: false}\n"), design_result=short_design, report=False)
     cmds = [command(ADAPT_OFF_AT_S, "adapt", on=False), command(ADAPT_OFF_AT_S + 0.5, "plant_adapt", on=False)]

@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -47,6 +48,8 @@ from amtc.flight.metrics import FlightLog
 
 #: Longest wait for every process to start and connect, wall s.
 STARTUP_TIMEOUT_S = 60.0
+#: Niceness of a restarted component process (its start-up yields to the running flight).
+RESTART_NICENESS = 10
 #: Time between the start command and simulated t = 0, wall s.
 START_LEAD_S = 0.5
 #: Longest wait for the processes to exit after the stop command, wall s.
@@ -270,6 +273,14 @@ class Supervisor:
                     args += ["--connect", v]
             if self.epoch is not None:
                 self.write_bus_files()
+        if incarnation > 0 and (nice := shutil.which("nice")) is not None:
+            # A replacement's start-up (interpreter, imports, Zenoh session, the core's
+            # host: about a second of CPU) must not take the running flight's: on two
+            # cores it held the mid level two or three steps late and the vehicle logged
+            # stale set points (docs/distributed.md). At niceness RESTART_NICENESS it only
+            # takes CPU the others leave; its steps afterwards are short, and niceness
+            # only matters under contention.
+            args = [nice, "-n", str(RESTART_NICENESS), *args]
         log = open(self.work / f"{name}-{incarnation}.stderr", "wb")  # noqa: SIM115 — closed in stop()
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         popen = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, env=env)

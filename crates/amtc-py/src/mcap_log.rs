@@ -32,10 +32,17 @@ enum Kind {
 
 enum Plan {
     /// `{"timestamp":{…}` then `,"key":value` per field, then `}`.
-    Fields { channel: u16, fields: Vec<(String, usize, Kind)> },
+    Fields {
+        channel: u16,
+        fields: Vec<(String, usize, Kind)>,
+    },
     /// A `foxglove.PoseInFrame` in frame `ned`: position from three columns, orientation
     /// from the 3-2-1 Euler angles (roll, pitch, yaw columns).
-    Pose { channel: u16, pos: [usize; 3], euler: [usize; 3] },
+    Pose {
+        channel: u16,
+        pos: [usize; 3],
+        euler: [usize; 3],
+    },
 }
 
 /// An MCAP file written as a flight goes (see `amtc.flight.mcaplog.McapLogWriter`).
@@ -88,9 +95,9 @@ pub fn push_py_float(out: &mut String, v: f64) {
             for _ in 0..(-decpt) {
                 out.push('0');
             }
-            out.push_str(&digits);
+            out.push_str(digits);
         } else if decpt >= n {
-            out.push_str(&digits);
+            out.push_str(digits);
             for _ in 0..(decpt - n) {
                 out.push('0');
             }
@@ -207,9 +214,9 @@ fn quat_zyx(phi: f64, theta: f64, psi: f64) -> [f64; 4] {
 
 impl McapWriter {
     fn writer(&mut self) -> PyResult<&mut McapFile> {
-        self.w
-            .as_mut()
-            .ok_or_else(|| PyValueError::new_err("MCAP log: the file is already finished or closed"))
+        self.w.as_mut().ok_or_else(|| {
+            PyValueError::new_err("MCAP log: the file is already finished or closed")
+        })
     }
 
     fn put(&mut self, channel: u16, ns: u64, data: &[u8]) -> PyResult<()> {
@@ -249,13 +256,21 @@ impl McapWriter {
 
     /// Register a schema (`jsonschema` encoding); returns its id.
     fn add_schema(&mut self, name: &str, encoding: &str, data: &[u8]) -> PyResult<u16> {
-        let id = self.writer()?.add_schema(name, encoding, data).map_err(io_err)?;
+        let id = self
+            .writer()?
+            .add_schema(name, encoding, data)
+            .map_err(io_err)?;
         self.schemas.insert(name.to_string(), id);
         Ok(id)
     }
 
     /// Register a channel on a registered schema; returns its id.
-    fn add_channel(&mut self, topic: &str, schema_id: u16, message_encoding: &str) -> PyResult<u16> {
+    fn add_channel(
+        &mut self,
+        topic: &str,
+        schema_id: u16,
+        message_encoding: &str,
+    ) -> PyResult<u16> {
         self.writer()?
             .add_channel(schema_id, topic, message_encoding, &BTreeMap::new())
             .map_err(io_err)
@@ -276,18 +291,29 @@ impl McapWriter {
                 "int" => Kind::Int,
                 "flag" => Kind::Flag,
                 "mode" => Kind::Mode,
-                other => return Err(PyValueError::new_err(format!("MCAP log: field kind {other:?}"))),
+                other => {
+                    return Err(PyValueError::new_err(format!(
+                        "MCAP log: field kind {other:?}"
+                    )))
+                }
             };
             out.push((format!(",{key}:"), col, k));
         }
-        self.plan.push(Plan::Fields { channel, fields: out });
+        self.plan.push(Plan::Fields {
+            channel,
+            fields: out,
+        });
         Ok(())
     }
 
     /// Add the per-sample `foxglove.PoseInFrame` channel: position columns (x, y, z) and
     /// Euler-angle columns (roll, pitch, yaw).
     fn plan_pose(&mut self, channel: u16, pos: [usize; 3], euler: [usize; 3]) {
-        self.plan.push(Plan::Pose { channel, pos, euler });
+        self.plan.push(Plan::Pose {
+            channel,
+            pos,
+            euler,
+        });
     }
 
     /// Write rows `start..end` of `rows` (time in column `time_col`): per row, every
@@ -343,7 +369,11 @@ impl McapWriter {
                         }
                         *channel
                     }
-                    Plan::Pose { channel, pos, euler } => {
+                    Plan::Pose {
+                        channel,
+                        pos,
+                        euler,
+                    } => {
                         text.push_str(",\"frame_id\":\"ned\",\"pose\":{\"position\":{");
                         for (i, (name, c)) in ["x", "y", "z"].iter().zip(pos).enumerate() {
                             let _ = write!(text, "{}\"{name}\":", if i > 0 { "," } else { "" });
@@ -414,7 +444,11 @@ fn push_py_repr(out: &mut String, v: f64) {
 /// from `labels`, already quoted as the csv module would): the bytes the `csv` module
 /// writes for the same values.
 #[pyfunction]
-fn csv_rows(rows: PyReadonlyArray2<'_, f64>, kinds: Vec<String>, labels: Vec<String>) -> PyResult<String> {
+fn csv_rows(
+    rows: PyReadonlyArray2<'_, f64>,
+    kinds: Vec<String>,
+    labels: Vec<String>,
+) -> PyResult<String> {
     let a = rows.as_array();
     let (n, width) = a.dim();
     if kinds.len() > width {
@@ -430,7 +464,11 @@ fn csv_rows(rows: PyReadonlyArray2<'_, f64>, kinds: Vec<String>, labels: Vec<Str
             "int" => Kind::Int,
             "flag" => Kind::Flag,
             "mode" => Kind::Mode,
-            other => return Err(PyValueError::new_err(format!("CSV log: column kind {other:?}"))),
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "CSV log: column kind {other:?}"
+                )))
+            }
         });
     }
     let mut out = String::with_capacity(n * ks.len() * 20);

@@ -5,7 +5,7 @@
 //! (`amtc.design.discretize`), whose bits the golden flights depend on.
 
 use nalgebra::DMatrix;
-use numpy::{PyArray2, PyArrayMethods, PyReadonlyArray2, ToPyArray};
+use numpy::{PyArray2, PyReadonlyArray2, ToPyArray};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
@@ -28,7 +28,9 @@ fn zoh_discretize<'py>(
         )));
     }
     if a.iter().chain(b.iter()).any(|v| !v.is_finite()) {
-        return Err(PyValueError::new_err("zoh_discretize: A and B must be finite"));
+        return Err(PyValueError::new_err(
+            "zoh_discretize: A and B must be finite",
+        ));
     }
     let k = n + m;
     let em = DMatrix::from_fn(k, k, |i, j| {

@@ -455,7 +455,7 @@ class Bus:
         #: published ``(kind, seq, t_s, perf before encoding, perf after the put)`` and
         #: received ``(kind, seq, t_s, perf at the callback's entry, perf after it)``
         #: (``time.perf_counter``: CLOCK_MONOTONIC, one clock for every process).
-        self.trace_tx: list[tuple[int, int, float, float, float]] | None = None
+        self.trace_tx: list[tuple[int, int, float, float, float, float]] | None = None
         self.trace_rx: list[tuple[int, int, float, float, float]] | None = None
         if os.environ.get("AMTC_DIST_TRACE") == "1":
             self.trace_tx, self.trace_rx = [], []

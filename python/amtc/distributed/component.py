@@ -888,6 +888,8 @@ class ComponentProcess:
             self._last_hb = now
             self.heartbeat()
             if self.epoch is not None:
+                if self.name == "vehicle":
+                    self._append_log()
                 self._record_if_due(now)
 
     def _maybe_swap_controller(self, t: float) -> None:
@@ -914,6 +916,16 @@ class ComponentProcess:
 
     _last_record = 0.0
     _log_rows_written = 0
+
+    def _append_log(self) -> None:
+        """The vehicle's log rows since the last append, to ``<name>-<incarnation>-log.f64``
+        (a killed vehicle leaves its log up to its last heartbeat: 0.1 s of wall time)."""
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        new = np.asarray(self.host.log_rows(self._log_rows_written), dtype="<f8")
+        if len(new):
+            with open(self.out_dir / f"{self.name}-{self.incarnation}-log.f64", "ab") as f:
+                f.write(new.tobytes())
+            self._log_rows_written += len(new)
 
     def _record_if_due(self, now: float) -> None:
         # A process killed outright leaves its last checkpoint (events and counts up to
@@ -960,10 +972,7 @@ class ComponentProcess:
         if self.name == "vehicle":
             rec["geofence_violated"] = bool(self.host.geofence_violated())
             rec["latency_s"] = self.latency_s
-            new = np.asarray(self.host.log_rows(self._log_rows_written), dtype="<f8")
-            with open(self.out_dir / f"{stem}-log.f64", "ab") as f:
-                f.write(new.tobytes())
-            self._log_rows_written += len(new)
+            self._append_log()
             if final:
                 np.save(self.out_dir / f"{stem}-log.npy", np.asarray(self.host.log()))
         if final and self.trace is not None:

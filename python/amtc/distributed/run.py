@@ -696,10 +696,12 @@ def _fly(sc: Any, dsg: flight.Design, cfg: dict[str, Any], ctrl: str, *, work: P
     if npy.is_file():
         raw = np.load(npy)
     else:
-        # The vehicle process died: the rows it checkpointed (about every second).
+        # The vehicle process died: the rows it appended (at every heartbeat; a row cut
+        # by the kill is dropped).
         from amtc import _core as _c
 
-        raw = np.fromfile(work / "vehicle-0-log.f64", dtype="<f8").reshape(-1, _c.LOG_WIDTH)
+        flat = np.fromfile(work / "vehicle-0-log.f64", dtype="<f8")
+        raw = flat[: len(flat) - len(flat) % _c.LOG_WIDTH].reshape(-1, _c.LOG_WIDTH)
     if done_t is not None:
         raw = raw[raw[:, 0] <= done_t + 1e-9]
     log = flight.log_from_rows(raw, list(sup.labels), flight.vehicle_for(sc).limits())

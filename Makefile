@@ -13,11 +13,13 @@ export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)
 
 .PHONY: demo test test-slow lint build bench bench-quick clean
 
+# (Set-up goes to stderr: `make bench`'s stdout is its JSON object alone, also on a fresh clone.)
 $(STAMP): pyproject.toml
-	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip "maturin>=1.16,<2"
-	$(PY) -m pip install --quiet --no-build-isolation -e '.[test]'
-	touch $(STAMP)
+	@echo "set-up: $(VENV) and the Python dependencies" >&2
+	@$(PYTHON) -m venv $(VENV) >&2
+	@$(PY) -m pip install --quiet --upgrade pip "maturin>=1.16,<2" >&2
+	@$(PY) -m pip install --quiet --no-build-isolation -e '.[test]' >&2
+	@touch $(STAMP)
 
 # Rebuild the native module (release) whenever Rust sources change.
 build: $(STAMP)
@@ -38,8 +40,9 @@ test-slow: build
 # The bench extra (JSBSim, the plant baseline) once, into the same venv.
 BENCH_STAMP := $(VENV)/.amtc-bench-deps
 $(BENCH_STAMP): $(STAMP) pyproject.toml
-	$(PY) -m pip install --quiet --no-build-isolation -e '.[test,bench]'
-	touch $(BENCH_STAMP)
+	@echo "set-up: the bench extra (JSBSim)" >&2
+	@$(PY) -m pip install --quiet --no-build-isolation -e '.[test,bench]' >&2
+	@touch $(BENCH_STAMP)
 
 # stdout is the JSON object alone (the build's output goes to stderr).
 bench: $(BENCH_STAMP)

@@ -217,20 +217,38 @@ def amtc_cli() -> list[str]:
     return [str(exe)] if exe.exists() else [sys.executable, "-m", "amtc.cli"]
 
 
+#: Spawns argv[1:], waits (wait4), then prints the child's stdout and a last line of JSON:
+#: wall time, exit code and peak resident set (KiB).
+_LAUNCHER = """
+import json, os, subprocess, sys, time
+t0 = time.perf_counter()
+p = subprocess.Popen(sys.argv[1:], stdout=subprocess.PIPE)
+out = p.stdout.read()
+_, st, ru = os.wait4(p.pid, 0)
+wall = time.perf_counter() - t0
+sys.stdout.write(out.decode())
+if out and not out.endswith(b"\\n"):
+    sys.stdout.write("\\n")
+print(json.dumps({"wall_s": wall, "returncode": os.waitstatus_to_exitcode(st), "maxrss_kib": ru.ru_maxrss}))
+"""
+
+
 def run_cli_flight(scenario: str, out: Path, *extra: str) -> dict[str, Any]:
     """``amtc fly SCENARIO --out OUT --quiet [EXTRA]`` in a child process: wall time, the
     flight's simulated time (from its summary.json) and the child's peak resident set
     (``wait4``)."""
-    import os
-    import time
-
     cmd = [*amtc_cli(), "fly", scenario, "--out", str(out), "--quiet", *extra]
-    t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(proc.pid, 0)
-    wall = time.perf_counter() - t0
-    proc.returncode = os.waitstatus_to_exitcode(status)
-    stdout, stderr = proc.stdout.read().decode(), proc.stderr.read().decode()  # type: ignore[union-attr]
+    # Linux starts a child's peak RSS (ru_maxrss) at the high-water mark of the address
+    # space its exec replaced: spawned from this process (numpy, JSBSim: ~160 MB) every
+    # flight measured at least this process's peak. A small launcher spawns the flight and
+    # reports its wait4 figures, so the peak is the flight's own.
+    launcher = [sys.executable, "-S", "-c", _LAUNCHER, *cmd]
+    proc = subprocess.run(launcher, cwd=ROOT, capture_output=True, check=False)
+    *out_lines, last = proc.stdout.decode().rstrip("\n").split("\n")
+    fig = json.loads(last)
+    wall, rss_kib = float(fig["wall_s"]), float(fig["maxrss_kib"])
+    proc.returncode = int(fig["returncode"])
+    stdout, stderr = "\n".join(out_lines), proc.stderr.decode()
     if proc.returncode not in (0, 1):
         sys.stderr.write(stderr)
         raise SystemExit(f"bench/run.py: `{' '.join(cmd)}` exited {proc.returncode}")
@@ -241,7 +259,7 @@ def run_cli_flight(scenario: str, out: Path, *extra: str) -> dict[str, Any]:
         "wall_s": wall,
         "flight_time_s": t_flight,
         "real_time_factor": t_flight / wall if wall > 0 else float("nan"),
-        "peak_rss_mb": usage.ru_maxrss / 1024.0,  # KiB on Linux
+        "peak_rss_mb": rss_kib / 1024.0,  # KiB on Linux
         "completed": proc.returncode == 0,
         "summary_line": stdout.strip().splitlines()[0] if stdout.strip() else "",
     }

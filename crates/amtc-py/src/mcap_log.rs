@@ -54,6 +54,18 @@ pub struct McapWriter {
     text: String,
 }
 
+/// A value's kind by name (`num`, `int`, `flag`, `mode`); `what` names the caller in the
+/// error ("CSV log: column").
+fn parse_kind(kind: &str, what: &str) -> PyResult<Kind> {
+    match kind {
+        "num" => Ok(Kind::Num),
+        "int" => Ok(Kind::Int),
+        "flag" => Ok(Kind::Flag),
+        "mode" => Ok(Kind::Mode),
+        other => Err(PyValueError::new_err(format!("{what} kind {other:?}"))),
+    }
+}
+
 fn io_err(e: impl std::fmt::Display) -> PyErr {
     PyOSError::new_err(format!("MCAP log: {e}"))
 }
@@ -286,17 +298,7 @@ impl McapWriter {
     fn plan_fields(&mut self, channel: u16, fields: Vec<(String, usize, String)>) -> PyResult<()> {
         let mut out = Vec::with_capacity(fields.len());
         for (key, col, kind) in fields {
-            let k = match kind.as_str() {
-                "num" => Kind::Num,
-                "int" => Kind::Int,
-                "flag" => Kind::Flag,
-                "mode" => Kind::Mode,
-                other => {
-                    return Err(PyValueError::new_err(format!(
-                        "MCAP log: field kind {other:?}"
-                    )))
-                }
-            };
+            let k = parse_kind(&kind, "MCAP log: field")?;
             out.push((format!(",{key}:"), col, k));
         }
         self.plan.push(Plan::Fields {
@@ -459,17 +461,7 @@ fn csv_rows(
     }
     let mut ks = Vec::with_capacity(kinds.len());
     for k in &kinds {
-        ks.push(match k.as_str() {
-            "num" => Kind::Num,
-            "int" => Kind::Int,
-            "flag" => Kind::Flag,
-            "mode" => Kind::Mode,
-            other => {
-                return Err(PyValueError::new_err(format!(
-                    "CSV log: column kind {other:?}"
-                )))
-            }
-        });
+        ks.push(parse_kind(k, "CSV log: column")?);
     }
     let mut out = String::with_capacity(n * ks.len() * 20);
     for k in 0..n {

@@ -131,6 +131,44 @@ enum TailRotor {
     Solved(RotorSolution),
 }
 
+impl Diagnostics {
+    /// The record of one evaluation (both plant models): the main rotor's solution with
+    /// its inflow and torque, the tail's with its torque, the engine torque at rotor speed
+    /// ω, the flapping `(a1, b1, β0, μ²)` and the body loads and air velocity.
+    fn of(
+        (sol, vi, main_torque): (&RotorSolution, f64, f64),
+        (tail, tail_torque): (&RotorSolution, f64),
+        q_engine: f64,
+        omega_rad_s: f64,
+        (a1, b1, beta0, mu2): (f64, f64, f64, f64),
+        (force, moment, v_air_b): (Vec3, Vec3, Vec3),
+    ) -> Self {
+        let hp = 1.0 / FT_LBF_S_PER_HP;
+        Diagnostics {
+            main_thrust_lbf: sol.thrust_lbf,
+            main_inflow_ft_s: vi,
+            main_torque_ft_lbf: main_torque,
+            main_power_hp: sol.power_ft_lbf_s * hp,
+            main_induced_power_hp: sol.induced_power_ft_lbf_s * hp,
+            main_profile_power_hp: sol.profile_power_ft_lbf_s * hp,
+            tail_thrust_lbf: tail.thrust_lbf,
+            tail_inflow_ft_s: tail.inflow_ft_s,
+            tail_torque_ft_lbf: tail_torque,
+            tail_power_hp: tail.power_ft_lbf_s * hp,
+            shaft_power_hp: (sol.power_ft_lbf_s + tail.power_ft_lbf_s) * hp,
+            engine_power_hp: q_engine * omega_rad_s * hp,
+            a1_rad: a1,
+            b1_rad: b1,
+            coning_rad: beta0,
+            advance_ratio: mu2.sqrt(),
+            rotor_speed_rad_s: omega_rad_s,
+            force_body_lbf: force,
+            moment_body_ft_lbf: moment,
+            air_velocity_body_ft_s: v_air_b,
+        }
+    }
+}
+
 /// What [`Helicopter::airframe`] computes after the main rotor.
 struct Airframe {
     xd: State,
@@ -985,29 +1023,14 @@ impl Helicopter {
         hd[ih::GOV] = if winding { 0.0 } else { tc.gov_ki * rpm_err };
 
         if DIAG {
-            let hp = 1.0 / FT_LBF_S_PER_HP;
-            *diag = Diagnostics {
-                main_thrust_lbf: sol.thrust_lbf,
-                main_inflow_ft_s: vi,
-                main_torque_ft_lbf: main_torque,
-                main_power_hp: sol.power_ft_lbf_s * hp,
-                main_induced_power_hp: sol.induced_power_ft_lbf_s * hp,
-                main_profile_power_hp: sol.profile_power_ft_lbf_s * hp,
-                tail_thrust_lbf: tail.thrust_lbf,
-                tail_inflow_ft_s: tail.inflow_ft_s,
-                tail_torque_ft_lbf: tail_torque,
-                tail_power_hp: tail.power_ft_lbf_s * hp,
-                shaft_power_hp: (sol.power_ft_lbf_s + tail.power_ft_lbf_s) * hp,
-                engine_power_hp: q_engine * omega_rad_s * hp,
-                a1_rad: a1,
-                b1_rad: b1,
-                coning_rad: beta0,
-                advance_ratio: mu2.sqrt(),
-                rotor_speed_rad_s: omega_rad_s,
-                force_body_lbf: force,
-                moment_body_ft_lbf: moment,
-                air_velocity_body_ft_s: v_air_b,
-            };
+            *diag = Diagnostics::of(
+                (&sol, vi, main_torque),
+                (&tail, tail_torque),
+                q_engine,
+                omega_rad_s,
+                (a1, b1, beta0, mu2),
+                (force, moment, v_air_b),
+            );
         }
         ((xd, hd), (fa, fb))
     }
@@ -1111,29 +1134,14 @@ impl Helicopter {
             TailRotor::Solve(solve),
         );
 
-        let hp = 1.0 / FT_LBF_S_PER_HP;
-        *diag = Diagnostics {
-            main_thrust_lbf: sol.thrust_lbf,
-            main_inflow_ft_s: vi,
-            main_torque_ft_lbf: main_torque,
-            main_power_hp: sol.power_ft_lbf_s * hp,
-            main_induced_power_hp: sol.induced_power_ft_lbf_s * hp,
-            main_profile_power_hp: sol.profile_power_ft_lbf_s * hp,
-            tail_thrust_lbf: tail.thrust_lbf,
-            tail_inflow_ft_s: tail.inflow_ft_s,
-            tail_torque_ft_lbf: tail_torque,
-            tail_power_hp: tail.power_ft_lbf_s * hp,
-            shaft_power_hp: (sol.power_ft_lbf_s + tail.power_ft_lbf_s) * hp,
-            engine_power_hp: q_engine * omega_rad_s * hp,
-            a1_rad: a1,
-            b1_rad: b1,
-            coning_rad: beta0,
-            advance_ratio: mu2.sqrt(),
-            rotor_speed_rad_s: omega_rad_s,
-            force_body_lbf: force,
-            moment_body_ft_lbf: moment,
-            air_velocity_body_ft_s: v_air_b,
-        };
+        *diag = Diagnostics::of(
+            (&sol, vi, main_torque),
+            (&tail, tail_torque),
+            q_engine,
+            omega_rad_s,
+            (a1, b1, beta0, mu2),
+            (force, moment, v_air_b),
+        );
         xd
     }
 

@@ -321,7 +321,7 @@ impl ControlAdaptation {
             AlphaInnerProduct::RWeighted => config.r,
         };
         Ok(ControlAdaptation {
-            sweep: LqSweep13x5::new(config.horizon),
+            sweep: LqSweep13x5::new(config.horizon).first_gain_only(),
             dx_d: vec![State::zeros(); config.horizon],
             w,
             config,

@@ -69,6 +69,8 @@ pub struct LqSweep<const NX: usize, const NU: usize> {
     gamma: SMatrix<f64, NX, NU>,
     df: SVector<f64, NX>,
     horizon: usize,
+    /// Form and keep `K(k)` only ([`Self::first_gain_only`]).
+    first_gain_only: bool,
 }
 
 /// The sweep at the state/input sizes of the vehicle (13/5).
@@ -85,7 +87,20 @@ impl<const NX: usize, const NU: usize> LqSweep<NX, NU> {
             gamma: SMatrix::zeros(),
             df: SVector::zeros(),
             horizon: 0,
+            first_gain_only: false,
         }
+    }
+
+    /// This workspace forms only the first gain `K(k)`, not `K(k+1 … k+N−1)`: the matrix
+    /// and vector recursions do not use the gains (they use `Y = Pᵀ Lu⁻ᵀ` and `z`), so
+    /// `u_f(k)`, every `u_f(k+i)` and `K(k)` are the full solve's bit for bit, and the
+    /// backward solve for `Kᵀ` and its store are skipped at every other stage (≈ 9 % of a
+    /// solve at N = 30). For a caller that applies only the first input, as the control
+    /// adaptation does. [`Self::gain`] is then `None` beyond 0 and [`Self::rollout`], which
+    /// needs every gain, writes nothing.
+    pub fn first_gain_only(mut self) -> Self {
+        self.first_gain_only = true;
+        self
     }
 
     /// Largest horizon the workspace holds.
@@ -276,9 +291,9 @@ impl<const NX: usize, const NU: usize> LqSweep<NX, NU> {
                 t = *q;
             } else {
                 gemm::<F, NX, NX, NU>(&s, gamma, None, &mut xg);
-                gemm::<F, NX, NX, NX>(&s, phi, None, &mut xp);
                 gemm::<F, NU, NX, NU>(&gamma_t, &xg, Some(r), &mut m);
                 gemm::<F, NX, NX, NU>(&phi_t, &xg, None, &mut pt);
+                gemm::<F, NX, NX, NX>(&s, phi, None, &mut xp);
                 gemm::<F, NX, NX, NX>(&phi_t, &xp, Some(q), &mut t);
             }
             if let Err(_j) = cholesky(&m, &mut lu, &mut inv_d) {
@@ -303,8 +318,13 @@ impl<const NX: usize, const NU: usize> LqSweep<NX, NU> {
                 }
                 y[c] = col;
             }
-            // Kᵀ = Y Lu⁻¹: Kᵀ Lu = Y, column by column backward.
+            // Kᵀ = Y Lu⁻¹: Kᵀ Lu = Y, column by column backward (only K(k) if that is all
+            // that is wanted).
+            let want_k = i == 0 || !self.first_gain_only;
             for c in (0..NU).rev() {
+                if !want_k {
+                    break;
+                }
                 let mut col = y[c];
                 for p in c + 1..NU {
                     let s_ = -lu[c][p];
@@ -369,8 +389,9 @@ impl<const NX: usize, const NU: usize> LqSweep<NX, NU> {
                 }
             }
             s_zero = false;
-            let k_i = &mut self.k[i].data.0;
-            transpose(&kt, k_i);
+            if want_k {
+                transpose(&kt, &mut self.k[i].data.0);
+            }
             self.uf[i] = SVector::from(uf);
         }
         // One check of everything the solve hands out (a non-finite value anywhere in the
@@ -379,7 +400,8 @@ impl<const NX: usize, const NU: usize> LqSweep<NX, NU> {
             return Err(LqStatus::NonFiniteResult(0));
         }
         for i in (0..n).rev() {
-            if !(all_finite(self.k[i].as_slice()) && all_finite(self.uf[i].as_slice())) {
+            let k_ok = (i > 0 && self.first_gain_only) || all_finite(self.k[i].as_slice());
+            if !(k_ok && all_finite(self.uf[i].as_slice())) {
                 return Err(LqStatus::NonFiniteResult(i));
             }
         }
@@ -394,7 +416,7 @@ impl<const NX: usize, const NU: usize> LqSweep<NX, NU> {
 
     /// `K(k+i)` of the last solve (`None` beyond its horizon).
     pub fn gain(&self, i: usize) -> Option<&SMatrix<f64, NU, NX>> {
-        if i < self.horizon {
+        if i < self.horizon && (i == 0 || !self.first_gain_only) {
             self.k.get(i)
         } else {
             None
@@ -412,12 +434,15 @@ impl<const NX: usize, const NU: usize> LqSweep<NX, NU> {
 
     /// The optimal sequence of the last solve: `Δu(k+i) = u_f − K Δx`, `Δx(k) = 0`, into
     /// `du` (and the states `Δx(k+1 … k+N)` into `dx` if given). Writes `min(len, horizon)`
-    /// entries and returns how many.
+    /// entries and returns how many (none on a [`Self::first_gain_only`] workspace).
     pub fn rollout(
         &self,
         du: &mut [SVector<f64, NU>],
         mut dx: Option<&mut [SVector<f64, NX>]>,
     ) -> usize {
+        if self.first_gain_only {
+            return 0;
+        }
         let n = self.horizon.min(du.len());
         let mut x = SVector::<f64, NX>::zeros();
         for (i, du_i) in du.iter_mut().enumerate().take(n) {

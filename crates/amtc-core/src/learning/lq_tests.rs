@@ -470,3 +470,57 @@ fn dare_terminal_cost_makes_a_short_horizon_exact() {
     lq.solve(&a, &b, &Vx::zeros(), &q, &r, &zeros, 3).unwrap();
     assert!((lq.gain(0).unwrap() - k_inf).norm() / k_inf.norm() > 1e-3);
 }
+
+#[test]
+fn first_gain_only_is_the_full_solve_bit_for_bit() {
+    // K(k), every u_f and the status of a workspace that forms only the first gain are
+    // the full solve's, with and without a terminal cost, over seeded problems; the other
+    // gains are not handed out.
+    let mut full = LqSweep::<X, U>::new(60);
+    let mut first = LqSweep::<X, U>::new(60).first_gain_only();
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    for seed in 0..60u64 {
+        let n = 1 + (seed as usize * 7) % 50;
+        let p = problem(70_000 + seed, n, seed % 3 != 0);
+        let (a, b) = if seed % 2 == 0 {
+            (
+                full.solve(&p.phi, &p.gamma, &p.df, &p.q, &p.r, &p.dx_d, n),
+                first.solve(&p.phi, &p.gamma, &p.df, &p.q, &p.r, &p.dx_d, n),
+            )
+        } else {
+            let s_n = terminal_weight(seed);
+            let g_n = -s_n * p.dx_d[n];
+            (
+                full.solve_terminal(&p.phi, &p.gamma, &p.df, &p.q, &p.r, &p.dx_d, n, &s_n, &g_n),
+                first.solve_terminal(&p.phi, &p.gamma, &p.df, &p.q, &p.r, &p.dx_d, n, &s_n, &g_n),
+            )
+        };
+        assert_eq!(
+            bits(a.unwrap().as_slice()),
+            bits(b.unwrap().as_slice()),
+            "seed {seed}"
+        );
+        assert_eq!(
+            bits(full.gain(0).unwrap().as_slice()),
+            bits(first.gain(0).unwrap().as_slice())
+        );
+        for i in 0..n {
+            assert_eq!(
+                bits(full.feedforward(i).unwrap().as_slice()),
+                bits(first.feedforward(i).unwrap().as_slice()),
+                "seed {seed}, u_f({i})"
+            );
+        }
+        assert!(n == 1 || first.gain(1).is_none());
+        let mut du = vec![Vu::zeros(); n];
+        assert_eq!(first.rollout(&mut du, None), 0);
+        assert_eq!(full.rollout(&mut du, None), n);
+    }
+    // A failure is reported the same way (an indefinite R at the first stage).
+    let p = problem(4, 5, true);
+    let bad_r = -p.r;
+    assert_eq!(
+        full.solve(&p.phi, &p.gamma, &p.df, &p.q, &bad_r, &p.dx_d, 5),
+        first.solve(&p.phi, &p.gamma, &p.df, &p.q, &bad_r, &p.dx_d, 5)
+    );
+}

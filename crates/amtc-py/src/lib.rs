@@ -1,6 +1,7 @@
 //! PyO3 bindings: `amtc._core`. Converts types and delegates to amtc-core; no algorithms
 //! live here. Errors of the core become the Python exceptions of `amtc.errors`.
 
+mod csv_log;
 mod host;
 mod mcap_log;
 mod zoh;
@@ -479,6 +480,42 @@ fn acm_alpha(acm_json: &str, x: PyReadonlyArray1<'_, f64>) -> PyResult<f64> {
     Ok(acm.alpha(&vec_n::<NX>(&x, "x")?))
 }
 
+/// α of a trained ACM (JSON, read once) at each row of `x` (n × 13) where `mask` is
+/// true, NaN elsewhere: [`acm_alpha`] row by row, in one call (the report's and the MCAP
+/// log's "α without adaptation" curve).
+#[pyfunction]
+fn acm_alpha_rows<'py>(
+    py: Python<'py>,
+    acm_json: &str,
+    x: PyReadonlyArray2<'_, f64>,
+    mask: PyReadonlyArray1<'_, bool>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let acm: amtc_core::control::ActiveControlModel =
+        serde_json::from_str(acm_json).map_err(|e| ConfigError::new_err(format!("acm: {e}")))?;
+    let a = x.as_array();
+    let m = mask.as_array();
+    if a.ncols() != NX || m.len() != a.nrows() {
+        return Err(ConfigError::new_err(format!(
+            "x: expected n × {NX} rows and n flags, got {:?} and {}",
+            a.dim(),
+            m.len()
+        )));
+    }
+    let out: Vec<f64> = a
+        .rows()
+        .into_iter()
+        .zip(m.iter())
+        .map(|(row, &on)| {
+            if on {
+                acm.alpha(&nalgebra::SVector::<f64, NX>::from_iterator(row.iter().copied()))
+            } else {
+                f64::NAN
+            }
+        })
+        .collect();
+    Ok(PyArray1::from_vec(py, out))
+}
+
 /// Names of the built-in vehicles.
 #[pyfunction]
 fn builtin_vehicles() -> Vec<&'static str> {
@@ -763,6 +800,7 @@ fn mode_from_wire(body: Vec<f64>) -> Vec<f64> {
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     host::register(m)?;
     mcap_log::register(m)?;
+    csv_log::register(m)?;
     zoh::register(m)?;
     m.add_class::<Helicopter>()?;
     m.add_class::<Simulation>()?;
@@ -780,6 +818,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     )?;
     m.add_function(wrap_pyfunction!(train_acm, m)?)?;
     m.add_function(wrap_pyfunction!(acm_alpha, m)?)?;
+    m.add_function(wrap_pyfunction!(acm_alpha_rows, m)?)?;
     m.add_function(wrap_pyfunction!(pretrain_apm, m)?)?;
     m.add_function(wrap_pyfunction!(apm_relative_error, m)?)?;
     m.add("STATE_NAMES", CORE_STATE_NAMES.to_vec())?;

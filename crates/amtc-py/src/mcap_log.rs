@@ -46,7 +46,7 @@ enum Plan {
 }
 
 /// An MCAP file written as a flight goes (see `amtc.flight.mcaplog.McapLogWriter`).
-#[pyclass(module = "amtc._core", unsendable)]
+#[pyclass(module = "amtc._core")]
 pub struct McapWriter {
     w: Option<McapFile>,
     schemas: BTreeMap<String, u16>,
@@ -224,6 +224,78 @@ fn quat_zyx(phi: f64, theta: f64, psi: f64) -> [f64; 4] {
     ]
 }
 
+/// The per-sample messages of rows `range` of `a` (see `McapWriter::rows`).
+fn write_rows(
+    w: &mut McapFile,
+    plan: &[Plan],
+    text: &mut String,
+    a: numpy::ndarray::ArrayView2<'_, f64>,
+    time_col: usize,
+    labels: &[String],
+    range: std::ops::Range<usize>,
+) -> PyResult<()> {
+    for k in range {
+        let row = a.row(k);
+        let ns = ns_of(row[time_col]);
+        for p in plan {
+            text.clear();
+            push_stamp(text, ns);
+            let channel = match p {
+                Plan::Fields { channel, fields } => {
+                    for (key, col, kind) in fields {
+                        text.push_str(key);
+                        let v = row[*col];
+                        match kind {
+                            Kind::Num => push_py_float(text, v),
+                            Kind::Int => {
+                                let _ = write!(text, "{}", v as i64);
+                            }
+                            Kind::Flag => text.push(if v > 0.5 { '1' } else { '0' }),
+                            Kind::Mode => {
+                                let c = v as i64;
+                                match usize::try_from(c).ok().and_then(|c| labels.get(c)) {
+                                    Some(l) => text.push_str(l),
+                                    None => text.push_str("\"none\""),
+                                }
+                            }
+                        }
+                    }
+                    *channel
+                }
+                Plan::Pose {
+                    channel,
+                    pos,
+                    euler,
+                } => {
+                    text.push_str(",\"frame_id\":\"ned\",\"pose\":{\"position\":{");
+                    for (i, (name, c)) in ["x", "y", "z"].iter().zip(pos).enumerate() {
+                        let _ = write!(text, "{}\"{name}\":", if i > 0 { "," } else { "" });
+                        push_py_float(text, row[*c]);
+                    }
+                    text.push_str("},\"orientation\":{");
+                    let q = quat_zyx(row[euler[0]], row[euler[1]], row[euler[2]]);
+                    for (i, (name, v)) in ["x", "y", "z", "w"].iter().zip(q).enumerate() {
+                        let _ = write!(text, "{}\"{name}\":", if i > 0 { "," } else { "" });
+                        push_py_float(text, v);
+                    }
+                    text.push_str("}}");
+                    *channel
+                }
+            };
+            text.push('}');
+            let header = mcap::records::MessageHeader {
+                channel_id: channel,
+                sequence: 0,
+                log_time: ns,
+                publish_time: ns,
+            };
+            w.write_to_known_channel(&header, text.as_bytes())
+                .map_err(io_err)?;
+        }
+    }
+    Ok(())
+}
+
 impl McapWriter {
     fn writer(&mut self) -> PyResult<&mut McapFile> {
         self.w.as_mut().ok_or_else(|| {
@@ -319,10 +391,12 @@ impl McapWriter {
     }
 
     /// Write rows `start..end` of `rows` (time in column `time_col`): per row, every
-    /// planned channel in plan order. `labels` are the mode codes' JSON texts.
+    /// planned channel in plan order. `labels` are the mode codes' JSON texts. The
+    /// formatting and compression run with the GIL released.
     #[pyo3(signature = (rows, time_col, labels, start, end))]
     fn rows(
         &mut self,
+        py: Python<'_>,
         rows: PyReadonlyArray2<'_, f64>,
         time_col: usize,
         labels: Vec<String>,
@@ -340,67 +414,12 @@ impl McapWriter {
                 "MCAP log: rows {start}..{end} of a {n}×{width} array, or a column beyond it"
             )));
         }
-        let mut text = std::mem::take(&mut self.text);
-        let plan = std::mem::take(&mut self.plan);
-        let mut result = Ok(());
-        'rows: for k in start..end {
-            let row = a.row(k);
-            let ns = ns_of(row[time_col]);
-            for p in &plan {
-                text.clear();
-                push_stamp(&mut text, ns);
-                let channel = match p {
-                    Plan::Fields { channel, fields } => {
-                        for (key, col, kind) in fields {
-                            text.push_str(key);
-                            let v = row[*col];
-                            match kind {
-                                Kind::Num => push_py_float(&mut text, v),
-                                Kind::Int => {
-                                    let _ = write!(text, "{}", v as i64);
-                                }
-                                Kind::Flag => text.push(if v > 0.5 { '1' } else { '0' }),
-                                Kind::Mode => {
-                                    let c = v as i64;
-                                    match usize::try_from(c).ok().and_then(|c| labels.get(c)) {
-                                        Some(l) => text.push_str(l),
-                                        None => text.push_str("\"none\""),
-                                    }
-                                }
-                            }
-                        }
-                        *channel
-                    }
-                    Plan::Pose {
-                        channel,
-                        pos,
-                        euler,
-                    } => {
-                        text.push_str(",\"frame_id\":\"ned\",\"pose\":{\"position\":{");
-                        for (i, (name, c)) in ["x", "y", "z"].iter().zip(pos).enumerate() {
-                            let _ = write!(text, "{}\"{name}\":", if i > 0 { "," } else { "" });
-                            push_py_float(&mut text, row[*c]);
-                        }
-                        text.push_str("},\"orientation\":{");
-                        let q = quat_zyx(row[euler[0]], row[euler[1]], row[euler[2]]);
-                        for (i, (name, v)) in ["x", "y", "z", "w"].iter().zip(q).enumerate() {
-                            let _ = write!(text, "{}\"{name}\":", if i > 0 { "," } else { "" });
-                            push_py_float(&mut text, v);
-                        }
-                        text.push_str("}}");
-                        *channel
-                    }
-                };
-                text.push('}');
-                if let Err(e) = self.put(channel, ns, text.as_bytes()) {
-                    result = Err(e);
-                    break 'rows;
-                }
-            }
-        }
-        self.plan = plan;
-        self.text = text;
-        result
+        let w = self.w.as_mut().ok_or_else(|| {
+            PyValueError::new_err("MCAP log: the file is already finished or closed")
+        })?;
+        let plan = &self.plan;
+        let text = &mut self.text;
+        py.detach(|| write_rows(w, plan, text, a, time_col, &labels, start..end))
     }
 
     /// A metadata record `name` with string values.
@@ -447,6 +466,7 @@ fn push_py_repr(out: &mut String, v: f64) {
 /// writes for the same values.
 #[pyfunction]
 fn csv_rows(
+    py: Python<'_>,
     rows: PyReadonlyArray2<'_, f64>,
     kinds: Vec<String>,
     labels: Vec<String>,
@@ -463,6 +483,11 @@ fn csv_rows(
     for k in &kinds {
         ks.push(parse_kind(k, "CSV log: column")?);
     }
+    Ok(py.detach(|| csv_text(a, &ks, &labels)))
+}
+
+fn csv_text(a: numpy::ndarray::ArrayView2<'_, f64>, ks: &[Kind], labels: &[String]) -> String {
+    let n = a.nrows();
     let mut out = String::with_capacity(n * ks.len() * 20);
     for k in 0..n {
         let row = a.row(k);
@@ -485,7 +510,7 @@ fn csv_rows(
         }
         out.push('\n');
     }
-    Ok(out)
+    out
 }
 
 /// Python's `repr` of each value joined by `,` (non-finite as `null`): the float text

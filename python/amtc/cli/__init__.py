@@ -231,50 +231,45 @@ def _fly_with_progress(
     import dataclasses
 
     from amtc.cli import progress as prog
+    from amtc.flight import REPORT_SCRATCH_CSV, parse_controller, write_report_from_files
     from amtc.flight import fly as fly_fn
-    from amtc.flight import parse_controller, write_report_from_files
     from amtc.scenario import load_scenario
 
     sc = load_scenario(scenario)
     parse_controller(controller or sc.controller)  # a bad --controller fails before the design
-    # matplotlib's import (≈ 0.4 s) overlaps the flight, which runs with the GIL released.
-    prefetch = _import_in_background("amtc.flight.report", "mpl_toolkits.mplot3d") if report else None
     dsg = _design_with_progress(sc, design=design, quiet=quiet)
-    expected = prog.expected_flight_s(sc)
-    with prog.bar(f"flying {sc.name}", expected, unit="seconds", quiet=quiet) as bar:
-
-        def cb(t: float, total: float) -> None:
-            # A flight that runs past the estimate grows the total rather than sit at 100 %.
-            bar.update(t, total=min(max(expected, t + 2.0), total))
-
-        res = fly_fn(sc, controller=controller, seed=seed, out_dir=out, report=False, progress=cb, design_result=dsg,
-                     adapt=adapt, plant_adapt=plant_adapt, on_advance=on_advance, log_format=log_format,
-                     keep_log=False, report_scratch=report)
-        bar.update(res.summary["flight_time_s"], total=res.summary["flight_time_s"])
-    if prefetch is not None:
-        prefetch.join()  # before the report forks its second drawing process
+    # The report's process is forked now (no other thread runs yet): it imports matplotlib
+    # while the flight runs, and draws once the summary is known and log.csv complete.
+    worker = None
     if report:
-        with prog.status(f"writing {out / 'report.html'}", quiet=quiet):
-            write_report_from_files(out, sc, dsg, res.summary, res.events, log_format=log_format)
+        from amtc.flight.reportproc import ReportWorker
+
+        # (The scratch CSV of an MCAP-only flight stays for the parent to draw from if the
+        # worker fails; the parent removes it.)
+        worker = ReportWorker(lambda summary, events: write_report_from_files(
+            out, sc, dsg, summary, events, log_format=log_format, remove_scratch=False))
+    expected = prog.expected_flight_s(sc)
+    try:
+        with prog.bar(f"flying {sc.name}", expected, unit="seconds", quiet=quiet) as bar:
+
+            def cb(t: float, total: float) -> None:
+                # A flight that runs past the estimate grows the total rather than sit at 100 %.
+                bar.update(t, total=min(max(expected, t + 2.0), total))
+
+            res = fly_fn(sc, controller=controller, seed=seed, out_dir=out, report=False, progress=cb, design_result=dsg,
+                         adapt=adapt, plant_adapt=plant_adapt, on_advance=on_advance, log_format=log_format,
+                         keep_log=False, report_scratch=report, on_csv_closed=None if worker is None else worker.start)
+            bar.update(res.summary["flight_time_s"], total=res.summary["flight_time_s"])
+        if report:
+            with prog.status(f"writing {out / 'report.html'}", quiet=quiet):
+                # Drawn by the worker; whatever it did not do is done here.
+                if worker is None or not worker.finish():
+                    write_report_from_files(out, sc, dsg, res.summary, res.events, log_format=log_format)
+    finally:
+        if worker is not None:
+            worker.finish()
+            (out / REPORT_SCRATCH_CSV).unlink(missing_ok=True)
     return dataclasses.replace(res, out_dir=out)
-
-
-def _import_in_background(*modules: str):
-    """A started daemon thread importing ``modules`` (a failure is left for the real
-    import to report)."""
-    import importlib
-    import threading
-
-    def run() -> None:
-        for m in modules:
-            try:
-                importlib.import_module(m)
-            except Exception:  # noqa: BLE001, S112 - the import in the report raises it again
-                return
-
-    th = threading.Thread(target=run, name="amtc-prefetch", daemon=True)
-    th.start()
-    return th
 
 
 def _summary_line(s: dict, wall_s: float | None = None) -> str:

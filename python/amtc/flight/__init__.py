@@ -639,6 +639,7 @@ def fly(
     on_advance: Callable[[Any], None] | None = None,
     keep_log: bool = True,
     report_scratch: bool = False,
+    on_csv_closed: Callable[[dict[str, Any], list[dict[str, Any]]], None] | None = None,
 ) -> FlightResult:
     """Fly a scenario and (with ``out_dir``) write log, events, summary and report.
 
@@ -677,6 +678,11 @@ def fly(
     report_scratch
         With ``keep_log=False``, ``report=False`` and an MCAP-only ``log_format``: still
         write the scratch CSV :func:`write_report_from_files` draws a report from later.
+    on_csv_closed
+        Called as ``on_csv_closed(summary, events)`` once the summary is formed and the
+        CSV log (or the report's scratch CSV) is complete on disk, before the MCAP file is
+        finished (``amtc fly`` starts drawing its report there,
+        :class:`amtc.flight.reportproc.ReportWorker`).
 
     Raises
     ------
@@ -747,8 +753,10 @@ def fly(
         # alive elsewhere (a Dask worker's profiler samples frames) would drop it on another.
         del sim
         if sink is not None:
-            sink.finish(summary, events)
+            sink.finish(summary, events, on_csv_closed=on_csv_closed)
             sink = None
+        elif on_csv_closed is not None:
+            on_csv_closed(summary, events)
     finally:
         if sink is not None:
             sink.close()
@@ -795,9 +803,12 @@ class _LogSink:
             self.n_events = len(events)
             self.mcap.add(part, new, unadapted_alpha=_unadapted_alpha(part, self.dsg))
 
-    def finish(self, summary: dict[str, Any], events: list[dict[str, Any]]) -> None:
+    def finish(self, summary: dict[str, Any], events: list[dict[str, Any]], *,
+               on_csv_closed: Callable[[dict[str, Any], list[dict[str, Any]]], None] | None = None) -> None:
         if self.csv is not None:
             self.csv.close()
+        if on_csv_closed is not None:
+            on_csv_closed(summary, events)
         if self.mcap is not None:
             meta = {"scenario": self.sc.name, "controller": str(summary.get("controller", "")),
                     "completed": str(summary.get("completed")), "reason": str(summary.get("reason") or "")}
@@ -816,11 +827,12 @@ class _LogSink:
 
 def write_report_from_files(out: Path, sc: Scenario, dsg: Design, summary: dict[str, Any],
                             events: list[dict[str, Any]], *, log_format: str = "both",
-                            log: FlightLog | None = None) -> None:
+                            log: FlightLog | None = None, remove_scratch: bool = True) -> None:
     """The report of a flight whose log was streamed to ``out``: drawn from ``log.csv``
     (every k-th row of a long flight, :func:`amtc.flight.stream.read_log_for_report`), or
     from ``log`` when the flight kept it in memory. An MCAP-only flight without ``log``
-    gets no report (the MCAP file is for Foxglove)."""
+    gets no report (the MCAP file is for Foxglove). Its scratch CSV is removed afterwards
+    unless ``remove_scratch`` is False."""
     from amtc.flight.report import write_report
     from amtc.flight.stream import read_log_for_report
 
@@ -836,7 +848,8 @@ def write_report_from_files(out: Path, sc: Scenario, dsg: Design, summary: dict[
         write_report(out, log, summary, events, plan_path=plan_waypoints(sc),
                      unadapted_alpha=_unadapted_alpha(log, dsg))
     finally:
-        scratch.unlink(missing_ok=True)
+        if remove_scratch:
+            scratch.unlink(missing_ok=True)
 
 
 def _completed(counts: dict[str, int], mission_done: bool, fault: str | None, geofence_violated: bool,
@@ -1090,6 +1103,20 @@ def _adaptation_summary(sim: Any, apm_error: np.ndarray | None, events: list[dic
     return out
 
 
+def _acm_text(dsg: Design, label: str) -> str:
+    """The JSON text of the design's ACM of transition ``label`` (``a~b``), made once per
+    design (the log writer asks for it at every stretch of flight)."""
+    global _ACM_TEXTS
+    if _ACM_TEXTS is None or _ACM_TEXTS[0] is not dsg:
+        _ACM_TEXTS = (dsg, {"~".join(t["modes"]): json.dumps(t["acm"]) for t in dsg.transitions
+                            if t.get("acm") is not None})
+    return _ACM_TEXTS[1][label]
+
+
+#: The last design asked of :func:`_acm_text` and its ACMs' JSON texts.
+_ACM_TEXTS: tuple[Design, dict[str, str]] | None = None
+
+
 def _unadapted_alpha(log: FlightLog, dsg: Design) -> np.ndarray | None:
     """α the design's (un-adapted) ACMs give at the logged states, NaN outside the
     transitions: the "without adaptation" curve of the report (no second flight needed;
@@ -1098,9 +1125,12 @@ def _unadapted_alpha(log: FlightLog, dsg: Design) -> np.ndarray | None:
     if not any(by_label.values()):
         return None
     out = np.full(len(log), np.nan)
-    texts = {k: json.dumps(v) for k, v in by_label.items() if v is not None}
-    for k, m in enumerate(log.mode.tolist()):
-        t = texts.get(str(m))
-        if t is not None:
-            out[k] = _core.acm_alpha(t, np.ascontiguousarray(log.x[k]))
+    modes = log.mode
+    for k, acm in by_label.items():
+        if acm is None:
+            continue
+        mask = np.asarray(modes == k, dtype=bool)
+        if mask.any():
+            alpha = _core.acm_alpha_rows(_acm_text(dsg, k), np.ascontiguousarray(log.x, dtype=np.float64), mask)
+            out[mask] = alpha[mask]
     return out

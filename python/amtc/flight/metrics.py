@@ -469,6 +469,40 @@ class CsvLogWriter:
         self.close()
 
 
+def _read_log_rows_py(path: str | Path, columns: tuple[str, ...], mi: int, stride: int) -> tuple[NDArray[np.float64], list[str]]:
+    """The numeric columns (all but ``mode``) and the mode labels of every ``stride``-th
+    row of the log CSV ``path`` and its last row, parsed with ``float`` row by row (only
+    the kept rows are held)."""
+    with open(path, encoding="utf-8", newline="") as fh:
+        reader = csv.reader(fh)
+        next(reader, None)
+        width = len(columns) - 1
+        num = np.empty((1024, width), dtype=np.float64)
+        modes: list[str] = []
+        n = 0
+        last: list[str] | None = None
+        kept_last = False
+
+        def keep(r: list[str]) -> None:
+            nonlocal num, n
+            if n == num.shape[0]:
+                num = np.concatenate([num, np.empty_like(num)])
+            num[n] = [float(r[i]) for i in range(len(columns)) if i != mi]
+            modes.append(r[mi])
+            n += 1
+
+        try:
+            for i, r in enumerate(reader):
+                last, kept_last = r, i % stride == 0
+                if kept_last:
+                    keep(r)
+            if last is not None and not kept_last:
+                keep(last)
+        except (ValueError, IndexError) as exc:
+            raise ConfigError(f"{path}: a row does not parse: {exc}") from None
+    return num[:n], modes
+
+
 def read_log_csv(
     path: str | Path,
     *,
@@ -506,32 +540,12 @@ def read_log_csv(
         columns = tuple(header)
         idx = {name: i for i, name in enumerate(columns)}
         mi = idx["mode"]
-        width = len(columns) - 1
-        # Parsed row by row into a growing array: only the kept rows are ever held.
-        num = np.empty((1024, width), dtype=np.float64)
-        modes: list[str] = []
-        n = 0
-        last: list[str] | None = None
-        kept_last = False
-
-        def keep(r: list[str]) -> None:
-            nonlocal num, n
-            if n == num.shape[0]:
-                num = np.concatenate([num, np.empty_like(num)])
-            num[n] = [float(r[i]) for i in range(len(columns)) if i != mi]
-            modes.append(r[mi])
-            n += 1
-
-        try:
-            for i, r in enumerate(reader):
-                last, kept_last = r, i % stride == 0
-                if kept_last:
-                    keep(r)
-            if last is not None and not kept_last:
-                keep(last)
-        except (ValueError, IndexError) as exc:
-            raise ConfigError(f"{path}: a row does not parse: {exc}") from None
-    num = num[:n]
+    try:
+        # One native pass (the same values, bit for bit); what it does not take is read
+        # below the Python way, which accepts what it always did and says why not.
+        num, modes = _core.csv_read_log(str(path), len(columns), mi, stride)
+    except ValueError:
+        num, modes = _read_log_rows_py(path, columns, mi, stride)
 
     # Column positions in the numeric array (mode removed).
     def col(name: str) -> int:

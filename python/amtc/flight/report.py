@@ -54,11 +54,33 @@ ADAPTATION_PLOT: tuple[str, str] = (
 
 _ACTUATOR_LABELS = ("throttle [-]", "collective [rad]", "lon. cyclic [rad]", "lat. cyclic [rad]", "pedal [rad]")
 _DPI = 100
+#: zlib level of the PNGs: 1 encodes in about half the time of the default 6 for files
+#: ≈ 15 % larger (the pixels are the same).
+_PNG_COMPRESS_LEVEL = 1
+#: Fixed margins of the 2-D plots, inches (left, right, bottom, top): room for tick
+#: labels of up to 8 characters and the axis labels (a test checks nothing is cut off).
+#: A fixed layout costs nothing; tight_layout measured every text once more before the
+#: real drawing (≈ 30 % of the report's drawing time).
+_MARGINS_IN = (0.95, 0.15, 0.6, 0.15)
 
 
 def _save(fig: Figure, path: Path) -> None:
-    fig.savefig(path, dpi=_DPI, metadata={"Software": None})
+    fig.savefig(path, dpi=_DPI, metadata={"Software": None}, pil_kwargs={"compress_level": _PNG_COMPRESS_LEVEL})
     plt.close(fig)
+
+
+def _layout(fig: Figure, *, right_in: float | None = None, top_in: float | None = None, hspace_in: float = 0.0) -> None:
+    """Place the axes of ``fig`` with the fixed margins :data:`_MARGINS_IN` (``right_in``,
+    ``top_in``: other right / top margins, inches; ``hspace_in``: gap between stacked
+    axes, inches)."""
+    w, h = fig.get_size_inches()
+    left, right, bottom, top = _MARGINS_IN
+    right = right if right_in is None else right_in
+    top = top if top_in is None else top_in
+    rows = max(1, len(fig.axes))
+    axes_h = (h - bottom - top - (rows - 1) * hspace_in) / rows
+    fig.subplots_adjust(left=left / w, right=1.0 - right / w, bottom=bottom / h, top=1.0 - top / h,
+                        hspace=hspace_in / axes_h if rows > 1 else 0.2)
 
 
 def _plot_path3d(log: FlightLog, plan_ned_ft: np.ndarray | None, path: Path) -> None:
@@ -113,7 +135,7 @@ def _plot_position_error(log: FlightLog, path: Path) -> None:
     ax1.set_xlabel("time [s]")
     ax1.legend(loc="upper right", ncol=3)
     ax1.grid(True, alpha=0.3)
-    fig.tight_layout()
+    _layout(fig, hspace_in=0.3)
     _save(fig, path)
 
 
@@ -125,7 +147,7 @@ def _plot_speed(log: FlightLog, path: Path) -> None:
     ax.set_ylabel("speed [ft/s]")
     ax.legend(loc="upper right")
     ax.grid(True, alpha=0.3)
-    fig.tight_layout()
+    _layout(fig)
     _save(fig, path)
 
 
@@ -141,7 +163,7 @@ def _plot_heading(log: FlightLog, path: Path) -> None:
     ax.set_ylabel("heading [deg] (unwrapped)")
     ax.legend(loc="upper right")
     ax.grid(True, alpha=0.3)
-    fig.tight_layout()
+    _layout(fig)
     _save(fig, path)
 
 
@@ -184,8 +206,13 @@ def _plot_modes(log: FlightLog, events: Sequence[Mapping[str, Any]], path: Path)
     handles.append(Line2D([], [], color="k", label="α"))
     handles.append(Line2D([], [], color="tab:gray", ls="--", label="task boundary"))
     handles.append(Line2D([], [], color="tab:red", label="task failure"))
-    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
-    fig.tight_layout()
+    leg = ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
+    # The legend sits right of the axes: the right margin is its width (measured: only
+    # its few texts are laid out) and a little air.
+    # The legend starts 1 % of the axes width right of them (bbox_to_anchor).
+    w = fig.get_size_inches()[0]
+    legend_in = leg.get_window_extent(fig.canvas.get_renderer()).width / fig.dpi
+    _layout(fig, right_in=(0.01 * (w - _MARGINS_IN[0]) + legend_in + 0.1) / 1.01)
     _save(fig, path)
 
 
@@ -204,7 +231,7 @@ def _plot_actuators(log: FlightLog, path: Path) -> None:
         ax.grid(True, alpha=0.3)
     axes[0].set_title("dashed: position limits")
     axes[-1].set_xlabel("time [s]")
-    fig.tight_layout()
+    _layout(fig, top_in=0.4, hspace_in=0.2)
     _save(fig, path)
 
 
@@ -216,7 +243,7 @@ def _plot_rotor(log: FlightLog, path: Path) -> None:
     ax.set_ylabel("rotor speed [rpm]")
     ax.legend(loc="upper right")
     ax.grid(True, alpha=0.3)
-    fig.tight_layout()
+    _layout(fig)
     _save(fig, path)
 
 
@@ -235,7 +262,7 @@ def _plot_adaptation(log: FlightLog, unadapted_alpha: np.ndarray | None, path: P
     ax1.set_xlabel("time [s]")
     ax1.legend(loc="upper right")
     ax1.grid(True, alpha=0.3)
-    fig.tight_layout()
+    _layout(fig, hspace_in=0.3)
     _save(fig, path)
 
 

@@ -361,8 +361,17 @@ def check_tree(doc: Any, *, name: str, max_nodes: int, max_depth: int = MAX_DEPT
             nodes += len(v)
             label = lambda k, path=path: f"{path}.{k}" if path else str(k)  # noqa: E731
         elif isinstance(v, list):
-            items = enumerate(v)
             nodes += len(v)
+            if nodes > max_nodes:
+                raise InputError(name, "", "", f"more than {max_nodes} values")
+            try:
+                # A list of numbers only, all finite (a finite sum; a design's gains and
+                # models are ≈ 200 000 of them): nothing to look at one by one.
+                if finite(sum(v)):
+                    continue
+            except (TypeError, OverflowError):  # not only numbers (or huge ints): item by item
+                pass
+            items = enumerate(v)
             label = lambda i, path=path: f"{path}[{i}]"  # noqa: E731
         else:
             if isinstance(v, float) and not finite(v):

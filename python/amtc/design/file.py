@@ -104,9 +104,43 @@ def save(path: str | Path, content: dict[str, Any], *, key: bytes | None = None)
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     tmp = p.with_suffix(p.suffix + ".tmp")
-    tmp.write_text(json.dumps(doc, indent=1, allow_nan=False))
+    tmp.write_text(_layout(doc, body))
     os.replace(tmp, p)  # never leave a half-written design behind
     return p
+
+
+#: What separates a design file's header from its content (:func:`_layout`).
+_BODY_KEY = '\n "design": '
+
+
+def _layout(doc: dict[str, Any], body: dict[str, Any]) -> str:
+    """The text of a design file: the header fields one per line, then ``"design"`` last,
+    as its canonical text (the one the checksum is over), so that :func:`load` checks the
+    checksum on the file's own text instead of re-encoding the content (a design of the
+    paper scenario: 1 MB of JSON, ≈ 70 ms to re-encode)."""
+    head = json.dumps({k: v for k, v in doc.items() if k != "design"}, indent=1, allow_nan=False)
+    return head[:-2] + "," + _BODY_KEY + _canonical(body) + "\n}\n"
+
+
+def _fast_doc(text: str, name: str) -> tuple[dict[str, Any], str] | None:
+    """The document of a design file laid out by :func:`_layout` and the text of its
+    content, when that text's SHA-256 is the header's checksum (the content is then
+    parsed from exactly the text the checksum covers); None for any other file (an older
+    layout, an edited or damaged one), which :func:`load` then reads the general way."""
+    i = text.find(_BODY_KEY)
+    end = text.rfind("\n}")
+    if i < 1 or text[i - 1] != "," or end < i or text[end:].strip() != "}":
+        return None
+    body_text = text[i + len(_BODY_KEY):end]
+    try:
+        head = json.loads(text[:i - 1] + "\n}", parse_constant=inputs._reject_constant)
+    except (ValueError, RecursionError):
+        return None
+    if not isinstance(head, dict) or head.get("checksum") != hashlib.sha256(body_text.encode()).hexdigest():
+        return None
+    inputs.check_tree(head, name=name, max_nodes=inputs.MAX_NODES.get("design", 200_000))
+    body = inputs.parse_json(body_text, name=name, kind="design")
+    return {**head, "design": body}, body_text
 
 
 def load(path: str | Path, *, key: bytes | None = None) -> dict[str, Any]:
@@ -123,7 +157,13 @@ def load(path: str | Path, *, key: bytes | None = None) -> dict[str, Any]:
         not match its content (corrupt or edited), or its signature is missing or wrong.
     """
     p = Path(path)
-    doc = inputs.parse_json(inputs.read_text(p, "design"), name=str(p), kind="design")
+    text = inputs.read_text(p, "design")
+    fast = _fast_doc(text, str(p))
+    doc: Any
+    if fast is not None:
+        doc, canonical = fast
+    else:
+        doc, canonical = inputs.parse_json(text, name=str(p), kind="design"), None
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         got = inputs.short(doc.get("format")) if isinstance(doc, dict) else "?"
         raise ConfigError(f"{p}: format = {got}: not an amtc design file")
@@ -134,7 +174,9 @@ def load(path: str | Path, *, key: bytes | None = None) -> dict[str, Any]:
     body = doc.get("design")
     if not isinstance(body, dict):
         raise ConfigError(f"{p}: design = missing: the file has no design content")
-    digest = hashlib.sha256(_canonical(body).encode()).hexdigest()
+    if canonical is None:
+        canonical = _canonical(body)
+    digest = hashlib.sha256(canonical.encode()).hexdigest()
     if digest != doc.get("checksum"):
         raise ConfigError(f"{p}: checksum = {inputs.short(doc.get('checksum'), 16)}: does not match the content (corrupt or edited file)")
     key = signing_key() if key is None else key
@@ -143,7 +185,7 @@ def load(path: str | Path, *, key: bytes | None = None) -> dict[str, Any]:
         mac = sig.get("mac") if isinstance(sig, dict) else None
         if not isinstance(mac, str):
             raise ConfigError(f"{p}: signature = missing: a signing key is set (${KEY_ENV}) and the design is not signed")
-        if not hmac.compare_digest(mac, _mac(key, body)):
+        if not hmac.compare_digest(mac, hmac.new(key, canonical.encode(), hashlib.sha256).hexdigest()):
             raise ConfigError(f"{p}: signature = {inputs.short(mac, 16)}: does not match the key (${KEY_ENV}): "
                               "signed with another key, or edited")
     return body
@@ -197,7 +239,36 @@ def _matrix(source: str, path: str, v: Any, rows: int, cols: int | None, bound: 
     return a
 
 
+def _numbers_within(v: Any, bound: float) -> bool:
+    """Whether every float in ``v`` (nested dicts and lists) is finite and within
+    ±bound, and every int too: a list of numbers is checked in one C-speed pass (``max``
+    of ``abs``, and ``sum`` for NaN and infinities), a list of anything else item by item.
+    False only says "look closer": :func:`_check_numbers` then walks ``v`` element by
+    element (ints beyond ``bound`` are allowed there), so its verdict and message stand."""
+    stack: list[Any] = [v]
+    while stack:
+        x = stack.pop()
+        if isinstance(x, dict):
+            stack.extend(x.values())
+        elif isinstance(x, list):
+            if not x:
+                continue
+            try:
+                m = max(map(abs, x))
+                total = sum(x)
+            except TypeError:  # not only numbers: item by item
+                stack.extend(x)
+                continue
+            if not (m <= bound and math.isfinite(total)):
+                return False
+        elif isinstance(x, float) and not (math.isfinite(x) and abs(x) <= bound):
+            return False
+    return True
+
+
 def _check_numbers(source: str, path: str, v: Any, bound: float) -> None:
+    if _numbers_within(v, bound):
+        return
     stack: list[tuple[Any, str]] = [(v, path)]
     while stack:
         x, where = stack.pop()

@@ -21,9 +21,12 @@ $(STAMP): pyproject.toml
 	@$(PY) -m pip install --quiet --no-build-isolation -e '.[test]' >&2
 	@touch $(STAMP)
 
-# Rebuild the native module (release) whenever Rust sources change.
+# Rebuild the native module (release) whenever Rust sources change. The package's
+# bytecode is compiled too (an editable install has none, and with PYTHONDONTWRITEBYTECODE
+# set every command would compile ~14 000 lines again: ~60 ms of each `amtc` run).
 build: $(STAMP)
 	$(PY) -m pip install --quiet --no-build-isolation --no-deps -e .
+	@$(PY) -m compileall -q python/amtc
 
 demo: build
 	$(VENV)/bin/amtc demo --out $(OUT)

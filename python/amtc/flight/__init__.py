@@ -776,9 +776,16 @@ REPORT_SCRATCH_CSV = ".report-log.csv"
 
 
 class _LogSink:
-    """``log.csv`` and/or ``log.mcap`` written stretch by stretch during a flight."""
+    """``log.csv`` and/or ``log.mcap`` written stretch by stretch during a flight, by a
+    writer thread: the native writers format and compress with the GIL released, so the
+    files are written while the next stretch is flown (the MCAP file is ≈ 0.2 s of CPU
+    for the paper flight). Each stretch is written whole and in order, as it would be on
+    the flight's own thread (the same bytes); at most a few stretches wait."""
 
     def __init__(self, out: Path, sc: Scenario, dsg: Design, *, log_format: str, report_csv: bool) -> None:
+        import queue
+        import threading
+
         from amtc.flight.mcaplog import McapLogWriter
         from amtc.flight.metrics import CsvLogWriter
 
@@ -794,17 +801,51 @@ class _LogSink:
             raise
         self.sc = sc
         self.n_events = 0
+        self._error: BaseException | None = None
+        self._queue: queue.Queue[tuple[FlightLog, list[dict[str, Any]]] | None] = queue.Queue(maxsize=4)
+        self._thread: threading.Thread | None = threading.Thread(target=self._run, name="amtc-log-writer", daemon=True)
+        self._thread.start()
 
-    def add(self, part: FlightLog, events: list[dict[str, Any]]) -> None:
+    def _run(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            if self._error is not None:
+                continue  # a write failed: the rest is dropped, the flight's thread raises
+            try:
+                self._write(*item)
+            except BaseException as exc:  # noqa: BLE001 - raised on the flight's thread
+                self._error = exc
+
+    def _write(self, part: FlightLog, new_events: list[dict[str, Any]]) -> None:
         if self.csv is not None:
             self.csv.add(part)
         if self.mcap is not None:
-            new = events[self.n_events:]
-            self.n_events = len(events)
-            self.mcap.add(part, new, unadapted_alpha=_unadapted_alpha(part, self.dsg))
+            self.mcap.add(part, new_events, unadapted_alpha=_unadapted_alpha(part, self.dsg))
+
+    def _raise(self) -> None:
+        if self._error is not None:
+            err, self._error = self._error, None
+            raise err
+
+    def _join(self) -> None:
+        """Wait until every stretch handed over is written."""
+        if self._thread is not None:
+            self._queue.put(None)
+            self._thread.join()
+            self._thread = None
+
+    def add(self, part: FlightLog, events: list[dict[str, Any]]) -> None:
+        self._raise()
+        new = events[self.n_events:]
+        self.n_events = len(events)
+        self._queue.put((part, new))
 
     def finish(self, summary: dict[str, Any], events: list[dict[str, Any]], *,
                on_csv_closed: Callable[[dict[str, Any], list[dict[str, Any]]], None] | None = None) -> None:
+        self._join()
+        self._raise()
         if self.csv is not None:
             self.csv.close()
         if on_csv_closed is not None:
@@ -819,6 +860,8 @@ class _LogSink:
             self.mcap.finish(metadata=meta)
 
     def close(self) -> None:
+        self._join()
+        self._error = None
         if self.csv is not None:
             self.csv.close()
         if self.mcap is not None:

@@ -54,8 +54,8 @@ ADAPTATION_PLOT: tuple[str, str] = (
 
 _ACTUATOR_LABELS = ("throttle [-]", "collective [rad]", "lon. cyclic [rad]", "lat. cyclic [rad]", "pedal [rad]")
 _DPI = 100
-#: zlib level of the PNGs: 1 encodes in about half the time of the default 6 for files
-#: ≈ 15 % larger (the pixels are the same).
+#: zlib level of the PNGs: 1 encodes in about half the time of matplotlib's default 6
+#: for files ≈ 15 % larger (the pixels are the same).
 _PNG_COMPRESS_LEVEL = 1
 #: Fixed margins of the 2-D plots, inches (left, right, bottom, top): room for tick
 #: labels of up to 8 characters and the axis labels (a test checks nothing is cut off).
@@ -65,7 +65,15 @@ _MARGINS_IN = (0.95, 0.15, 0.6, 0.15)
 
 
 def _save(fig: Figure, path: Path) -> None:
-    fig.savefig(path, dpi=_DPI, metadata={"Software": None}, pil_kwargs={"compress_level": _PNG_COMPRESS_LEVEL})
+    """Draw ``fig`` and write it as a PNG: RGB when every pixel is opaque (as the report's
+    white figures are; encoding 3 channels instead of 4 takes ≈ 30 % less time), with the
+    figure's dpi recorded, and no software tag (the same bytes on every machine)."""
+    from PIL import Image
+
+    fig.canvas.draw()
+    rgba = np.asarray(fig.canvas.buffer_rgba())
+    pixels = np.ascontiguousarray(rgba[..., :3]) if bool(np.all(rgba[..., 3] == 255)) else rgba
+    Image.fromarray(pixels).save(path, format="png", compress_level=_PNG_COMPRESS_LEVEL, dpi=(fig.dpi, fig.dpi))
     plt.close(fig)
 
 
@@ -83,9 +91,116 @@ def _layout(fig: Figure, *, right_in: float | None = None, top_in: float | None 
                         hspace=hspace_in / axes_h if rows > 1 else 0.2)
 
 
-def _plot_path3d(log: FlightLog, plan_ned_ft: np.ndarray | None, path: Path) -> None:
-    fig = plt.figure(figsize=(8, 6.5))
+# ---------------------------------------------------------------- figures
+#
+# Each plot's figure is made in two steps: its skeleton (figure, axes, axis labels, grid:
+# what does not depend on the flight) by ``_new_*``, then its data by ``_plot_*``. A
+# process that knows a report is coming (``amtc fly``'s report worker, while the flight
+# runs) makes the skeletons and their axes' tick objects beforehand (:func:`prepare`), and
+# the real drawing after the flight costs less. The files are the same either way (a
+# test compares them byte for byte).
+
+
+def _new_path3d() -> tuple[Figure, Any]:
+    fig = plt.figure(figsize=(8, 6.5), dpi=_DPI)
     ax = fig.add_subplot(projection="3d")
+    ax.set_xlabel("north [ft]")
+    ax.set_ylabel("east [ft]")
+    ax.set_zlabel("altitude [ft]")
+    return fig, ax
+
+
+def _new_position_error() -> tuple[Figure, Any]:
+    fig, (ax0, ax1) = plt.subplots(2, 1, figsize=(9, 6), sharex=True, dpi=_DPI)
+    ax0.set_ylabel("‖e‖ 3-D [ft]")
+    ax0.grid(True, alpha=0.3)
+    ax1.set_ylabel("error per axis [ft]")
+    ax1.set_xlabel("time [s]")
+    ax1.grid(True, alpha=0.3)
+    _layout(fig, hspace_in=0.3)
+    return fig, (ax0, ax1)
+
+
+def _new_one(ylabel: str) -> tuple[Figure, Any]:
+    fig, ax = plt.subplots(figsize=(9, 4), dpi=_DPI)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(ylabel)
+    ax.grid(True, alpha=0.3)
+    _layout(fig)
+    return fig, ax
+
+
+def _new_modes() -> tuple[Figure, Any]:
+    fig, ax = plt.subplots(figsize=(10, 4.5), dpi=_DPI)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("α [-]")
+    return fig, ax
+
+
+def _new_actuators() -> tuple[Figure, Any]:
+    fig, axes = plt.subplots(5, 1, figsize=(9, 10), sharex=True, dpi=_DPI)
+    for j, ax in enumerate(axes):
+        ax.set_ylabel(_ACTUATOR_LABELS[j], fontsize="small")
+        ax.grid(True, alpha=0.3)
+    axes[0].set_title("dashed: position limits")
+    axes[-1].set_xlabel("time [s]")
+    _layout(fig, top_in=0.4, hspace_in=0.2)
+    return fig, axes
+
+
+def _new_adaptation() -> tuple[Figure, Any]:
+    fig, (ax0, ax1) = plt.subplots(2, 1, figsize=(9, 6), sharex=True, dpi=_DPI)
+    ax0.set_ylabel("blending gain α")
+    ax0.grid(True, alpha=0.3)
+    ax1.set_ylabel("prediction error [-]")
+    ax1.set_xlabel("time [s]")
+    ax1.grid(True, alpha=0.3)
+    _layout(fig, hspace_in=0.3)
+    return fig, (ax0, ax1)
+
+
+#: Every plot's skeleton.
+_SKELETONS: dict[str, Any] = {
+    "path3d.png": _new_path3d,
+    "position_error.png": _new_position_error,
+    "speed.png": lambda: _new_one("speed [ft/s]"),
+    "heading.png": lambda: _new_one("heading [deg] (unwrapped)"),
+    "modes.png": _new_modes,
+    "actuators.png": _new_actuators,
+    "rotor_rpm.png": lambda: _new_one("rotor speed [rpm]"),
+    "adaptation.png": _new_adaptation,
+}
+#: Skeletons made ahead by :func:`prepare`, taken by the plots that need them.
+_PREPARED: dict[str, tuple[Figure, Any]] = {}
+#: Tick objects made ahead per axis (a plot of this report has at most about this many).
+_TICKS_AHEAD = 12
+
+
+def prepare() -> None:
+    """Make every plot's skeleton and its axes' tick objects now, for the report this
+    process is about to draw (:func:`write_report` takes them). Measured on the paper
+    flight's report: ≈ 0.4 s of CPU here, ≈ 0.25 s less in the drawing afterwards (the
+    tick objects are most of it; drawing the skeletons once as well, for the renderer and
+    the fixed texts, cost ≈ 0.35 s more and saved ≈ 0.02 s, so it is not done)."""
+    for name, new in _SKELETONS.items():
+        if name in _PREPARED:
+            continue
+        fig, axes = new()
+        for ax in fig.axes:
+            for axis in (ax.xaxis, ax.yaxis, getattr(ax, "zaxis", None)):
+                if axis is not None:
+                    axis.get_major_ticks(_TICKS_AHEAD)
+        _PREPARED[name] = (fig, axes)
+
+
+def _figure(name: str) -> tuple[Figure, Any]:
+    """The skeleton of plot ``name``: the prepared one if there is one, else made now."""
+    made = _PREPARED.pop(name, None)
+    return made if made is not None else _SKELETONS[name]()
+
+
+def _plot_path3d(log: FlightLog, plan_ned_ft: np.ndarray | None, path: Path) -> None:
+    fig, ax = _figure("path3d.png")
     # North, east, altitude (−z): the picture a pilot expects, not z-down.
     n, e, h = log.x[:, IX["X"]], log.x[:, IX["Y"]], -log.x[:, IX["Z"]]
     nd, ed, hd = log.x_d[:, IX["X"]], log.x_d[:, IX["Y"]], -log.x_d[:, IX["Z"]]
@@ -116,38 +231,25 @@ def _plot_path3d(log: FlightLog, plan_ned_ft: np.ndarray | None, path: Path) -> 
             stretch = (horiz / 3) / vert
             if stretch > 1.5:
                 ax.set_title(f"altitude stretched ×{stretch:.0f}", fontsize=9)
-    ax.set_xlabel("north [ft]")
-    ax.set_ylabel("east [ft]")
-    ax.set_zlabel("altitude [ft]")
     ax.legend(loc="upper left")
     _save(fig, path)
 
 
 def _plot_position_error(log: FlightLog, path: Path) -> None:
     err = log.x_d[:, POS] - log.x[:, POS]
-    fig, (ax0, ax1) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    fig, (ax0, ax1) = _figure("position_error.png")
     ax0.plot(log.t_s, np.linalg.norm(err, axis=1), color="k", lw=1.2)
-    ax0.set_ylabel("‖e‖ 3-D [ft]")
-    ax0.grid(True, alpha=0.3)
     for i, label in enumerate(("north", "east", "down")):
         ax1.plot(log.t_s, err[:, i], lw=1.0, label=label)
-    ax1.set_ylabel("error per axis [ft]")
-    ax1.set_xlabel("time [s]")
     ax1.legend(loc="upper right", ncol=3)
-    ax1.grid(True, alpha=0.3)
-    _layout(fig, hspace_in=0.3)
     _save(fig, path)
 
 
 def _plot_speed(log: FlightLog, path: Path) -> None:
-    fig, ax = plt.subplots(figsize=(9, 4))
+    fig, ax = _figure("speed.png")
     ax.plot(log.t_s, log.speed_ft_s(), color="tab:blue", label="actual ‖v‖")
     ax.plot(log.t_s, log.speed_d_ft_s(), "--", color="tab:orange", label="commanded ‖v_d‖")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("speed [ft/s]")
     ax.legend(loc="upper right")
-    ax.grid(True, alpha=0.3)
-    _layout(fig)
     _save(fig, path)
 
 
@@ -156,14 +258,10 @@ def _plot_heading(log: FlightLog, path: Path) -> None:
     # two curves stay together across ±180° instead of jumping by 360°.
     psi_d = np.unwrap(log.x_d[:, IX["PSI"]]) if len(log) else log.x_d[:, IX["PSI"]]
     psi = psi_d - wrap_pi(log.x_d[:, IX["PSI"]] - log.x[:, IX["PSI"]])
-    fig, ax = plt.subplots(figsize=(9, 4))
+    fig, ax = _figure("heading.png")
     ax.plot(log.t_s, np.degrees(psi), color="tab:blue", label="actual ψ")
     ax.plot(log.t_s, np.degrees(psi_d), "--", color="tab:orange", label="commanded ψ_d")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("heading [deg] (unwrapped)")
     ax.legend(loc="upper right")
-    ax.grid(True, alpha=0.3)
-    _layout(fig)
     _save(fig, path)
 
 
@@ -185,7 +283,7 @@ def _plot_modes(log: FlightLog, events: Sequence[Mapping[str, Any]], path: Path)
     order += list(dict.fromkeys(lab for lab in labels if "~" in lab))
     cmap = plt.get_cmap("tab20")
     colours = {lab: cmap(i % 20) for i, lab in enumerate(order)}
-    fig, ax = plt.subplots(figsize=(10, 4.5))
+    fig, ax = _figure("modes.png")
     t = log.t_s
     dur = log.sample_durations_s()
     for a, b, lab in _runs(labels):
@@ -200,16 +298,13 @@ def _plot_modes(log: FlightLog, events: Sequence[Mapping[str, Any]], path: Path)
         if "fail" in kind or "preempt" in kind:
             ax.axvline(float(ev.get("t_s", math.nan)), color="tab:red", lw=1.2)
     ax.set_ylim(-0.05, 1.05)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("α [-]")
     handles: list[Artist] = [Patch(color=colours[lab], alpha=0.35, label=lab) for lab in order]
     handles.append(Line2D([], [], color="k", label="α"))
     handles.append(Line2D([], [], color="tab:gray", ls="--", label="task boundary"))
     handles.append(Line2D([], [], color="tab:red", label="task failure"))
     leg = ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
-    # The legend sits right of the axes: the right margin is its width (measured: only
-    # its few texts are laid out) and a little air.
-    # The legend starts 1 % of the axes width right of them (bbox_to_anchor).
+    # The legend sits right of the axes, from 1 % of their width on (bbox_to_anchor): the
+    # right margin is its width (measured: only its few texts are laid out) and some air.
     w = fig.get_size_inches()[0]
     legend_in = leg.get_window_extent(fig.canvas.get_renderer()).width / fig.dpi
     _layout(fig, right_in=(0.01 * (w - _MARGINS_IN[0]) + legend_in + 0.1) / 1.01)
@@ -217,7 +312,7 @@ def _plot_modes(log: FlightLog, events: Sequence[Mapping[str, Any]], path: Path)
 
 
 def _plot_actuators(log: FlightLog, path: Path) -> None:
-    fig, axes = plt.subplots(5, 1, figsize=(9, 10), sharex=True)
+    fig, axes = _figure("actuators.png")
     for j, ax in enumerate(axes):
         ax.plot(log.t_s, log.u[:, j], color="tab:blue", lw=1.0)
         sat = log.saturated[:, j]
@@ -227,42 +322,27 @@ def _plot_actuators(log: FlightLog, path: Path) -> None:
         if log.u_min is not None and log.u_max is not None:
             ax.axhline(log.u_min[j], color="tab:red", ls="--", lw=0.8)
             ax.axhline(log.u_max[j], color="tab:red", ls="--", lw=0.8)
-        ax.set_ylabel(_ACTUATOR_LABELS[j], fontsize="small")
-        ax.grid(True, alpha=0.3)
-    axes[0].set_title("dashed: position limits")
-    axes[-1].set_xlabel("time [s]")
-    _layout(fig, top_in=0.4, hspace_in=0.2)
     _save(fig, path)
 
 
 def _plot_rotor(log: FlightLog, path: Path) -> None:
-    fig, ax = plt.subplots(figsize=(9, 4))
+    fig, ax = _figure("rotor_rpm.png")
     ax.plot(log.t_s, log.x[:, IX["RPM"]], color="tab:blue", label="actual Ω")
     ax.plot(log.t_s, log.x_d[:, IX["RPM"]], "--", color="tab:orange", label="set point Ω_d")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("rotor speed [rpm]")
     ax.legend(loc="upper right")
-    ax.grid(True, alpha=0.3)
-    _layout(fig)
     _save(fig, path)
 
 
 def _plot_adaptation(log: FlightLog, unadapted_alpha: np.ndarray | None, path: Path) -> None:
-    fig, (ax0, ax1) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    fig, (ax0, ax1) = _figure("adaptation.png")
     ax0.plot(log.t_s, log.alpha, color="k", lw=1.2, label="α flown (with adaptation)")
     if unadapted_alpha is not None:
         ax0.plot(log.t_s, unadapted_alpha, "--", color="tab:orange", lw=1.0, label="α of the design ACM (without)")
-    ax0.set_ylabel("blending gain α")
     ax0.set_ylim(-0.05, 1.05)
     ax0.legend(loc="upper right")
-    ax0.grid(True, alpha=0.3)
     apm = log.apm_error if log.apm_error is not None else np.full(len(log), np.nan)
     ax1.plot(log.t_s, apm, color="tab:red", lw=1.0, label="APM running relative one-step error")
-    ax1.set_ylabel("prediction error [-]")
-    ax1.set_xlabel("time [s]")
     ax1.legend(loc="upper right")
-    ax1.grid(True, alpha=0.3)
-    _layout(fig, hspace_in=0.3)
     _save(fig, path)
 
 

@@ -1,8 +1,9 @@
 """The report drawn by a process forked before the flight (``amtc fly``).
 
 :class:`ReportWorker` forks a child as the flight starts. While the parent flies (the
-flight runs with the GIL released, on its own core), the child imports matplotlib and
-loads its fonts, which took ≈ 0.45 s of the command's wall time after the flight before.
+flight runs with the GIL released, on its own core), the child imports matplotlib, loads
+its fonts and makes the plots' skeletons (:func:`amtc.flight.report.prepare`): ≈ 0.45 s
+of import and ≈ 0.25 s of drawing that came after the flight before.
 When the flight's summary is known and ``log.csv`` is complete, :meth:`ReportWorker.start`
 hands the child the summary and the events (pickled through a pipe; the scenario and
 the design it inherited at the fork) and the child writes the report with
@@ -35,17 +36,19 @@ def _read_all(fd: int) -> bytes:
 
 
 def _warm_up() -> None:
-    """Import matplotlib and the report, and draw one small text (loads the font files
-    and the font cache) so that the real plots start drawing at once."""
-    from amtc.flight import report  # noqa: F401 - matplotlib, pyplot, Agg
-
+    """Import matplotlib and the report, load the font (one small text drawn), and make
+    the plots' skeletons (:func:`amtc.flight.report.prepare`), so that the real plots
+    start drawing at once."""
     import matplotlib.pyplot as plt
     import mpl_toolkits.mplot3d  # noqa: F401 - the path plot's axes
+
+    from amtc.flight import report
 
     fig = plt.figure(figsize=(1, 1))
     fig.text(0.5, 0.5, "0.5 α", fontsize="small")
     fig.canvas.draw()
     plt.close(fig)
+    report.prepare()
 
 
 class ReportWorker:

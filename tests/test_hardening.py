@@ -314,6 +314,46 @@ def test_signed_designs(tmp_path: Path, short_design: flight.Design, monkeypatch
         designfile.load(tmp_path / "signed.json")
 
 
+def test_design_file_layout_checked_on_its_own_text(tmp_path: Path, short_design: flight.Design) -> None:
+    """A saved design carries its content last, as the canonical text its checksum is
+    over: load hashes that text (no re-encoding), reads the same content as from any
+    other layout of the same document, and refuses what it refused before: an edited
+    number (checksum), a number beyond the limits with a recomputed checksum (physics),
+    1e999 with a recomputed checksum (finite numbers only)."""
+    sc = load_scenario("hover-short")
+    p = designfile.save(tmp_path / "d.json", short_design.to_dict())
+    text = p.read_text()
+    body_text = designfile._canonical(short_design.to_dict())
+    assert text.endswith(body_text + "\n}\n") and designfile._fast_doc(text, "d") is not None
+    other = tmp_path / "indented.json"
+    other.write_text(json.dumps(json.loads(text), indent=2))  # another layout: read the general way
+    assert designfile._fast_doc(other.read_text(), "x") is None
+    assert designfile.load(p) == designfile.load(other) == short_design.to_dict()
+
+    k = json.dumps(short_design.modes[1]["k"][2][4])
+    edited = tmp_path / "edited.json"
+    edited.write_text(text.replace(k, json.dumps(short_design.modes[1]["k"][2][4] * 1.01), 1))
+    with pytest.raises(ConfigError, match=r"checksum = .*does not match the content"):
+        designfile.load(edited)
+
+    def rewritten(new_body_text: str, name: str) -> Path:
+        doc = json.loads(text)
+        doc["checksum"] = hashlib.sha256(new_body_text.encode()).hexdigest()
+        head = json.dumps({kk: v for kk, v in doc.items() if kk != "design"}, indent=1)
+        out = tmp_path / name
+        out.write_text(head[:-2] + "," + designfile._BODY_KEY + new_body_text + "\n}\n")
+        return out
+
+    i = body_text.index(k)
+    huge = rewritten(body_text[:i] + "1e308" + body_text[i + len(k):], "huge.json")
+    assert designfile._fast_doc(huge.read_text(), "huge") is not None  # its checksum holds
+    with pytest.raises(ConfigError, match=r"modes\[1\]\.k\[2\]\[4\] = 1e\+308: must be finite"):
+        flight.get_design(sc, design_path=huge)
+    inf = rewritten(body_text[:i] + "1e999" + body_text[i + len(k):], "inf.json")
+    with pytest.raises(ConfigError, match=r"inf\.json: modes\[1\]\.k\[2\]\[4\] = inf: must be a finite number"):
+        designfile.load(inf)
+
+
 # ---------------------------------------------------------------- plausibility across events
 
 

@@ -120,3 +120,115 @@ def test_report_survives_a_failed_drawing_process(tmp_path: Path, monkeypatch: p
     procs[0].wait()  # reaped by the report already (Popen then takes it as done)
     for p in (tmp_path / "ref").iterdir():
         assert (tmp_path / "out" / p.name).read_bytes() == p.read_bytes(), p.name
+
+
+def test_prepared_skeletons_draw_the_same_files(tmp_path: Path) -> None:
+    """The skeletons (and tick objects) made ahead by `prepare`, as amtc fly's report
+    worker makes them during the flight, give the same files byte for byte."""
+    from amtc.flight import report
+
+    log = synthetic_flight()
+    summary = {"scenario": "synthetic", "controller": "amtc", "completed": True, "flight_time_s": 60.0}
+    ua = np.where(np.isfinite(log.alpha), 0.9 * log.alpha, np.nan)
+    write_report(tmp_path / "plain", log, summary, EVENTS, plan_path=np.zeros((2, 3)), unadapted_alpha=ua, workers=1)
+    report.prepare()
+    assert set(report._PREPARED) == {name for name, _ in PLOTS} | {"adaptation.png"}
+    write_report(tmp_path / "prepared", log, summary, EVENTS, plan_path=np.zeros((2, 3)), unadapted_alpha=ua, workers=1)
+    assert not report._PREPARED  # every skeleton taken
+    for p in (tmp_path / "plain").iterdir():
+        assert (tmp_path / "prepared" / p.name).read_bytes() == p.read_bytes(), p.name
+
+
+def _cut_off(monkeypatch: pytest.MonkeyPatch, log: FlightLog, modes_events: list[dict[str, object]]) -> list[str]:
+    """Every plot drawn with the report's fixed layout: the texts and legends (tick
+    labels, axis labels, titles) that reach beyond the figure's edge, by plot."""
+    from amtc.flight import report
+
+    figs: dict[str, object] = {}
+    monkeypatch.setattr(report, "_save", lambda fig, path: figs.__setitem__(path.name, fig))
+    ua = np.where(np.isfinite(log.alpha), 0.9 * log.alpha, np.nan)
+    out = Path("unused")
+    report._plot_path3d(log, np.zeros((2, 3)), out / "path3d.png")
+    report._plot_position_error(log, out / "position_error.png")
+    report._plot_speed(log, out / "speed.png")
+    report._plot_heading(log, out / "heading.png")
+    report._plot_modes(log, modes_events, out / "modes.png")
+    report._plot_actuators(log, out / "actuators.png")
+    report._plot_rotor(log, out / "rotor_rpm.png")
+    report._plot_adaptation(log, ua, out / "adaptation.png")
+    bad = []
+    for name, fig in figs.items():
+        fig.canvas.draw()  # type: ignore[attr-defined]
+        r = fig.canvas.get_renderer()  # type: ignore[attr-defined]
+        box = fig.bbox  # type: ignore[attr-defined]
+        for ax in fig.axes:  # type: ignore[attr-defined]
+            tb = ax.get_tightbbox(r)
+            if tb.x0 < box.x0 - 0.5 or tb.y0 < box.y0 - 0.5 or tb.x1 > box.x1 + 0.5 or tb.y1 > box.y1 + 0.5:
+                bad.append(name)
+                break
+        plt.close(fig)  # type: ignore[arg-type]
+    return bad
+
+
+def test_the_fixed_layout_cuts_nothing_off(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The plots' fixed margins (no tight_layout) hold their tick labels, axis labels,
+    titles and legends, also for wide tick labels (values in the ten thousands, negative)
+    and a long mode name in the legend; the same check finds the cut with no margins."""
+    from amtc.flight import report
+
+    log = synthetic_flight(n=600)
+    wide = FlightLog(t_s=log.t_s * 100.0, x=log.x * -100.0, x_d=log.x_d * -100.0, u=log.u * -1000.0,
+                     mode=np.where(log.mode == "hover~fwd20", "a_rather_long_mode_name~another_long_one", log.mode),
+                     task_id=log.task_id, alpha=log.alpha, saturated=log.saturated,
+                     u_min=U_MIN * -1000.0, u_max=U_MAX * -1000.0)
+    assert _cut_off(monkeypatch, log, EVENTS) == []
+    assert _cut_off(monkeypatch, wide, EVENTS) == []
+    monkeypatch.setattr(report, "_MARGINS_IN", (0.0, 0.0, 0.0, 0.0))
+    assert "speed.png" in _cut_off(monkeypatch, log, EVENTS)
+
+
+def test_fly_report_drawn_by_its_worker_is_the_report_drawn_here(tmp_path: Path, short_design, cli,
+                                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    """`amtc fly` draws its report in a process forked before the flight: the files are
+    those `write_report_from_files` writes in this process from the same outputs; and
+    when that process fails, the command draws the report itself (the same files)."""
+    import shutil
+
+    from amtc import flight
+    from amtc.cli import app
+    from amtc.design import file as designfile
+    from amtc.flight import reportproc
+    from amtc.flight.metrics import read_events_csv
+    from amtc.scenario import load_scenario
+
+    dfile = designfile.save(tmp_path / "d.json", short_design.to_dict())
+    drawn_here: list[int] = []  # calls in this process (the worker's are in its own memory)
+    real = flight.write_report_from_files
+    monkeypatch.setattr(flight, "write_report_from_files", lambda *a, **k: drawn_here.append(1) or real(*a, **k))
+    res = cli.invoke(app, ["fly", "hover-short", "--out", str(tmp_path / "a"), "--quiet", "--design", str(dfile)])
+    assert res.exit_code in (0, 1), res.output
+    assert drawn_here == []  # the worker drew it
+    names = [name for name, _ in PLOTS]
+    assert all((tmp_path / "a" / n).is_file() for n in [*names, "report.html"])
+    here = tmp_path / "here"
+    shutil.copytree(tmp_path / "a", here)
+    for n in [*names, "adaptation.png", "report.html"]:
+        (here / n).unlink(missing_ok=True)
+    import json
+
+    summary = json.loads((here / "summary.json").read_text(encoding="utf-8"))
+    real(here, load_scenario("hover-short"), short_design, summary, read_events_csv(here / "events.csv"))
+    for p in (here).iterdir():
+        assert (tmp_path / "a" / p.name).read_bytes() == p.read_bytes(), p.name
+
+    def broken() -> None:
+        raise RuntimeError("the worker fails")
+
+    monkeypatch.setattr(reportproc, "_warm_up", broken)  # inherited by the forked worker
+    res = cli.invoke(app, ["fly", "hover-short", "--out", str(tmp_path / "b"), "--quiet", "--design", str(dfile)])
+    assert res.exit_code in (0, 1), res.output
+    assert drawn_here == [1]  # drawn here instead
+    for n in names:  # (report.html holds each run's own wall time)
+        assert (tmp_path / "b" / n).read_bytes() == (tmp_path / "a" / n).read_bytes(), n
+    page = (tmp_path / "b" / "report.html").read_text(encoding="utf-8")
+    assert page.count("data:image/png;base64,") == sum(1 for n in [*names, "adaptation.png"] if (tmp_path / "a" / n).is_file())

@@ -246,3 +246,69 @@ def test_native_csv_is_the_csv_modules_bytes(tmp_path: Path) -> None:
                      alpha=log.alpha, saturated=log.saturated)
     write_log_csv(bare, tmp_path / "b.csv")
     assert (tmp_path / "b.csv").read_text(encoding="utf-8") == _csv_reference(bare)
+
+
+def test_native_log_reading_is_the_python_reading(tmp_path: Path) -> None:
+    """`read_log_csv` reads natively (`csv_read_log`): the same values, bit for bit, and
+    labels as `float()` and the csv module give, at every stride (quoted labels with a
+    comma and a line end, NaN, ±inf, extreme floats included); a file it does not take
+    goes the Python way, with its error."""
+    from amtc.flight import metrics
+    from amtc.errors import ConfigError
+    from amtc.schema import LOG_COLUMNS
+
+    import dataclasses
+
+    rng = np.random.default_rng(11)
+    log = _synthetic_log(rng, 700)
+    mode = log.mode.astype(object)
+    mode[3], mode[4] = 'odd, "quoted" label', "two\nlines"
+    log = dataclasses.replace(log, mode=mode)
+    vals = _repr_cases(rng)
+    log.x[:, 0] = vals[:700]
+    log.x[:, 1] = vals[-700:]
+    log.x[7, 2], log.x[8, 2], log.x[9, 2] = np.nan, np.inf, -np.inf
+    write_log_csv(log, tmp_path / "a.csv")
+    mi = LOG_COLUMNS.index("mode")
+    for stride in (1, 2, 7, 699, 700, 1000):
+        num, modes = _core.csv_read_log(str(tmp_path / "a.csv"), len(LOG_COLUMNS), mi, stride)
+        ref, ref_modes = metrics._read_log_rows_py(tmp_path / "a.csv", LOG_COLUMNS, mi, stride)
+        assert num.shape == ref.shape and np.array_equal(num.view(np.int64), ref.view(np.int64)), stride
+        assert modes == ref_modes, stride
+    back = read_log_csv(tmp_path / "a.csv")
+    assert back.mode[3] == 'odd, "quoted" label' and back.mode[4] == "two\nlines"
+    # Python's float() takes " 1.5" and "1_0"; Rust's parser does not: the Python way reads them.
+    text = (tmp_path / "a.csv").read_text(encoding="utf-8").splitlines(keepends=True)
+    row = text[1].split(",")
+    row[1], row[2] = " 1.5", "1_0"
+    (tmp_path / "b.csv").write_text(text[0] + ",".join(row) + "".join(text[2:]), encoding="utf-8")
+    with pytest.raises(ValueError):
+        _core.csv_read_log(str(tmp_path / "b.csv"), len(LOG_COLUMNS), mi, 1)
+    b = read_log_csv(tmp_path / "b.csv")
+    assert b.x[0, 0] == 1.5 and b.x[0, 1] == 10.0
+    # A row that does not parse: the Python reader's error.
+    row[1] = "abc"
+    (tmp_path / "c.csv").write_text(text[0] + ",".join(row) + "".join(text[2:]), encoding="utf-8")
+    with pytest.raises(ConfigError, match=r"c\.csv: a row does not parse"):
+        read_log_csv(tmp_path / "c.csv")
+
+
+def test_unadapted_alpha_in_one_call_is_the_per_row_alpha(short_design: flight.Design) -> None:
+    """`acm_alpha_rows` (one ACM parse per transition) gives `acm_alpha` row by row, NaN
+    outside the transitions."""
+    import json
+
+    from amtc.flight import _unadapted_alpha
+
+    log = _synthetic_log(np.random.default_rng(4), 500)
+    # States between the trims of the modes (the speeds the transitions blend).
+    log.x[:, IX["VX"]] = np.linspace(0.0, 50.0, len(log))
+    ua = _unadapted_alpha(log, short_design)
+    assert ua is not None
+    texts = {"~".join(t["modes"]): json.dumps(t["acm"]) for t in short_design.transitions}
+    ref = np.full(len(log), np.nan)
+    for k, m in enumerate(log.mode.tolist()):
+        if m in texts:
+            ref[k] = _core.acm_alpha(texts[m], np.ascontiguousarray(log.x[k]))
+    assert np.isfinite(ref).sum() > 50 and np.nanstd(ref) > 0.01
+    assert np.array_equal(ua, ref, equal_nan=True)

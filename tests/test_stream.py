@@ -253,11 +253,11 @@ def test_native_log_reading_is_the_python_reading(tmp_path: Path) -> None:
     labels as `float()` and the csv module give, at every stride (quoted labels with a
     comma and a line end, NaN, ±inf, extreme floats included); a file it does not take
     goes the Python way, with its error."""
-    from amtc.flight import metrics
-    from amtc.errors import ConfigError
-    from amtc.schema import LOG_COLUMNS
-
     import dataclasses
+
+    from amtc.errors import ConfigError
+    from amtc.flight import metrics
+    from amtc.schema import LOG_COLUMNS
 
     rng = np.random.default_rng(11)
     log = _synthetic_log(rng, 700)

@@ -507,7 +507,9 @@ fn acm_alpha_rows<'py>(
         .zip(m.iter())
         .map(|(row, &on)| {
             if on {
-                acm.alpha(&nalgebra::SVector::<f64, NX>::from_iterator(row.iter().copied()))
+                acm.alpha(&nalgebra::SVector::<f64, NX>::from_iterator(
+                    row.iter().copied(),
+                ))
             } else {
                 f64::NAN
             }

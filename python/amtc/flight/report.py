@@ -25,6 +25,7 @@ matplotlib.use("Agg")  # before pyplot: never needs a display
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.artist import Artist  # noqa: E402
+from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
@@ -64,14 +65,22 @@ _PNG_COMPRESS_LEVEL = 1
 _MARGINS_IN = (0.95, 0.15, 0.6, 0.15)
 
 
+def _agg(fig: Figure) -> FigureCanvasAgg:
+    """The figure's Agg canvas (``matplotlib.use("Agg")`` above)."""
+    canvas = fig.canvas
+    assert isinstance(canvas, FigureCanvasAgg)
+    return canvas
+
+
 def _save(fig: Figure, path: Path) -> None:
     """Draw ``fig`` and write it as a PNG: RGB when every pixel is opaque (as the report's
     white figures are; encoding 3 channels instead of 4 takes ≈ 30 % less time), with the
     figure's dpi recorded, and no software tag (the same bytes on every machine)."""
     from PIL import Image
 
-    fig.canvas.draw()
-    rgba = np.asarray(fig.canvas.buffer_rgba())
+    canvas = _agg(fig)
+    canvas.draw()
+    rgba = np.asarray(canvas.buffer_rgba())
     pixels = np.ascontiguousarray(rgba[..., :3]) if bool(np.all(rgba[..., 3] == 255)) else rgba
     Image.fromarray(pixels).save(path, format="png", compress_level=_PNG_COMPRESS_LEVEL, dpi=(fig.dpi, fig.dpi))
     plt.close(fig)
@@ -306,7 +315,7 @@ def _plot_modes(log: FlightLog, events: Sequence[Mapping[str, Any]], path: Path)
     # The legend sits right of the axes, from 1 % of their width on (bbox_to_anchor): the
     # right margin is its width (measured: only its few texts are laid out) and some air.
     w = fig.get_size_inches()[0]
-    legend_in = leg.get_window_extent(fig.canvas.get_renderer()).width / fig.dpi
+    legend_in = leg.get_window_extent(_agg(fig).get_renderer()).width / fig.dpi
     _layout(fig, right_in=(0.01 * (w - _MARGINS_IN[0]) + legend_in + 0.1) / 1.01)
     _save(fig, path)
 

@@ -27,7 +27,7 @@ __all__ = ["ReportWorker"]
 
 
 def _read_all(fd: int) -> bytes:
-    parts = []
+    parts: list[bytes] = []
     while True:
         b = os.read(fd, 1 << 20)
         if not b:

@@ -155,7 +155,7 @@ pub fn csv_read_log<'py>(
             Ok(())
         };
         while rec.next().map_err(io)? {
-            kept_last = i % stride == 0;
+            kept_last = i.is_multiple_of(stride);
             if kept_last {
                 keep(&rec.fields, &mut nums, &mut modes, i)?;
                 last = None;

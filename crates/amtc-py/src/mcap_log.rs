@@ -318,12 +318,15 @@ impl McapWriter {
 
 #[pymethods]
 impl McapWriter {
-    /// Create `path` (truncating it), with the header's `library`.
+    /// Create `path` (truncating it), with the header's `library`; chunks compressed with
+    /// zstd at `compression_level` (0: zstd's default, 3), or not at all with `None`.
     #[new]
-    fn new(path: &str, library: &str) -> PyResult<Self> {
+    #[pyo3(signature = (path, library, compression_level = Some(0)))]
+    fn new(path: &str, library: &str, compression_level: Option<u32>) -> PyResult<Self> {
         let f = File::create(path).map_err(|e| io_err(format!("{path}: {e}")))?;
         let opts = mcap::WriteOptions::new()
-            .compression(Some(mcap::Compression::Zstd))
+            .compression(compression_level.map(|_| mcap::Compression::Zstd))
+            .compression_level(compression_level.unwrap_or(0))
             .compression_threads(0)
             .profile("")
             .library(library);

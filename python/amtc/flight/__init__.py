@@ -711,6 +711,7 @@ def fly(
         sink = _LogSink(out, sc, dsg, log_format=log_format, report_csv=(report or report_scratch) and not keep_log)
     stats = FlightStats(dsg.modes, limits["min"], limits["max"]) if not keep_log else None
     chunks: list[np.ndarray] = []
+    seen: list[dict[str, Any]] = []  # the events converted so far (the sink's)
     total = duration_limit_s(sc)
     t = 0.0
     done = False
@@ -730,7 +731,10 @@ def fly(
                 if stats is not None:
                     stats.add(part)
                 if sink is not None:
-                    sink.add(part, _events(sim.events()))
+                    # Only the events new since the last stretch are converted.
+                    raw_events = sim.events()
+                    seen.extend(_events(raw_events[len(seen):]))
+                    sink.add(part, seen)
             if progress is not None:
                 progress(min(sim.time_s, total), total)
         wall = time.perf_counter() - wall0

@@ -16,6 +16,7 @@ are the same), which a test checks on a flight.
 
 from __future__ import annotations
 
+import json
 import math
 from collections import Counter
 from collections.abc import Mapping, Sequence
@@ -24,7 +25,8 @@ from typing import Any
 
 import numpy as np
 
-from amtc.flight.metrics import FlightLog, _finite_or_none, transition_region_mask, wrap_pi
+from amtc import _core
+from amtc.flight.metrics import FlightLog, _finite_or_none, wrap_pi
 from amtc.schema import IX, POS, VEL
 
 __all__ = ["REPORT_MAX_ROWS", "FlightStats", "read_log_for_report"]
@@ -110,6 +112,9 @@ class FlightStats:
 
     def __init__(self, modes: Sequence[Mapping[str, Any]], u_min: Any, u_max: Any) -> None:
         self.modes = list(modes)
+        # The transition regions' test as transition_region_mask makes it, made once.
+        self._modes_json = json.dumps([{"name": str(m.get("name", i)), "x_trim": [float(v) for v in m["x_trim"]],
+                                        "sigma": [float(v) for v in m["sigma"]]} for i, m in enumerate(self.modes)])
         self.u_min = np.asarray(u_min, dtype=np.float64)
         self.u_max = np.asarray(u_max, dtype=np.float64)
         u_range = self.u_max - self.u_min
@@ -153,12 +158,22 @@ class FlightStats:
         # Sample durations: each sample lasts to the next; the very last one gets the
         # median step at the end, so the last sample of a stretch is counted when the next
         # stretch (or the end) comes.
+        # Each sample's step (to the next sample) goes to its label's time; the median step
+        # comes from a histogram of the exact steps (they are a whole number of control
+        # periods up to round-off in the times, so few distinct values occur).
+        dts = np.diff(t).tolist()
+        owners = labels[:-1]
         if self.n:
-            first = float(t[0]) - self.t_last
-            self._step(first, self.label_last)
-        steps = np.diff(t)
-        for lab, dt in zip(labels[:-1], steps.tolist()):
-            self._step(dt, lab)
+            dts.insert(0, float(t[0]) - self.t_last)
+            owners = [self.label_last, *owners]
+        self.steps.update(dts)
+        total = self.sum_steps
+        time_in = self.time_in
+        for lab, dt in zip(owners, dts):
+            total += dt
+            key = lab or "none"
+            time_in[key] = time_in.get(key, 0.0) + dt
+        self.sum_steps = total
         if self.label_last is not None:
             self.switches += int(labels[0] != self.label_last)
         self.switches += sum(1 for a, b in zip(labels[:-1], labels[1:]) if a != b)
@@ -169,7 +184,7 @@ class FlightStats:
         self.heading.add(np.degrees(wrap_pi(log.x_d[:, IX["PSI"]] - log.x[:, IX["PSI"]])))
         trans = np.array(["~" in lab for lab in labels], dtype=bool)
         self.in_transition_pos.add(pos_err[trans])
-        region = transition_region_mask(log.x, self.modes)
+        region = _core.transition_region_mask(self._modes_json, np.ascontiguousarray(log.x, dtype=np.float64))
         self.region.add(pos_err[region])
 
         # Passages through a transition (maximal runs of one "~" label), across stretches.
@@ -219,14 +234,6 @@ class FlightStats:
         self.t_last = float(t[-1])
         self.label_last = labels[-1]
         self.task_last = int(log.task_id[-1])
-
-    def _step(self, dt: float, label: str | None) -> None:
-        self.sum_steps += dt
-        # The median step from a histogram of the exact steps: they are a whole number of
-        # control periods up to round-off in the times, so few distinct values occur.
-        self.steps[dt] += 1
-        key = label or "none"
-        self.time_in[key] = self.time_in.get(key, 0.0) + dt
 
     def median_step_s(self) -> float:
         """Median of the sample steps (0 for fewer than two samples)."""

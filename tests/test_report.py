@@ -221,7 +221,7 @@ def test_fly_report_drawn_by_its_worker_is_the_report_drawn_here(tmp_path: Path,
     for p in (here).iterdir():
         assert (tmp_path / "a" / p.name).read_bytes() == p.read_bytes(), p.name
 
-    def broken() -> None:
+    def broken(*_: object) -> None:
         raise RuntimeError("the worker fails")
 
     monkeypatch.setattr(reportproc, "_warm_up", broken)  # inherited by the forked worker

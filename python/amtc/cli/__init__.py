@@ -351,6 +351,10 @@ def fly(
     typer.echo(_summary_line(res.summary, time.perf_counter() - t0))
     if not no_report:
         typer.echo(f"report: {out / 'report.html'}")
+    # Every output is written and closed, the report's process reaped, the log writer's
+    # thread joined: the console script may leave without the interpreter's teardown.
+    global _DONE_IN_PROCESS
+    _DONE_IN_PROCESS = not distributed
     if not res.completed:
         raise typer.Exit(1)
 
@@ -497,9 +501,25 @@ from amtc.cli.analysis import register as _register_analysis  # noqa: E402
 _register_analysis(app)
 
 
+#: Set by an in-process ``amtc fly`` once its outputs are complete (see :func:`main`).
+_DONE_IN_PROCESS = False
+
+
 def main() -> None:  # pragma: no cover - console entry point
-    """The ``amtc`` console script: one-line errors for bad options too (exit status 2)."""
-    sys.exit(opt.run(app))
+    """The ``amtc`` console script: one-line errors for bad options too (exit status 2).
+
+    After an in-process ``amtc fly`` (its files closed, no thread or child left) the
+    process ends with ``os._exit`` once standard output and error are flushed: the
+    interpreter's teardown (freeing some 40 000 objects and 400 modules one by one) took
+    0.1–0.2 s of the command's wall time and has nothing left to do for it."""
+    code = opt.run(app)
+    if _DONE_IN_PROCESS:
+        import os
+
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
 
 
 if __name__ == "__main__":  # pragma: no cover

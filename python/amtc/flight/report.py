@@ -185,13 +185,17 @@ _PREPARED: dict[str, tuple[Figure, Any]] = {}
 _TICKS_AHEAD = 12
 
 
-def prepare() -> None:
+def prepare(stop: Any = None) -> None:
     """Make every plot's skeleton and its axes' tick objects now, for the report this
-    process is about to draw (:func:`write_report` takes them). Measured on the paper
-    flight's report: ≈ 0.4 s of CPU here, ≈ 0.25 s less in the drawing afterwards (the
-    tick objects are most of it; drawing the skeletons once as well, for the renderer and
-    the fixed texts, cost ≈ 0.35 s more and saved ≈ 0.02 s, so it is not done)."""
+    process is about to draw (:func:`write_report` takes them), until ``stop()`` (if
+    given) says the data is there: the skeletons not made yet are then made by the plots
+    themselves. Measured on the paper flight's report: ≈ 0.4 s of CPU here, ≈ 0.25 s less
+    in the drawing afterwards (the tick objects are most of it; drawing the skeletons
+    once as well, for the renderer and the fixed texts, cost ≈ 0.35 s more and saved
+    ≈ 0.02 s, so it is not done)."""
     for name, new in _SKELETONS.items():
+        if stop is not None and stop():
+            return
         if name in _PREPARED:
             continue
         fig, axes = new()

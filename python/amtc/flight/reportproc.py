@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import os
 import pickle
+import select
 from collections.abc import Callable
 from typing import Any
 
@@ -35,10 +36,11 @@ def _read_all(fd: int) -> bytes:
         parts.append(b)
 
 
-def _warm_up() -> None:
+def _warm_up(job_ready: Any = None) -> None:
     """Import matplotlib and the report, load the font (one small text drawn), and make
-    the plots' skeletons (:func:`amtc.flight.report.prepare`), so that the real plots
-    start drawing at once."""
+    the plots' skeletons (:func:`amtc.flight.report.prepare`) until ``job_ready()`` says
+    the flight is over (a loaded machine: the drawing then starts at once and makes the
+    rest itself), so that the real plots start drawing at once."""
     import matplotlib.pyplot as plt
     import mpl_toolkits.mplot3d  # noqa: F401 - the path plot's axes
 
@@ -48,7 +50,7 @@ def _warm_up() -> None:
     fig.text(0.5, 0.5, "0.5 α", fontsize="small")
     fig.canvas.draw()
     plt.close(fig)
-    report.prepare()
+    report.prepare(stop=job_ready)
 
 
 class ReportWorker:
@@ -70,7 +72,7 @@ class ReportWorker:
             code = 1
             try:
                 os.close(w)
-                _warm_up()
+                _warm_up(lambda: bool(select.select([r], [], [], 0)[0]))
                 data = _read_all(r)
                 if data:
                     summary, events = pickle.loads(data)

@@ -162,7 +162,7 @@ class FlightStats:
         # comes from a histogram of the exact steps (they are a whole number of control
         # periods up to round-off in the times, so few distinct values occur).
         dts = np.diff(t).tolist()
-        owners = labels[:-1]
+        owners: list[str | None] = list(labels[:-1])
         if self.n:
             dts.insert(0, float(t[0]) - self.t_last)
             owners = [self.label_last, *owners]

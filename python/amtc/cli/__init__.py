@@ -220,36 +220,45 @@ def _design_with_progress(sc, *, design: Path | None, quiet: bool):
         return get_design(sc, design_path=design, progress=lambda done, total: bar.update(done, total=total))
 
 
+def _report_worker(out: Path, log_format: str):
+    """The process that draws ``amtc fly``'s report (:class:`amtc.flight.reportproc.ReportWorker`),
+    forked before the flight's modules are imported. (The scratch CSV of an MCAP-only flight
+    stays for the parent to draw from if the worker fails; the parent removes it.)"""
+    from amtc.flight.reportproc import ReportWorker
+
+    def draw(context, summary, events) -> None:
+        from amtc.flight import write_report_from_files
+
+        sc, dsg = context
+        write_report_from_files(out, sc, dsg, summary, events, log_format=log_format, remove_scratch=False)
+
+    return ReportWorker(draw)
+
+
 def _fly_with_progress(
     scenario: str, *, out: Path, controller: str | None, seed: int | None, quiet: bool, design: Path | None = None,
     adapt: bool | None = None, plant_adapt: bool | None = None, log_format: str = "both", on_advance=None,
-    report: bool = True,
+    report: bool = True, worker=None,
 ):
     """Fly with a bar that follows the mission's expected duration (not the duration limit).
     The log streams to ``out`` during the flight and is not kept in memory; the report is
     drawn from the file afterwards (a spinner meanwhile)."""
     import dataclasses
 
+    if report and worker is None:
+        worker = _report_worker(out, log_format)
     from amtc.cli import progress as prog
     from amtc.flight import REPORT_SCRATCH_CSV, parse_controller, write_report_from_files
     from amtc.flight import fly as fly_fn
     from amtc.scenario import load_scenario
 
-    sc = load_scenario(scenario)
-    parse_controller(controller or sc.controller)  # a bad --controller fails before the design
-    dsg = _design_with_progress(sc, design=design, quiet=quiet)
-    # The report's process is forked now (no other thread runs yet): it imports matplotlib
-    # while the flight runs, and draws once the summary is known and log.csv complete.
-    worker = None
-    if report:
-        from amtc.flight.reportproc import ReportWorker
-
-        # (The scratch CSV of an MCAP-only flight stays for the parent to draw from if the
-        # worker fails; the parent removes it.)
-        worker = ReportWorker(lambda summary, events: write_report_from_files(
-            out, sc, dsg, summary, events, log_format=log_format, remove_scratch=False))
-    expected = prog.expected_flight_s(sc)
     try:
+        sc = load_scenario(scenario)
+        parse_controller(controller or sc.controller)  # a bad --controller fails before the design
+        dsg = _design_with_progress(sc, design=design, quiet=quiet)
+        if worker is not None:
+            worker.context((sc, dsg))
+        expected = prog.expected_flight_s(sc)
         with prog.bar(f"flying {sc.name}", expected, unit="seconds", quiet=quiet) as bar:
 
             def cb(t: float, total: float) -> None:
@@ -268,7 +277,8 @@ def _fly_with_progress(
     finally:
         if worker is not None:
             worker.finish()
-            (out / REPORT_SCRATCH_CSV).unlink(missing_ok=True)
+            if report:
+                (out / REPORT_SCRATCH_CSV).unlink(missing_ok=True)
     return dataclasses.replace(res, out_dir=out)
 
 
@@ -320,6 +330,9 @@ def fly(
         opt.only_with("--distributed", {"--speed-up": speed_up is not None, "--auth": auth is not None,
                                         "--tls": tls is not None})
     speed_up = 1.0 if speed_up is None else speed_up
+    # The report's process is forked first (before the flight's modules are imported and
+    # while no other thread runs): it imports matplotlib while this one prepares and flies.
+    worker = _report_worker(out, log_format) if not (no_report or distributed) else None
     try:
         from amtc.cli.interop import check_log_format, mavlink_stream
 
@@ -342,12 +355,16 @@ def fly(
             try:
                 res = _fly_with_progress(scenario, out=out, controller=controller, seed=seed, quiet=quiet or stream is not None,
                                          design=design, adapt=adapt, plant_adapt=plant_adapt, log_format=log_format,
-                                         on_advance=None if stream is None else stream.feed, report=not no_report)
+                                         on_advance=None if stream is None else stream.feed, report=not no_report,
+                                         worker=worker)
             finally:
                 if stream is not None:
                     stream.close()
     except AmtcError as exc:
         _fail(opt.named(scenario, exc), 2)
+    finally:
+        if worker is not None:
+            worker.finish()  # (after a failure: the worker is stopped)
     typer.echo(_summary_line(res.summary, time.perf_counter() - t0))
     if not no_report:
         typer.echo(f"report: {out / 'report.html'}")

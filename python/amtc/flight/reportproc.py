@@ -1,12 +1,13 @@
-"""The report drawn by a process forked before the flight (``amtc fly``).
+"""The report drawn by a process forked at the start of ``amtc fly``.
 
-:class:`ReportWorker` forks a child as the flight starts. While the parent flies (the
-flight runs with the GIL released, on its own core), the child imports matplotlib, loads
-its fonts and makes the plots' skeletons (:func:`amtc.flight.report.prepare`): ≈ 0.45 s
-of import and ≈ 0.25 s of drawing that came after the flight before.
-When the flight's summary is known and ``log.csv`` is complete, :meth:`ReportWorker.start`
-hands the child the summary and the events (pickled through a pipe; the scenario and
-the design it inherited at the fork) and the child writes the report with
+:class:`ReportWorker` forks a child before the parent imports the flight's modules.
+While the parent loads the scenario and the design and flies (the flight runs with the
+GIL released, on its own core), the child imports matplotlib, loads its fonts and, once
+the parent has sent the scenario and the design (:meth:`ReportWorker.context`), makes
+the plots' skeletons (:func:`amtc.flight.report.prepare`): ≈ 0.45 s of import and
+≈ 0.25 s of drawing that came after the flight before. When the flight's summary is known
+and ``log.csv`` is complete, :meth:`ReportWorker.start` hands the child the summary and
+the events (pickled through a pipe) and the child writes the report with
 :func:`amtc.flight.write_report_from_files`, the same function and arguments the parent
 would call, so the files are the same bytes. Meanwhile the parent finishes the MCAP file,
 ``events.csv`` and ``summary.json``.
@@ -27,43 +28,54 @@ from typing import Any
 __all__ = ["ReportWorker"]
 
 
-def _read_all(fd: int) -> bytes:
+def _read_exactly(fd: int, n: int) -> bytes | None:
     parts: list[bytes] = []
-    while True:
-        b = os.read(fd, 1 << 20)
+    while n:
+        b = os.read(fd, min(n, 1 << 20))
         if not b:
-            return b"".join(parts)
+            return None
         parts.append(b)
+        n -= len(b)
+    return b"".join(parts)
 
 
-def _warm_up(job_ready: Any = None) -> None:
-    """Import matplotlib and the report, load the font (one small text drawn), and make
-    the plots' skeletons (:func:`amtc.flight.report.prepare`) until ``job_ready()`` says
-    the flight is over (a loaded machine: the drawing then starts at once and makes the
-    rest itself), so that the real plots start drawing at once."""
+def _read_message(fd: int) -> Any:
+    """The next pickled message of the pipe (length first), or None at its end."""
+    head = _read_exactly(fd, 8)
+    if head is None:
+        return None
+    body = _read_exactly(fd, int.from_bytes(head, "little"))
+    return None if body is None else pickle.loads(body)
+
+
+def _warm_up() -> None:
+    """Import matplotlib and the report, and load the font (one small text drawn)."""
     import matplotlib.pyplot as plt
     import mpl_toolkits.mplot3d  # noqa: F401 - the path plot's axes
 
-    from amtc.flight import report
+    import amtc.flight.report  # noqa: F401 - pyplot on Agg
 
     fig = plt.figure(figsize=(1, 1))
     fig.text(0.5, 0.5, "0.5 α", fontsize="small")
     fig.canvas.draw()
     plt.close(fig)
-    report.prepare(stop=job_ready)
 
 
 class ReportWorker:
-    """A child process forked now that draws a report when :meth:`start` gives it the
-    summary and events; ``draw(summary, events)`` is called in the child (it inherited
-    every other argument at the fork).
+    """A child process forked now that draws a report: :meth:`context` gives it what the
+    report is of (the scenario and the design, as soon as the parent has them),
+    :meth:`start` the summary and the events; the child then calls
+    ``draw(context, summary, events)``. Between the two it makes the plots' skeletons
+    (:func:`amtc.flight.report.prepare`) until the summary arrives.
 
     ``active`` is False when there is no ``os.fork``: :meth:`finish` then returns False.
     """
 
-    def __init__(self, draw: Callable[[dict[str, Any], list[dict[str, Any]]], None]) -> None:
+    def __init__(self, draw: Callable[[Any, dict[str, Any], list[dict[str, Any]]], None]) -> None:
         self.pid = 0
         self._w = -1
+        self._sender: Any = None
+        self._started = False
         if not hasattr(os, "fork"):
             return
         r, w = os.pipe()
@@ -72,12 +84,16 @@ class ReportWorker:
             code = 1
             try:
                 os.close(w)
-                _warm_up(lambda: bool(select.select([r], [], [], 0)[0]))
-                data = _read_all(r)
-                if data:
-                    summary, events = pickle.loads(data)
-                    draw(summary, events)
-                    code = 0
+                _warm_up()
+                context = _read_message(r)
+                if context is not None:
+                    from amtc.flight import report
+
+                    report.prepare(stop=lambda: bool(select.select([r], [], [], 0)[0]))
+                    job = _read_message(r)
+                    if job is not None:
+                        draw(context, *job)
+                        code = 0
             except BaseException:  # noqa: BLE001, S110 - the parent draws what is missing
                 code = 1
             os._exit(code)
@@ -88,29 +104,53 @@ class ReportWorker:
     def active(self) -> bool:
         return self.pid != 0
 
-    def start(self, summary: dict[str, Any], events: list[dict[str, Any]]) -> None:
-        """Have the child draw the report of ``summary`` and ``events`` (returns at once)."""
+    def _send(self, obj: Any) -> None:
         if self._w < 0:
             return
-        data = pickle.dumps((summary, events), protocol=pickle.HIGHEST_PROTOCOL)
+        data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
         try:
-            view = memoryview(data)
+            view = memoryview(len(data).to_bytes(8, "little") + data)
             while view:
                 view = view[os.write(self._w, view):]
-        except OSError:
-            pass  # the child is gone: finish() reports it
-        finally:
+        except OSError:  # the child is gone: finish() reports it
+            pass
+
+    def context(self, context: Any) -> None:
+        """What the report is of. Returns at once: a thread writes it (the child reads it
+        once matplotlib is imported, and a pipe holds 64 KiB)."""
+        import threading
+
+        if self._w >= 0:
+            self._sender = threading.Thread(target=self._send, args=(context,), name="amtc-report-context", daemon=True)
+            self._sender.start()
+
+    def _sent(self) -> None:
+        if self._sender is not None:
+            self._sender.join()
+            self._sender = None
+
+    def start(self, summary: dict[str, Any], events: list[dict[str, Any]]) -> None:
+        """Have the child draw the report of ``summary`` and ``events`` (returns at once)."""
+        self._sent()
+        self._started = True
+        self._send((summary, events))
+        if self._w >= 0:
             os.close(self._w)
             self._w = -1
 
     def finish(self) -> bool:
         """Wait for the child; True when it drew the report (else the caller draws it).
-        Without :meth:`start` the child is told there is nothing to draw."""
-        if self._w >= 0:
-            os.close(self._w)  # end of file: the child exits without drawing
-            self._w = -1
+        Without :meth:`start` (the command failed) the child is stopped."""
         if not self.pid:
             return False
+        if not self._started:
+            import signal
+
+            os.kill(self.pid, signal.SIGKILL)  # (it writes nothing before start)
+        self._sent()  # (returns: the pipe's reader is gone or reads the context)
+        if self._w >= 0:
+            os.close(self._w)
+            self._w = -1
         _, status = os.waitpid(self.pid, 0)
         self.pid = 0
         return os.waitstatus_to_exitcode(status) == 0

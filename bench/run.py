@@ -344,7 +344,9 @@ def main(argv: list[str] | None = None) -> int:
         # The first flight after a build designs the scenario (the design cache is keyed
         # on the native module): not timed, so the figure is the flight's, not the design's.
         warm = run_cli_flight(SCENARIO, Path(tmp) / "warm", "--no-report", "--log", "csv")
-        cli = run_cli_flight(SCENARIO, Path(tmp) / "out")
+        # Best of 3 (the shared machine's other work only ever adds time); every run kept.
+        runs = [run_cli_flight(SCENARIO, Path(tmp) / f"out{k}") for k in range(3)]
+        cli = dict(min(runs, key=lambda r: r["wall_s"]), wall_s_runs=[r["wall_s"] for r in runs])
         no_report = run_cli_flight(SCENARIO, Path(tmp) / "no-report", "--no-report")
         lean = run_cli_flight(SCENARIO, Path(tmp) / "lean", "--no-report", "--log", "csv")
     floor = python_floor()
@@ -365,7 +367,7 @@ def main(argv: list[str] | None = None) -> int:
         "plant": {"step_us": plant_us, "speedup_vs_jsbsim": jsb["us_per_step"] / plant_us,
                   "jsbsim_step_us": jsb["us_per_step"], "dt_s": sub_s},
         "sil": {"real_time_factor": sil},
-        "cli": {"real_time_factor": cli["real_time_factor"], "wall_s": cli["wall_s"],
+        "cli": {"real_time_factor": cli["real_time_factor"], "wall_s": cli["wall_s"], "wall_s_runs": cli["wall_s_runs"],
                 "flight_time_s": cli["flight_time_s"],
                 "no_report": {"real_time_factor": no_report["real_time_factor"], "wall_s": no_report["wall_s"]},
                 "no_report_log_csv": {"real_time_factor": lean["real_time_factor"], "wall_s": lean["wall_s"]},

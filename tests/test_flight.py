@@ -429,10 +429,11 @@ def test_cached_flight_imports_no_scipy_and_the_report_no_more(tmp_path: Path, a
     import sys
 
     env = {**os.environ, "AMTC_CACHE_DIR": str(tmp_path / "cache")}
+    # (opt.run, the console script's body: main() itself ends the process with os._exit
+    # after a flight, before anything could be printed here.)
     code = (
-        "import sys\nfrom amtc.cli import main\n"
-        f"sys.argv = ['amtc', 'fly', 'hover-short', '--out', {str(tmp_path / 'o')!r}, '--quiet', '--no-report']\n"
-        "try:\n    main()\nexcept SystemExit:\n    pass\n"
+        "import sys\nfrom amtc.cli import app\nfrom amtc.cli.options import run\n"
+        f"run(app, ['fly', 'hover-short', '--out', {str(tmp_path / 'o')!r}, '--quiet', '--no-report'])\n"
         "print(sorted(m for m in sys.modules if m.split('.')[0] in ('scipy', 'matplotlib', 'mcap')))\n"
     )
     first = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)

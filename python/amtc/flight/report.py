@@ -359,10 +359,10 @@ def _plot_adaptation(log: FlightLog, unadapted_alpha: np.ndarray | None, path: P
     _save(fig, path)
 
 
-#: Relative drawing cost of each plot (measured: the 5-panel actuators plot is the
-#: dearest), for splitting them between two processes.
-_COST = {"actuators.png": 5, "adaptation.png": 2.5, "modes.png": 2.2, "position_error.png": 1.6, "rotor_rpm.png": 1.4,
-         "path3d.png": 1.3, "heading.png": 1.1, "speed.png": 1.0}
+#: Drawing cost of each plot, s (the paper flight's, measured after :func:`prepare`: the
+#: 5-panel actuators plot is the dearest), for splitting them between two processes.
+_COST = {"actuators.png": 0.162, "path3d.png": 0.116, "modes.png": 0.104, "adaptation.png": 0.103,
+         "position_error.png": 0.089, "heading.png": 0.059, "rotor_rpm.png": 0.058, "speed.png": 0.057}
 
 
 def _draw(drawers: Mapping[str, Any], names: Sequence[str], out: Path) -> None:

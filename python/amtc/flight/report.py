@@ -391,10 +391,10 @@ def _draw_all(drawers: Mapping[str, Any], names: Sequence[str], out: Path, *, wo
     mine: list[str] = []
     theirs: list[str] = []
     load = [0.0, 0.0]
-    for name in sorted(names, key=lambda n: -_COST.get(n, 1.0)):
+    for name in sorted(names, key=lambda n: -_COST.get(n, 0.1)):
         side = 0 if load[0] <= load[1] else 1
         (theirs if side == 0 else mine).append(name)
-        load[side] += _COST.get(name, 1.0)
+        load[side] += _COST.get(name, 0.1)
     for name in theirs:
         (out / name).unlink(missing_ok=True)
     pid = os.fork()

@@ -181,8 +181,9 @@ _SKELETONS: dict[str, Any] = {
 }
 #: Skeletons made ahead by :func:`prepare`, taken by the plots that need them.
 _PREPARED: dict[str, tuple[Figure, Any]] = {}
-#: Tick objects made ahead per axis (a plot of this report has at most about this many).
-_TICKS_AHEAD = 12
+#: Tick objects made ahead per axis: the paper flight's plots draw 9–10 on the time (and
+#: the 3-D) axes and 6–8 on the others (more are made when a plot needs them).
+_TICKS_AHEAD = {"x": 10, "y": 8, "z": 10}
 
 
 def prepare(stop: Any = None) -> None:
@@ -200,9 +201,10 @@ def prepare(stop: Any = None) -> None:
             continue
         fig, axes = new()
         for ax in fig.axes:
-            for axis in (ax.xaxis, ax.yaxis, getattr(ax, "zaxis", None)):
+            is3d = hasattr(ax, "zaxis")
+            for key, axis in (("x", ax.xaxis), ("y", ax.yaxis), ("z", getattr(ax, "zaxis", None))):
                 if axis is not None:
-                    axis.get_major_ticks(_TICKS_AHEAD)
+                    axis.get_major_ticks(_TICKS_AHEAD["z" if is3d else key])
         _PREPARED[name] = (fig, axes)
 
 

@@ -823,10 +823,15 @@ class _LogSink:
                 self._error = exc
 
     def _write(self, part: FlightLog, new_events: list[dict[str, Any]]) -> None:
+        from amtc.flight.metrics import log_rows
+
+        # One row array for both files (the CSV writes its columns, not alpha_unadapted).
+        ua = _unadapted_alpha(part, self.dsg) if self.mcap is not None else None
+        rows = log_rows(part, ua)
         if self.csv is not None:
-            self.csv.add(part)
+            self.csv.add(part, rows)
         if self.mcap is not None:
-            self.mcap.add(part, new_events, unadapted_alpha=_unadapted_alpha(part, self.dsg))
+            self.mcap.add(part, new_events, unadapted_alpha=ua, rows=rows)
 
     def _raise(self) -> None:
         if self._error is not None:

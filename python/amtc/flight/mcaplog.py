@@ -323,14 +323,16 @@ class McapLogWriter:
         events: Sequence[Mapping[str, Any]] = (),
         *,
         unadapted_alpha: np.ndarray | None = None,
+        rows: tuple[np.ndarray, list[str]] | None = None,
     ) -> None:
         """Write the samples of ``log`` (the next stretch of the flight) with the events
-        that happened up to them; later events wait for the next call or :meth:`finish`."""
+        that happened up to them; later events wait for the next call or :meth:`finish`.
+        ``rows``: ``log_rows(log, unadapted_alpha)`` when the caller has it already."""
         self._start()
-        rows, labels = log_rows(log, unadapted_alpha)
+        table, labels = rows if rows is not None else log_rows(log, unadapted_alpha)
         texts = [json.dumps(m) for m in labels]
-        n = len(rows)
-        times = np.maximum(0, np.rint(rows[:, 0] * 1e9)).astype(np.int64)  # _ns of each row
+        n = len(table)
+        times = np.maximum(0, np.rint(table[:, 0] * 1e9)).astype(np.int64)  # _ns of each row
         # Time-ordered: per sample every channel (natively, a run of rows at a time), an
         # event before the first sample at or after its time.
         ev_sorted = sorted([*self._pending, *events], key=lambda e: float(e["t_s"]))
@@ -339,11 +341,11 @@ class McapLogWriter:
             k = int(np.searchsorted(times, _ns(float(ev_sorted[ei]["t_s"])), side="left"))
             if k >= n:
                 break
-            self._w.rows(rows, 0, texts, k0, k)
+            self._w.rows(table, 0, texts, k0, k)
             k0 = k
             _put_event(self._put, ev_sorted[ei])
             ei += 1
-        self._w.rows(rows, 0, texts, k0, n)
+        self._w.rows(table, 0, texts, k0, n)
         self._pending = ev_sorted[ei:]
 
     def finish(self, *, metadata: Mapping[str, str] | None = None) -> None:

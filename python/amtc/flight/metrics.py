@@ -452,11 +452,12 @@ class CsvLogWriter:
         self._writer = csv.writer(self._fh, lineterminator="\n")
         self._writer.writerow(LOG_COLUMNS)
 
-    def add(self, log: FlightLog) -> None:
+    def add(self, log: FlightLog, rows: tuple[NDArray[np.float64], list[str]] | None = None) -> None:
         """Append the rows of ``log`` (formatted natively: ``amtc._core.csv_rows``, the
-        bytes the csv module writes for the same values)."""
-        rows, labels = log_rows(log)
-        self._fh.write(_core.csv_rows(rows, list(_CSV_KINDS), [_csv_field(m) for m in labels]))
+        bytes the csv module writes for the same values); ``rows``: ``log_rows(log)`` (or
+        with the un-adapted α: that column is not written) when the caller has it already."""
+        a, labels = rows if rows is not None else log_rows(log)
+        self._fh.write(_core.csv_rows(a, list(_CSV_KINDS), [_csv_field(m) for m in labels]))
 
     def close(self) -> None:
         """Flush and close the file."""

@@ -399,6 +399,12 @@ def _draw_all(drawers: Mapping[str, Any], names: Sequence[str], out: Path, *, wo
         load[side] += _COST.get(name, 0.1)
     for name in theirs:
         (out / name).unlink(missing_ok=True)
+    # The garbage collector's passes would write to every object's header in both
+    # processes (copy-on-write of the whole heap, pages faulted while drawing): what
+    # exists now is left out of them (gc.freeze, undone when the child is done).
+    import gc
+
+    gc.freeze()
     pid = os.fork()
     if pid == 0:  # pragma: no cover - the child (coverage does not follow it)
         code = 0
@@ -411,6 +417,7 @@ def _draw_all(drawers: Mapping[str, Any], names: Sequence[str], out: Path, *, wo
         _draw(drawers, mine, out)
     finally:
         _, status = os.waitpid(pid, 0)
+        gc.unfreeze()
     if os.waitstatus_to_exitcode(status) != 0 or not all((out / n).is_file() for n in theirs):
         _draw(drawers, [n for n in theirs], out)
 

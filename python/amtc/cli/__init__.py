@@ -220,61 +220,66 @@ def _design_with_progress(sc, *, design: Path | None, quiet: bool):
         return get_design(sc, design_path=design, progress=lambda done, total: bar.update(done, total=total))
 
 
+def _report_worker(out: Path, log_format: str):
+    """The process that draws ``amtc fly``'s report (:class:`amtc.flight.reportproc.ReportWorker`),
+    forked before the flight's modules are imported. (The scratch CSV of an MCAP-only flight
+    stays for the parent to draw from if the worker fails; the parent removes it.)"""
+    from amtc.flight.reportproc import ReportWorker
+
+    def draw(context, summary, events) -> None:
+        from amtc.flight import write_report_from_files
+
+        sc, dsg = context
+        write_report_from_files(out, sc, dsg, summary, events, log_format=log_format, remove_scratch=False)
+
+    return ReportWorker(draw)
+
+
 def _fly_with_progress(
     scenario: str, *, out: Path, controller: str | None, seed: int | None, quiet: bool, design: Path | None = None,
     adapt: bool | None = None, plant_adapt: bool | None = None, log_format: str = "both", on_advance=None,
-    report: bool = True,
+    report: bool = True, worker=None,
 ):
     """Fly with a bar that follows the mission's expected duration (not the duration limit).
     The log streams to ``out`` during the flight and is not kept in memory; the report is
     drawn from the file afterwards (a spinner meanwhile)."""
     import dataclasses
 
+    if report and worker is None:
+        worker = _report_worker(out, log_format)
     from amtc.cli import progress as prog
+    from amtc.flight import REPORT_SCRATCH_CSV, parse_controller, write_report_from_files
     from amtc.flight import fly as fly_fn
-    from amtc.flight import parse_controller, write_report_from_files
     from amtc.scenario import load_scenario
 
-    sc = load_scenario(scenario)
-    parse_controller(controller or sc.controller)  # a bad --controller fails before the design
-    # matplotlib's import (≈ 0.4 s) overlaps the flight, which runs with the GIL released.
-    prefetch = _import_in_background("amtc.flight.report", "mpl_toolkits.mplot3d") if report else None
-    dsg = _design_with_progress(sc, design=design, quiet=quiet)
-    expected = prog.expected_flight_s(sc)
-    with prog.bar(f"flying {sc.name}", expected, unit="seconds", quiet=quiet) as bar:
+    try:
+        sc = load_scenario(scenario)
+        parse_controller(controller or sc.controller)  # a bad --controller fails before the design
+        dsg = _design_with_progress(sc, design=design, quiet=quiet)
+        if worker is not None:
+            worker.context((sc, dsg))
+        expected = prog.expected_flight_s(sc)
+        with prog.bar(f"flying {sc.name}", expected, unit="seconds", quiet=quiet) as bar:
 
-        def cb(t: float, total: float) -> None:
-            # A flight that runs past the estimate grows the total rather than sit at 100 %.
-            bar.update(t, total=min(max(expected, t + 2.0), total))
+            def cb(t: float, total: float) -> None:
+                # A flight that runs past the estimate grows the total rather than sit at 100 %.
+                bar.update(t, total=min(max(expected, t + 2.0), total))
 
-        res = fly_fn(sc, controller=controller, seed=seed, out_dir=out, report=False, progress=cb, design_result=dsg,
-                     adapt=adapt, plant_adapt=plant_adapt, on_advance=on_advance, log_format=log_format,
-                     keep_log=False, report_scratch=report)
-        bar.update(res.summary["flight_time_s"], total=res.summary["flight_time_s"])
-    if prefetch is not None:
-        prefetch.join()  # before the report forks its second drawing process
-    if report:
-        with prog.status(f"writing {out / 'report.html'}", quiet=quiet):
-            write_report_from_files(out, sc, dsg, res.summary, res.events, log_format=log_format)
+            res = fly_fn(sc, controller=controller, seed=seed, out_dir=out, report=False, progress=cb, design_result=dsg,
+                         adapt=adapt, plant_adapt=plant_adapt, on_advance=on_advance, log_format=log_format,
+                         keep_log=False, report_scratch=report, on_csv_closed=None if worker is None else worker.start)
+            bar.update(res.summary["flight_time_s"], total=res.summary["flight_time_s"])
+        if report:
+            with prog.status(f"writing {out / 'report.html'}", quiet=quiet):
+                # Drawn by the worker; whatever it did not do is done here.
+                if worker is None or not worker.finish():
+                    write_report_from_files(out, sc, dsg, res.summary, res.events, log_format=log_format)
+    finally:
+        if worker is not None:
+            worker.finish()
+            if report:
+                (out / REPORT_SCRATCH_CSV).unlink(missing_ok=True)
     return dataclasses.replace(res, out_dir=out)
-
-
-def _import_in_background(*modules: str):
-    """A started daemon thread importing ``modules`` (a failure is left for the real
-    import to report)."""
-    import importlib
-    import threading
-
-    def run() -> None:
-        for m in modules:
-            try:
-                importlib.import_module(m)
-            except Exception:  # noqa: BLE001, S112 - the import in the report raises it again
-                return
-
-    th = threading.Thread(target=run, name="amtc-prefetch", daemon=True)
-    th.start()
-    return th
 
 
 def _summary_line(s: dict, wall_s: float | None = None) -> str:
@@ -325,6 +330,9 @@ def fly(
         opt.only_with("--distributed", {"--speed-up": speed_up is not None, "--auth": auth is not None,
                                         "--tls": tls is not None})
     speed_up = 1.0 if speed_up is None else speed_up
+    # The report's process is forked first (before the flight's modules are imported and
+    # while no other thread runs): it imports matplotlib while this one prepares and flies.
+    worker = _report_worker(out, log_format) if not (no_report or distributed) else None
     try:
         from amtc.cli.interop import check_log_format, mavlink_stream
 
@@ -347,15 +355,23 @@ def fly(
             try:
                 res = _fly_with_progress(scenario, out=out, controller=controller, seed=seed, quiet=quiet or stream is not None,
                                          design=design, adapt=adapt, plant_adapt=plant_adapt, log_format=log_format,
-                                         on_advance=None if stream is None else stream.feed, report=not no_report)
+                                         on_advance=None if stream is None else stream.feed, report=not no_report,
+                                         worker=worker)
             finally:
                 if stream is not None:
                     stream.close()
     except AmtcError as exc:
         _fail(opt.named(scenario, exc), 2)
+    finally:
+        if worker is not None:
+            worker.finish()  # (after a failure: the worker is stopped)
     typer.echo(_summary_line(res.summary, time.perf_counter() - t0))
     if not no_report:
         typer.echo(f"report: {out / 'report.html'}")
+    # Every output is written and closed, the report's process reaped, the log writer's
+    # thread joined: the console script may leave without the interpreter's teardown.
+    global _DONE_IN_PROCESS
+    _DONE_IN_PROCESS = not distributed
     if not res.completed:
         raise typer.Exit(1)
 
@@ -502,9 +518,25 @@ from amtc.cli.analysis import register as _register_analysis  # noqa: E402
 _register_analysis(app)
 
 
+#: Set by an in-process ``amtc fly`` once its outputs are complete (see :func:`main`).
+_DONE_IN_PROCESS = False
+
+
 def main() -> None:  # pragma: no cover - console entry point
-    """The ``amtc`` console script: one-line errors for bad options too (exit status 2)."""
-    sys.exit(opt.run(app))
+    """The ``amtc`` console script: one-line errors for bad options too (exit status 2).
+
+    After an in-process ``amtc fly`` (its files closed, no thread or child left) the
+    process ends with ``os._exit`` once standard output and error are flushed: the
+    interpreter's teardown (freeing some 40 000 objects and 400 modules one by one) took
+    0.1–0.2 s of the command's wall time and has nothing left to do for it."""
+    code = opt.run(app)
+    if _DONE_IN_PROCESS:
+        import os
+
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -639,6 +639,7 @@ def fly(
     on_advance: Callable[[Any], None] | None = None,
     keep_log: bool = True,
     report_scratch: bool = False,
+    on_csv_closed: Callable[[dict[str, Any], list[dict[str, Any]]], None] | None = None,
 ) -> FlightResult:
     """Fly a scenario and (with ``out_dir``) write log, events, summary and report.
 
@@ -677,6 +678,11 @@ def fly(
     report_scratch
         With ``keep_log=False``, ``report=False`` and an MCAP-only ``log_format``: still
         write the scratch CSV :func:`write_report_from_files` draws a report from later.
+    on_csv_closed
+        Called as ``on_csv_closed(summary, events)`` once the summary is formed and the
+        CSV log (or the report's scratch CSV) is complete on disk, before the MCAP file is
+        finished (``amtc fly`` starts drawing its report there,
+        :class:`amtc.flight.reportproc.ReportWorker`).
 
     Raises
     ------
@@ -705,6 +711,7 @@ def fly(
         sink = _LogSink(out, sc, dsg, log_format=log_format, report_csv=(report or report_scratch) and not keep_log)
     stats = FlightStats(dsg.modes, limits["min"], limits["max"]) if not keep_log else None
     chunks: list[np.ndarray] = []
+    seen: list[dict[str, Any]] = []  # the events converted so far (the sink's)
     total = duration_limit_s(sc)
     t = 0.0
     done = False
@@ -724,7 +731,10 @@ def fly(
                 if stats is not None:
                     stats.add(part)
                 if sink is not None:
-                    sink.add(part, _events(sim.events()))
+                    # Only the events new since the last stretch are converted.
+                    raw_events = sim.events()
+                    seen.extend(_events(raw_events[len(seen):]))
+                    sink.add(part, seen)
             if progress is not None:
                 progress(min(sim.time_s, total), total)
         wall = time.perf_counter() - wall0
@@ -747,8 +757,10 @@ def fly(
         # alive elsewhere (a Dask worker's profiler samples frames) would drop it on another.
         del sim
         if sink is not None:
-            sink.finish(summary, events)
+            sink.finish(summary, events, on_csv_closed=on_csv_closed)
             sink = None
+        elif on_csv_closed is not None:
+            on_csv_closed(summary, events)
     finally:
         if sink is not None:
             sink.close()
@@ -768,9 +780,16 @@ REPORT_SCRATCH_CSV = ".report-log.csv"
 
 
 class _LogSink:
-    """``log.csv`` and/or ``log.mcap`` written stretch by stretch during a flight."""
+    """``log.csv`` and/or ``log.mcap`` written stretch by stretch during a flight, by a
+    writer thread: the native writers format and compress with the GIL released, so the
+    files are written while the next stretch is flown (the MCAP file is ≈ 0.2 s of CPU
+    for the paper flight). Each stretch is written whole and in order, as it would be on
+    the flight's own thread (the same bytes); at most a few stretches wait."""
 
     def __init__(self, out: Path, sc: Scenario, dsg: Design, *, log_format: str, report_csv: bool) -> None:
+        import queue
+        import threading
+
         from amtc.flight.mcaplog import McapLogWriter
         from amtc.flight.metrics import CsvLogWriter
 
@@ -786,18 +805,60 @@ class _LogSink:
             raise
         self.sc = sc
         self.n_events = 0
+        self._error: BaseException | None = None
+        self._queue: queue.Queue[tuple[FlightLog, list[dict[str, Any]]] | None] = queue.Queue(maxsize=4)
+        self._thread: threading.Thread | None = threading.Thread(target=self._run, name="amtc-log-writer", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            if self._error is not None:
+                continue  # a write failed: the rest is dropped, the flight's thread raises
+            try:
+                self._write(*item)
+            except BaseException as exc:  # noqa: BLE001 - raised on the flight's thread
+                self._error = exc
+
+    def _write(self, part: FlightLog, new_events: list[dict[str, Any]]) -> None:
+        from amtc.flight.metrics import log_rows
+
+        # One row array for both files (the CSV writes its columns, not alpha_unadapted).
+        ua = _unadapted_alpha(part, self.dsg) if self.mcap is not None else None
+        rows = log_rows(part, ua)
+        if self.csv is not None:
+            self.csv.add(part, rows)
+        if self.mcap is not None:
+            self.mcap.add(part, new_events, unadapted_alpha=ua, rows=rows)
+
+    def _raise(self) -> None:
+        if self._error is not None:
+            err, self._error = self._error, None
+            raise err
+
+    def _join(self) -> None:
+        """Wait until every stretch handed over is written."""
+        if self._thread is not None:
+            self._queue.put(None)
+            self._thread.join()
+            self._thread = None
 
     def add(self, part: FlightLog, events: list[dict[str, Any]]) -> None:
-        if self.csv is not None:
-            self.csv.add(part)
-        if self.mcap is not None:
-            new = events[self.n_events:]
-            self.n_events = len(events)
-            self.mcap.add(part, new, unadapted_alpha=_unadapted_alpha(part, self.dsg))
+        self._raise()
+        new = events[self.n_events:]
+        self.n_events = len(events)
+        self._queue.put((part, new))
 
-    def finish(self, summary: dict[str, Any], events: list[dict[str, Any]]) -> None:
+    def finish(self, summary: dict[str, Any], events: list[dict[str, Any]], *,
+               on_csv_closed: Callable[[dict[str, Any], list[dict[str, Any]]], None] | None = None) -> None:
+        self._join()
+        self._raise()
         if self.csv is not None:
             self.csv.close()
+        if on_csv_closed is not None:
+            on_csv_closed(summary, events)
         if self.mcap is not None:
             meta = {"scenario": self.sc.name, "controller": str(summary.get("controller", "")),
                     "completed": str(summary.get("completed")), "reason": str(summary.get("reason") or "")}
@@ -808,6 +869,8 @@ class _LogSink:
             self.mcap.finish(metadata=meta)
 
     def close(self) -> None:
+        self._join()
+        self._error = None
         if self.csv is not None:
             self.csv.close()
         if self.mcap is not None:
@@ -816,11 +879,12 @@ class _LogSink:
 
 def write_report_from_files(out: Path, sc: Scenario, dsg: Design, summary: dict[str, Any],
                             events: list[dict[str, Any]], *, log_format: str = "both",
-                            log: FlightLog | None = None) -> None:
+                            log: FlightLog | None = None, remove_scratch: bool = True) -> None:
     """The report of a flight whose log was streamed to ``out``: drawn from ``log.csv``
     (every k-th row of a long flight, :func:`amtc.flight.stream.read_log_for_report`), or
     from ``log`` when the flight kept it in memory. An MCAP-only flight without ``log``
-    gets no report (the MCAP file is for Foxglove)."""
+    gets no report (the MCAP file is for Foxglove). Its scratch CSV is removed afterwards
+    unless ``remove_scratch`` is False."""
     from amtc.flight.report import write_report
     from amtc.flight.stream import read_log_for_report
 
@@ -836,7 +900,8 @@ def write_report_from_files(out: Path, sc: Scenario, dsg: Design, summary: dict[
         write_report(out, log, summary, events, plan_path=plan_waypoints(sc),
                      unadapted_alpha=_unadapted_alpha(log, dsg))
     finally:
-        scratch.unlink(missing_ok=True)
+        if remove_scratch:
+            scratch.unlink(missing_ok=True)
 
 
 def _completed(counts: dict[str, int], mission_done: bool, fault: str | None, geofence_violated: bool,
@@ -1090,6 +1155,20 @@ def _adaptation_summary(sim: Any, apm_error: np.ndarray | None, events: list[dic
     return out
 
 
+def _acm_text(dsg: Design, label: str) -> str:
+    """The JSON text of the design's ACM of transition ``label`` (``a~b``), made once per
+    design (the log writer asks for it at every stretch of flight)."""
+    global _ACM_TEXTS
+    if _ACM_TEXTS is None or _ACM_TEXTS[0] is not dsg:
+        _ACM_TEXTS = (dsg, {"~".join(t["modes"]): json.dumps(t["acm"]) for t in dsg.transitions
+                            if t.get("acm") is not None})
+    return _ACM_TEXTS[1][label]
+
+
+#: The last design asked of :func:`_acm_text` and its ACMs' JSON texts.
+_ACM_TEXTS: tuple[Design, dict[str, str]] | None = None
+
+
 def _unadapted_alpha(log: FlightLog, dsg: Design) -> np.ndarray | None:
     """α the design's (un-adapted) ACMs give at the logged states, NaN outside the
     transitions: the "without adaptation" curve of the report (no second flight needed;
@@ -1098,9 +1177,12 @@ def _unadapted_alpha(log: FlightLog, dsg: Design) -> np.ndarray | None:
     if not any(by_label.values()):
         return None
     out = np.full(len(log), np.nan)
-    texts = {k: json.dumps(v) for k, v in by_label.items() if v is not None}
-    for k, m in enumerate(log.mode.tolist()):
-        t = texts.get(str(m))
-        if t is not None:
-            out[k] = _core.acm_alpha(t, np.ascontiguousarray(log.x[k]))
+    modes = log.mode
+    for k, acm in by_label.items():
+        if acm is None:
+            continue
+        mask = np.asarray(modes == k, dtype=bool)
+        if mask.any():
+            alpha = _core.acm_alpha_rows(_acm_text(dsg, k), np.ascontiguousarray(log.x, dtype=np.float64), mask)
+            out[mask] = alpha[mask]
     return out

@@ -10,10 +10,13 @@ object: the latency as the flight's summary reports it, and for the step chain
     vehicle publishes x(kP) → mid level receives it → fires → publishes the set point →
     controller receives state and set point → fires → publishes u(kP) → vehicle receives u
 
-each stage's p50/p99/max (ms) over the steps: ``hop`` (put returned → the receiver's
-callback entered: Zenoh's transport and the wake of its thread), ``callback`` (decode,
-check, store), ``wake`` (the callback's end → the firing loop running: the hand-off),
-``gather`` (inputs to the host), ``step`` (the native step), ``publish`` (encode and put),
+each stage's p50/p99/max (ms) over the steps: ``hop`` (the put called → the receiver's
+callback entered: Zenoh's routing, access control, TLS and transport and the wake of the
+receiving thread; with the low-latency transport the put writes to the link itself),
+``callback`` (decode, check, store), ``wake`` (stored → the firing running: in the same
+callback, or the hand-off to the loop), ``gather`` (inputs to the host), ``step`` (the
+native step), ``publish`` (to the put's call: outputs and encoding), ``put`` (the put's
+own duration, overlapping the hop), the total from the start of the state's publication,
 the share of firings on arrival, and the garbage collector's pauses. No bound is asserted
 (a benchmark, not a test).
 """
@@ -52,7 +55,7 @@ def analyse(work: Path) -> dict[str, Any]:
         rec[r["component"]] = r
     tr = {n: r["trace"] for n, r in rec.items() if "trace" in r}
 
-    def tx(name: str, kind: int) -> dict[int, tuple[float, float]]:
+    def tx(name: str, kind: int) -> dict[int, tuple[float, ...]]:
         return {_key(t): (a, b, *e) for k, _s, t, a, b, *e in tr[name]["tx"] if k == kind}
 
     def rx(name: str, kind: int) -> dict[int, tuple[float, float]]:
@@ -79,17 +82,18 @@ def analyse(work: Path) -> dict[str, Any]:
         "mid_publish", "hop_setpoint_to_controller", "hop_state_to_controller", "controller_callback",
         "controller_wake", "controller_gather", "controller_step", "controller_publish", "hop_u_to_vehicle",
         "mid_wait_for_deadline", "controller_wait_for_deadline", "controller_before_encode", "controller_encode",
-        "controller_put")}
+        "vehicle_put_state", "mid_put_setpoint", "controller_put")}
     early = {"mid_level": [0, 0], "controller": [0, 0]}
-    for k, (p0, p1, *_e) in sorted(v_state.items()):
+    for k, (p0, p1, p_put) in sorted(v_state.items()):
         need = (m_rx.get(k), m_f.get(k), m_sp.get(k), c_rx_sp.get(k), c_rx_st.get(k), c_f.get(k), c_u.get(k),
                 v_u.get(k))
         if any(x is None for x in need):
             continue
         mr, mf, ms, csp, cst, cf, cu, vu = need  # type: ignore[misc]
-        st["total"].append(vu[0] - p1)
-        st["vehicle_publish_state"].append(p1 - p0)
-        st["hop_state_to_mid"].append(mr[0] - p1)
+        st["total"].append(vu[0] - p0)  # from the put's start, as the flight's latency
+        st["vehicle_publish_state"].append(p_put - p0)
+        st["vehicle_put_state"].append(p1 - p_put)
+        st["hop_state_to_mid"].append(mr[0] - p_put)
         st["mid_callback"].append(mr[1] - mr[0])
         # firing row: deadline, woken, early, gathered, stepped, published
         m_dead, m_wake, m_early, m_gath, m_step, _m_pub = mf
@@ -101,9 +105,10 @@ def analyse(work: Path) -> dict[str, Any]:
             st["mid_wait_for_deadline"].append(m_wake - mr[1])
         st["mid_gather"].append(m_gath - m_wake)
         st["mid_step"].append(m_step - m_gath)
-        st["mid_publish"].append(ms[1] - m_step)
-        st["hop_setpoint_to_controller"].append(csp[0] - ms[1])
-        st["hop_state_to_controller"].append(cst[0] - p1)
+        st["mid_publish"].append(ms[2] - m_step)
+        st["mid_put_setpoint"].append(ms[1] - ms[2])
+        st["hop_setpoint_to_controller"].append(csp[0] - ms[2])
+        st["hop_state_to_controller"].append(cst[0] - p_put)
         st["controller_callback"].append(csp[1] - csp[0])
         c_dead, c_wake, c_early, c_gath, c_step, _c_pub = cf
         early["controller"][0] += int(c_early > 0)
@@ -115,12 +120,11 @@ def analyse(work: Path) -> dict[str, Any]:
             st["controller_wait_for_deadline"].append(c_wake - last_in)
         st["controller_gather"].append(c_gath - c_wake)
         st["controller_step"].append(c_step - c_gath)
-        st["controller_publish"].append(cu[1] - c_step)
-        if len(cu) > 2:
-            st["controller_before_encode"].append(cu[0] - c_step)
-            st["controller_encode"].append(cu[2] - cu[0])
-            st["controller_put"].append(cu[1] - cu[2])
-        st["hop_u_to_vehicle"].append(vu[0] - cu[1])
+        st["controller_publish"].append(cu[2] - c_step)
+        st["controller_before_encode"].append(cu[0] - c_step)
+        st["controller_encode"].append(cu[2] - cu[0])
+        st["controller_put"].append(cu[1] - cu[2])
+        st["hop_u_to_vehicle"].append(vu[0] - cu[2])
     gc_pauses = {n: _pct([b - a for a, b, _g in t.get("gc", [])]) for n, t in tr.items()}
     gc_full = {n: sum(1 for _a, _b, g in t.get("gc", []) if g == 2) for n, t in tr.items()}
     lat = rec["vehicle"].get("latency_s") or []

@@ -4,6 +4,7 @@
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
+use std::sync::{Mutex, MutexGuard, PoisonError};
 
 use amtc_core::flight::host;
 use amtc_core::flight::SimConfig;
@@ -13,9 +14,20 @@ use crate::{to_py_err, ConfigError};
 
 /// One component of a flight (`high_level`, `mid_level`, `controller` or `vehicle`) in a
 /// graph of its own, its inputs set from outside before each `step()`.
-#[pyclass(module = "amtc._core", unsendable)]
+///
+/// Usable from any thread (a distributed component may fire from its bus callback): the
+/// host sits behind a mutex, taken by every method (never contended: the caller
+/// serialises its firings; Python's GIL serialises the calls anyway).
+#[pyclass(module = "amtc._core")]
 pub struct ComponentHost {
-    inner: host::ComponentHost,
+    inner: Mutex<host::ComponentHost>,
+}
+
+impl ComponentHost {
+    /// The host (a poisoned lock is taken as it is: no method panics while holding it).
+    fn h(&self) -> MutexGuard<'_, host::ComponentHost> {
+        self.inner.lock().unwrap_or_else(PoisonError::into_inner)
+    }
 }
 
 #[pymethods]
@@ -25,19 +37,19 @@ impl ComponentHost {
         let cfg: SimConfig = serde_json::from_str(config_json)
             .map_err(|e| ConfigError::new_err(format!("simulation config: {e}")))?;
         Ok(ComponentHost {
-            inner: host::ComponentHost::new(&cfg, name).map_err(to_py_err)?,
+            inner: Mutex::new(host::ComponentHost::new(&cfg, name).map_err(to_py_err)?),
         })
     }
 
     /// Name of the hosted component.
     #[getter]
     fn name(&self) -> String {
-        self.inner.name().to_string()
+        self.h().name().to_string()
     }
 
     /// Input ports as `[(name, size), …]`.
     fn input_ports(&self) -> Vec<(String, usize)> {
-        self.inner
+        self.h()
             .input_ports()
             .into_iter()
             .map(|p| (p.name, p.size))
@@ -46,7 +58,7 @@ impl ComponentHost {
 
     /// Output ports as `[(name, size), …]`.
     fn output_ports(&self) -> Vec<(String, usize)> {
-        self.inner
+        self.h()
             .output_ports()
             .into_iter()
             .map(|p| (p.name, p.size))
@@ -58,7 +70,7 @@ impl ComponentHost {
         let s = values
             .as_slice()
             .map_err(|_| PyValueError::new_err("values: array must be contiguous"))?;
-        self.inner.set_input(port, s).map_err(to_py_err)
+        self.h().set_input(port, s).map_err(to_py_err)
     }
 
     /// Set input `port` from a bus message if plausible (the core's `Envelope`); an
@@ -67,18 +79,18 @@ impl ComponentHost {
         let s = values
             .as_slice()
             .map_err(|_| PyValueError::new_err("values: array must be contiguous"))?;
-        self.inner.offer_input(port, s).map_err(to_py_err)
+        self.h().offer_input(port, s).map_err(to_py_err)
     }
 
     /// Implausible messages dropped so far: `{port: count}`.
     fn implausible_counts(&self) -> std::collections::BTreeMap<String, u64> {
-        self.inner.implausible_counts().into_iter().collect()
+        self.h().implausible_counts().into_iter().collect()
     }
 
     /// Current value of input `port`.
     fn input<'py>(&self, py: Python<'py>, port: &str) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let v = self
-            .inner
+        let h = self.h();
+        let v = h
             .input(port)
             .ok_or_else(|| ConfigError::new_err(format!("no input port {port:?}")))?;
         Ok(PyArray1::from_slice(py, v))
@@ -86,8 +98,8 @@ impl ComponentHost {
 
     /// Current value of output `port`.
     fn output<'py>(&self, py: Python<'py>, port: &str) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let v = self
-            .inner
+        let h = self.h();
+        let v = h
             .output(port)
             .ok_or_else(|| ConfigError::new_err(format!("no output port {port:?}")))?;
         Ok(PyArray1::from_slice(py, v))
@@ -96,41 +108,41 @@ impl ComponentHost {
     /// Advance one host period (the component's period; the control period for the
     /// vehicle). False once the component has faulted.
     fn step(&mut self) -> bool {
-        self.inner.step()
+        self.h().step()
     }
 
     /// Advance `n` base ticks. False once the component has faulted.
     fn step_ticks(&mut self, n: u32) -> bool {
-        self.inner.step_ticks_n(n)
+        self.h().step_ticks_n(n)
     }
 
     /// Local simulated time (of the next tick), s.
     #[getter]
     fn time_s(&self) -> f64 {
-        self.inner.time_s()
+        self.h().time_s()
     }
 
     /// The component's own period, s.
     #[getter]
     fn period_s(&self) -> f64 {
-        self.inner.period_s()
+        self.h().period_s()
     }
 
     /// The period one `step()` advances, s.
     #[getter]
     fn step_period_s(&self) -> f64 {
-        self.inner.step_period_s()
+        self.h().step_period_s()
     }
 
     /// Control period of the flight, s.
     #[getter]
     fn control_period_s(&self) -> f64 {
-        self.inner.control_period_s()
+        self.h().control_period_s()
     }
 
     /// Events since the last call: `[(local t_s, component, kind, message), …]`.
     fn events(&mut self) -> Vec<(f64, String, String, String)> {
-        self.inner.drain_events()
+        self.h().drain_events()
     }
 
     /// Log an event (kind `info`, `warning`, `fault` or `reconfig`), stamped now.
@@ -146,13 +158,13 @@ impl ComponentHost {
                 )))
             }
         };
-        self.inner.push_event(source, k, message);
+        self.h().push_event(source, k, message);
         Ok(())
     }
 
     /// The fault that stopped the component, if any.
     fn fault(&self) -> Option<String> {
-        self.inner.fault().map(str::to_string)
+        self.h().fault().map(str::to_string)
     }
 
     /// Vehicle: the true state (13).
@@ -170,7 +182,7 @@ impl ComponentHost {
         mode: Vec<f64>,
         apm_error: f64,
     ) -> PyResult<bool> {
-        self.inner
+        self.h()
             .vehicle_step(&setpoint, task_id, &mode, apm_error)
             .map_err(to_py_err)
     }
@@ -179,7 +191,7 @@ impl ComponentHost {
     /// link's failsafe supervises every vehicle step (deadline: the vehicle file's, at
     /// least `floor_s`).
     fn vehicle_command_age(&mut self, age_s: f64, floor_s: f64) -> PyResult<()> {
-        self.inner
+        self.h()
             .vehicle_command_age(age_s, floor_s)
             .map_err(to_py_err)
     }
@@ -188,7 +200,7 @@ impl ComponentHost {
     /// (None for another component).
     fn failsafe_phase(&self) -> Option<&'static str> {
         use amtc_core::flight::FailsafePhase;
-        self.inner.failsafe_phase().map(|p| match p {
+        self.h().failsafe_phase().map(|p| match p {
             FailsafePhase::Passing => "passing",
             FailsafePhase::Holding => "holding",
             FailsafePhase::HandingBack => "handing_back",
@@ -197,7 +209,8 @@ impl ComponentHost {
 
     /// Vehicle: the log rows so far as an (n, LOG_WIDTH) array.
     fn log<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, numpy::PyArray2<f64>>> {
-        let flat = self.inner.log();
+        let h = self.h();
+        let flat = h.log();
         let n = flat.len() / amtc_core::flight::LOG_WIDTH;
         let a = PyArray1::from_slice(py, flat);
         a.reshape([n, amtc_core::flight::LOG_WIDTH])
@@ -210,7 +223,8 @@ impl ComponentHost {
         start: usize,
     ) -> PyResult<Bound<'py, numpy::PyArray2<f64>>> {
         let w = amtc_core::flight::LOG_WIDTH;
-        let flat = self.inner.log();
+        let h = self.h();
+        let flat = h.log();
         let from = (start * w).min(flat.len());
         let a = PyArray1::from_slice(py, &flat[from..]);
         a.reshape([(flat.len() - from) / w, w])
@@ -220,12 +234,12 @@ impl ComponentHost {
     /// link's braking path) or
     /// fresh again.
     fn setpoint_stale(&mut self, stale: bool) -> PyResult<()> {
-        self.inner.setpoint_stale(stale).map_err(to_py_err)
+        self.h().setpoint_stale(stale).map_err(to_py_err)
     }
 
     /// Controller: swap to `controller` at the next task boundary (a bus command).
     fn request_controller_swap(&mut self, controller: &str) -> PyResult<()> {
-        self.inner
+        self.h()
             .request_controller_swap(controller)
             .map_err(to_py_err)
     }
@@ -233,52 +247,52 @@ impl ComponentHost {
     /// Controller: the task id that came with the set point (a change carries out a
     /// pending swap).
     fn note_task_id(&mut self, task_id: f64) {
-        self.inner.note_task_id(task_id)
+        self.h().note_task_id(task_id)
     }
 
     /// Vehicle: actuators at a position limit since the last log row (5 bools).
     fn saturated(&self) -> Vec<bool> {
-        self.inner.saturated().to_vec()
+        self.h().saturated().to_vec()
     }
 
     /// Vehicle: the true state left the geofence.
     fn geofence_violated(&self) -> bool {
-        self.inner.geofence_violated()
+        self.h().geofence_violated()
     }
 
     /// High level: the planner has no task left (None for another component).
     fn mission_done(&self) -> Option<bool> {
-        self.inner.mission_done()
+        self.h().mission_done()
     }
 
     /// High level: why the flight ends without completing although the planner is done
     /// (``safety: <breach>; flight ended``), else None.
     fn end_reason(&self) -> Option<String> {
-        self.inner.end_reason()
+        self.h().end_reason()
     }
 
     /// High level: `(total, succeeded, failed, preempted)` (None for another component).
     fn counts(&self) -> Option<(u32, u32, u32, u32)> {
-        self.inner.counts()
+        self.h().counts()
     }
 
     /// Labels of the mode codes.
     fn mode_labels(&self) -> Vec<String> {
-        self.inner.mode_labels().to_vec()
+        self.h().mode_labels().to_vec()
     }
 
     /// Controller: swap the implementation (`hover-lqr`, `switched`, …) between ticks.
     fn replace_controller(&mut self, controller: &str) -> PyResult<()> {
-        self.inner.replace_controller(controller).map_err(to_py_err)
+        self.h().replace_controller(controller).map_err(to_py_err)
     }
     /// True when the flight has an adaptation mechanism (a fifth component).
     fn has_adaptation(&self) -> bool {
-        self.inner.has_adaptation()
+        self.h().has_adaptation()
     }
 
     /// The flight's components in firing order (with `adaptation` when it has one).
     fn components(&self) -> Vec<String> {
-        self.inner
+        self.h()
             .components()
             .into_iter()
             .map(str::to_string)
@@ -291,7 +305,7 @@ impl ComponentHost {
         &self,
         py: Python<'py>,
     ) -> PyResult<Option<Bound<'py, pyo3::types::PyDict>>> {
-        let Some((c, control, plant)) = self.inner.adaptation_state() else {
+        let Some((c, control, plant)) = self.h().adaptation_state() else {
             return Ok(None);
         };
         let d = pyo3::types::PyDict::new(py);
@@ -312,37 +326,37 @@ impl ComponentHost {
         plant: Option<bool>,
         at_s: f64,
     ) -> PyResult<()> {
-        self.inner
+        self.h()
             .schedule_adaptation_switch(control, plant, at_s)
             .map_err(to_py_err)
     }
 
     /// Adaptation: the inputs had a gap; the next firing learns no plant sample.
     fn adaptation_forget_sample(&mut self) -> bool {
-        self.inner.adaptation_forget_sample()
+        self.h().adaptation_forget_sample()
     }
 
     /// Global time of the host's local time 0, s (see `join`, `skip_steps`).
     #[getter]
     fn time_offset_s(&self) -> f64 {
-        self.inner.time_offset_s()
+        self.h().time_offset_s()
     }
 
     /// The flight's time of the next tick (offset + local time), s.
     #[getter]
     fn global_time_s(&self) -> f64 {
-        self.inner.global_time_s()
+        self.h().global_time_s()
     }
 
     /// Join the flight: the next step stands for global time `t_s`.
     fn join(&mut self, t_s: f64) -> PyResult<()> {
-        self.inner.join(t_s).map_err(to_py_err)
+        self.h().join(t_s).map_err(to_py_err)
     }
 
     /// `n` steps not fired (inputs not ready, or a resync after a pause): the global
     /// clock moves on, the local one stays.
     fn skip_steps(&mut self, n: u32) {
-        self.inner.skip_steps(n)
+        self.h().skip_steps(n)
     }
 
     /// Adaptation: switches at global times, JSON `[{"at_s", "control"?, "plant"?}, …]`
@@ -350,7 +364,7 @@ impl ComponentHost {
     fn add_global_switches(&mut self, switches_json: &str) -> PyResult<()> {
         let sw: Vec<amtc_core::adaptation::AdaptationSwitch> = serde_json::from_str(switches_json)
             .map_err(|e| ConfigError::new_err(format!("adaptation switches: {e}")))?;
-        self.inner.add_global_switches(&sw).map_err(to_py_err)
+        self.h().add_global_switches(&sw).map_err(to_py_err)
     }
 
     /// A message for input `port` kept with its time (pairing by time, `pair_inputs`).
@@ -363,14 +377,14 @@ impl ComponentHost {
         let s = values
             .as_slice()
             .map_err(|_| PyValueError::new_err("values: array must be contiguous"))?;
-        self.inner
+        self.h()
             .offer_timed_input(port, t_s, s)
             .map_err(to_py_err)
     }
 
     /// A message older than `deadline_s` (simulated) on `port` is stale.
     fn set_input_deadline(&mut self, port: &str, deadline_s: f64) -> PyResult<()> {
-        self.inner
+        self.h()
             .set_input_deadline(port, deadline_s)
             .map_err(to_py_err)
     }
@@ -378,7 +392,7 @@ impl ComponentHost {
     /// Pair the inputs of the step at global time `t_s`: `("ready", None)` with the
     /// inputs set, else `("late" | "stale" | "missing", port)` and nothing set.
     fn pair_inputs(&mut self, t_s: f64, first_start: bool) -> (String, Option<String>) {
-        let p = self.inner.pair_inputs(t_s, first_start);
+        let p = self.h().pair_inputs(t_s, first_start);
         (p.label().to_string(), p.port().map(str::to_string))
     }
 
@@ -387,20 +401,20 @@ impl ComponentHost {
     /// firing at or after local time `at_s`; the planner's verdict is in that firing's
     /// events (`replan rejected, …` on a refusal).
     fn schedule_replan(&mut self, how: &str, mission_json: &str, at_s: f64) -> PyResult<()> {
-        self.inner
+        self.h()
             .schedule_replan(how, mission_json, at_s)
             .map_err(to_py_err)
     }
 
     /// Whether this component keeps a state file (`high_level`, `adaptation`).
     fn persists_state(&self) -> bool {
-        self.inner.persists_state()
+        self.h().persists_state()
     }
 
     /// Write the component's state file `path` now, atomically; `clock_offset_s` is the
     /// global time of this host's local time 0 (the file holds global times).
     fn save_state(&mut self, path: &str, clock_offset_s: f64) -> PyResult<()> {
-        self.inner
+        self.h()
             .save_state(path, clock_offset_s)
             .map_err(to_py_err)
     }
@@ -409,7 +423,7 @@ impl ComponentHost {
     /// change, the adaptation at most once a simulated second while adapting and when a
     /// transition ends). Returns whether it wrote.
     fn save_state_if_due(&mut self, path: &str, clock_offset_s: f64) -> PyResult<bool> {
-        self.inner
+        self.h()
             .save_state_if_due(path, clock_offset_s)
             .map_err(to_py_err)
     }
@@ -418,14 +432,14 @@ impl ComponentHost {
     /// one-line description (also an event). Raises ConfigError naming the file, field
     /// and value when the file does not fit (nothing changes then).
     fn resume_from(&mut self, path: &str, clock_offset_s: f64) -> PyResult<String> {
-        self.inner
+        self.h()
             .resume_from(path, clock_offset_s)
             .map_err(to_py_err)
     }
 
     /// Adaptation: the adapted ACM consequents `{transition: [θ…]}`; None otherwise.
     fn acm_consequents(&self) -> Option<std::collections::BTreeMap<String, Vec<f64>>> {
-        self.inner
+        self.h()
             .acm_consequents()
             .map(|v| v.into_iter().collect())
     }

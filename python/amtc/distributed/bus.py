@@ -238,7 +238,13 @@ def zenoh_config(listen: list[str], connect: list[str], security: Security | Non
         }))
     if sec.acl is not None:
         conf.insert_json5("access_control", json.dumps(sec.acl))
+    if LOW_LATENCY:
+        conf.insert_json5("transport/unicast/lowlatency", "true")
+        conf.insert_json5("transport/unicast/qos/enabled", "false")
     return conf
+
+
+LOW_LATENCY = os.environ.get("AMTC_ZENOH_LOWLATENCY") == "1"
 
 
 #: Zenoh's log filter while access control is on: its decisions are traced, the rest
@@ -407,6 +413,11 @@ class AclAudit:
 
 #: Run the subscribers' handlers on Zenoh's receiving thread (see :meth:`Bus.subscribe`).
 DIRECT_CALLBACKS = os.environ.get("AMTC_ZENOH_INDIRECT") != "1"
+#: Samples a lazy subscription keeps between two polls (the oldest go first): far more
+#: than arrive between two firings of the slowest reader.
+LAZY_RING = 256
+#: Lazy subscriptions in the components (``AMTC_BUS_LAZY=0``: a handler per message).
+LAZY_INPUTS = os.environ.get("AMTC_BUS_LAZY") != "0"
 
 
 @dataclass
@@ -445,6 +456,9 @@ class Bus:
         self._keys: dict[tuple[Kind, str | None], str] = {}
         self._pubs: dict[str, Any] = {}
         self._subs: list[Any] = []
+        #: Lazy subscriptions (:meth:`subscribe`): key -> (subscriber, handler).
+        self._lazy: dict[str, tuple[Any, Callable[[Any], None]]] = {}
+        self._lazy_lock = threading.Lock()
         self._seq: dict[str, int] = {}
         self._drop_hooks: list[Callable[[str, str, int], None]] = []
         #: Messages refused: by Zenoh's access control (:class:`AclAudit`) or by this
@@ -453,7 +467,7 @@ class Bus:
         self._refuse_hooks: list[Callable[[str, str, int], None]] = []
         #: Latency trace (``AMTC_DIST_TRACE=1``; ``bench/dist_latency.py``): every message
         #: published ``(kind, seq, t_s, perf before encoding, perf after the put)`` and
-        #: received ``(kind, seq, t_s, perf at the callback's entry, perf after it)``
+        #: received ``(kind, seq, t_s, perf at the callback's entry, perf once decoded and stored)``
         #: (``time.perf_counter``: CLOCK_MONOTONIC, one clock for every process).
         self.trace_tx: list[tuple[int, int, float, float, float, float]] | None = None
         self.trace_rx: list[tuple[int, int, float, float, float]] | None = None
@@ -509,10 +523,18 @@ class Bus:
             h(key_expr, reason, n)
 
     def subscribe(self, kind: Kind, *, component: str | None = None,
-                  callback: Callable[[str, Message], None] | None = None, size: int | None = None) -> None:
+                  callback: Callable[[str, Message], None] | None = None, size: int | None = None,
+                  lazy: bool = False) -> None:
         """Receive messages of ``kind`` (heartbeats: of ``component``, or all with None;
         ``size``: the flight's body length of a variable-size kind). Valid ones are
-        stored in :attr:`latest` and passed to ``callback``."""
+        stored in :attr:`latest` and passed to ``callback``.
+
+        ``lazy``: no Python per message as it arrives — Zenoh keeps the samples in a ring
+        of :data:`LAZY_RING` (in Rust, without the interpreter's lock), and they are
+        decoded, checked, stored and passed to ``callback``, in order, when :meth:`get`
+        or :meth:`poll` asks for the kind. For the inputs nothing waits on: a process
+        on the critical path is not woken (nor its lock taken) by a message it reads
+        later."""
         if kind is Kind.HEARTBEAT:
             k = wire.key(self.vehicle, kind, component or "*")
         else:
@@ -535,6 +557,9 @@ class Bus:
                     h(key_expr, str(exc), n)
                 return
             self.latest[key_expr] = Received(msg, now)
+            if self.trace_rx is not None:
+                # (Before the handler, which may fire the component's step.)
+                self.trace_rx.append((int(kind), msg.seq, msg.t_s, now, time.perf_counter()))
             if callback is not None:
                 try:
                     callback(key_expr, msg)
@@ -542,15 +567,30 @@ class Bus:
                     n = self.drops.count(key_expr, f"rejected by handler ({type(exc).__name__})")
                     for h in self._drop_hooks:
                         h(key_expr, str(exc), n)
-            if self.trace_rx is not None:
-                self.trace_rx.append((int(kind), msg.seq, msg.t_s, now, time.perf_counter()))
 
+        if lazy:
+            import zenoh
+
+            sub = self._session.declare_subscriber(k, zenoh.handlers.RingChannel(LAZY_RING))
+            self._subs.append(sub)
+            self._lazy[k] = (sub, handle)
+            return
         # Called on Zenoh's receiving thread (``indirect=False``), not handed to a thread of
-        # its own first: one thread wake less per message (the handler is short and never
-        # blocks; the host is touched only by the component's loop).
+        # its own first: one thread wake less per message (the handler is short; it may
+        # fire the component's step, see ``component.ComponentProcess._on_arrival``).
         from zenoh.handlers import Callback
 
         self._subs.append(self._session.declare_subscriber(k, Callback(handle, indirect=not DIRECT_CALLBACKS)))
+
+    def poll(self, kind: Kind, component: str | None = None) -> None:
+        """Handle what arrived on a lazy subscription (:meth:`subscribe`) since the last poll."""
+        lz = self._lazy.get(self._key(kind, component))
+        if lz is None:
+            return
+        sub, handle = lz
+        with self._lazy_lock:
+            while (sample := sub.try_recv()) is not None:
+                handle(sample)
 
     def watch(self, kind: Kind) -> None:
         """Subscribe to every key of ``kind`` and ignore what arrives. Zenoh's access control
@@ -565,8 +605,11 @@ class Bus:
 
     def get(self, kind: Kind, component: str | None = None) -> Received | None:
         """The latest valid message of a kind (None before the first)."""
+        k = self._key(kind, component)
+        if k in self._lazy:
+            self.poll(kind, component)
         # One dict read: atomic under the GIL (the callbacks replace entries, never mutate them).
-        return self.latest.get(self._key(kind, component))
+        return self.latest.get(k)
 
     def peers(self) -> int:
         """Number of connected peers."""

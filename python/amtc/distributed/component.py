@@ -43,7 +43,7 @@ import numpy as np
 
 from amtc import _core
 from amtc.distributed import wire
-from amtc.distributed.bus import Bus, Security
+from amtc.distributed.bus import LAZY_INPUTS, Bus, Security
 from amtc.distributed.wire import Kind, Message
 
 #: Every box a process can host, in firing order (the flight graph of the native core).
@@ -62,6 +62,9 @@ RESYNC_DEADLINES = 1.0
 #: ... and at least this much wall time behind: a shorter stall (a loaded machine) is
 #: caught up, keeping the time grid of the log.
 RESYNC_WALL_S = 0.5
+#: Event-driven components fire in the bus callback of the arrival that completes a
+#: step's inputs (``AMTC_FIRE_IN_LOOP=1``: the loop fires, woken by the callback).
+FIRE_IN_CALLBACK = os.environ.get("AMTC_FIRE_IN_LOOP") != "1"
 
 
 def flight_graph(sim_config: dict[str, Any]) -> dict[str, Any]:
@@ -201,6 +204,9 @@ class ComponentProcess:
         self._timed: list[tuple[str, float, Any]] = []
         self._timed_lock = threading.Lock()
         self._arrived = threading.Event()
+        #: Held by whoever fires a step or touches the host: the loop, or a bus callback
+        #: firing on the arrival that completes a step's inputs.
+        self._fire_lock = threading.Lock()
         # Controller: a swap commanded on the bus, and the task id of the last set point.
         self.pending_controller: str | None = None
         self.last_task_id_rx: float | None = None
@@ -247,21 +253,25 @@ class ComponentProcess:
                 cb = self._on_arrival
             if self.name == "adaptation":
                 cb = self._timed_callback(port, kind)
-            b.subscribe(kind, callback=cb, size=self.preview_size if kind is Kind.PREVIEW else None)
+            # An input nothing waits on is read when the component gathers its inputs: no
+            # Python runs as it arrives (the high level's state, the mid level's task and
+            # link phase).
+            b.subscribe(kind, callback=cb, size=self.preview_size if kind is Kind.PREVIEW else None,
+                        lazy=cb is None and LAZY_INPUTS)
         if self.name == "vehicle":
-            b.subscribe(Kind.SETPOINT, callback=self._on_setpoint_log)
-            b.subscribe(Kind.MODE, callback=self._on_mode_log)
+            # The log's set point and mode, read at the vehicle's next step (the set point
+            # arrives while the controller computes the command: the vehicle's process
+            # stays asleep).
+            b.subscribe(Kind.SETPOINT, callback=self._on_setpoint_log, lazy=LAZY_INPUTS)
+            b.subscribe(Kind.MODE, callback=self._on_mode_log, lazy=LAZY_INPUTS)
             if self.has_adaptation:
-                b.subscribe(Kind.ADAPT_STATUS, callback=self._on_adapt_status_log)
+                b.subscribe(Kind.ADAPT_STATUS, callback=self._on_adapt_status_log, lazy=LAZY_INPUTS)
         b.subscribe(Kind.COMMAND, callback=self._on_command)
         b.subscribe(Kind.SUPERVISOR, callback=self._on_supervisor)
         # The heartbeats (which the supervisor acts on: "done" ends the flight) reach this
         # process's access control too, so a spoofed one is refused and counted here
         # (the supervisor's process has no audit).
         b.watch(Kind.HEARTBEAT)
-
-    def _on_arrival(self, _key: str, _msg: Message) -> None:
-        self._arrived.set()
 
     def _step_inputs_arrived(self) -> bool:
         """Event-driven components: every input of ``fires_on`` has the message of the
@@ -591,6 +601,8 @@ class ComponentProcess:
         # One control period with its log row: the flight monitor of the core, as in process.
         h = self.host
         key = round(t, 6)
+        for kind in (Kind.SETPOINT, Kind.MODE, Kind.ADAPT_STATUS):
+            self.bus.poll(kind)  # the lazy log subscriptions
         sp = self.setpoints.get(key)
         if sp is None:
             r = self.bus.get(Kind.SETPOINT)
@@ -610,9 +622,12 @@ class ComponentProcess:
         # The link failsafe's phase (the trajectory generator's `link` input), before the
         # state the mid level fires on.
         self.bus.publish(Kind.LINK, t + self.P, np.asarray(h.output("link")))
+        # The latency runs from the start of the state's publication (a put may deliver to
+        # its receivers before it returns: Zenoh's low-latency transport writes in the call).
+        t_pub = time.perf_counter()
         seq = self.bus.publish(Kind.STATE, t + self.P, np.asarray(h.output("state")))
         self._last_state_seq = seq
-        self.state_pub_wall[seq] = time.perf_counter()
+        self.state_pub_wall[seq] = t_pub
         if self.has_adaptation:
             # x((k+1)P) and the input applied over the last plant step (u(k) after any
             # rate limit), stamped with the step they are the adaptation's inputs of
@@ -663,79 +678,125 @@ class ComponentProcess:
             if time.time() > wall_end:
                 self.event("fault", "wall-clock limit reached; stopping")
                 break
-            fire_sim = self.k * self.P + phase_s
-            wait = fire_sim / self.speed_up + self.epoch - time.time()
-            if wait > 0:
-                self._arrived.clear()
-                if self._step_inputs_arrived():
-                    self.fired_on_arrival += 1
-                else:
-                    if self._hk_pending:
-                        # The vehicle's housekeeping waits for the command computed from the
-                        # state it has just published (or half a period): it is not done
-                        # while that command is on its way.
-                        now = time.perf_counter()
-                        if self._u_for_last_state or now >= self._hk_at:
-                            self._hk_pending = False
-                            self._housekeeping()
-                            continue
-                        wait = min(wait, self._hk_at - now)
-                    if self.fires_on or self._hk_pending:
-                        # Woken by the subscriber callback of an input the firing waits for.
-                        self._arrived.wait(min(wait, HEARTBEAT_WALL_S))
-                    else:
-                        time.sleep(min(wait, HEARTBEAT_WALL_S))
+            idle_s = 0.0
+            with self._fire_lock:
+                # (Held while the loop touches the host: a bus callback fires a step only
+                # while the loop is waiting for it, `_armed`.)
+                self._armed = False
+                if self._callback_error is not None:
+                    raise self._callback_error
+                if self._callback_fired:
+                    # A callback fired the step: the time until the next one is idle.
+                    self._callback_fired = False
+                    if self._callback_stopped:
+                        break
+                    self._housekeeping()
                     continue
-            elif -wait * self.speed_up > self.resync_s:
-                self._resync(-wait * self.speed_up, phase_s)
-                continue
-            t = self.t_global()
-            tr = self.trace
+                fire_sim = self.k * self.P + phase_s
+                wait = fire_sim / self.speed_up + self.epoch - time.time()
+                if wait > 0:
+                    self._arrived.clear()
+                    if self._step_inputs_arrived():
+                        self.fired_on_arrival += 1
+                    else:
+                        if self._hk_pending:
+                            # The vehicle's housekeeping waits for the command computed from
+                            # the state it has just published (or half a period): it is not
+                            # done while that command is on its way.
+                            now = time.perf_counter()
+                            if self._u_for_last_state or now >= self._hk_at:
+                                self._hk_pending = False
+                                self._housekeeping()
+                                continue
+                            wait = min(wait, self._hk_at - now)
+                        # Woken (or fired) by the subscriber callback of an input the
+                        # firing waits for.
+                        self._armed = bool(self.fires_on) and FIRE_IN_CALLBACK
+                        idle_s = min(wait, HEARTBEAT_WALL_S)
+                elif -wait * self.speed_up > self.resync_s:
+                    self._resync(-wait * self.speed_up, phase_s)
+                    continue
+                if idle_s == 0.0:
+                    if not self._fire(fire_sim, wait > 0):
+                        break
+                    if self.name == "vehicle":
+                        if self._hk_pending:
+                            self._housekeeping()  # behind its schedule: no wait to do it in
+                        self._hk_pending = True
+                        self._hk_at = time.perf_counter() + 0.5 * self.P / self.speed_up
+                    else:
+                        # Right after a firing: the time until the next step's inputs is idle.
+                        self._housekeeping()
+                    continue
+            if self.fires_on or self._hk_pending:
+                self._arrived.wait(idle_s)
+            else:
+                time.sleep(idle_s)
+
+    def _fire(self, fire_sim: float, early: bool) -> bool:
+        """One firing of step ``k`` (inputs, step, outputs; the loop's or, on the arrival
+        that completes its inputs, a bus callback's, holding ``_fire_lock``); False when
+        the component stopped."""
+        tr = self.trace
+        t_wake = time.perf_counter() if tr is not None else 0.0
+        t = self.t_global()
+        if self.name == "adaptation":
+            if not self._adaptation_fire(t, fire_sim):
+                self._heartbeat_if_due(time.perf_counter(), force=True)
+                return False
+        elif self._gather_inputs(t):
+            self._maybe_swap_controller(t)
+            if self.name == "high_level":
+                self._start_replan()
             if tr is not None:
-                t_wake = time.perf_counter()
-                early = wait > 0
-            if self.name == "adaptation":
-                if not self._adaptation_fire(t, fire_sim):
-                    self._heartbeat_if_due(time.perf_counter(), force=True)
-                    break
-            elif self._gather_inputs(t):
-                self._maybe_swap_controller(t)
-                if self.name == "high_level":
-                    self._start_replan()
-                if tr is not None:
-                    self._t_gathered = time.perf_counter()
-                ok = self._vehicle_step(t) if self.name == "vehicle" else self.host.step()
-                if tr is not None:
-                    self._t_stepped = time.perf_counter()
-                if ok and self._publish_first:
-                    # On the way from a state to its command: the outputs go out first.
-                    self._publish_outputs(t)
-                n_ev = len(self.events)
-                self._collect_host_events()
-                if self.name == "high_level":
-                    self._finish_replan(self.events[n_ev:], t)
-                if not ok:
-                    self.event("fault", f"component stopped: {self.host.fault()}", t_s=t)
-                    self._heartbeat_if_due(time.perf_counter(), force=True)
-                    break
-                self._save_state()
-                if self.name != "vehicle" and not self._publish_first:
-                    self._publish_outputs(t)  # after the state file (the planner's resume)
-                if tr is not None:
-                    tr.append((t, self.epoch_perf + fire_sim / self.speed_up, t_wake, float(early), self._t_gathered,
-                               self._t_stepped, time.perf_counter()))
-            else:
-                # Not ready: keep the local clock in step with the global one.
-                self.host.skip_steps(1)
-            self.k += 1
-            if self.name == "vehicle":
-                if self._hk_pending:
-                    self._housekeeping()  # behind its schedule: no wait to do it in
-                self._hk_pending = True
-                self._hk_at = time.perf_counter() + 0.5 * self.P / self.speed_up
-            else:
-                # Right after a firing: the time until the next step's inputs is idle.
-                self._housekeeping()
+                self._t_gathered = time.perf_counter()
+            ok = self._vehicle_step(t) if self.name == "vehicle" else self.host.step()
+            if tr is not None:
+                self._t_stepped = time.perf_counter()
+            if ok and self._publish_first:
+                # On the way from a state to its command: the outputs go out first.
+                self._publish_outputs(t)
+            n_ev = len(self.events)
+            self._collect_host_events()
+            if self.name == "high_level":
+                self._finish_replan(self.events[n_ev:], t)
+            if not ok:
+                self.event("fault", f"component stopped: {self.host.fault()}", t_s=t)
+                self._heartbeat_if_due(time.perf_counter(), force=True)
+                return False
+            self._save_state()
+            if self.name != "vehicle" and not self._publish_first:
+                self._publish_outputs(t)  # after the state file (the planner's resume)
+            if tr is not None:
+                tr.append((t, self.epoch_perf + fire_sim / self.speed_up, t_wake, float(early), self._t_gathered,
+                           self._t_stepped, time.perf_counter()))
+        else:
+            # Not ready: keep the local clock in step with the global one.
+            self.host.skip_steps(1)
+        self.k += 1
+        return True
+
+    def _on_arrival(self, _key: str, _msg: Message) -> None:
+        """An input a firing waits for has arrived (a Zenoh thread): fire the step here
+        when this completes its inputs and the loop is waiting for them (no hand-off to
+        the loop's thread), else wake the loop."""
+        if self._armed and self._fire_lock.acquire(blocking=False):
+            try:
+                if self._armed and self._step_inputs_arrived():
+                    self._armed = False
+                    self.fired_on_arrival += 1
+                    self._callback_fired = True
+                    self._callback_stopped = not self._fire(self.k * self.P + self._phase_s(), True)
+            except BaseException as exc:  # noqa: BLE001 — re-raised by the loop (a crash, as there)
+                self._callback_error = exc
+            finally:
+                self._fire_lock.release()
+        self._arrived.set()
+
+    _armed = False
+    _callback_fired = False
+    _callback_stopped = False
+    _callback_error: BaseException | None = None
 
     _last_hb = 0.0
     _hk_pending = False

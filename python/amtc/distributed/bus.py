@@ -238,13 +238,7 @@ def zenoh_config(listen: list[str], connect: list[str], security: Security | Non
         }))
     if sec.acl is not None:
         conf.insert_json5("access_control", json.dumps(sec.acl))
-    if LOW_LATENCY:
-        conf.insert_json5("transport/unicast/lowlatency", "true")
-        conf.insert_json5("transport/unicast/qos/enabled", "false")
     return conf
-
-
-LOW_LATENCY = os.environ.get("AMTC_ZENOH_LOWLATENCY") == "1"
 
 
 #: Zenoh's log filter while access control is on: its decisions are traced, the rest
@@ -416,6 +410,8 @@ DIRECT_CALLBACKS = os.environ.get("AMTC_ZENOH_INDIRECT") != "1"
 #: Samples a lazy subscription keeps between two polls (the oldest go first): far more
 #: than arrive between two firings of the slowest reader.
 LAZY_RING = 256
+PRIORITY = os.environ.get("AMTC_PRIO") == "1"
+CRITICAL_KINDS = frozenset({Kind.LINK, Kind.STATE, Kind.SETPOINT, Kind.U})
 #: Lazy subscriptions in the components (``AMTC_BUS_LAZY=0``: a handler per message).
 LAZY_INPUTS = os.environ.get("AMTC_BUS_LAZY") != "0"
 
@@ -492,7 +488,9 @@ class Bus:
             if pub is None:
                 import zenoh
 
-                pub = self._session.declare_publisher(k, express=True, congestion_control=zenoh.CongestionControl.DROP)
+                extra = {"priority": zenoh.Priority.REAL_TIME} if PRIORITY and kind in CRITICAL_KINDS else {}
+                pub = self._session.declare_publisher(k, express=True, congestion_control=zenoh.CongestionControl.DROP,
+                                                      **extra)
                 self._pubs[k] = pub
             seq = self._seq.get(k, 0) + 1
             self._seq[k] = seq

@@ -65,6 +65,7 @@ RESYNC_WALL_S = 0.5
 #: Event-driven components fire in the bus callback of the arrival that completes a
 #: step's inputs (``AMTC_FIRE_IN_LOOP=1``: the loop fires, woken by the callback).
 FIRE_IN_CALLBACK = os.environ.get("AMTC_FIRE_IN_LOOP") != "1"
+HOUSEKEEP_IN_CALLBACK = os.environ.get("AMTC_HK_IN_LOOP") != "1"
 
 
 def flight_graph(sim_config: dict[str, Any]) -> dict[str, Any]:
@@ -686,11 +687,12 @@ class ComponentProcess:
                 if self._callback_error is not None:
                     raise self._callback_error
                 if self._callback_fired:
-                    # A callback fired the step: the time until the next one is idle.
+                    # A callback fired the step (and did the housekeeping after it).
                     self._callback_fired = False
                     if self._callback_stopped:
                         break
-                    self._housekeeping()
+                    if not HOUSEKEEP_IN_CALLBACK:
+                        self._housekeeping()
                     continue
                 fire_sim = self.k * self.P + phase_s
                 wait = fire_sim / self.speed_up + self.epoch - time.time()
@@ -787,6 +789,12 @@ class ComponentProcess:
                     self.fired_on_arrival += 1
                     self._callback_fired = True
                     self._callback_stopped = not self._fire(self.k * self.P + self._phase_s(), True)
+                    if not self._callback_stopped and HOUSEKEEP_IN_CALLBACK:
+                        # The idle time after a firing, here too: the loop's thread is not
+                        # woken while the command is on its way (it wakes at the step's
+                        # instant, finds the step fired and waits for the next).
+                        self._housekeeping()
+                        return
             except BaseException as exc:  # noqa: BLE001 — re-raised by the loop (a crash, as there)
                 self._callback_error = exc
             finally:

@@ -50,6 +50,11 @@ from amtc.flight.metrics import FlightLog
 STARTUP_TIMEOUT_S = 60.0
 #: Niceness of a restarted component process (its start-up yields to the running flight).
 RESTART_NICENESS = 10
+#: Components off the path from a state to its command, started at niceness
+#: :data:`OFF_PATH_NICENESS` (``AMTC_OFF_PATH_NICENESS`` overrides; 0: none). The
+#: adaptation is not one of them: its update is due at the controller's next firing.
+OFF_PATH_COMPONENTS = frozenset({"high_level"})
+OFF_PATH_NICENESS = int(os.environ.get("AMTC_OFF_PATH_NICENESS", "10"))
 #: Time between the start command and simulated t = 0, wall s.
 START_LEAD_S = 0.5
 #: Longest wait for the processes to exit after the stop command, wall s.
@@ -273,6 +278,13 @@ class Supervisor:
                     args += ["--connect", v]
             if self.epoch is not None:
                 self.write_bus_files()
+        if incarnation == 0 and name in OFF_PATH_COMPONENTS and OFF_PATH_NICENESS \
+                and (nice := shutil.which("nice")) is not None:
+            # The planner fires every control step a quarter period before the controller's
+            # instant: in the middle of the path from a state to its command (vehicle → mid
+            # level → controller → vehicle). At a lower priority it takes the CPU the others
+            # leave and its wake-ups do not preempt theirs (docs/distributed.md, Latency).
+            args = [nice, "-n", str(OFF_PATH_NICENESS), *args]
         if incarnation > 0 and (nice := shutil.which("nice")) is not None:
             # A replacement's start-up (interpreter, imports, Zenoh session, the core's
             # host: about a second of CPU) must not take the running flight's: on two

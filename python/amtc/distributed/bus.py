@@ -410,8 +410,6 @@ DIRECT_CALLBACKS = os.environ.get("AMTC_ZENOH_INDIRECT") != "1"
 #: Samples a lazy subscription keeps between two polls (the oldest go first): far more
 #: than arrive between two firings of the slowest reader.
 LAZY_RING = 256
-PRIORITY = os.environ.get("AMTC_PRIO") == "1"
-CRITICAL_KINDS = frozenset({Kind.LINK, Kind.STATE, Kind.SETPOINT, Kind.U})
 #: Lazy subscriptions in the components (``AMTC_BUS_LAZY=0``: a handler per message).
 LAZY_INPUTS = os.environ.get("AMTC_BUS_LAZY") != "0"
 
@@ -488,9 +486,7 @@ class Bus:
             if pub is None:
                 import zenoh
 
-                extra = {"priority": zenoh.Priority.REAL_TIME} if PRIORITY and kind in CRITICAL_KINDS else {}
-                pub = self._session.declare_publisher(k, express=True, congestion_control=zenoh.CongestionControl.DROP,
-                                                      **extra)
+                pub = self._session.declare_publisher(k, express=True, congestion_control=zenoh.CongestionControl.DROP)
                 self._pubs[k] = pub
             seq = self._seq.get(k, 0) + 1
             self._seq[k] = seq

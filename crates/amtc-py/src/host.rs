@@ -377,9 +377,7 @@ impl ComponentHost {
         let s = values
             .as_slice()
             .map_err(|_| PyValueError::new_err("values: array must be contiguous"))?;
-        self.h()
-            .offer_timed_input(port, t_s, s)
-            .map_err(to_py_err)
+        self.h().offer_timed_input(port, t_s, s).map_err(to_py_err)
     }
 
     /// A message older than `deadline_s` (simulated) on `port` is stale.
@@ -414,9 +412,7 @@ impl ComponentHost {
     /// Write the component's state file `path` now, atomically; `clock_offset_s` is the
     /// global time of this host's local time 0 (the file holds global times).
     fn save_state(&mut self, path: &str, clock_offset_s: f64) -> PyResult<()> {
-        self.h()
-            .save_state(path, clock_offset_s)
-            .map_err(to_py_err)
+        self.h().save_state(path, clock_offset_s).map_err(to_py_err)
     }
 
     /// Write the state file if the state changed and a write is due (the planner at each
@@ -439,9 +435,7 @@ impl ComponentHost {
 
     /// Adaptation: the adapted ACM consequents `{transition: [θ…]}`; None otherwise.
     fn acm_consequents(&self) -> Option<std::collections::BTreeMap<String, Vec<f64>>> {
-        self.h()
-            .acm_consequents()
-            .map(|v| v.into_iter().collect())
+        self.h().acm_consequents().map(|v| v.into_iter().collect())
     }
 }
 

@@ -410,6 +410,11 @@ DIRECT_CALLBACKS = os.environ.get("AMTC_ZENOH_INDIRECT") != "1"
 #: Samples a lazy subscription keeps between two polls (the oldest go first): far more
 #: than arrive between two firings of the slowest reader.
 LAZY_RING = 256
+#: Kinds published without Zenoh's ``express`` flag: batched with the express message that
+#: follows them at once on the same priority (the vehicle's link phase, put just before the
+#: state: one write and one wake of the mid level's receiving thread instead of two). The
+#: others are flushed at once.
+RIDE_ALONG_KINDS = frozenset({Kind.LINK} if os.environ.get("AMTC_BUS_RIDE_ALONG") != "0" else ())
 #: Lazy subscriptions in the components (``AMTC_BUS_LAZY=0``: a handler per message).
 LAZY_INPUTS = os.environ.get("AMTC_BUS_LAZY") != "0"
 
@@ -486,7 +491,8 @@ class Bus:
             if pub is None:
                 import zenoh
 
-                pub = self._session.declare_publisher(k, express=True, congestion_control=zenoh.CongestionControl.DROP)
+                pub = self._session.declare_publisher(k, express=kind not in RIDE_ALONG_KINDS,
+                                                      congestion_control=zenoh.CongestionControl.DROP)
                 self._pubs[k] = pub
             seq = self._seq.get(k, 0) + 1
             self._seq[k] = seq

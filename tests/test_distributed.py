@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from typing import Any
 
 import numpy as np
@@ -220,6 +221,80 @@ def test_wire_adaptation_kinds() -> None:
     assert set(wire.flight_kinds(True)) - set(wire.flight_kinds(False)) == set(wire.ADAPTATION_KINDS)
     assert wire.key("rmax", Kind.ACM_UPDATE) == "amtc/rmax/acm_update"
     assert wire.kind_of_key("rmax", "amtc/rmax/adaptation_status") is Kind.ADAPT_STATUS
+
+
+def test_wire_small_bodies_are_the_numpy_encoding() -> None:
+    """The struct path (bodies of up to ``SMALL_BODY`` values) writes the bytes numpy
+    writes (``HEADER.pack`` + ``tobytes``), over many seeded bodies of every kind with
+    magnitudes from 1e-300 to 1e300 and signed zeros, and refuses every non-finite value
+    on both ends; a wrong size is refused too."""
+    rng = np.random.default_rng(14)
+    cases = 0
+    for kind in Kind:
+        n = wire.BODY_SIZE[kind]
+        if n is None:
+            continue
+        for i in range(50):
+            v = rng.normal(size=n) * 10.0 ** rng.integers(-300, 300, size=n)
+            v[rng.random(n) < 0.2] = -0.0
+            ref = wire.HEADER.pack(wire.MAGIC, wire.WIRE_VERSION, int(kind), i, 0.25 * i, n) + v.astype("<f8").tobytes()
+            assert wire.encode(kind, i, 0.25 * i, v) == ref
+            assert wire.encode(kind, i, 0.25 * i, list(v)) == ref
+            v32 = rng.normal(size=n).astype(np.float32)
+            assert wire.encode(kind, i, 0.25 * i, v32) == (
+                wire.HEADER.pack(wire.MAGIC, wire.WIRE_VERSION, int(kind), i, 0.25 * i, n) + v32.astype("<f8").tobytes())
+            m = wire.decode(ref, kind)
+            assert np.array_equal(m.values, v) and np.array_equal(np.signbit(m.values), np.signbit(v))
+            for bad in (math.nan, math.inf, -math.inf):
+                w = v.copy()
+                w[rng.integers(n)] = bad
+                with pytest.raises(ValueError):
+                    wire.encode(kind, 1, 0.0, w)
+                with pytest.raises(WireError):
+                    wire.decode(ref[: wire.HEADER_SIZE] + w.astype("<f8").tobytes(), kind)
+            cases += 1
+        with pytest.raises(ValueError):
+            wire.encode(kind, 1, 0.0, np.zeros(n + 1))
+    assert wire.build_list(Kind.SETPOINT, x_d=np.arange(13.0), task_id=3.0) == \
+        list(wire.build(Kind.SETPOINT, x_d=np.arange(13.0), task_id=3.0))
+    assert cases >= 500
+
+
+def test_lazy_subscription_runs_nothing_until_read_then_all_in_order() -> None:
+    """A lazy subscription (the inputs nothing waits on) runs no handler as messages
+    arrive; reading the kind handles every message since, in order: the valid ones reach
+    the handler and ``latest`` (the newest), each bad one is counted. The same stream on
+    a handler subscription gives the same results."""
+    from amtc.distributed.bus import Bus, endpoint, free_tcp_ports
+
+    pa, pb, pc = free_tcp_ports(3)
+    ea, eb, ec = endpoint(pa), endpoint(pb), endpoint(pc)
+    pub = Bus("lz", listen=[ea], connect=[eb, ec])
+    lazy = Bus("lz", listen=[eb], connect=[ea, ec])
+    eager = Bus("lz", listen=[ec], connect=[ea, eb])
+    try:
+        seen: dict[str, list[int]] = {"lazy": [], "eager": []}
+        lazy.subscribe(Kind.STATE, callback=lambda _k, m: seen["lazy"].append(m.seq), lazy=True)
+        eager.subscribe(Kind.STATE, callback=lambda _k, m: seen["eager"].append(m.seq))
+        time.sleep(1.0)  # the declarations reach the publisher
+        key = wire.key("lz", Kind.STATE)
+        bad = 0
+        for i in range(1, 121):
+            if i % 10 == 0:
+                pub.put_raw(key, b"AMTC" + b"\x00" * 30)  # not a message
+                bad += 1
+            pub.publish(Kind.STATE, 0.01 * i, np.full(13, float(i)))
+        deadline = time.time() + 5.0
+        while len(seen["eager"]) < 120 and time.time() < deadline:
+            time.sleep(0.01)
+        assert seen["lazy"] == [] and lazy.get(Kind.STATE) is not None  # read now
+        assert seen["lazy"] == seen["eager"] == list(range(1, 121))
+        r = lazy.get(Kind.STATE)
+        assert r is not None and r.msg.seq == 120 and np.array_equal(r.msg.values, np.full(13, 120.0))
+        assert lazy.drops.by_key == eager.drops.by_key == {key: bad}
+    finally:
+        for b in (pub, lazy, eager):
+            b.close()
 
 
 def test_wire_text_messages_and_keys() -> None:

@@ -188,6 +188,8 @@ class ComponentProcess:
         self.resyncs = 0
         self.fired_on_arrival = 0
         self.stale: dict[str, bool] = {port: False for port in self.inputs}
+        #: The message last offered to the host, by input port.
+        self._offered: dict[str, Message] = {}
         self.ever: dict[str, bool] = {port: False for port in self.inputs}
         # Adaptation: queued switch commands, steps held (stale) or skipped (late),
         # times of the ACM updates sent. Controller: ACM updates received and applied.
@@ -525,9 +527,12 @@ class ComponentProcess:
                         and wire.get(kind, vals, "seq") != self._last_acm_seq:
                     self._last_acm_seq = wire.get(kind, vals, "seq")
                     self.acm_received += 1
-                if fresh or self.name != "controller" or port != "setpoint":
+                if (fresh or self.name != "controller" or port != "setpoint") and r.msg is not self._offered.get(port):
                     # Range-checked in the core; an implausible one is dropped, counted, logged.
+                    # (The bridge holds an input until it is set again: a message already
+                    # offered is not offered again.)
                     self.host.offer_input(port, np.ascontiguousarray(vals, dtype=float))
+                    self._offered[port] = r.msg
             if not fresh and not self.stale[port]:
                 self.stale[port] = True
                 age = "never received" if r is None else f"age {t - r.msg.t_s:.3f} s"
@@ -583,7 +588,7 @@ class ComponentProcess:
                 self.event("info", "mission done: no task left", t_s=t)
         elif self.name == "mid_level":
             task_id = float(h.output("task_id")[0])
-            sp = wire.build(Kind.SETPOINT, x_d=np.asarray(h.output("setpoint")), task_id=task_id)
+            sp = wire.build_list(Kind.SETPOINT, x_d=h.output("setpoint"), task_id=task_id)
             if self.k0 > 0 and not self._resumed and task_id >= 0:
                 self._resumed = True
                 self.event("reconfig", f"resumed task {int(task_id)} from the actual state; the progress "
@@ -595,7 +600,7 @@ class ComponentProcess:
         elif self.name == "controller":
             r = self.bus.get(Kind.STATE)
             state_seq = float(r.msg.seq) if r is not None else 0.0
-            b.publish(Kind.U, t, wire.build(Kind.U, u=np.asarray(h.output("u")), state_seq=state_seq))
+            b.publish(Kind.U, t, wire.build_list(Kind.U, u=h.output("u"), state_seq=state_seq))
             b.publish(Kind.MODE, t, wire.mode_to_wire(h.output("mode")))
 
     def _vehicle_step(self, t: float) -> bool:

@@ -124,6 +124,21 @@ def get(kind: Kind, body: Any, name: str) -> float:
     return float(body[span(kind, name).start])
 
 
+def build_list(kind: Kind, **fields: Any) -> list[float]:
+    """A ``kind`` body from its named fields (missing ones are 0) as a list of floats
+    (what :func:`encode` packs without numpy)."""
+    size = BODY_SIZE[kind]
+    assert size is not None
+    out = [0.0] * size
+    for name, v in fields.items():
+        sl = span(kind, name)
+        if sl.stop - sl.start == 1 and not isinstance(v, (np.ndarray, list, tuple)):
+            out[sl.start] = float(v)
+        else:
+            out[sl] = v.tolist() if isinstance(v, np.ndarray) else [float(x) for x in v]
+    return out
+
+
 def build(kind: Kind, **fields: Any) -> NDArray[np.float64]:
     """A ``kind`` body from its named fields (missing ones are 0)."""
     size = BODY_SIZE[kind]
@@ -225,12 +240,45 @@ def encode(kind: Kind, seq: int, t_s: float, values: Any, *, size: int | None = 
         if len(body) > MAX_TEXT_BYTES:
             raise ValueError(f"{kind.name} text of {len(body)} bytes exceeds {MAX_TEXT_BYTES}")
         return HEADER.pack(MAGIC, WIRE_VERSION, int(kind), int(seq), float(t_s), len(body)) + body
+    if size <= SMALL_BODY:
+        # The kinds on the way from a state to its command: plain floats and one struct
+        # (each numpy call costs several µs when its code is cold, as it is between steps).
+        try:
+            vals = values.ravel().tolist() if isinstance(values, np.ndarray) else [float(v) for v in values]
+        except TypeError:
+            vals = np.ascontiguousarray(values, dtype="<f8").reshape(-1).tolist()
+        if len(vals) != size:
+            raise ValueError(f"{kind.name}: {len(vals)} values, expected {size}")
+        if not all(map(math.isfinite, vals)):
+            raise ValueError(f"{kind.name}: non-finite value")
+        return _message_struct(size).pack(MAGIC, WIRE_VERSION, int(kind), int(seq), float(t_s), size, *vals)
     arr = np.ascontiguousarray(values, dtype="<f8").reshape(-1)
     if arr.size != size:
         raise ValueError(f"{kind.name}: {arr.size} values, expected {size}")
     if not np.isfinite(arr).all():
         raise ValueError(f"{kind.name}: non-finite value")
     return HEADER.pack(MAGIC, WIRE_VERSION, int(kind), int(seq), float(t_s), size) + arr.tobytes()
+
+
+#: Bodies up to this many values are encoded and checked with ``struct`` and ``math``
+#: (larger ones, the preview and the ACM update, with numpy).
+SMALL_BODY = 64
+_MESSAGE_STRUCTS: dict[int, struct.Struct] = {}
+_BODY_STRUCTS: dict[int, struct.Struct] = {}
+
+
+def _message_struct(n: int) -> struct.Struct:
+    st = _MESSAGE_STRUCTS.get(n)
+    if st is None:
+        st = _MESSAGE_STRUCTS[n] = struct.Struct(HEADER.format + f"{n}d")
+    return st
+
+
+def _body_struct(n: int) -> struct.Struct:
+    st = _BODY_STRUCTS.get(n)
+    if st is None:
+        st = _BODY_STRUCTS[n] = struct.Struct(f"<{n}d")
+    return st
 
 
 def _size(kind: Kind, size: int | None) -> int | None:
@@ -274,9 +322,12 @@ def decode(payload: bytes, expected: Kind, *, size: int | None = None) -> Messag
         return Message(kind=expected, seq=seq, t_s=t_s, text=text)
     if n != size or len(payload) != HEADER_SIZE + 8 * n:
         raise WireError(f"{n} values in {len(payload)} bytes, expected {size} values in {HEADER_SIZE + 8 * size}")
+    if n <= SMALL_BODY:
+        if not all(map(math.isfinite, _body_struct(n).unpack_from(payload, HEADER_SIZE))):
+            raise WireError("non-finite value")
     # A read-only view of the (immutable) payload: no copy per message.
     values = np.frombuffer(payload, dtype="<f8", count=n, offset=HEADER_SIZE)
-    if not np.isfinite(values).all():
+    if n > SMALL_BODY and not np.isfinite(values).all():
         raise WireError("non-finite value")
     return Message(kind=expected, seq=seq, t_s=t_s, values=values)
 

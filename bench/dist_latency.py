@@ -1,7 +1,7 @@
 """Where the distributed state → command latency goes: one traced flight, per-stage figures.
 
-``python bench/dist_latency.py [--scenario hover-short] [--speed-up 5] [--runs 1]
-[--no-security] [--out DIR]`` flies ``scenario`` distributed with ``AMTC_DIST_TRACE=1`` (every
+``python bench/dist_latency.py [--scenario hover-short] [--speed-up 5] [--no-security]
+[--out DIR]`` flies ``scenario`` distributed with ``AMTC_DIST_TRACE=1`` (every
 process records when each message was published and received and when each firing woke,
 had its inputs, stepped and published: ``amtc.distributed.bus.Bus.trace_tx``/``trace_rx``,
 ``ComponentProcess.trace``; one monotonic clock for all processes) and prints one JSON

@@ -739,6 +739,8 @@ class ComponentProcess:
                 self._arrived.wait(idle_s)
             else:
                 time.sleep(idle_s)
+        with self._fire_lock:
+            self._armed = False  # no callback fires once the loop has ended (the record, the close)
 
     def _fire(self, fire_sim: float, early: bool) -> bool:
         """One firing of step ``k`` (inputs, step, outputs; the loop's or, on the arrival

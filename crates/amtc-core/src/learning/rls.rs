@@ -401,8 +401,10 @@ impl Rls {
             for ((o, &a), &vi) in out.iter_mut().zip(col).zip(&*p_phi) {
                 *o = (a - vi * vj * inv_denom) * inv_lambda;
             }
+            // Checked while the column is still in L1 (P is larger than L1: a separate
+            // pass over the whole of P_new would read it back from L2).
+            finite &= all_finite(out);
         }
-        finite &= all_finite(p_new);
         let mut trace_new = 0.0;
         let mut pos_diag = true;
         for j in 0..n {

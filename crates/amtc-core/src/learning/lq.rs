@@ -318,24 +318,23 @@ impl<const NX: usize, const NU: usize> LqSweep<NX, NU> {
                 }
                 y[c] = col;
             }
-            // Kᵀ = Y Lu⁻¹: Kᵀ Lu = Y, column by column backward (only K(k) if that is all
-            // that is wanted).
-            let want_k = i == 0 || !self.first_gain_only;
-            for c in (0..NU).rev() {
-                if !want_k {
-                    break;
-                }
-                let mut col = y[c];
-                for p in c + 1..NU {
-                    let s_ = -lu[c][p];
-                    for e in 0..NX {
-                        col[e] = madd::<F>(kt[p][e], s_, col[e]);
+            // Kᵀ = Y Lu⁻¹: Kᵀ Lu = Y, column by column backward, and K stored (only K(k) if
+            // that is all that is wanted).
+            if i == 0 || !self.first_gain_only {
+                for c in (0..NU).rev() {
+                    let mut col = y[c];
+                    for p in c + 1..NU {
+                        let s_ = -lu[c][p];
+                        for e in 0..NX {
+                            col[e] = madd::<F>(kt[p][e], s_, col[e]);
+                        }
                     }
+                    for v in col.iter_mut() {
+                        *v *= inv_d[c];
+                    }
+                    kt[c] = col;
                 }
-                for v in col.iter_mut() {
-                    *v *= inv_d[c];
-                }
-                kt[c] = col;
+                transpose(&kt, &mut self.k[i].data.0);
             }
             // h = g(i+1) + S(i+1) Δf*, b = Γᵀ h, z = Lu⁻¹ b, u_f = −Lu⁻ᵀ z.
             let mut h = g;
@@ -389,9 +388,6 @@ impl<const NX: usize, const NU: usize> LqSweep<NX, NU> {
                 }
             }
             s_zero = false;
-            if want_k {
-                transpose(&kt, &mut self.k[i].data.0);
-            }
             self.uf[i] = SVector::from(uf);
         }
         // One check of everything the solve hands out (a non-finite value anywhere in the

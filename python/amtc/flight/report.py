@@ -119,11 +119,12 @@ def _new_path3d() -> tuple[Figure, Any]:
     return fig, ax
 
 
-def _new_position_error() -> tuple[Figure, Any]:
+def _new_two(top_ylabel: str, bottom_ylabel: str) -> tuple[Figure, Any]:
+    """Two stacked axes over a shared time axis."""
     fig, (ax0, ax1) = plt.subplots(2, 1, figsize=(9, 6), sharex=True, dpi=_DPI)
-    ax0.set_ylabel("‖e‖ 3-D [ft]")
+    ax0.set_ylabel(top_ylabel)
     ax0.grid(True, alpha=0.3)
-    ax1.set_ylabel("error per axis [ft]")
+    ax1.set_ylabel(bottom_ylabel)
     ax1.set_xlabel("time [s]")
     ax1.grid(True, alpha=0.3)
     _layout(fig, hspace_in=0.3)
@@ -157,27 +158,18 @@ def _new_actuators() -> tuple[Figure, Any]:
     return fig, axes
 
 
-def _new_adaptation() -> tuple[Figure, Any]:
-    fig, (ax0, ax1) = plt.subplots(2, 1, figsize=(9, 6), sharex=True, dpi=_DPI)
-    ax0.set_ylabel("blending gain α")
-    ax0.grid(True, alpha=0.3)
-    ax1.set_ylabel("prediction error [-]")
-    ax1.set_xlabel("time [s]")
-    ax1.grid(True, alpha=0.3)
-    _layout(fig, hspace_in=0.3)
-    return fig, (ax0, ax1)
 
 
 #: Every plot's skeleton.
 _SKELETONS: dict[str, Any] = {
     "path3d.png": _new_path3d,
-    "position_error.png": _new_position_error,
+    "position_error.png": lambda: _new_two("‖e‖ 3-D [ft]", "error per axis [ft]"),
     "speed.png": lambda: _new_one("speed [ft/s]"),
     "heading.png": lambda: _new_one("heading [deg] (unwrapped)"),
     "modes.png": _new_modes,
     "actuators.png": _new_actuators,
     "rotor_rpm.png": lambda: _new_one("rotor speed [rpm]"),
-    "adaptation.png": _new_adaptation,
+    "adaptation.png": lambda: _new_two("blending gain α", "prediction error [-]"),
 }
 #: Skeletons made ahead by :func:`prepare`, taken by the plots that need them.
 _PREPARED: dict[str, tuple[Figure, Any]] = {}

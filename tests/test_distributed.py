@@ -284,6 +284,10 @@ def test_lazy_subscription_runs_nothing_until_read_then_all_in_order() -> None:
                 pub.put_raw(key, b"AMTC" + b"\x00" * 30)  # not a message
                 bad += 1
             pub.publish(Kind.STATE, 0.01 * i, np.full(13, float(i)))
+            # Paced, as a flight publishes (a state every 4 ms at speed-up 5): a burst of 132
+            # puts under CPU load can fill a link's queue, and the bus drops there by design
+            # (congestion control DROP), which is not what this test is about.
+            time.sleep(0.002)
         deadline = time.time() + 5.0
         while len(seen["eager"]) < 120 and time.time() < deadline:
             time.sleep(0.01)

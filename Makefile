@@ -11,7 +11,7 @@ OUT    ?= out
 # maturin (installed into the venv) must be on PATH for the build backend.
 export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)
 
-.PHONY: demo test test-slow lint build bench bench-quick clean
+.PHONY: demo test test-rust test-python-ready test-slow lint lint-rust lint-python build bench bench-quick clean
 
 # (Set-up goes to stderr: `make bench`'s stdout is its JSON object alone, also on a fresh clone.)
 $(STAMP): pyproject.toml
@@ -31,10 +31,22 @@ build: $(STAMP)
 demo: build
 	$(VENV)/bin/amtc demo --out $(OUT)
 
-test: build lint
-	cargo test --release -p amtc-core
-	cargo build --release -q -p amtc-bench   # the benchmarks keep compiling
+# The Rust suite names the module's package and the benchmarks' beside amtc-core: the
+# dependencies' features then resolve as in the module's build, so each build reuses what
+# the other compiled (named alone, amtc-core resolved syn, serde, nalgebra … differently and
+# compiled them all twice), and the benchmarks keep compiling (they hold no tests).
+CARGO_TEST := cargo test --release -p amtc-core -p amtc-py -p amtc-bench
+
+# The Rust side (format, tests, clippy) needs no venv, so it runs beside the Python set-up
+# and lint (two jobs; each job's output is printed whole when it ends), then pytest.
+test:
+	@$(MAKE) --no-print-directory -j2 --output-sync=target test-rust test-python-ready
 	$(PY) -m pytest --durations=12
+
+test-rust: lint-rust
+	$(CARGO_TEST)
+
+test-python-ready: build lint-python
 
 # The long parts (fault matrix at every speed-up, soaks, long fuzz runs): not in `make test`.
 test-slow: build
@@ -63,8 +75,12 @@ clean:
 	rm -rf $(VENV) target $(OUT)
 
 # The code habits `make test` keeps: rustfmt, clippy with warnings as errors, ruff and mypy.
-lint: $(STAMP)
+lint: lint-rust lint-python
+
+lint-rust:
 	cargo fmt --all -- --check
 	cargo clippy --release -q -p amtc-core -p amtc-py -p amtc-bench --all-targets -- -D warnings
+
+lint-python: $(STAMP)
 	$(VENV)/bin/ruff check python/amtc tests bench
 	$(VENV)/bin/mypy

@@ -1,5 +1,5 @@
 //! `amtc._core.McapWriter`: the flight log's MCAP file, written with the `mcap` crate
-//! (zstd chunks). Python (`amtc.flight.mcaplog`) decides the schemas, the channels and
+//! (LZ4 chunks). Python (`amtc.flight.mcaplog`) decides the schemas, the channels and
 //! which column goes into which field; this writes the per-sample messages of a stretch
 //! of rows in one call, so the ~11 messages per control step cost no Python work each.
 //!
@@ -10,6 +10,7 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::fs::File;
 use std::io::BufWriter;
+use std::sync::{Mutex, PoisonError};
 
 use numpy::{PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::{PyOSError, PyValueError};
@@ -48,7 +49,9 @@ enum Plan {
 /// An MCAP file written as a flight goes (see `amtc.flight.mcaplog.McapLogWriter`).
 #[pyclass(module = "amtc._core")]
 pub struct McapWriter {
-    w: Option<McapFile>,
+    /// In a mutex only for `Sync` (LZ4's encoder holds a raw pointer); every access is
+    /// through `&mut self` (`Mutex::get_mut`), so it is never locked.
+    w: Mutex<Option<McapFile>>,
     schemas: BTreeMap<String, u16>,
     plan: Vec<Plan>,
     text: String,
@@ -64,6 +67,12 @@ fn parse_kind(kind: &str, what: &str) -> PyResult<Kind> {
         "mode" => Ok(Kind::Mode),
         other => Err(PyValueError::new_err(format!("{what} kind {other:?}"))),
     }
+}
+
+/// The file of a writer (`&mut` access needs no locking; a poisoned mutex, which nothing
+/// here can cause, still hands its value over).
+fn file(w: &mut Mutex<Option<McapFile>>) -> &mut Option<McapFile> {
+    w.get_mut().unwrap_or_else(PoisonError::into_inner)
 }
 
 fn io_err(e: impl std::fmt::Display) -> PyErr {
@@ -298,7 +307,7 @@ fn write_rows(
 
 impl McapWriter {
     fn writer(&mut self) -> PyResult<&mut McapFile> {
-        self.w.as_mut().ok_or_else(|| {
+        file(&mut self.w).as_mut().ok_or_else(|| {
             PyValueError::new_err("MCAP log: the file is already finished or closed")
         })
     }
@@ -319,22 +328,22 @@ impl McapWriter {
 #[pymethods]
 impl McapWriter {
     /// Create `path` (truncating it), with the header's `library`; chunks compressed with
-    /// zstd at `compression_level` (0: zstd's default, 3), or not at all with `None`.
+    /// LZ4 at `compression_level` (0: LZ4's default, the fast mode), or not at all with
+    /// `None`.
     #[new]
     #[pyo3(signature = (path, library, compression_level = Some(0)))]
     fn new(path: &str, library: &str, compression_level: Option<u32>) -> PyResult<Self> {
         let f = File::create(path).map_err(|e| io_err(format!("{path}: {e}")))?;
         let opts = mcap::WriteOptions::new()
-            .compression(compression_level.map(|_| mcap::Compression::Zstd))
+            .compression(compression_level.map(|_| mcap::Compression::Lz4))
             .compression_level(compression_level.unwrap_or(0))
-            .compression_threads(0)
             .profile("")
             .library(library);
         let w = opts
             .create(BufWriter::with_capacity(1 << 20, f))
             .map_err(io_err)?;
         Ok(McapWriter {
-            w: Some(w),
+            w: Mutex::new(Some(w)),
             schemas: BTreeMap::new(),
             plan: Vec::new(),
             text: String::with_capacity(1024),
@@ -417,7 +426,7 @@ impl McapWriter {
                 "MCAP log: rows {start}..{end} of a {n}×{width} array, or a column beyond it"
             )));
         }
-        let w = self.w.as_mut().ok_or_else(|| {
+        let w = file(&mut self.w).as_mut().ok_or_else(|| {
             PyValueError::new_err("MCAP log: the file is already finished or closed")
         })?;
         let plan = &self.plan;
@@ -436,7 +445,7 @@ impl McapWriter {
 
     /// Write the summary and footer and close the file.
     fn finish(&mut self) -> PyResult<()> {
-        if let Some(mut w) = self.w.take() {
+        if let Some(mut w) = file(&mut self.w).take() {
             w.finish().map_err(io_err)?;
             let mut inner = w.into_inner();
             std::io::Write::flush(&mut inner).map_err(io_err)?;
@@ -446,7 +455,7 @@ impl McapWriter {
 
     /// Close without a summary (after a failure; the file is then incomplete).
     fn close(&mut self) {
-        if let Some(w) = self.w.take() {
+        if let Some(w) = file(&mut self.w).take() {
             drop(w.into_inner());
         }
     }

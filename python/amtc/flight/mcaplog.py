@@ -1,6 +1,6 @@
 """The flight log as MCAP, for Foxglove (and any MCAP reader): typed JSON channels.
 
-Written by the ``mcap`` crate (Rust, the format's reference implementation, zstd
+Written by the ``mcap`` crate (Rust, the format's reference implementation, LZ4
 chunks) through :class:`amtc._core.McapWriter`: the per-sample messages of a stretch of
 rows are formatted and written in one native call (a pure-Python writer spent ≈ 20 µs on
 each of the ≈ 11 messages per control step). Read back with the ``mcap`` Python library.
@@ -75,10 +75,10 @@ DERIVED_CHANNELS: dict[str, str] = {
     "/events": "foxglove.Log",
 }
 
-#: zstd level of the chunks. Level 1 against the default 3, the paper flight's log:
-#: ≈ 25 ms less CPU and a smaller file (4.9 against 5.1 MB: the repetitive JSON text
-#: compresses as well at the faster level).
-ZSTD_LEVEL = 1
+#: LZ4 level of the chunks (0: LZ4's fast default). LZ4 rather than zstd keeps the native
+#: module's build short (zstd's C library was the longest step of a fresh build); the
+#: file is larger (docs/performance.md), and compressing takes less time.
+LZ4_LEVEL = 0
 
 _STRING_COLUMNS = {"mode"}
 _INT_COLUMNS = {"task_id"} | {f"sat_{i}" for i in range(5)}
@@ -279,7 +279,7 @@ class McapLogWriter:
         self._tmp = self.path.with_name(self.path.name + ".part")
         self._pending: list[Mapping[str, Any]] = []
         self._dumps = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
-        w = _core.McapWriter(str(self._tmp), "amtc (mcap-rs)", ZSTD_LEVEL)
+        w = _core.McapWriter(str(self._tmp), "amtc (mcap-rs)", LZ4_LEVEL)
         self._w = w
         try:
             sid = {name: w.add_schema(name, "jsonschema", data) for name, data in _schemas().items()}

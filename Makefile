@@ -11,21 +11,27 @@ OUT    ?= out
 # maturin (installed into the venv) must be on PATH for the build backend.
 export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)
 
+# Cargo (also under maturin) schedules its own jobs: `make test`'s `make -j2` does not hand
+# its jobserver to these recipes, and an empty MAKEFLAGS keeps cargo from looking for it
+# (it warned "the build environment is likely misconfigured").
+CARGO := MAKEFLAGS= cargo
+PIP   := MAKEFLAGS= $(PY) -m pip
+
 .PHONY: demo test test-rust test-python-ready test-slow lint lint-rust lint-python build bench bench-quick clean
 
 # (Set-up goes to stderr: `make bench`'s stdout is its JSON object alone, also on a fresh clone.)
 $(STAMP): pyproject.toml
 	@echo "set-up: $(VENV) and the Python dependencies" >&2
 	@$(PYTHON) -m venv $(VENV) >&2
-	@$(PY) -m pip install --quiet --upgrade pip "maturin>=1.16,<2" >&2
-	@$(PY) -m pip install --quiet --no-build-isolation -e '.[test]' >&2
+	@$(PIP) install --quiet --upgrade pip "maturin>=1.16,<2" >&2
+	@$(PIP) install --quiet --no-build-isolation -e '.[test]' >&2
 	@touch $(STAMP)
 
 # Rebuild the native module (release) whenever Rust sources change. The package's
 # bytecode is compiled too (an editable install has none, and with PYTHONDONTWRITEBYTECODE
 # set every command would compile ~14 000 lines again: ~60 ms of each `amtc` run).
 build: $(STAMP)
-	$(PY) -m pip install --quiet --no-build-isolation --no-deps -e .
+	$(PIP) install --quiet --no-build-isolation --no-deps -e .
 	@$(PY) -m compileall -q python/amtc
 
 demo: build
@@ -35,7 +41,7 @@ demo: build
 # dependencies' features then resolve as in the module's build, so each build reuses what
 # the other compiled (named alone, amtc-core resolved syn, serde, nalgebra … differently and
 # compiled them all twice), and the benchmarks keep compiling (they hold no tests).
-CARGO_TEST := cargo test --release -p amtc-core -p amtc-py -p amtc-bench
+CARGO_TEST := $(CARGO) test --release -p amtc-core -p amtc-py -p amtc-bench
 
 # The Rust side (format, tests, clippy) needs no venv, so it runs beside the Python set-up
 # and lint (two jobs; each job's output is printed whole when it ends), then pytest.
@@ -56,19 +62,19 @@ test-slow: build
 BENCH_STAMP := $(VENV)/.amtc-bench-deps
 $(BENCH_STAMP): $(STAMP) pyproject.toml
 	@echo "set-up: the bench extra (JSBSim)" >&2
-	@$(PY) -m pip install --quiet --no-build-isolation -e '.[test,bench]' >&2
+	@$(PIP) install --quiet --no-build-isolation -e '.[test,bench]' >&2
 	@touch $(BENCH_STAMP)
 
 # stdout is the JSON object alone (the build's output goes to stderr).
 bench: $(BENCH_STAMP)
 	@$(MAKE) --no-print-directory -s build >&2
-	@cargo build --release -q -p amtc-bench >&2
+	@$(CARGO) build --release -q -p amtc-bench >&2
 	@$(PY) bench/run.py
 
 # Everything but the hour-long mission and the distributed flight.
 bench-quick: $(BENCH_STAMP)
 	@$(MAKE) --no-print-directory -s build >&2
-	@cargo build --release -q -p amtc-bench >&2
+	@$(CARGO) build --release -q -p amtc-bench >&2
 	@$(PY) bench/run.py --quick
 
 clean:
@@ -78,8 +84,8 @@ clean:
 lint: lint-rust lint-python
 
 lint-rust:
-	cargo fmt --all -- --check
-	cargo clippy --release -q -p amtc-core -p amtc-py -p amtc-bench --all-targets -- -D warnings
+	$(CARGO) fmt --all -- --check
+	$(CARGO) clippy --release -q -p amtc-core -p amtc-py -p amtc-bench --all-targets -- -D warnings
 
 lint-python: $(STAMP)
 	$(VENV)/bin/ruff check python/amtc tests bench

@@ -120,13 +120,13 @@ pub fn csv_read_log<'py>(
         )));
     }
     let read = py.detach(|| -> Result<(Vec<f64>, Vec<String>), String> {
-        let f = File::open(path).map_err(|e| format!("\u{0}{path}: {e}"))?;
+        let io = |e: std::io::Error| format!("\u{0}{path}: {e}");
+        let f = File::open(path).map_err(io)?;
         let mut rec = Records {
             r: BufReader::with_capacity(1 << 16, f),
             line: Vec::new(),
             fields: Vec::new(),
         };
-        let io = |e: std::io::Error| format!("\u{0}{path}: {e}");
         if !rec.next().map_err(io)? {
             return Ok((Vec::new(), Vec::new()));
         }

@@ -75,6 +75,24 @@ fn file(w: &mut Mutex<Option<McapFile>>) -> &mut Option<McapFile> {
     w.get_mut().unwrap_or_else(PoisonError::into_inner)
 }
 
+/// The open file of a writer, or the error of one already finished or closed.
+fn open_file(w: &mut Mutex<Option<McapFile>>) -> PyResult<&mut McapFile> {
+    file(w)
+        .as_mut()
+        .ok_or_else(|| PyValueError::new_err("MCAP log: the file is already finished or closed"))
+}
+
+/// One message on a known channel, stamped `ns` (log and publish time).
+fn put(w: &mut McapFile, channel: u16, ns: u64, data: &[u8]) -> PyResult<()> {
+    let header = mcap::records::MessageHeader {
+        channel_id: channel,
+        sequence: 0,
+        log_time: ns,
+        publish_time: ns,
+    };
+    w.write_to_known_channel(&header, data).map_err(io_err)
+}
+
 fn io_err(e: impl std::fmt::Display) -> PyErr {
     PyOSError::new_err(format!("MCAP log: {e}"))
 }
@@ -292,14 +310,7 @@ fn write_rows(
                 }
             };
             text.push('}');
-            let header = mcap::records::MessageHeader {
-                channel_id: channel,
-                sequence: 0,
-                log_time: ns,
-                publish_time: ns,
-            };
-            w.write_to_known_channel(&header, text.as_bytes())
-                .map_err(io_err)?;
+            put(w, channel, ns, text.as_bytes())?;
         }
     }
     Ok(())
@@ -307,21 +318,7 @@ fn write_rows(
 
 impl McapWriter {
     fn writer(&mut self) -> PyResult<&mut McapFile> {
-        file(&mut self.w).as_mut().ok_or_else(|| {
-            PyValueError::new_err("MCAP log: the file is already finished or closed")
-        })
-    }
-
-    fn put(&mut self, channel: u16, ns: u64, data: &[u8]) -> PyResult<()> {
-        let header = mcap::records::MessageHeader {
-            channel_id: channel,
-            sequence: 0,
-            log_time: ns,
-            publish_time: ns,
-        };
-        self.writer()?
-            .write_to_known_channel(&header, data)
-            .map_err(io_err)
+        open_file(&mut self.w)
     }
 }
 
@@ -374,7 +371,7 @@ impl McapWriter {
 
     /// One message (already encoded) at `log_time_ns` (also its publish time).
     fn message(&mut self, channel: u16, log_time_ns: u64, data: &[u8]) -> PyResult<()> {
-        self.put(channel, log_time_ns, data)
+        put(self.writer()?, channel, log_time_ns, data)
     }
 
     /// Add a per-sample channel written by `rows`: `fields` are `(key, column, kind)`
@@ -426,9 +423,7 @@ impl McapWriter {
                 "MCAP log: rows {start}..{end} of a {n}×{width} array, or a column beyond it"
             )));
         }
-        let w = file(&mut self.w).as_mut().ok_or_else(|| {
-            PyValueError::new_err("MCAP log: the file is already finished or closed")
-        })?;
+        let w = open_file(&mut self.w)?;
         let plan = &self.plan;
         let text = &mut self.text;
         py.detach(|| write_rows(w, plan, text, a, time_col, &labels, start..end))

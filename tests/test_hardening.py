@@ -337,11 +337,10 @@ def test_design_file_layout_checked_on_its_own_text(tmp_path: Path, short_design
         designfile.load(edited)
 
     def rewritten(new_body_text: str, name: str) -> Path:
-        doc = json.loads(text)
-        doc["checksum"] = hashlib.sha256(new_body_text.encode()).hexdigest()
-        head = json.dumps({kk: v for kk, v in doc.items() if kk != "design"}, indent=1)
+        head = {kk: v for kk, v in json.loads(text).items() if kk != "design"}
+        head["checksum"] = hashlib.sha256(new_body_text.encode()).hexdigest()
         out = tmp_path / name
-        out.write_text(head[:-2] + "," + designfile._BODY_KEY + new_body_text + "\n}\n")
+        out.write_text(designfile._layout(head, new_body_text))
         return out
 
     i = body_text.index(k)

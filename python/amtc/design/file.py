@@ -70,8 +70,9 @@ def signing_key() -> bytes | None:
     return key
 
 
-def _mac(key: bytes, body: dict[str, Any]) -> str:
-    return hmac.new(key, _canonical(body).encode(), hashlib.sha256).hexdigest()
+def _mac(key: bytes, canonical: str) -> str:
+    """The signature of a content whose canonical text (:func:`_canonical`) is ``canonical``."""
+    return hmac.new(key, canonical.encode(), hashlib.sha256).hexdigest()
 
 
 def _canonical(obj: Any) -> str:
@@ -90,21 +91,20 @@ def fingerprint(*, vehicle_toml: str, dt_s: float, modes: list[dict[str, Any]], 
 def save(path: str | Path, content: dict[str, Any], *, key: bytes | None = None) -> Path:
     """Write a design (``content`` as :func:`amtc.flight.design_to_dict` makes it),
     signed with ``key`` (default: :func:`signing_key`) when there is one."""
-    body = dict(content)
+    canonical = _canonical(dict(content))
     doc: dict[str, Any] = {
         "format": FORMAT,
         "version": VERSION,
         "amtc_version": __version__,
-        "checksum": hashlib.sha256(_canonical(body).encode()).hexdigest(),
-        "design": body,
+        "checksum": hashlib.sha256(canonical.encode()).hexdigest(),
     }
     key = signing_key() if key is None else key
     if key is not None:
-        doc["signature"] = {"alg": "hmac-sha256", "mac": _mac(key, body)}
+        doc["signature"] = {"alg": "hmac-sha256", "mac": _mac(key, canonical)}
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     tmp = p.with_suffix(p.suffix + ".tmp")
-    tmp.write_text(_layout(doc, body))
+    tmp.write_text(_layout(doc, canonical))
     os.replace(tmp, p)  # never leave a half-written design behind
     return p
 
@@ -113,13 +113,13 @@ def save(path: str | Path, content: dict[str, Any], *, key: bytes | None = None)
 _BODY_KEY = '\n "design": '
 
 
-def _layout(doc: dict[str, Any], body: dict[str, Any]) -> str:
-    """The text of a design file: the header fields one per line, then ``"design"`` last,
-    as its canonical text (the one the checksum is over), so that :func:`load` checks the
-    checksum on the file's own text instead of re-encoding the content (a design of the
-    paper scenario: 1 MB of JSON, ≈ 70 ms to re-encode)."""
-    head = json.dumps({k: v for k, v in doc.items() if k != "design"}, indent=1, allow_nan=False)
-    return head[:-2] + "," + _BODY_KEY + _canonical(body) + "\n}\n"
+def _layout(head: dict[str, Any], canonical: str) -> str:
+    """The text of a design file: the header fields ``head`` one per line, then
+    ``"design"`` last, as its canonical text ``canonical`` (the one the checksum is over),
+    so that :func:`load` checks the checksum on the file's own text instead of
+    re-encoding the content (a design of the paper scenario: 1 MB of JSON, ≈ 70 ms to
+    re-encode)."""
+    return json.dumps(head, indent=1, allow_nan=False)[:-2] + "," + _BODY_KEY + canonical + "\n}\n"
 
 
 def _fast_doc(text: str, name: str) -> tuple[dict[str, Any], str] | None:
@@ -185,7 +185,7 @@ def load(path: str | Path, *, key: bytes | None = None) -> dict[str, Any]:
         mac = sig.get("mac") if isinstance(sig, dict) else None
         if not isinstance(mac, str):
             raise ConfigError(f"{p}: signature = missing: a signing key is set (${KEY_ENV}) and the design is not signed")
-        if not hmac.compare_digest(mac, hmac.new(key, canonical.encode(), hashlib.sha256).hexdigest()):
+        if not hmac.compare_digest(mac, _mac(key, canonical)):
             raise ConfigError(f"{p}: signature = {inputs.short(mac, 16)}: does not match the key (${KEY_ENV}): "
                               "signed with another key, or edited")
     return body

@@ -358,12 +358,18 @@ def check_tree(doc: Any, *, name: str, max_nodes: int, max_depth: int = MAX_DEPT
             raise InputError(name, path, "", f"nested deeper than {max_depth} levels")
         if isinstance(v, dict):
             items: Any = v.items()
-            nodes += len(v)
             label = lambda k, path=path: f"{path}.{k}" if path else str(k)  # noqa: E731
         elif isinstance(v, list):
-            nodes += len(v)
-            if nodes > max_nodes:
-                raise InputError(name, "", "", f"more than {max_nodes} values")
+            items = enumerate(v)
+            label = lambda i, path=path: f"{path}[{i}]"  # noqa: E731
+        else:
+            if isinstance(v, float) and not finite(v):
+                raise InputError(name, path, short(v), "must be a finite number")
+            continue
+        nodes += len(v)
+        if nodes > max_nodes:
+            raise InputError(name, "", "", f"more than {max_nodes} values")
+        if isinstance(v, list):
             try:
                 # A list of numbers only, all finite (a finite sum; a design's gains and
                 # models are ≈ 200 000 of them): nothing to look at one by one.
@@ -371,14 +377,6 @@ def check_tree(doc: Any, *, name: str, max_nodes: int, max_depth: int = MAX_DEPT
                     continue
             except (TypeError, OverflowError):  # not only numbers (or huge ints): item by item
                 pass
-            items = enumerate(v)
-            label = lambda i, path=path: f"{path}[{i}]"  # noqa: E731
-        else:
-            if isinstance(v, float) and not finite(v):
-                raise InputError(name, path, short(v), "must be a finite number")
-            continue
-        if nodes > max_nodes:
-            raise InputError(name, "", "", f"more than {max_nodes} values")
         for k, item in items:
             t = type(item)
             if t is float:

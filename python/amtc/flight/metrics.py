@@ -634,9 +634,15 @@ def transition_region_mask(x: NDArray[np.float64], modes: Sequence[Mapping[str, 
     from the modes' trim states and membership Σ (``x_trim``, ``sigma`` of a design): the
     same region for every controller, whatever its own mode labels say. The test is the
     mode transition manager's own (``_core.transition_region_mask``)."""
-    body = [{"name": str(m.get("name", i)), "x_trim": [float(v) for v in m["x_trim"]],
-             "sigma": [float(v) for v in m["sigma"]]} for i, m in enumerate(modes)]
-    return _core.transition_region_mask(json.dumps(body), np.ascontiguousarray(x, dtype=np.float64))
+    return _core.transition_region_mask(region_modes_json(modes), np.ascontiguousarray(x, dtype=np.float64))
+
+
+def region_modes_json(modes: Sequence[Mapping[str, Any]]) -> str:
+    """The modes as ``_core.transition_region_mask`` takes them (names, trim states,
+    membership Σ), as JSON: :func:`transition_region_mask`'s first argument, for a caller
+    that asks for many masks of the same modes."""
+    return json.dumps([{"name": str(m.get("name", i)), "x_trim": [float(v) for v in m["x_trim"]],
+                        "sigma": [float(v) for v in m["sigma"]]} for i, m in enumerate(modes)])
 
 
 def transition_region_rms(log: FlightLog, modes: Sequence[Mapping[str, Any]]) -> float | None:

@@ -16,7 +16,6 @@ are the same), which a test checks on a flight.
 
 from __future__ import annotations
 
-import json
 import math
 from collections import Counter
 from collections.abc import Mapping, Sequence
@@ -26,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from amtc import _core
-from amtc.flight.metrics import FlightLog, _finite_or_none, wrap_pi
+from amtc.flight.metrics import FlightLog, _finite_or_none, region_modes_json, wrap_pi
 from amtc.schema import IX, POS, VEL
 
 __all__ = ["REPORT_MAX_ROWS", "FlightStats", "read_log_for_report"]
@@ -112,9 +111,8 @@ class FlightStats:
 
     def __init__(self, modes: Sequence[Mapping[str, Any]], u_min: Any, u_max: Any) -> None:
         self.modes = list(modes)
-        # The transition regions' test as transition_region_mask makes it, made once.
-        self._modes_json = json.dumps([{"name": str(m.get("name", i)), "x_trim": [float(v) for v in m["x_trim"]],
-                                        "sigma": [float(v) for v in m["sigma"]]} for i, m in enumerate(self.modes)])
+        # The transition regions' test (transition_region_mask's), its modes encoded once.
+        self._modes_json = region_modes_json(self.modes)
         self.u_min = np.asarray(u_min, dtype=np.float64)
         self.u_max = np.asarray(u_max, dtype=np.float64)
         u_range = self.u_max - self.u_min
@@ -155,10 +153,9 @@ class FlightStats:
             return
         t = log.t_s
         labels = [str(m) for m in log.mode.tolist()]
-        # Sample durations: each sample lasts to the next; the very last one gets the
-        # median step at the end, so the last sample of a stretch is counted when the next
-        # stretch (or the end) comes.
-        # Each sample's step (to the next sample) goes to its label's time; the median step
+        # Sample durations: each sample lasts to the next and its step goes to its label's
+        # time; the very last one gets the median step at the end, so the last sample of a
+        # stretch is counted when the next stretch (or the end) comes. The median step
         # comes from a histogram of the exact steps (they are a whole number of control
         # periods up to round-off in the times, so few distinct values occur).
         dts = np.diff(t).tolist()

@@ -25,6 +25,7 @@ The format is documented in ``docs/distributed.md``.
 from __future__ import annotations
 
 import enum
+import functools
 import json
 import math
 import struct
@@ -263,22 +264,18 @@ def encode(kind: Kind, seq: int, t_s: float, values: Any, *, size: int | None = 
 #: Bodies up to this many values are encoded and checked with ``struct`` and ``math``
 #: (larger ones, the preview and the ACM update, with numpy).
 SMALL_BODY = 64
-_MESSAGE_STRUCTS: dict[int, struct.Struct] = {}
-_BODY_STRUCTS: dict[int, struct.Struct] = {}
 
 
+@functools.cache
 def _message_struct(n: int) -> struct.Struct:
-    st = _MESSAGE_STRUCTS.get(n)
-    if st is None:
-        st = _MESSAGE_STRUCTS[n] = struct.Struct(HEADER.format + f"{n}d")
-    return st
+    """Header and ``n`` float64 values."""
+    return struct.Struct(HEADER.format + f"{n}d")
 
 
+@functools.cache
 def _body_struct(n: int) -> struct.Struct:
-    st = _BODY_STRUCTS.get(n)
-    if st is None:
-        st = _BODY_STRUCTS[n] = struct.Struct(f"<{n}d")
-    return st
+    """``n`` little-endian float64 values."""
+    return struct.Struct(f"<{n}d")
 
 
 def _size(kind: Kind, size: int | None) -> int | None:

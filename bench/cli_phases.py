@@ -99,14 +99,14 @@ def one_run(scenario: str, extra: list[str]) -> list[tuple[float, int, str]]:
 
 
 def main() -> None:
-    args = sys.argv[1:]
-    runs = 3
-    if "--runs" in args:
-        i = args.index("--runs")
-        runs = int(args[i + 1])
-        del args[i:i + 2]
-    scenario = next((a for a in args if not a.startswith("--")), "paper")
-    extra = [a for a in args if a.startswith("--")]
+    import argparse
+
+    ap = argparse.ArgumentParser(description="A timeline of the phases of `amtc fly SCENARIO`.")
+    ap.add_argument("scenario", nargs="?", default="paper")
+    ap.add_argument("--runs", type=int, default=3)
+    # Any other option (--no-report, --log csv, …) is passed on to `amtc fly`.
+    opts, extra = ap.parse_known_args()
+    scenario, runs = opts.scenario, opts.runs
     timelines = [one_run(scenario, extra) for _ in range(runs)]
     for k, tl in enumerate(timelines):
         parent = tl[0][1]

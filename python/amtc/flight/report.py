@@ -158,8 +158,6 @@ def _new_actuators() -> tuple[Figure, Any]:
     return fig, axes
 
 
-
-
 #: Every plot's skeleton.
 _SKELETONS: dict[str, Any] = {
     "path3d.png": _new_path3d,

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from typing import Any
 
@@ -25,6 +26,8 @@ import pytest
 import zenoh  # noqa: F401 — a dependency of amtc: its absence is an error, not a skip
 from amtc import _core, flight
 from amtc.distributed import Kill, command, fly_distributed, wire
+from amtc.distributed.component import BASE_COMPONENTS
+from amtc.distributed.run import cpu_plan
 from amtc.distributed.wire import Kind, WireError
 from amtc.scenario import load_scenario, parse_scenario
 from amtc.schema import POS, STATE_NAMES
@@ -301,6 +304,21 @@ def test_lazy_subscription_runs_nothing_until_read_then_all_in_order() -> None:
             b.close()
 
 
+def test_cpu_plan_alternates_the_path_from_a_state_to_its_command() -> None:
+    every = ("high_level", "mid_level", "controller", "adaptation", "vehicle")
+    # Two CPUs: vehicle and controller share the first, the mid level and everything off
+    # the path the second (the order of the usable set does not matter).
+    assert cpu_plan(every, [1, 0]) == {"vehicle": 0, "controller": 0, "mid_level": 1, "high_level": 1,
+                                       "adaptation": 1}
+    # More: the off-path components take the others in turn, never a path CPU.
+    p = cpu_plan(every, [7, 3, 5, 4])
+    assert (p["vehicle"], p["controller"], p["mid_level"]) == (3, 3, 4)
+    assert {p["high_level"], p["adaptation"]} == {5, 7}
+    assert cpu_plan(("high_level", "mid_level", "controller", "vehicle"), [2, 9, 4])["high_level"] == 9
+    # One CPU (or none known): no plan; the kernel places the processes.
+    assert cpu_plan(every, [0]) == {} and cpu_plan(every, []) == {}
+
+
 def test_wire_text_messages_and_keys() -> None:
     msg = wire.decode(wire.encode(Kind.COMMAND, 1, 0.0, {"cmd": "adapt", "on": True}), Kind.COMMAND)
     assert msg.text == {"cmd": "adapt", "on": True}
@@ -336,6 +354,13 @@ def test_distributed_hover_short_matches_in_process(tmp_path: Any, short_design:
     for f in ("log.csv", "log.mcap", "events.csv", "summary.json"):
         assert (tmp_path / f).is_file()
     assert s["distributed"]["dropped_total"] == 0
+    # Each process ran on its CPU of the plan (docs/distributed.md, Latency).
+    plan = json.loads((tmp_path / "distributed" / "run.json").read_text(encoding="utf-8"))["cpus"]
+    usable = sorted(os.sched_getaffinity(0))
+    assert plan == (cpu_plan(BASE_COMPONENTS, usable) if len(usable) > 1 else {})
+    for name in BASE_COMPONENTS:
+        rec = json.loads((tmp_path / "distributed" / f"{name}-0.json").read_text(encoding="utf-8"))
+        assert rec["cpus"] == ([plan[name]] if plan else usable), (name, rec["cpus"])
     # One flight monitor (the core's, in both): the same columns on the same time grid,
     # and rows that agree wherever the messages were on time — to round-off over the
     # first task (a state message late by a period changes a hover's state by ~1e-17
@@ -394,6 +419,10 @@ def test_killed_mid_level_is_restarted_and_the_mission_completes(tmp_path: Any,
     s, ev = res.summary, res.events
     assert s["completed"], s
     assert s["distributed"]["restarts"]["mid_level"] == 1
+    # The replacement runs on the mid level's CPU of the plan, as the first process did.
+    rec = [json.loads((tmp_path / "distributed" / f"mid_level-{i}.json").read_text(encoding="utf-8")) for i in (0, 1)]
+    assert rec[0]["cpus"] == rec[1]["cpus"]
+    assert len(rec[1]["cpus"]) == 1 or len(os.sched_getaffinity(0)) == 1
     killed = _kinds(ev, "mid_level (pid")
     # (A stall of 0.1 s wall on a loaded machine may make an earlier, momentary hold.)
     hold = [e for e in _kinds(ev, "hover hold at") if killed and e["t_s"] >= killed[0]["t_s"]]

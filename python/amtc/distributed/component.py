@@ -27,6 +27,7 @@ the others keep their last inputs. Each change is an event.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import gc
 import json
 import math
@@ -1029,6 +1030,7 @@ class ComponentProcess:
             "done_t_s": self.done_t,
             "resyncs": self.resyncs,
             "fired_on_arrival": self.fired_on_arrival,
+            "cpus": sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
         }
         if self.name == "high_level":
             c = self.host.counts()
@@ -1077,6 +1079,11 @@ def run_component(name: str, config_path: str | Path, *, listen: list[str] | Non
         Exit code: 0 after a stop, 1 if the component faulted.
     """
     run = load_run_config(config_path)
+    cpu = (run.get("cpus") or {}).get(name)
+    if cpu is not None and hasattr(os, "sched_setaffinity"):
+        # Before any thread starts (Zenoh's, the audit's): they inherit it.
+        with contextlib.suppress(OSError, ValueError):  # a CPU gone since the plan: unpinned
+            os.sched_setaffinity(0, {int(cpu)})
     eps = run["endpoints"]
     listen = listen if listen is not None else [eps[name]]
     connect = connect if connect is not None else [v for k, v in eps.items() if k != name]

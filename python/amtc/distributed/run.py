@@ -13,6 +13,7 @@ and assembles the vehicle's log with everyone's events.
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import os
@@ -55,6 +56,9 @@ RESTART_NICENESS = 10
 #: adaptation is not one of them: its update is due at the controller's next firing.
 OFF_PATH_COMPONENTS = frozenset({"high_level"})
 OFF_PATH_NICENESS = int(os.environ.get("AMTC_OFF_PATH_NICENESS", "10"))
+#: Each component process runs on one CPU of :func:`cpu_plan` (``AMTC_PIN_CPUS=0``: the
+#: kernel places them, as before; docs/distributed.md, Latency).
+PIN_CPUS = os.environ.get("AMTC_PIN_CPUS", "1") != "0"
 #: Time between the start command and simulated t = 0, wall s.
 START_LEAD_S = 0.5
 #: Longest wait for the processes to exit after the stop command, wall s.
@@ -63,6 +67,27 @@ STOP_TIMEOUT_S = 10.0
 #: killed and restarted (the vehicle: the flight ends). A SIGSTOP of 3 s is a pause, not
 #: a hang: the process resynchronises when continued.
 HANG_WALL_S = 10.0
+
+
+def cpu_plan(components: Sequence[str], cpus: Sequence[int]) -> dict[str, int]:
+    """The CPU each component process runs on, from the CPUs this process may use.
+
+    The path from a state to its command (vehicle → mid level → controller → vehicle)
+    alternates between the first two CPUs: the vehicle and the controller on the first,
+    the mid level on the second, so each hop wakes a process whose CPU is free and the
+    last one (the controller's command) lands where the vehicle waits. The components off
+    that path (high level, adaptation) take the remaining CPUs in turn, or the second one
+    when there are only two. Fewer than two CPUs: no plan (the kernel places them)."""
+    cs = sorted(set(cpus))
+    if len(cs) < 2:
+        return {}
+    off_path = itertools.cycle(cs[2:] or [cs[1]])
+    return {name: cs[0] if name in ("vehicle", "controller") else cs[1] if name == "mid_level" else next(off_path)
+            for name in components}
+
+
+def _usable_cpus() -> list[int]:
+    return sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
 
 
 class DistributedError(AmtcError):
@@ -185,6 +210,7 @@ class Supervisor:
             "min_stale_wall_s": float(min_stale_wall_s),
             "wall_limit_s": self.wall_limit_s,
             "security": self.security.to_json(),
+            "cpus": cpu_plan(self.components, _usable_cpus()) if PIN_CPUS else {},
         }
         self._run_lock = threading.Lock()
         self._write_run()

@@ -310,13 +310,16 @@ def test_cpu_plan_alternates_the_path_from_a_state_to_its_command() -> None:
     # the path the second (the order of the usable set does not matter).
     assert cpu_plan(every, [1, 0]) == {"vehicle": 0, "controller": 0, "mid_level": 1, "high_level": 1,
                                        "adaptation": 1}
-    # More: the off-path components take the others in turn, never a path CPU.
+    # More, but fewer than the processes: the off-path components take the others in
+    # turn, never a path CPU.
     p = cpu_plan(every, [7, 3, 5, 4])
     assert (p["vehicle"], p["controller"], p["mid_level"]) == (3, 3, 4)
     assert {p["high_level"], p["adaptation"]} == {5, 7}
-    assert cpu_plan(("high_level", "mid_level", "controller", "vehicle"), [2, 9, 4])["high_level"] == 9
-    # One CPU (or none known): no plan; the kernel places the processes.
+    four = ("high_level", "mid_level", "controller", "vehicle")
+    assert cpu_plan(four, [2, 9, 4])["high_level"] == 9
+    # One CPU (or none known), or one per process: no plan; the kernel places them.
     assert cpu_plan(every, [0]) == {} and cpu_plan(every, []) == {}
+    assert cpu_plan(four, [0, 1, 2, 3]) == {} and cpu_plan(every, range(8)) == {}
 
 
 def test_wire_text_messages_and_keys() -> None:
@@ -357,7 +360,7 @@ def test_distributed_hover_short_matches_in_process(tmp_path: Any, short_design:
     # Each process ran on its CPU of the plan (docs/distributed.md, Latency).
     plan = json.loads((tmp_path / "distributed" / "run.json").read_text(encoding="utf-8"))["cpus"]
     usable = sorted(os.sched_getaffinity(0))
-    assert plan == (cpu_plan(BASE_COMPONENTS, usable) if len(usable) > 1 else {})
+    assert plan == cpu_plan(BASE_COMPONENTS, usable)
     for name in BASE_COMPONENTS:
         rec = json.loads((tmp_path / "distributed" / f"{name}-0.json").read_text(encoding="utf-8"))
         assert rec["cpus"] == ([plan[name]] if plan else usable), (name, rec["cpus"])

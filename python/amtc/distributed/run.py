@@ -77,9 +77,11 @@ def cpu_plan(components: Sequence[str], cpus: Sequence[int]) -> dict[str, int]:
     the mid level on the second, so each hop wakes a process whose CPU is free and the
     last one (the controller's command) lands where the vehicle waits. The components off
     that path (high level, adaptation) take the remaining CPUs in turn, or the second one
-    when there are only two. Fewer than two CPUs: no plan (the kernel places them)."""
+    when there are only two. No plan (the kernel places the processes) with fewer than two
+    CPUs, or with at least one per process: then each can have a CPU of its own, and
+    flights run side by side are not crowded onto the same two."""
     cs = sorted(set(cpus))
-    if len(cs) < 2:
+    if not 2 <= len(cs) < len(components):
         return {}
     off_path = itertools.cycle(cs[2:] or [cs[1]])
     return {name: cs[0] if name in ("vehicle", "controller") else cs[1] if name == "mid_level" else next(off_path)

@@ -293,9 +293,10 @@ def distributed_bench(scenario: str = "hover-short", speed_up: float = 5.0, *, s
     with tempfile.TemporaryDirectory(prefix="amtc-bench-") as tmp:
         res = fly_distributed(sc, out_dir=Path(tmp) / "out", speed_up=speed_up, report=False,
                               **({} if secured else {"auth": False}))
+        run_file = json.loads((Path(tmp) / "out" / "distributed" / "run.json").read_text(encoding="utf-8"))
     d = res.summary["distributed"]
     return {"scenario": scenario, "speed_up": speed_up, "completed": res.completed, "end": d["end"],
-            "latency_state_to_command_ms": d["latency_state_to_command_ms"]}
+            "latency_state_to_command_ms": d["latency_state_to_command_ms"], "cpu_plan": run_file.get("cpus")}
 
 
 def machine() -> dict[str, Any]:

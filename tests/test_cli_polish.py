@@ -213,6 +213,20 @@ def test_the_cli_prints_the_warning_as_one_line(tmp_path: Path, amtc_exe: Path) 
     assert p.returncode == 2 and lines[-1].startswith("amtc: error: ") and "Traceback" not in p.stderr
 
 
+def test_python_m_amtc_cli_is_the_amtc_command(amtc_exe: Path) -> None:
+    import sys
+
+    # The module form (bench/run.py's fallback) and the console script say the same.
+    m = subprocess.run([sys.executable, "-m", "amtc.cli", "scenarios"], capture_output=True, text=True,
+                       check=False, timeout=120)
+    c = subprocess.run([str(amtc_exe), "scenarios"], capture_output=True, text=True, check=False, timeout=120)
+    assert m.returncode == c.returncode == 0 and m.stdout == c.stdout and "paper" in m.stdout, (m, c)
+    # and its errors are the command's one line
+    bad = subprocess.run([sys.executable, "-m", "amtc.cli", "fly", "--no-such"], capture_output=True, text=True,
+                         check=False, timeout=120)
+    assert bad.returncode == 2 and bad.stderr.startswith("amtc: error: ") and "Traceback" not in bad.stderr, bad
+
+
 # ---------------------------------------------------------------- progress
 
 

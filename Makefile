@@ -65,16 +65,21 @@ $(BENCH_STAMP): $(STAMP) pyproject.toml
 	@$(PIP) install --quiet --no-build-isolation -e '.[test,bench]' >&2
 	@touch $(BENCH_STAMP)
 
+# The benchmarks' binaries, with the same packages named as in CARGO_TEST so the
+# dependencies' features resolve the same way: after `make test` only the binaries link
+# (named alone, amtc-bench compiled syn, serde, nalgebra … once more).
+BENCH_BUILD := $(CARGO) build --release -q -p amtc-core -p amtc-py -p amtc-bench --bins
+
 # stdout is the JSON object alone (the build's output goes to stderr).
 bench: $(BENCH_STAMP)
 	@$(MAKE) --no-print-directory -s build >&2
-	@$(CARGO) build --release -q -p amtc-bench >&2
+	@$(BENCH_BUILD) >&2
 	@$(PY) bench/run.py
 
 # Everything but the hour-long mission and the distributed flight.
 bench-quick: $(BENCH_STAMP)
 	@$(MAKE) --no-print-directory -s build >&2
-	@$(CARGO) build --release -q -p amtc-bench >&2
+	@$(BENCH_BUILD) >&2
 	@$(PY) bench/run.py --quick
 
 clean:

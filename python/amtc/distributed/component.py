@@ -1069,9 +1069,12 @@ def _json_default(o: Any) -> Any:
 
 
 def run_component(name: str, config_path: str | Path, *, listen: list[str] | None = None,
-                  connect: list[str] | None = None, incarnation: int = 0) -> int:
+                  connect: list[str] | None = None, incarnation: int = 0, pin_cpu: bool = False) -> int:
     """Run component ``name`` of the run file ``config_path`` until the supervisor's stop
     command (or the run's wall-clock limit). Endpoints default to the run file's.
+    ``pin_cpu``: run on the CPU the run file's plan gives this component (the processes
+    the supervisor starts on its own machine; not a component started by hand, perhaps
+    on another machine, nor a caller's own process).
 
     Returns
     -------
@@ -1079,7 +1082,7 @@ def run_component(name: str, config_path: str | Path, *, listen: list[str] | Non
         Exit code: 0 after a stop, 1 if the component faulted.
     """
     run = load_run_config(config_path)
-    cpu = (run.get("cpus") or {}).get(name)
+    cpu = (run.get("cpus") or {}).get(name) if pin_cpu else None
     if cpu is not None and hasattr(os, "sched_setaffinity"):
         # Before any thread starts (Zenoh's, the audit's): they inherit it.
         with contextlib.suppress(OSError, ValueError):  # a CPU gone since the plan: unpinned
@@ -1113,7 +1116,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--connect", action="append", default=None, help="tcp/127.0.0.1:PORT (repeatable)")
     p.add_argument("--incarnation", type=int, default=0, help="restart count (offsets message sequence numbers)")
     a = p.parse_args(argv)
-    return run_component(a.name, a.config, listen=a.listen, connect=a.connect, incarnation=a.incarnation)
+    # The supervisor's own processes (this entry point): on the CPUs of its plan.
+    return run_component(a.name, a.config, listen=a.listen, connect=a.connect, incarnation=a.incarnation,
+                         pin_cpu=True)
 
 
 if __name__ == "__main__":

@@ -423,9 +423,10 @@ def test_killed_mid_level_is_restarted_and_the_mission_completes(tmp_path: Any,
     assert s["completed"], s
     assert s["distributed"]["restarts"]["mid_level"] == 1
     # The replacement runs on the mid level's CPU of the plan, as the first process did.
-    rec = [json.loads((tmp_path / "distributed" / f"mid_level-{i}.json").read_text(encoding="utf-8")) for i in (0, 1)]
-    assert rec[0]["cpus"] == rec[1]["cpus"]
-    assert len(rec[1]["cpus"]) == 1 or len(os.sched_getaffinity(0)) == 1
+    plan = json.loads((tmp_path / "distributed" / "run.json").read_text(encoding="utf-8"))["cpus"]
+    for i in (0, 1):
+        rec = json.loads((tmp_path / "distributed" / f"mid_level-{i}.json").read_text(encoding="utf-8"))
+        assert rec["cpus"] == ([plan["mid_level"]] if plan else sorted(os.sched_getaffinity(0))), (i, rec["cpus"])
     killed = _kinds(ev, "mid_level (pid")
     # (A stall of 0.1 s wall on a loaded machine may make an earlier, momentary hold.)
     hold = [e for e in _kinds(ev, "hover hold at") if killed and e["t_s"] >= killed[0]["t_s"]]

@@ -95,6 +95,11 @@ GC_GEN0_ALLOCATIONS = 700
 RECORD_WALL_S = 1.0
 
 
+def usable_cpus() -> list[int]:
+    """The CPUs this process may run on (empty where the platform does not say)."""
+    return sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+
+
 def load_run_config(path: str | Path) -> dict[str, Any]:
     """Read a run file written by the supervisor (see :mod:`amtc.distributed.run`)."""
     from amtc.errors import ConfigError
@@ -1030,7 +1035,7 @@ class ComponentProcess:
             "done_t_s": self.done_t,
             "resyncs": self.resyncs,
             "fired_on_arrival": self.fired_on_arrival,
-            "cpus": sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
+            "cpus": usable_cpus(),
         }
         if self.name == "high_level":
             c = self.host.counts()

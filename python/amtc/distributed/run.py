@@ -42,7 +42,7 @@ from amtc.distributed.bus import (
     write_auth_file,
 )
 from amtc.distributed.client import remove_bus_file, write_bus_file
-from amtc.distributed.component import BASE_COMPONENTS
+from amtc.distributed.component import BASE_COMPONENTS, usable_cpus
 from amtc.distributed.wire import Kind, Message
 from amtc.errors import AmtcError, ConfigError
 from amtc.flight.metrics import FlightLog
@@ -86,10 +86,6 @@ def cpu_plan(components: Sequence[str], cpus: Sequence[int]) -> dict[str, int]:
     off_path = itertools.cycle(cs[2:] or [cs[1]])
     return {name: cs[0] if name in ("vehicle", "controller") else cs[1] if name == "mid_level" else next(off_path)
             for name in components}
-
-
-def _usable_cpus() -> list[int]:
-    return sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
 
 
 class DistributedError(AmtcError):
@@ -212,7 +208,7 @@ class Supervisor:
             "min_stale_wall_s": float(min_stale_wall_s),
             "wall_limit_s": self.wall_limit_s,
             "security": self.security.to_json(),
-            "cpus": cpu_plan(self.components, _usable_cpus()) if PIN_CPUS else {},
+            "cpus": cpu_plan(self.components, usable_cpus()) if PIN_CPUS else {},
         }
         self._run_lock = threading.Lock()
         self._write_run()

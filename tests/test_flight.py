@@ -29,7 +29,7 @@ from amtc import flight
 from amtc.flight.metrics import LOG_COLUMNS
 from amtc.scenario import load_scenario, scenario_from_dict
 
-PNGS = ("path3d.png", "position_error.png", "speed.png", "heading.png", "modes.png", "actuators.png", "rotor_rpm.png")
+PLOT_FILES = ("path3d.svg", "position_error.svg", "speed.svg", "heading.svg", "modes.svg", "actuators.svg", "rotor_rpm.svg")
 POS_TOL_FT = 5.0  # the trajectory generator's completion tolerance
 PAPER_MAX_POS_ERR_FT = 8.0  # largest tracking error on the paper mission (truth model)
 SUMMARY_KEYS = (
@@ -72,13 +72,13 @@ def test_paper_cli_exit_and_outputs(paper_run: tuple[subprocess.CompletedProcess
     proc, out = paper_run
     assert proc.returncode == 0, proc.stderr
     assert "completed" in proc.stdout and "NOT completed" not in proc.stdout
-    for name in ("log.csv", "events.csv", "summary.json", "report.html", *PNGS):
+    for name in ("log.csv", "events.csv", "summary.json", "report.html", *PLOT_FILES):
         f = out / name
         assert f.is_file() and f.stat().st_size > 0, name
-    for name in PNGS:
-        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+    for name in PLOT_FILES:
+        assert (out / name).read_bytes().startswith(b"<?xml") and b"<svg " in (out / name).read_bytes(), name
     html = (out / "report.html").read_text()
-    assert html.count("data:image/png;base64,") >= len(PNGS)
+    assert html.count("data:image/svg+xml;base64,") >= len(PLOT_FILES)
 
 
 def test_paper_summary_keys_and_tasks(paper_run: tuple[subprocess.CompletedProcess[str], Path]) -> None:

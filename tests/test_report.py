@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import base64
 import re
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
-import matplotlib.image as mpimg
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
@@ -59,7 +59,7 @@ def test_report_written_self_contained(tmp_path: Path) -> None:
     assert html_path == tmp_path / "out" / "report.html"
     page = html_path.read_text(encoding="utf-8")
 
-    images = re.findall(r'<img [^>]*src="data:image/png;base64,([A-Za-z0-9+/=]+)"', page)
+    images = re.findall(r'<img [^>]*src="data:image/svg\+xml;base64,([A-Za-z0-9+/=]+)"', page)
     assert len(images) == 7 == len(PLOTS)
     # No external references: the only src/href values are data URIs.
     assert not re.search(r'(src|href)="(?!data:)', page)
@@ -70,12 +70,23 @@ def test_report_written_self_contained(tmp_path: Path) -> None:
     assert "hover &lt;5 s&gt;" in page and "position_tolerance" in page
 
     for (name, _), b64 in zip(PLOTS, images):
-        png = tmp_path / "out" / name
-        assert png.is_file() and png.stat().st_size > 5000, name
-        assert base64.b64decode(b64) == png.read_bytes(), name
-        pixels = mpimg.imread(png)
-        assert pixels.ndim == 3 and pixels.shape[0] > 200 and pixels.shape[1] > 300, name
-        assert float(np.var(pixels[..., :3])) > 1e-3, name  # not a blank canvas
+        svg = tmp_path / "out" / name
+        assert svg.is_file() and svg.stat().st_size > 5000, name
+        assert base64.b64decode(b64) == svg.read_bytes(), name
+        root = ET.fromstring(svg.read_bytes())
+        assert root.tag == "{http://www.w3.org/2000/svg}svg", name
+        assert float(root.get("width", "0pt").removesuffix("pt")) > 300, name
+        assert float(root.get("height", "0pt").removesuffix("pt")) > 200, name
+        # Not a blank canvas: texts (tick labels, axis labels) and a data curve of many points.
+        texts = [t for t in root.iter("{http://www.w3.org/2000/svg}text") if "".join(t.itertext()).strip()]
+        assert len(texts) >= 8, name
+        paths = list(root.iter("{http://www.w3.org/2000/svg}path"))
+        if name == "modes.svg":  # α is a straight ramp here: the mode spans, one colour each
+            fills = {m for p in paths for m in re.findall(r"fill: (#[0-9a-f]{6})", p.get("style", ""))}
+            assert len(fills - {"#ffffff"}) >= 3, (name, fills)
+        else:
+            assert max(p.get("d", "").count("L ") for p in paths) > 100, name
+        assert b"<dc:date>" not in svg.read_bytes() and b"Matplotlib v" not in svg.read_bytes(), name
 
 
 def test_report_handles_a_log_without_limits_or_events(tmp_path: Path) -> None:
@@ -85,7 +96,7 @@ def test_report_handles_a_log_without_limits_or_events(tmp_path: Path) -> None:
     summary = summarize(log, scenario="bare", controller="hover-lqr",
                         tasks={"total": 0, "succeeded": 0, "failed": 0}, completed=True, wall_time_s=0.0)
     page = write_report(tmp_path, log, summary, []).read_text(encoding="utf-8")
-    assert page.count("data:image/png;base64,") == 7
+    assert page.count("data:image/svg+xml;base64,") == 7
     assert "Events (0)" in page
 
 
@@ -132,7 +143,7 @@ def test_prepared_skeletons_draw_the_same_files(tmp_path: Path) -> None:
     ua = np.where(np.isfinite(log.alpha), 0.9 * log.alpha, np.nan)
     write_report(tmp_path / "plain", log, summary, EVENTS, plan_path=np.zeros((2, 3)), unadapted_alpha=ua, workers=1)
     report.prepare()
-    assert set(report._PREPARED) == {name for name, _ in PLOTS} | {"adaptation.png"}
+    assert set(report._PREPARED) == {name for name, _ in PLOTS} | {"adaptation.svg"}
     write_report(tmp_path / "prepared", log, summary, EVENTS, plan_path=np.zeros((2, 3)), unadapted_alpha=ua, workers=1)
     assert not report._PREPARED  # every skeleton taken
     for p in (tmp_path / "plain").iterdir():
@@ -148,14 +159,14 @@ def _cut_off(monkeypatch: pytest.MonkeyPatch, log: FlightLog, modes_events: list
     monkeypatch.setattr(report, "_save", lambda fig, path: figs.__setitem__(path.name, fig))
     ua = np.where(np.isfinite(log.alpha), 0.9 * log.alpha, np.nan)
     out = Path("unused")
-    report._plot_path3d(log, np.zeros((2, 3)), out / "path3d.png")
-    report._plot_position_error(log, out / "position_error.png")
-    report._plot_speed(log, out / "speed.png")
-    report._plot_heading(log, out / "heading.png")
-    report._plot_modes(log, modes_events, out / "modes.png")
-    report._plot_actuators(log, out / "actuators.png")
-    report._plot_rotor(log, out / "rotor_rpm.png")
-    report._plot_adaptation(log, ua, out / "adaptation.png")
+    report._plot_path3d(log, np.zeros((2, 3)), out / "path3d.svg")
+    report._plot_position_error(log, out / "position_error.svg")
+    report._plot_speed(log, out / "speed.svg")
+    report._plot_heading(log, out / "heading.svg")
+    report._plot_modes(log, modes_events, out / "modes.svg")
+    report._plot_actuators(log, out / "actuators.svg")
+    report._plot_rotor(log, out / "rotor_rpm.svg")
+    report._plot_adaptation(log, ua, out / "adaptation.svg")
     bad = []
     for name, fig in figs.items():
         fig.canvas.draw()  # type: ignore[attr-defined]
@@ -184,7 +195,7 @@ def test_the_fixed_layout_cuts_nothing_off(monkeypatch: pytest.MonkeyPatch) -> N
     assert _cut_off(monkeypatch, log, EVENTS) == []
     assert _cut_off(monkeypatch, wide, EVENTS) == []
     monkeypatch.setattr(report, "_MARGINS_IN", (0.0, 0.0, 0.0, 0.0))
-    assert "speed.png" in _cut_off(monkeypatch, log, EVENTS)
+    assert "speed.svg" in _cut_off(monkeypatch, log, EVENTS)
 
 
 def test_fly_report_drawn_by_its_worker_is_the_report_drawn_here(tmp_path: Path, short_design, cli,
@@ -212,7 +223,7 @@ def test_fly_report_drawn_by_its_worker_is_the_report_drawn_here(tmp_path: Path,
     assert all((tmp_path / "a" / n).is_file() for n in [*names, "report.html"])
     here = tmp_path / "here"
     shutil.copytree(tmp_path / "a", here)
-    for n in [*names, "adaptation.png", "report.html"]:
+    for n in [*names, "adaptation.svg", "report.html"]:
         (here / n).unlink(missing_ok=True)
     import json
 
@@ -231,4 +242,4 @@ def test_fly_report_drawn_by_its_worker_is_the_report_drawn_here(tmp_path: Path,
     for n in names:  # (report.html holds each run's own wall time)
         assert (tmp_path / "b" / n).read_bytes() == (tmp_path / "a" / n).read_bytes(), n
     page = (tmp_path / "b" / "report.html").read_text(encoding="utf-8")
-    assert page.count("data:image/png;base64,") == sum(1 for n in [*names, "adaptation.png"] if (tmp_path / "a" / n).is_file())
+    assert page.count("data:image/svg+xml;base64,") == sum(1 for n in [*names, "adaptation.svg"] if (tmp_path / "a" / n).is_file())

@@ -1,11 +1,17 @@
 """The flight report: the plots a person looks at after a run (SPEC §8), and one HTML page.
 
 :func:`write_report` draws, with matplotlib's Agg backend (no display needed):
-``path3d.png`` (flown path vs set-point path), ``position_error.png``, ``speed.png``,
-``heading.png``, ``modes.png`` (mode/transition timeline, blending gain α, task
-boundaries), ``actuators.png`` and ``rotor_rpm.png``; then ``report.html``, a single
-self-contained file (the PNGs embedded as base64 data URIs, no external references) with
+``path3d.svg`` (flown path vs set-point path), ``position_error.svg``, ``speed.svg``,
+``heading.svg``, ``modes.svg`` (mode/transition timeline, blending gain α, task
+boundaries), ``actuators.svg`` and ``rotor_rpm.svg``; then ``report.html``, a single
+self-contained file (the plots embedded as base64 data URIs, no external references) with
 the run's header, the summary figures, the plots and the events table.
+
+The plots are SVG (vector graphics, opened by every browser) with their texts as text
+(``svg.fonttype: none``, laid out with matplotlib's DejaVu Sans metrics and shown in the
+viewer's sans-serif font): that skips rasterizing the glyphs and the lines and encoding
+the pixels, ≈ 40 % of the report's drawing time as PNG (``docs/performance.md``), and the
+files are smaller. Their bytes are the same on every run (no date, a fixed id salt).
 """
 
 from __future__ import annotations
@@ -38,26 +44,23 @@ __all__ = ["ADAPTATION_PLOT", "PLOTS", "write_report"]
 
 #: The report's plots, in page order: file name and caption.
 PLOTS: tuple[tuple[str, str], ...] = (
-    ("path3d.png", "Flown path and set-point path"),
-    ("position_error.png", "Position error (set point − actual)"),
-    ("speed.png", "Speed: actual and commanded"),
-    ("heading.png", "Heading: actual and commanded"),
-    ("modes.png", "Active mode / transition, blending gain α, task boundaries"),
-    ("actuators.png", "Actuators and their limits"),
-    ("rotor_rpm.png", "Rotor speed"),
+    ("path3d.svg", "Flown path and set-point path"),
+    ("position_error.svg", "Position error (set point − actual)"),
+    ("speed.svg", "Speed: actual and commanded"),
+    ("heading.svg", "Heading: actual and commanded"),
+    ("modes.svg", "Active mode / transition, blending gain α, task boundaries"),
+    ("actuators.svg", "Actuators and their limits"),
+    ("rotor_rpm.svg", "Rotor speed"),
 )
 
 #: Added after :data:`PLOTS` when the run had an adaptation mechanism.
 ADAPTATION_PLOT: tuple[str, str] = (
-    "adaptation.png",
+    "adaptation.svg",
     "Adaptation: α flown (adapted ACM) and α of the design's ACM at the same states; APM prediction error",
 )
 
 _ACTUATOR_LABELS = ("throttle [-]", "collective [rad]", "lon. cyclic [rad]", "lat. cyclic [rad]", "pedal [rad]")
 _DPI = 100
-#: zlib level of the PNGs: 1 encodes in about half the time of matplotlib's default 6
-#: for files ≈ 15 % larger (the pixels are the same).
-_PNG_COMPRESS_LEVEL = 1
 #: Fixed margins of the 2-D plots, inches (left, right, bottom, top): room for tick
 #: labels of up to 8 characters and the axis labels (a test checks nothing is cut off).
 #: A fixed layout costs nothing; tight_layout measured every text once more before the
@@ -73,16 +76,11 @@ def _agg(fig: Figure) -> FigureCanvasAgg:
 
 
 def _save(fig: Figure, path: Path) -> None:
-    """Draw ``fig`` and write it as a PNG: RGB when every pixel is opaque (as the report's
-    white figures are; encoding 3 channels instead of 4 takes ≈ 30 % less time), with the
-    figure's dpi recorded, and no software tag (the same bytes on every machine)."""
-    from PIL import Image
-
-    canvas = _agg(fig)
-    canvas.draw()
-    rgba = np.asarray(canvas.buffer_rgba())
-    pixels = np.ascontiguousarray(rgba[..., :3]) if bool(np.all(rgba[..., 3] == 255)) else rgba
-    Image.fromarray(pixels).save(path, format="png", compress_level=_PNG_COMPRESS_LEVEL, dpi=(fig.dpi, fig.dpi))
+    """Draw ``fig`` and write it as SVG: texts as SVG text (glyph outlines cost ≈ 0.2 s more
+    for the paper flight's report), ids from a fixed salt, no date and no software tag (the
+    same bytes on every run and machine)."""
+    with matplotlib.rc_context({"svg.fonttype": "none", "svg.hashsalt": "amtc-report"}):
+        fig.savefig(path, format="svg", metadata={"Date": None, "Creator": None})
     plt.close(fig)
 
 
@@ -160,14 +158,14 @@ def _new_actuators() -> tuple[Figure, Any]:
 
 #: Every plot's skeleton.
 _SKELETONS: dict[str, Any] = {
-    "path3d.png": _new_path3d,
-    "position_error.png": lambda: _new_two("‖e‖ 3-D [ft]", "error per axis [ft]"),
-    "speed.png": lambda: _new_one("speed [ft/s]"),
-    "heading.png": lambda: _new_one("heading [deg] (unwrapped)"),
-    "modes.png": _new_modes,
-    "actuators.png": _new_actuators,
-    "rotor_rpm.png": lambda: _new_one("rotor speed [rpm]"),
-    "adaptation.png": lambda: _new_two("blending gain α", "prediction error [-]"),
+    "path3d.svg": _new_path3d,
+    "position_error.svg": lambda: _new_two("‖e‖ 3-D [ft]", "error per axis [ft]"),
+    "speed.svg": lambda: _new_one("speed [ft/s]"),
+    "heading.svg": lambda: _new_one("heading [deg] (unwrapped)"),
+    "modes.svg": _new_modes,
+    "actuators.svg": _new_actuators,
+    "rotor_rpm.svg": lambda: _new_one("rotor speed [rpm]"),
+    "adaptation.svg": lambda: _new_two("blending gain α", "prediction error [-]"),
 }
 #: Skeletons made ahead by :func:`prepare`, taken by the plots that need them.
 _PREPARED: dict[str, tuple[Figure, Any]] = {}
@@ -205,7 +203,7 @@ def _figure(name: str) -> tuple[Figure, Any]:
 
 
 def _plot_path3d(log: FlightLog, plan_ned_ft: np.ndarray | None, path: Path) -> None:
-    fig, ax = _figure("path3d.png")
+    fig, ax = _figure("path3d.svg")
     # North, east, altitude (−z): the picture a pilot expects, not z-down.
     n, e, h = log.x[:, IX["X"]], log.x[:, IX["Y"]], -log.x[:, IX["Z"]]
     nd, ed, hd = log.x_d[:, IX["X"]], log.x_d[:, IX["Y"]], -log.x_d[:, IX["Z"]]
@@ -242,7 +240,7 @@ def _plot_path3d(log: FlightLog, plan_ned_ft: np.ndarray | None, path: Path) -> 
 
 def _plot_position_error(log: FlightLog, path: Path) -> None:
     err = log.x_d[:, POS] - log.x[:, POS]
-    fig, (ax0, ax1) = _figure("position_error.png")
+    fig, (ax0, ax1) = _figure("position_error.svg")
     ax0.plot(log.t_s, np.linalg.norm(err, axis=1), color="k", lw=1.2)
     for i, label in enumerate(("north", "east", "down")):
         ax1.plot(log.t_s, err[:, i], lw=1.0, label=label)
@@ -251,7 +249,7 @@ def _plot_position_error(log: FlightLog, path: Path) -> None:
 
 
 def _plot_speed(log: FlightLog, path: Path) -> None:
-    fig, ax = _figure("speed.png")
+    fig, ax = _figure("speed.svg")
     ax.plot(log.t_s, log.speed_ft_s(), color="tab:blue", label="actual ‖v‖")
     ax.plot(log.t_s, log.speed_d_ft_s(), "--", color="tab:orange", label="commanded ‖v_d‖")
     ax.legend(loc="upper right")
@@ -263,7 +261,7 @@ def _plot_heading(log: FlightLog, path: Path) -> None:
     # two curves stay together across ±180° instead of jumping by 360°.
     psi_d = np.unwrap(log.x_d[:, IX["PSI"]]) if len(log) else log.x_d[:, IX["PSI"]]
     psi = psi_d - wrap_pi(log.x_d[:, IX["PSI"]] - log.x[:, IX["PSI"]])
-    fig, ax = _figure("heading.png")
+    fig, ax = _figure("heading.svg")
     ax.plot(log.t_s, np.degrees(psi), color="tab:blue", label="actual ψ")
     ax.plot(log.t_s, np.degrees(psi_d), "--", color="tab:orange", label="commanded ψ_d")
     ax.legend(loc="upper right")
@@ -288,7 +286,7 @@ def _plot_modes(log: FlightLog, events: Sequence[Mapping[str, Any]], path: Path)
     order += list(dict.fromkeys(lab for lab in labels if "~" in lab))
     cmap = plt.get_cmap("tab20")
     colours = {lab: cmap(i % 20) for i, lab in enumerate(order)}
-    fig, ax = _figure("modes.png")
+    fig, ax = _figure("modes.svg")
     t = log.t_s
     dur = log.sample_durations_s()
     for a, b, lab in _runs(labels):
@@ -317,7 +315,7 @@ def _plot_modes(log: FlightLog, events: Sequence[Mapping[str, Any]], path: Path)
 
 
 def _plot_actuators(log: FlightLog, path: Path) -> None:
-    fig, axes = _figure("actuators.png")
+    fig, axes = _figure("actuators.svg")
     for j, ax in enumerate(axes):
         ax.plot(log.t_s, log.u[:, j], color="tab:blue", lw=1.0)
         sat = log.saturated[:, j]
@@ -331,7 +329,7 @@ def _plot_actuators(log: FlightLog, path: Path) -> None:
 
 
 def _plot_rotor(log: FlightLog, path: Path) -> None:
-    fig, ax = _figure("rotor_rpm.png")
+    fig, ax = _figure("rotor_rpm.svg")
     ax.plot(log.t_s, log.x[:, IX["RPM"]], color="tab:blue", label="actual Ω")
     ax.plot(log.t_s, log.x_d[:, IX["RPM"]], "--", color="tab:orange", label="set point Ω_d")
     ax.legend(loc="upper right")
@@ -339,7 +337,7 @@ def _plot_rotor(log: FlightLog, path: Path) -> None:
 
 
 def _plot_adaptation(log: FlightLog, unadapted_alpha: np.ndarray | None, path: Path) -> None:
-    fig, (ax0, ax1) = _figure("adaptation.png")
+    fig, (ax0, ax1) = _figure("adaptation.svg")
     ax0.plot(log.t_s, log.alpha, color="k", lw=1.2, label="α flown (with adaptation)")
     if unadapted_alpha is not None:
         ax0.plot(log.t_s, unadapted_alpha, "--", color="tab:orange", lw=1.0, label="α of the design ACM (without)")
@@ -353,8 +351,8 @@ def _plot_adaptation(log: FlightLog, unadapted_alpha: np.ndarray | None, path: P
 
 #: Drawing cost of each plot, s (the paper flight's, measured after :func:`prepare`: the
 #: 5-panel actuators plot is the dearest), for splitting them between two processes.
-_COST = {"actuators.png": 0.162, "path3d.png": 0.116, "modes.png": 0.104, "adaptation.png": 0.103,
-         "position_error.png": 0.089, "heading.png": 0.059, "rotor_rpm.png": 0.058, "speed.png": 0.057}
+_COST = {"actuators.svg": 0.121, "path3d.svg": 0.085, "modes.svg": 0.079, "adaptation.svg": 0.061,
+         "position_error.svg": 0.060, "heading.svg": 0.036, "rotor_rpm.svg": 0.038, "speed.svg": 0.038}
 
 
 def _draw(drawers: Mapping[str, Any], names: Sequence[str], out: Path) -> None:
@@ -372,7 +370,7 @@ def _draw_all(drawers: Mapping[str, Any], names: Sequence[str], out: Path, *, wo
     """Draw the plots ``names`` into ``out``: with ``workers`` ≥ 2 (and ``os.fork``), the
     costlier share in a forked child while this process draws the rest. The child
     inherits the log and the imported matplotlib (no pickling, no second import) and only
-    writes PNG files; whatever it did not write (it failed or was killed) is drawn here
+    writes plot files; whatever it did not write (it failed or was killed) is drawn here
     afterwards, so the result never depends on it."""
     import os
 
@@ -449,7 +447,7 @@ def _html(summary: Mapping[str, Any], events: Sequence[Mapping[str, Any]], image
         f"<tr><td>{esc(k)}</td><td>{esc(v)}</td></tr>\n" for k, v in rows
     ) + "</table>\n"
     figs = "".join(
-        f'<figure><img alt="{esc(name)}" src="data:image/png;base64,{base64.b64encode(data).decode("ascii")}">'
+        f'<figure><img alt="{esc(name)}" src="data:image/svg+xml;base64,{base64.b64encode(data).decode("ascii")}">'
         f"<figcaption>{esc(caption)}</figcaption></figure>\n"
         for name, caption, data in images
     )
@@ -520,7 +518,7 @@ def write_report(
         The run's events (``t_s, source, kind, task_id, detail``).
     plan_path : array_like, shape (m, 3), optional
         Planned waypoints, NED ft (e.g. the start and the mission's waypoints), drawn as
-        markers in ``path3d.png``; the set-point path itself comes from ``log.x_d``.
+        markers in ``path3d.svg``; the set-point path itself comes from ``log.x_d``.
     unadapted_alpha : array_like, shape (n,), optional
         α the design's (un-adapted) ACMs give at the logged states. With it, or with a
         finite ``log.apm_error``, the report adds :data:`ADAPTATION_PLOT`.
@@ -538,13 +536,13 @@ def write_report(
     out.mkdir(parents=True, exist_ok=True)
     plan = None if plan_path is None else np.asarray(plan_path, dtype=np.float64).reshape(-1, 3)
     drawers = {
-        "path3d.png": lambda p: _plot_path3d(log, plan, p),
-        "position_error.png": lambda p: _plot_position_error(log, p),
-        "speed.png": lambda p: _plot_speed(log, p),
-        "heading.png": lambda p: _plot_heading(log, p),
-        "modes.png": lambda p: _plot_modes(log, events, p),
-        "actuators.png": lambda p: _plot_actuators(log, p),
-        "rotor_rpm.png": lambda p: _plot_rotor(log, p),
+        "path3d.svg": lambda p: _plot_path3d(log, plan, p),
+        "position_error.svg": lambda p: _plot_position_error(log, p),
+        "speed.svg": lambda p: _plot_speed(log, p),
+        "heading.svg": lambda p: _plot_heading(log, p),
+        "modes.svg": lambda p: _plot_modes(log, events, p),
+        "actuators.svg": lambda p: _plot_actuators(log, p),
+        "rotor_rpm.svg": lambda p: _plot_rotor(log, p),
     }
     plots = list(PLOTS)
     ua = None if unadapted_alpha is None else np.asarray(unadapted_alpha, dtype=np.float64).reshape(-1)

@@ -259,3 +259,38 @@ def test_progress_only_on_a_terminal_and_never_in_json_output(
     monkeypatch.delenv("AMTC_PROGRESS")
     r = cli.invoke(app, ["trim", "--json"])
     assert r.stderr == "" and json.loads(r.stdout)["residual"] < 1e-6  # not a terminal: clean
+
+
+def test_fly_runs_its_start_up_without_the_garbage_collector(tmp_path: Path, short_design, cli: CliRunner,
+                                                             monkeypatch: pytest.MonkeyPatch) -> None:
+    """`amtc fly` loads the scenario and the design with the cyclic garbage collector
+    paused, freezes what exists then and flies with the collector on; afterwards the
+    collector is as it was (on, nothing frozen), also after a failing command."""
+    import gc
+
+    from amtc import flight
+    from amtc.design import file as designfile
+
+    seen: dict[str, Any] = {}
+    real_design, real_fly = flight.get_design, flight.fly
+
+    def get_design(*a: Any, **k: Any) -> Any:
+        seen["design"] = gc.isenabled()
+        return real_design(*a, **k)
+
+    def fly_(*a: Any, **k: Any) -> Any:
+        seen["flight"] = (gc.isenabled(), gc.get_freeze_count() > 0)
+        return real_fly(*a, **k)
+
+    monkeypatch.setattr(flight, "get_design", get_design)
+    monkeypatch.setattr(flight, "fly", fly_)
+    dfile = designfile.save(tmp_path / "d.json", short_design.to_dict())
+    assert gc.isenabled() and gc.get_freeze_count() == 0
+    res = cli.invoke(app, ["fly", "hover-short", "--out", str(tmp_path / "o"), "--quiet", "--no-report",
+                           "--design", str(dfile)])
+    assert res.exit_code in (0, 1), res.output
+    assert seen == {"design": False, "flight": (True, True)}
+    assert gc.isenabled() and gc.get_freeze_count() == 0
+    res = cli.invoke(app, ["fly", str(tmp_path / "missing.yaml"), "--out", str(tmp_path / "p"), "--quiet"])
+    assert res.exit_code == 2
+    assert gc.isenabled() and gc.get_freeze_count() == 0

@@ -8,18 +8,27 @@ before any work (:mod:`amtc.cli.options`).
 
 from __future__ import annotations
 
-import json
-import sys
-import time
-from collections.abc import Sequence
-from pathlib import Path
+import gc
 
-import numpy as np
-import typer
+# The cyclic garbage collector is paused while this module's imports run (numpy, typer,
+# pydantic: some 100 000 objects, each pass of the collector over the growing heap is
+# wasted work here) and turned back on at the module's end; `amtc fly` pauses it for
+# its start-up too (:class:`_StartUpGc`).
+_GC_ON_AT_IMPORT = gc.isenabled()
+gc.disable()
 
-from amtc.cli import options as opt
-from amtc.errors import AmtcError, ConfigError, InfeasibleError
-from amtc.inputs import one_line
+import json  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from collections.abc import Callable, Sequence  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+import typer  # noqa: E402
+
+from amtc.cli import options as opt  # noqa: E402
+from amtc.errors import AmtcError, ConfigError, InfeasibleError  # noqa: E402
+from amtc.inputs import one_line  # noqa: E402
 
 app = opt.GuardedTyper(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False, help="amtc: adaptive mode transition control for rotary-wing UAVs.")
 
@@ -220,6 +229,34 @@ def _design_with_progress(sc, *, design: Path | None, quiet: bool):
         return get_design(sc, design_path=design, progress=lambda done, total: bar.update(done, total=total))
 
 
+class _StartUpGc:
+    """The garbage collector paused for ``amtc fly``'s start-up (the flight's modules, the
+    scenario, the cached design: the heap grows from nothing to a few hundred thousand
+    objects, and every pass of the collector over it finds nothing to free). Before the
+    flight, :meth:`resume` freezes what exists then out of the collector's passes
+    (``gc.freeze``: those objects live as long as the command anyway) and turns the
+    collector back on, so the flight and the rest of the command collect as usual;
+    :meth:`close` undoes both (an in-process caller such as a test gets its collector
+    back as it was). Measured in docs/performance.md (session 9)."""
+
+    def __init__(self) -> None:
+        self._was_on = gc.isenabled()
+        self._frozen = False
+        gc.disable()
+
+    def resume(self) -> None:
+        if self._was_on and not gc.isenabled():
+            gc.freeze()
+            self._frozen = True
+            gc.enable()
+
+    def close(self) -> None:
+        self.resume()
+        if self._frozen:
+            gc.unfreeze()
+            self._frozen = False
+
+
 def _report_worker(out: Path, log_format: str):
     """The process that draws ``amtc fly``'s report (:class:`amtc.flight.reportproc.ReportWorker`),
     forked before the flight's modules are imported. (The scratch CSV of an MCAP-only flight
@@ -238,11 +275,12 @@ def _report_worker(out: Path, log_format: str):
 def _fly_with_progress(
     scenario: str, *, out: Path, controller: str | None, seed: int | None, quiet: bool, design: Path | None = None,
     adapt: bool | None = None, plant_adapt: bool | None = None, log_format: str = "both", on_advance=None,
-    report: bool = True, worker=None,
+    report: bool = True, worker=None, before_flight: Callable[[], None] | None = None,
 ):
     """Fly with a bar that follows the mission's expected duration (not the duration limit).
     The log streams to ``out`` during the flight and is not kept in memory; the report is
-    drawn from the file afterwards (a spinner meanwhile)."""
+    drawn from the file afterwards (a spinner meanwhile). ``before_flight`` is called once
+    the scenario and the design are loaded, just before the flight starts."""
     import dataclasses
 
     if report and worker is None:
@@ -259,6 +297,8 @@ def _fly_with_progress(
         if worker is not None:
             worker.context((sc, dsg))
         expected = prog.expected_flight_s(sc)
+        if before_flight is not None:
+            before_flight()
         with prog.bar(f"flying {sc.name}", expected, unit="seconds", quiet=quiet) as bar:
 
             def cb(t: float, total: float) -> None:
@@ -330,9 +370,14 @@ def fly(
         opt.only_with("--distributed", {"--speed-up": speed_up is not None, "--auth": auth is not None,
                                         "--tls": tls is not None})
     speed_up = 1.0 if speed_up is None else speed_up
+    start_up = _StartUpGc()
     # The report's process is forked first (before the flight's modules are imported and
     # while no other thread runs): it imports matplotlib while this one prepares and flies.
-    worker = _report_worker(out, log_format) if not (no_report or distributed) else None
+    try:
+        worker = _report_worker(out, log_format) if not (no_report or distributed) else None
+    except BaseException:
+        start_up.close()
+        raise
     try:
         from amtc.cli.interop import check_log_format, mavlink_stream
 
@@ -345,9 +390,11 @@ def fly(
             from amtc.scenario import load_scenario
 
             sc = load_scenario(scenario)
+            dsg = get_design(sc, design_path=design)
+            start_up.resume()
             res = fly_distributed(
                 sc, controller=controller, seed=seed, out_dir=out, speed_up=speed_up, report=not no_report,
-                design_result=get_design(sc, design_path=design),
+                design_result=dsg,
                 auth=None if auth is None else {"1": True, "0": False}.get(auth, auth),
                 tls=None if tls is None else {"1": True, "0": False}.get(tls, tls), log_format=log_format,
             )
@@ -356,13 +403,14 @@ def fly(
                 res = _fly_with_progress(scenario, out=out, controller=controller, seed=seed, quiet=quiet or stream is not None,
                                          design=design, adapt=adapt, plant_adapt=plant_adapt, log_format=log_format,
                                          on_advance=None if stream is None else stream.feed, report=not no_report,
-                                         worker=worker)
+                                         worker=worker, before_flight=start_up.resume)
             finally:
                 if stream is not None:
                     stream.close()
     except AmtcError as exc:
         _fail(opt.named(scenario, exc), 2)
     finally:
+        start_up.close()
         if worker is not None:
             worker.finish()  # (after a failure: the worker is stopped)
     typer.echo(_summary_line(res.summary, time.perf_counter() - t0))
@@ -517,6 +565,9 @@ from amtc.cli.analysis import register as _register_analysis  # noqa: E402
 
 _register_analysis(app)
 
+
+if _GC_ON_AT_IMPORT:
+    gc.enable()  # (paused for this module's imports, above)
 
 #: Set by an in-process ``amtc fly`` once its outputs are complete (see :func:`main`).
 _DONE_IN_PROCESS = False

@@ -19,6 +19,7 @@ the caller draws the report itself): the result never depends on the child.
 
 from __future__ import annotations
 
+import gc
 import os
 import pickle
 import select
@@ -84,6 +85,12 @@ class ReportWorker:
             code = 1
             try:
                 os.close(w)
+                # No cyclic garbage collection in this short-lived process (it ends with
+                # os._exit once the report is written): matplotlib's import, the
+                # skeletons and the drawing make a few hundred thousand objects, and the
+                # collector's passes over them cost ≈ 25 % of its work and free little
+                # (the figures' cycles: a few MB, docs/performance.md, session 9).
+                gc.disable()
                 _warm_up()
                 context = _read_message(r)
                 if context is not None:

@@ -1,6 +1,7 @@
 """The flight report: the plots a person looks at after a run (SPEC §8), and one HTML page.
 
-:func:`write_report` draws, with matplotlib's Agg backend (no display needed):
+:func:`write_report` draws, with matplotlib (no display needed; the Agg backend only
+measures the modes plot's legend, the files are written by the SVG backend):
 ``path3d.svg`` (flown path vs set-point path), ``position_error.svg``, ``speed.svg``,
 ``heading.svg``, ``modes.svg`` (mode/transition timeline, blending gain α, task
 boundaries), ``actuators.svg`` and ``rotor_rpm.svg``; then ``report.html``, a single

@@ -294,3 +294,18 @@ def test_fly_runs_its_start_up_without_the_garbage_collector(tmp_path: Path, sho
     res = cli.invoke(app, ["fly", str(tmp_path / "missing.yaml"), "--out", str(tmp_path / "p"), "--quiet"])
     assert res.exit_code == 2
     assert gc.isenabled() and gc.get_freeze_count() == 0
+
+    # --distributed: the design loaded paused too, the supervisor runs with the collector on.
+    import amtc.distributed
+    from amtc.errors import ConfigError
+
+    def supervisor(*_: Any, **k: Any) -> Any:
+        seen["supervisor"] = (gc.isenabled(), gc.get_freeze_count() > 0, k["design_result"] is not None)
+        raise ConfigError("stopped here by the test")
+
+    seen.clear()
+    monkeypatch.setattr(amtc.distributed, "fly_distributed", supervisor)
+    res = cli.invoke(app, ["fly", "hover-short", "--distributed", "--out", str(tmp_path / "q"), "--design", str(dfile)])
+    assert res.exit_code == 2 and "stopped here by the test" in res.stderr
+    assert seen == {"design": False, "supervisor": (True, True, True)}
+    assert gc.isenabled() and gc.get_freeze_count() == 0

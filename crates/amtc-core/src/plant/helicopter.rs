@@ -417,12 +417,18 @@ struct RotorPoint {
 /// root — replaces `s` where it can), and the two rotors' iterations, which are independent,
 /// run side by side in one loop (two lanes; the processor overlaps their square roots and
 /// divisions, which are latency-bound chains). A lane that has stopped keeps its value.
+///
+/// `start`: where the iteration starts instead of the axial estimate, per rotor (main,
+/// tail), e.g. the inflows of a nearby state (the RK4 stages, [`rk4_full`]); a value that
+/// is not finite takes the axial estimate. The stop is the same tolerance, so the answer
+/// is the same root to round-off, reached in fewer steps from a close start.
 fn solve_rotors_truth(
     main: &RotorConsts,
     tail: &RotorConsts,
     pm: RotorPoint,
     pt: RotorPoint,
     solve: InflowSolve,
+    start: Option<[f64; 2]>,
 ) -> (RotorSolution, RotorSolution) {
     let rcs = [main, tail];
     let pts = [pm, pt];
@@ -452,7 +458,10 @@ fn solve_rotors_truth(
         vt2e[l] = p.vt2 + eps2;
         max_step[l] = 0.2 * tip[l].abs();
         tol[l] = solve.tol_per_tip * tip[l].abs();
-        v[l] = axial_start(rc, tip[l], kt[l], c_theta[l], p.w_r);
+        v[l] = match start {
+            Some(s) if s[l].is_finite() => s[l],
+            _ => axial_start(rc, tip[l], kt[l], c_theta[l], p.w_r),
+        };
     }
     let v_start = v;
     let mut active = [caps[0] > 0, caps[1] > 0];
@@ -855,11 +864,13 @@ impl Helicopter {
         diag: &mut Diagnostics,
         solve: InflowSolve,
     ) -> ((State, Hidden), (f64, f64)) {
-        self.evaluate_full_impl::<true>(x, h, u, wind_ned_ft_s, diag, solve)
+        self.evaluate_full_impl::<true>(x, h, u, wind_ned_ft_s, diag, solve, None, &mut [0.0; 2])
     }
 
     /// The truth model's `(ẋ, ḣ)` without the diagnostics (what the integrator needs):
-    /// the same operations on the state, so the same bits as [`Helicopter::evaluate_full`].
+    /// the same operations on the state, so with `start = None` the same bits as
+    /// [`Helicopter::evaluate_full`]. Also returns the inflows found (main, tail), and
+    /// starts the inflow solve from `start` when given (see [`rk4_full`]).
     #[inline]
     fn evaluate_full_state(
         &self,
@@ -867,14 +878,28 @@ impl Helicopter {
         h: &Hidden,
         u: &Input,
         wind_ned_ft_s: &Vec3,
-    ) -> (State, Hidden) {
+        solve: InflowSolve,
+        start: Option<[f64; 2]>,
+    ) -> (State, Hidden, [f64; 2]) {
         let mut unused = Diagnostics::default();
-        self.evaluate_full_impl::<false>(x, h, u, wind_ned_ft_s, &mut unused, InflowSolve::TRUTH)
-            .0
+        let mut inflows = [f64::NAN; 2];
+        let ((xd, hd), _) = self.evaluate_full_impl::<false>(
+            x,
+            h,
+            u,
+            wind_ned_ft_s,
+            &mut unused,
+            solve,
+            start,
+            &mut inflows,
+        );
+        (xd, hd, inflows)
     }
 
     /// The truth model; `DIAG` = whether `diag` is filled (the state derivatives do not
     /// depend on it: they are computed by the same code either way).
+    /// `start` and `inflows`: the inflow solve's start (see [`solve_rotors_truth`]) and,
+    /// out, the inflows it found (main, tail; left as they are for the quasi-steady model).
     fn evaluate_full_impl<const DIAG: bool>(
         &self,
         x: &State,
@@ -883,6 +908,8 @@ impl Helicopter {
         wind_ned_ft_s: &Vec3,
         diag: &mut Diagnostics,
         solve: InflowSolve,
+        start: Option<[f64; 2]>,
+        inflows: &mut [f64; 2],
     ) -> ((State, Hidden), (f64, f64)) {
         let Some(tc) = self.truth else {
             // The quasi-steady model always takes its fixed count (bit for bit).
@@ -952,7 +979,9 @@ impl Helicopter {
                 vt2: v_tr.x * v_tr.x + v_tr.z * v_tr.z,
             },
             solve,
+            start,
         );
+        *inflows = [sol.inflow_ft_s, tail_sol.inflow_ft_s];
         let vi = sol.inflow_ft_s;
         let lambda = (vi - sol.w_r_ft_s) / tip;
         let (bar_c, bar_d) = (h[ih::BAR_C], h[ih::BAR_D]);
@@ -1320,6 +1349,15 @@ fn rk4(heli: &Helicopter, x: &State, u: &Input, wind: &Vec3, h: f64) -> State {
 }
 
 /// One RK4 step of the truth model, state `(x, h)`, with `u` and `wind` held.
+///
+/// The first stage solves the inflows from the axial estimate, as [`Helicopter::evaluate_full`]
+/// does; each later stage starts its inflow solve from the inflows the stage before found
+/// (a state less than one substep away), and stops by the same tolerance. So every stage
+/// is the converged model at its state to round-off (test
+/// `warm_started_substep_is_the_cold_substep`: ≤ 1e-12 relative over the far-from-trim
+/// states and 3000 seeded ones), the substep is still a function of `(x, h, u, wind)`
+/// alone (nothing carries over between substeps: snapshots hold all there is), and the
+/// later stages take fewer Newton steps (≈ 8 % off the paper flight, docs/performance.md).
 fn rk4_full(
     heli: &Helicopter,
     x: &State,
@@ -1328,10 +1366,54 @@ fn rk4_full(
     wind: &Vec3,
     h: f64,
 ) -> (State, Hidden) {
-    let (k1, l1) = heli.evaluate_full_state(x, hs, u, wind);
-    let (k2, l2) = heli.evaluate_full_state(&(x + k1 * (0.5 * h)), &(hs + l1 * (0.5 * h)), u, wind);
-    let (k3, l3) = heli.evaluate_full_state(&(x + k2 * (0.5 * h)), &(hs + l2 * (0.5 * h)), u, wind);
-    let (k4, l4) = heli.evaluate_full_state(&(x + k3 * h), &(hs + l3 * h), u, wind);
+    rk4_full_with(
+        heli,
+        x,
+        hs,
+        u,
+        wind,
+        h,
+        InflowSolve::TRUTH,
+        InflowSolve::TRUTH,
+        true,
+    )
+}
+
+/// [`rk4_full`] with chosen inflow solves for the first stage and the later ones, the
+/// later stages started from the stage before (`warm`) or from the axial estimate (tests).
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn rk4_full_with(
+    heli: &Helicopter,
+    x: &State,
+    hs: &Hidden,
+    u: &Input,
+    wind: &Vec3,
+    h: f64,
+    first: InflowSolve,
+    later: InflowSolve,
+    warm: bool,
+) -> (State, Hidden) {
+    let from = |v: [f64; 2]| if warm { Some(v) } else { None };
+    let (k1, l1, v1) = heli.evaluate_full_state(x, hs, u, wind, first, None);
+    let (k2, l2, v2) = heli.evaluate_full_state(
+        &(x + k1 * (0.5 * h)),
+        &(hs + l1 * (0.5 * h)),
+        u,
+        wind,
+        later,
+        from(v1),
+    );
+    let (k3, l3, v3) = heli.evaluate_full_state(
+        &(x + k2 * (0.5 * h)),
+        &(hs + l2 * (0.5 * h)),
+        u,
+        wind,
+        later,
+        from(v2),
+    );
+    let (k4, l4, _) =
+        heli.evaluate_full_state(&(x + k3 * h), &(hs + l3 * h), u, wind, later, from(v3));
     (
         x + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0),
         hs + (l1 + l2 * 2.0 + l3 * 2.0 + l4) * (h / 6.0),

@@ -1051,7 +1051,7 @@ fn two_lane_truth_inflow_is_the_per_rotor_solve() {
         let om = heli.omega_nom * uni(&mut rng, 0.1, 1.3);
         let pm = point(&mut rng, om);
         let pt = point(&mut rng, om * gear);
-        let (m, t) = solve_rotors_truth(&heli.main, &heli.tail, pm, pt, solve);
+        let (m, t) = solve_rotors_truth(&heli.main, &heli.tail, pm, pt, solve, None);
         for (rc, p, s, two) in [
             (&heli.main, pm, solve, m),
             (&heli.tail, pt, solve.tail(), t),
@@ -1089,4 +1089,77 @@ fn two_lane_truth_inflow_is_the_per_rotor_solve() {
         "one step fewer should differ visibly somewhere ({worst_early:e})"
     );
     eprintln!("two-lane inflow: worst rel difference {worst:e}; one step early {worst_early:e}");
+}
+
+/// The truth model's RK4 substep (`rk4_full`: the later stages start their inflow solve
+/// from the inflows of the stage before) is the substep with every stage started from the
+/// axial estimate, to round-off of the converged model, at the far-from-trim states
+/// (descent through the vortex-ring region, 90–120 ft/s, backwards, 30–80 % rotor speed,
+/// sideslip, yaw rate) and at 3000 seeded states around the hover and 50 ft/s trims
+/// (velocities ±80 ft/s, rates ±1 rad/s, attitudes ±0.4 rad, rotor speed 50–110 %, the
+/// command moved by ±0.05). Reusing the first stage's inflows in the later stages without
+/// iterating (what a cheaper shortcut would do) fails the same bound, so it can tell.
+#[test]
+fn warm_started_substep_is_the_cold_substep() {
+    let heli = rmax();
+    let w = Vec3::zeros();
+    let dt = 0.002;
+    let truth = InflowSolve::TRUTH;
+    let frozen = InflowSolve {
+        steps: 0,
+        ..InflowSolve::TRUTH
+    };
+    let rel = |a: &(State, Hidden), b: &(State, Hidden)| {
+        ((a.0 - b.0).norm() / b.0.norm().max(1.0)).max((a.1 - b.1).norm() / b.1.norm().max(1.0))
+    };
+    let mut cases: Vec<(String, State, Hidden, Input)> = far_from_trim_cases(&heli);
+    let mut rng = ChaCha8Rng::seed_from_u64(41);
+    let mut uni = |lo: f64, hi: f64| {
+        let r: f64 = rand::Rng::random(&mut rng);
+        lo + (hi - lo) * r
+    };
+    let trims = [trim(&heli, 0.0, 0.0), trim(&heli, 50.0, 0.0)];
+    for k in 0..3000 {
+        let (x0, u0) = trims[k % 2];
+        let mut x = x0;
+        x[ix::VX] += uni(-80.0, 80.0);
+        x[ix::VY] += uni(-40.0, 40.0);
+        x[ix::VZ] += uni(-40.0, 40.0);
+        for i in [ix::PHI, ix::THETA] {
+            x[i] += uni(-0.4, 0.4);
+        }
+        for i in [ix::PHI_DOT, ix::THETA_DOT, ix::PSI_DOT] {
+            x[i] += uni(-1.0, 1.0);
+        }
+        x[ix::RPM] *= uni(0.5, 1.1);
+        let mut u = u0;
+        for i in 0..NU {
+            u[i] += uni(-0.05, 0.05);
+        }
+        let u = heli.limits().clamp(&u);
+        let h = heli.equilibrium_hidden(&x, &u, &w);
+        cases.push((format!("seeded {k}"), x, h, u));
+    }
+    let (mut worst, mut worst_frozen) = (0.0_f64, 0.0_f64);
+    for (name, x, h, u) in &cases {
+        let warm = rk4_full(&heli, x, h, u, &w, dt);
+        let cold = rk4_full_with(&heli, x, h, u, &w, dt, truth, truth, false);
+        assert!(
+            cold.0.iter().chain(cold.1.iter()).all(|v| v.is_finite()),
+            "{name}: not finite"
+        );
+        let e = rel(&warm, &cold);
+        assert!(e < 1e-12, "{name}: warm-started substep differs by {e:e}");
+        worst = worst.max(e);
+        let lazy = rk4_full_with(&heli, x, h, u, &w, dt, truth, frozen, true);
+        worst_frozen = worst_frozen.max(rel(&lazy, &cold));
+    }
+    assert!(
+        worst_frozen > 1e-9,
+        "the first stage's inflows reused without iterating should differ visibly ({worst_frozen:e})"
+    );
+    eprintln!(
+        "warm-started substep: worst rel difference {worst:e} over {} states; inflows frozen {worst_frozen:e}",
+        cases.len()
+    );
 }

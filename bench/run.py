@@ -18,6 +18,7 @@ repository root). Exits non-zero, with the failing command's stderr, if a benchm
 from __future__ import annotations
 
 import json
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -268,7 +269,6 @@ def run_cli_flight(scenario: str, out: Path, *extra: str) -> dict[str, Any]:
 def python_floor(repeats: int = 5) -> dict[str, float]:
     """Median wall time of `python -c pass` and `python -c "import numpy"` in child
     processes (the floor under any `amtc` command), timed like :func:`run_cli_flight`."""
-    import statistics
     import time
 
     out: dict[str, float] = {}
@@ -339,8 +339,13 @@ def main(argv: list[str] | None = None) -> int:
             sil[name] = fl["unprofiled"]["real_time_factor"] if "unprofiled" in fl else fl["real_time_factor"]
     lq = lq_bench()
     details["lq_sweep"] = lq
-    adapt = adapt_bench()
-    details["adaptive_step"] = adapt
+    # Three runs of the adaptive step (each 20 000 calls, ≈ 0.7 s): the median of their
+    # p50s and of their p99s, so a stretch of a few tenths of a second in which the shared
+    # host runs slow does not stand for the figure (every run kept in the details).
+    adapt_runs = [adapt_bench() for _ in range(3)]
+    details["adaptive_step_runs"] = adapt_runs
+    adapt = {part: {k: statistics.median(r[part][k] for r in adapt_runs) for k in ("p50", "p99")}
+             for part in ("control_step_us", "plant_step_us")}
     with tempfile.TemporaryDirectory(prefix="amtc-bench-") as tmp:
         # The first flight after a build designs the scenario (the design cache is keyed
         # on the native module): not timed, so the figure is the flight's, not the design's.
@@ -384,15 +389,23 @@ def main(argv: list[str] | None = None) -> int:
         details["hour_mission"] = hour
         result["memory"] = {"hour_mission_peak_mb": hour["peak_rss_mb"], "flight_time_s": hour["flight_time_s"],
                             "paper_peak_mb": cli["peak_rss_mb"]}
-        dist = distributed_bench()
-        details["distributed"] = dist
-        lat = dist["latency_state_to_command_ms"]
-        plain = distributed_bench(secured=False)
-        details["distributed_no_security"] = plain
-        lat0 = plain["latency_state_to_command_ms"]
-        result["distributed"] = {"latency_ms": {"p50": lat["p50"], "p99": lat["p99"]}, "speed_up": dist["speed_up"],
-                                 "scenario": dist["scenario"],
-                                 "latency_ms_no_security": {"p50": lat0["p50"], "p99": lat0["p99"]}}
+        # Three flights each, secured and not, alternating: the median of the flights' p50s
+        # and of their p99s (a single flight's p99 is its ≈ 25 worst steps, and a few
+        # tenths of a second of a slow host move it); every flight kept in the details.
+        dists, plains = [], []
+        for _ in range(3):
+            dists.append(distributed_bench())
+            plains.append(distributed_bench(secured=False))
+        details["distributed"] = dists
+        details["distributed_no_security"] = plains
+
+        def med(flights: list[dict[str, Any]]) -> dict[str, float]:
+            return {k: statistics.median(f["latency_state_to_command_ms"][k] for f in flights) for k in ("p50", "p99")}
+
+        result["distributed"] = {"latency_ms": med(dists), "speed_up": dists[0]["speed_up"],
+                                 "scenario": dists[0]["scenario"], "flights": len(dists),
+                                 "latency_ms_no_security": med(plains),
+                                 "p99_of_each_flight": [f["latency_state_to_command_ms"]["p99"] for f in dists]}
     result["machine"] = {**m_start, "load_avg_at_end": machine()["load_avg_1_5_15"]}
     result["details"] = details
     json.dump(result, sys.stdout, indent=2)

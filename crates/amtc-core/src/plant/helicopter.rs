@@ -1394,26 +1394,15 @@ fn rk4_full_with(
     later: InflowSolve,
     warm: bool,
 ) -> (State, Hidden) {
-    let from = |v: [f64; 2]| if warm { Some(v) } else { None };
+    // A later stage at `x + k·c`, `hs + l·c`, from the inflows `v` of the stage before.
+    let stage = |k: &State, l: &Hidden, c: f64, v: [f64; 2]| {
+        let start = if warm { Some(v) } else { None };
+        heli.evaluate_full_state(&(x + k * c), &(hs + l * c), u, wind, later, start)
+    };
     let (k1, l1, v1) = heli.evaluate_full_state(x, hs, u, wind, first, None);
-    let (k2, l2, v2) = heli.evaluate_full_state(
-        &(x + k1 * (0.5 * h)),
-        &(hs + l1 * (0.5 * h)),
-        u,
-        wind,
-        later,
-        from(v1),
-    );
-    let (k3, l3, v3) = heli.evaluate_full_state(
-        &(x + k2 * (0.5 * h)),
-        &(hs + l2 * (0.5 * h)),
-        u,
-        wind,
-        later,
-        from(v2),
-    );
-    let (k4, l4, _) =
-        heli.evaluate_full_state(&(x + k3 * h), &(hs + l3 * h), u, wind, later, from(v3));
+    let (k2, l2, v2) = stage(&k1, &l1, 0.5 * h, v1);
+    let (k3, l3, v3) = stage(&k2, &l2, 0.5 * h, v2);
+    let (k4, l4, _) = stage(&k3, &l3, h, v3);
     (
         x + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0),
         hs + (l1 + l2 * 2.0 + l3 * 2.0 + l4) * (h / 6.0),

@@ -1357,7 +1357,8 @@ fn rk4(heli: &Helicopter, x: &State, u: &Input, wind: &Vec3, h: f64) -> State {
 /// `warm_started_substep_is_the_cold_substep`: ≤ 1e-12 relative over the far-from-trim
 /// states and 3000 seeded ones), the substep is still a function of `(x, h, u, wind)`
 /// alone (nothing carries over between substeps: snapshots hold all there is), and the
-/// later stages take fewer Newton steps (≈ 8 % off the paper flight, docs/performance.md).
+/// later stages take fewer Newton steps (the paper flight's SIL ≈ 16 % faster,
+/// docs/performance.md).
 fn rk4_full(
     heli: &Helicopter,
     x: &State,

@@ -1348,7 +1348,28 @@ fn rk4(heli: &Helicopter, x: &State, u: &Input, wind: &Vec3, h: f64) -> State {
     x + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0)
 }
 
-/// One RK4 step of the truth model, state `(x, h)`, with `u` and `wind` held.
+/// How the stages of a truth-model RK4 step solve their inflows: the first stage's solve
+/// and the later stages', and whether the later stages start from the inflows of the
+/// stage before (`warm`) or from the axial estimate.
+#[derive(Debug, Clone, Copy)]
+struct StageInflows {
+    first: InflowSolve,
+    later: InflowSolve,
+    warm: bool,
+}
+
+impl StageInflows {
+    /// The integrator's ([`rk4_full`]): the truth model's solve in every stage, stages 2–4
+    /// from the stage before.
+    const WARM: StageInflows = StageInflows {
+        first: InflowSolve::TRUTH,
+        later: InflowSolve::TRUTH,
+        warm: true,
+    };
+}
+
+/// One RK4 step of the truth model, state `(x, h)`, with `u` and `wind` held; the
+/// integrator passes [`StageInflows::WARM`] (the tests other choices).
 ///
 /// The first stage solves the inflows from the axial estimate, as [`Helicopter::evaluate_full`]
 /// does; each later stage starts its inflow solve from the inflows the stage before found
@@ -1359,6 +1380,7 @@ fn rk4(heli: &Helicopter, x: &State, u: &Input, wind: &Vec3, h: f64) -> State {
 /// alone (nothing carries over between substeps: snapshots hold all there is), and the
 /// later stages take fewer Newton steps (the paper flight's SIL ≈ 16 % faster,
 /// docs/performance.md).
+#[inline]
 fn rk4_full(
     heli: &Helicopter,
     x: &State,
@@ -1366,35 +1388,9 @@ fn rk4_full(
     u: &Input,
     wind: &Vec3,
     h: f64,
+    inflows: StageInflows,
 ) -> (State, Hidden) {
-    rk4_full_with(
-        heli,
-        x,
-        hs,
-        u,
-        wind,
-        h,
-        InflowSolve::TRUTH,
-        InflowSolve::TRUTH,
-        true,
-    )
-}
-
-/// [`rk4_full`] with chosen inflow solves for the first stage and the later ones, the
-/// later stages started from the stage before (`warm`) or from the axial estimate (tests).
-#[allow(clippy::too_many_arguments)]
-#[inline]
-fn rk4_full_with(
-    heli: &Helicopter,
-    x: &State,
-    hs: &Hidden,
-    u: &Input,
-    wind: &Vec3,
-    h: f64,
-    first: InflowSolve,
-    later: InflowSolve,
-    warm: bool,
-) -> (State, Hidden) {
+    let StageInflows { first, later, warm } = inflows;
     // A later stage at `x + k·c`, `hs + l·c`, from the inflows `v` of the stage before.
     let stage = |k: &State, l: &Hidden, c: f64, v: [f64; 2]| {
         let start = if warm { Some(v) } else { None };
@@ -1587,6 +1583,7 @@ impl SimulatedVehicle {
                     &self.u_applied,
                     &self.wind_now_ned_ft_s,
                     h,
+                    StageInflows::WARM,
                 );
                 if !(all_finite(&next) && next_h.iter().all(|v| v.is_finite())) {
                     status.non_finite = true;

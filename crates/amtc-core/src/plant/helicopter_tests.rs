@@ -1104,7 +1104,6 @@ fn warm_started_substep_is_the_cold_substep() {
     let heli = rmax();
     let w = Vec3::zeros();
     let dt = 0.002;
-    let truth = InflowSolve::TRUTH;
     let frozen = InflowSolve {
         steps: 0,
         ..InflowSolve::TRUTH
@@ -1142,8 +1141,12 @@ fn warm_started_substep_is_the_cold_substep() {
     }
     let (mut worst, mut worst_frozen) = (0.0_f64, 0.0_f64);
     for (name, x, h, u) in &cases {
-        let warm = rk4_full(&heli, x, h, u, &w, dt);
-        let cold = rk4_full_with(&heli, x, h, u, &w, dt, truth, truth, false);
+        let warm = rk4_full(&heli, x, h, u, &w, dt, StageInflows::WARM);
+        let cold = StageInflows {
+            warm: false,
+            ..StageInflows::WARM
+        };
+        let cold = rk4_full(&heli, x, h, u, &w, dt, cold);
         assert!(
             cold.0.iter().chain(cold.1.iter()).all(|v| v.is_finite()),
             "{name}: not finite"
@@ -1151,7 +1154,11 @@ fn warm_started_substep_is_the_cold_substep() {
         let e = rel(&warm, &cold);
         assert!(e < 1e-12, "{name}: warm-started substep differs by {e:e}");
         worst = worst.max(e);
-        let lazy = rk4_full_with(&heli, x, h, u, &w, dt, truth, frozen, true);
+        let lazy = StageInflows {
+            later: frozen,
+            ..StageInflows::WARM
+        };
+        let lazy = rk4_full(&heli, x, h, u, &w, dt, lazy);
         worst_frozen = worst_frozen.max(rel(&lazy, &cold));
     }
     assert!(

@@ -371,14 +371,11 @@ def fly(
                                         "--tls": tls is not None})
     speed_up = 1.0 if speed_up is None else speed_up
     start_up = _StartUpGc()
-    # The report's process is forked first (before the flight's modules are imported and
-    # while no other thread runs): it imports matplotlib while this one prepares and flies.
+    worker = None
     try:
+        # The report's process is forked first (before the flight's modules are imported and
+        # while no other thread runs): it imports matplotlib while this one prepares and flies.
         worker = _report_worker(out, log_format) if not (no_report or distributed) else None
-    except BaseException:
-        start_up.close()
-        raise
-    try:
         from amtc.cli.interop import check_log_format, mavlink_stream
 
         check_log_format(log_format)
